@@ -1,0 +1,1 @@
+"""seal_controller (see the package README and ../README.md)."""

@@ -1,0 +1,364 @@
+"""Converters between SEAL-py types and standard ROS 2 messages (the only module here that imports messages).
+
+None of these needs ``rclpy.init()``. Readers validate: a message holding NaN/Inf, a zero
+quaternion, a wrong frame or non-increasing trajectory stamps raises ``ValueError`` with
+the reason, so a node can log it and drop the message. Conventions: see
+``seal_msgs_py.frames`` and ``seal_msgs_py.topics`` (the ``/seal/cmd`` and disturbance
+layouts are documented there).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Duration as DurationMsg
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import (
+    Point,
+    Pose,
+    PoseStamped,
+    Quaternion,
+    Transform,
+    Twist,
+    TwistStamped,
+    Vector3,
+    WrenchStamped,
+)
+from nav_msgs.msg import Odometry, Path
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from . import frames
+from .topics import FRAME_BODY, FRAME_WORLD, QosSpec
+from .types import Command, Disturbance, Obstacle, State, Trajectory
+
+
+# --------------------------------------------------------------------------- QoS, time
+def qos_profile(spec: QosSpec):
+    """rclpy ``QoSProfile`` for a :class:`~seal_msgs_py.topics.QosSpec`."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=spec.depth,
+        reliability=ReliabilityPolicy.RELIABLE if spec.reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.durability == "transient_local" else DurabilityPolicy.VOLATILE,
+    )
+
+
+def time_to_msg(t: float) -> TimeMsg:
+    """``builtin_interfaces/Time`` from seconds (>= 0, finite)."""
+    if not math.isfinite(t) or t < 0:
+        raise ValueError(f"time must be finite and >= 0, got {t}")
+    ns = int(round(t * 1e9))
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def time_from_msg(msg) -> float:
+    """Seconds from a ``builtin_interfaces/Time`` or ``Duration``."""
+    return msg.sec + msg.nanosec * 1e-9
+
+
+def duration_to_msg(d: float) -> DurationMsg:
+    if not math.isfinite(d) or d < 0:
+        raise ValueError(f"duration must be finite and >= 0, got {d}")
+    ns = int(round(d * 1e9))
+    return DurationMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def clock_to_msg(t: float) -> Clock:
+    """``rosgraph_msgs/Clock`` for simulated time t [s]."""
+    return Clock(clock=time_to_msg(t))
+
+
+def clock_from_msg(msg: Clock) -> float:
+    return time_from_msg(msg.clock)
+
+
+def header(t: float, frame_id: str = FRAME_WORLD) -> Header:
+    return Header(stamp=time_to_msg(t), frame_id=frame_id)
+
+
+def _finite(name: str, *vals):
+    for v in vals:
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} holds NaN or Inf")
+
+
+def _vec3(v) -> Vector3:
+    return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def _from_vec3(m) -> np.ndarray:
+    return np.array([m.x, m.y, m.z], dtype=float)
+
+
+def _quat_msg(q) -> Quaternion:
+    return Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
+
+
+def _quat_from_msg(m, what: str) -> np.ndarray:
+    q = np.array([m.x, m.y, m.z, m.w], dtype=float)
+    _finite(what, q)
+    n = np.linalg.norm(q)
+    if abs(n - 1.0) > 1e-2:
+        raise ValueError(f"{what} is not a unit quaternion (norm {n:.4g})")
+    return frames.quat_normalize(q)
+
+
+def _check_frame(got: str, want: str, what: str):
+    if got not in (want, ""):
+        raise ValueError(f"{what}: frame_id '{got}' is not '{want}'")
+
+
+# --------------------------------------------------------------------------- odometry, pose
+def state_to_odometry(s: State, frame_id: str = FRAME_WORLD, child_frame_id: str = FRAME_BODY) -> Odometry:
+    """``nav_msgs/Odometry``: pose in ``frame_id`` (world), twist in ``child_frame_id`` (body FLU)."""
+    s.check_finite()
+    m = Odometry()
+    m.header = header(s.t, frame_id)
+    m.child_frame_id = child_frame_id
+    m.pose.pose = Pose(position=Point(x=float(s.p[0]), y=float(s.p[1]), z=float(s.p[2])), orientation=_quat_msg(s.q))
+    m.twist.twist = Twist(linear=_vec3(s.v_body), angular=_vec3(s.w))
+    return m
+
+
+def odometry_to_state(m: Odometry) -> State:
+    """:class:`State` from ``nav_msgs/Odometry`` (twist read as body FLU, rotated to world)."""
+    _check_frame(m.header.frame_id, FRAME_WORLD, "odometry")
+    p = _from_vec3(m.pose.pose.position)
+    q = _quat_from_msg(m.pose.pose.orientation, "odometry orientation")
+    vb = _from_vec3(m.twist.twist.linear)
+    w = _from_vec3(m.twist.twist.angular)
+    _finite("odometry", p, vb, w)
+    return State(p=p, v=frames.quat_rotate(q, vb), q=q, w=w, t=time_from_msg(m.header.stamp))
+
+
+def pose_stamped(p, t: float, yaw: float = 0.0, frame_id: str = FRAME_WORLD) -> PoseStamped:
+    """``geometry_msgs/PoseStamped`` at position p (3,) [m] with heading yaw [rad]."""
+    _finite("pose", np.asarray(p, float), yaw)
+    q = frames.yaw_to_quat(yaw)
+    return PoseStamped(header=header(t, frame_id),
+                       pose=Pose(position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])), orientation=_quat_msg(q)))
+
+
+def pose_stamped_to_goal(m: PoseStamped):
+    """``(position (3,) [m], yaw [rad], t [s])`` from a goal pose (a zero quaternion means yaw 0)."""
+    _check_frame(m.header.frame_id, FRAME_WORLD, "goal pose")
+    p = _from_vec3(m.pose.position)
+    _finite("goal pose position", p)
+    o = m.pose.orientation
+    if o.x == o.y == o.z == o.w == 0.0:
+        yaw = 0.0
+    else:
+        yaw = float(frames.quat_to_euler(_quat_from_msg(o, "goal pose orientation"))[2])
+    return p, yaw, time_from_msg(m.header.stamp)
+
+
+# --------------------------------------------------------------------------- command
+def command_to_msg(c: Command) -> TwistStamped:
+    """``/seal/cmd`` layout: twist.linear.z = thrust [N], twist.angular = body rates [rad/s, FLU]."""
+    c.check_finite()
+    m = TwistStamped()
+    m.header = header(c.t, FRAME_BODY)
+    m.twist.linear = Vector3(x=0.0, y=0.0, z=float(c.thrust))
+    m.twist.angular = _vec3(c.rates)
+    return m
+
+
+def msg_to_command(m: TwistStamped) -> Command:
+    _check_frame(m.header.frame_id, FRAME_BODY, "command")
+    thrust = float(m.twist.linear.z)
+    rates = _from_vec3(m.twist.angular)
+    _finite("command", thrust, rates)
+    if thrust < 0:
+        raise ValueError(f"command thrust {thrust} N is negative")
+    return Command(thrust=thrust, rates=rates, t=time_from_msg(m.header.stamp))
+
+
+# --------------------------------------------------------------------------- disturbance
+def disturbance_to_msgs(d: Disturbance):
+    """``(WrenchStamped F_hat, WrenchStamped rate/bound)`` with the same stamp (see topics)."""
+    d.check_finite()
+    w = WrenchStamped(header=header(d.t, FRAME_WORLD))
+    w.wrench.force = _vec3(d.force)
+    rb = WrenchStamped(header=header(d.t, FRAME_WORLD))
+    rb.wrench.force = _vec3(d.force_rate)
+    rb.wrench.torque = _vec3(d.bound)
+    return w, rb
+
+
+def msgs_to_disturbance(w: WrenchStamped, rate_bound: WrenchStamped | None = None) -> Disturbance:
+    """:class:`Disturbance` from the force message and (optionally) its rate/bound companion.
+
+    Without the companion (or with one of another stamp) rate and bound are zero.
+    """
+    _check_frame(w.header.frame_id, FRAME_WORLD, "disturbance")
+    f = _from_vec3(w.wrench.force)
+    _finite("disturbance force", f)
+    t = time_from_msg(w.header.stamp)
+    rate = np.zeros(3)
+    bound = np.zeros(3)
+    if rate_bound is not None and abs(time_from_msg(rate_bound.header.stamp) - t) < 1e-9:
+        rate = _from_vec3(rate_bound.wrench.force)
+        bound = _from_vec3(rate_bound.wrench.torque)
+        _finite("disturbance rate/bound", rate, bound)
+        if np.any(bound < 0):
+            raise ValueError("disturbance bound must be >= 0")
+    return Disturbance(force=f, force_rate=rate, bound=bound, t=t)
+
+
+# --------------------------------------------------------------------------- point clouds
+_F32, _U32 = PointField.FLOAT32, PointField.UINT32
+
+
+def _make_cloud(arr: np.ndarray, names, dtypes, t: float, frame_id: str) -> PointCloud2:
+    m = PointCloud2()
+    m.header = header(t, frame_id)
+    m.height = 1
+    m.width = int(arr.shape[0])
+    offset = 0
+    for n, dt in zip(names, dtypes):
+        m.fields.append(PointField(name=n, offset=offset, datatype=_F32 if dt == "f4" else _U32, count=1))
+        offset += 4
+    m.is_bigendian = False
+    m.point_step = offset
+    m.row_step = offset * m.width
+    m.is_dense = True
+    m.data = arr.tobytes()
+    return m
+
+
+def _read_cloud(m: PointCloud2, names) -> np.ndarray:
+    fields = {f.name: f for f in m.fields}
+    missing = [n for n in names if n not in fields]
+    if missing:
+        raise ValueError(f"point cloud lacks fields {missing}")
+    if m.is_bigendian:
+        raise ValueError("big-endian point clouds are not supported")
+    n = m.width * m.height
+    if len(m.data) < n * m.point_step:
+        raise ValueError("point cloud data is shorter than width*height*point_step")
+    kinds = {PointField.FLOAT32: "<f4", PointField.FLOAT64: "<f8", PointField.UINT32: "<u4", PointField.INT32: "<i4"}
+    dtype = {"names": [], "formats": [], "offsets": [], "itemsize": m.point_step}
+    for name in names:
+        f = fields[name]
+        if f.datatype not in kinds:
+            raise ValueError(f"point cloud field {name} has unsupported datatype {f.datatype}")
+        dtype["names"].append(name)
+        dtype["formats"].append(kinds[f.datatype])
+        dtype["offsets"].append(f.offset)
+    raw = np.frombuffer(bytes(m.data[: n * m.point_step]), dtype=np.dtype(dtype), count=n)
+    return raw
+
+
+def points_to_cloud(points, t: float, frame_id: str = FRAME_WORLD) -> PointCloud2:
+    """``PointCloud2`` with float32 fields x y z from points (N, 3) [m] (e.g. occupied voxel centres)."""
+    pts = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    _finite("point cloud", pts)
+    return _make_cloud(np.ascontiguousarray(pts), ("x", "y", "z"), ("f4",) * 3, t, frame_id)
+
+
+def cloud_to_points(m: PointCloud2) -> np.ndarray:
+    """Points (N, 3) float64 [m] from a cloud with x y z fields; non-finite points are dropped."""
+    _check_frame(m.header.frame_id, FRAME_WORLD, "point cloud")
+    raw = _read_cloud(m, ("x", "y", "z"))
+    pts = np.stack([raw["x"], raw["y"], raw["z"]], axis=1).astype(float)
+    return pts[np.all(np.isfinite(pts), axis=1)]
+
+
+OBSTACLE_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "radius", "height", "id")
+
+
+def obstacles_to_cloud(obstacles, t: float, frame_id: str = FRAME_WORLD) -> PointCloud2:
+    """Moving obstacles as a ``PointCloud2`` with fields x y z vx vy vz radius height (float32) id (uint32).
+
+    Positions are predicted to ``t`` (the stamp) with each obstacle's constant velocity.
+    """
+    dt = np.dtype({"names": list(OBSTACLE_FIELDS), "formats": ["<f4"] * 8 + ["<u4"]})
+    arr = np.zeros(len(obstacles), dtype=dt)
+    for i, o in enumerate(obstacles):
+        o.check_finite()
+        p = o.predict(t)
+        arr[i] = (p[0], p[1], p[2], o.velocity[0], o.velocity[1], o.velocity[2], o.radius, o.height, o.id)
+    return _make_cloud(arr, OBSTACLE_FIELDS, ["f4"] * 8 + ["u4"], t, frame_id)
+
+
+def cloud_to_obstacles(m: PointCloud2) -> list[Obstacle]:
+    """Obstacles from the ``/seal/obstacles`` layout (``height`` optional, default 2 m)."""
+    _check_frame(m.header.frame_id, FRAME_WORLD, "obstacles")
+    has_h = any(f.name == "height" for f in m.fields)
+    names = OBSTACLE_FIELDS if has_h else tuple(n for n in OBSTACLE_FIELDS if n != "height")
+    raw = _read_cloud(m, names)
+    t = time_from_msg(m.header.stamp)
+    out = []
+    for r in raw:
+        vals = np.array([r[n] for n in names if n != "id"], dtype=float)
+        _finite("obstacle", vals)
+        out.append(Obstacle(id=int(r["id"]), position=vals[0:3], velocity=vals[3:6], radius=float(r["radius"]),
+                            height=float(r["height"]) if has_h else 2.0, t=t))
+    return out
+
+
+# --------------------------------------------------------------------------- trajectory
+def trajectory_to_msg(traj: Trajectory, dt: float = 0.05, joint_name: str = FRAME_BODY) -> MultiDOFJointTrajectory:
+    """Sampled ``MultiDOFJointTrajectory``: stamp = start, every ``dt`` [s] and at every knot.
+
+    Each point: transform = position + yaw quaternion, velocity.linear = v,
+    velocity.angular.z = yaw rate, acceleration.linear = a, time_from_start.
+    """
+    ts = traj.sample_times(dt)
+    P, V, A = traj.position(ts), traj.velocity(ts), traj.acceleration(ts)
+    Y, YR = traj.yaw_at(ts), traj.yaw_at(ts, 1)
+    m = MultiDOFJointTrajectory()
+    m.header = header(traj.t0, traj.frame_id)
+    m.joint_names = [joint_name]
+    for k, t in enumerate(ts):
+        pt = MultiDOFJointTrajectoryPoint()
+        pt.transforms = [Transform(translation=_vec3(P[k]), rotation=_quat_msg(frames.yaw_to_quat(Y[k])))]
+        pt.velocities = [Twist(linear=_vec3(V[k]), angular=Vector3(x=0.0, y=0.0, z=float(YR[k])))]
+        pt.accelerations = [Twist(linear=_vec3(A[k]))]
+        pt.time_from_start = duration_to_msg(t - traj.t0)
+        m.points.append(pt)
+    return m
+
+
+def msg_to_trajectory(m: MultiDOFJointTrajectory) -> Trajectory:
+    """Rebuild a :class:`Trajectory` by quintic Hermite interpolation (p, v, a continuous)."""
+    _check_frame(m.header.frame_id, FRAME_WORLD, "trajectory")
+    K = len(m.points)
+    if K < 2:
+        raise ValueError(f"trajectory needs >= 2 points, got {K}")
+    t0 = time_from_msg(m.header.stamp)
+    ts = np.empty(K)
+    P, V, A = np.zeros((K, 3)), np.zeros((K, 3)), np.zeros((K, 3))
+    Y, YR = np.zeros(K), np.zeros(K)
+    for k, pt in enumerate(m.points):
+        if not pt.transforms:
+            raise ValueError(f"trajectory point {k} has no transform")
+        ts[k] = t0 + time_from_msg(pt.time_from_start)
+        P[k] = _from_vec3(pt.transforms[0].translation)
+        rot = pt.transforms[0].rotation
+        if not (rot.x == rot.y == rot.z == rot.w == 0.0):
+            Y[k] = frames.quat_to_euler(_quat_from_msg(rot, f"trajectory point {k} rotation"))[2]
+        if pt.velocities:
+            V[k] = _from_vec3(pt.velocities[0].linear)
+            YR[k] = pt.velocities[0].angular.z
+        if pt.accelerations:
+            A[k] = _from_vec3(pt.accelerations[0].linear)
+    _finite("trajectory", ts, P, V, A, Y, YR)
+    if np.any(np.diff(ts) <= 0):
+        raise ValueError("trajectory time_from_start must be strictly increasing")
+    return Trajectory.from_hermite(ts, P, V, A, yaw=Y, yaw_rate=YR)
+
+
+def trajectory_to_path(traj: Trajectory, dt: float = 0.1) -> Path:
+    """``nav_msgs/Path`` of the trajectory for RViz/Foxglove (poses every ``dt`` s)."""
+    ts = traj.sample_times(dt)
+    P, Y = traj.position(ts), traj.yaw_at(ts)
+    m = Path(header=header(traj.t0, traj.frame_id))
+    for k, t in enumerate(ts):
+        m.poses.append(pose_stamped(P[k], float(t), float(Y[k]), traj.frame_id))
+    return m

@@ -1,0 +1,354 @@
+"""Parameter loading: YAML -> validated config dataclasses (the one loader of SEAL-py).
+
+Every node and script describes its configuration as a ``@dataclass(kw_only=True)``
+(so required and defaulted fields can mix in any order) whose fields are made with :func:`param` (unit, range, length and a one-line doc in the field metadata).
+:func:`load_config` reads a node YAML in the ROS 2 layout::
+
+    /node_name:            # or node_name, or /** (all nodes)
+      ros__parameters:
+        mass: 1.2          # fields of the dataclass; nested dataclasses are nested maps
+
+or, with ``section=None``, a plain mapping (scenario files). Validation raises
+``ValueError`` whose message names the file and the dotted field path, for:
+malformed YAML, a missing required field, an unknown key, a wrong type (a bool is
+never a number, a float is never an int), NaN/Inf, a value out of range, a list of
+the wrong length, a string not among the allowed choices.
+
+Nodes call :func:`declare_node_config`: each scalar/list field becomes a ROS
+parameter (dotted names for nested dataclasses) whose default is the YAML value, so
+``--ros-args -p name:=value`` overrides the file, and the result is validated the
+same way. The function only uses the node's ``declare_parameter``/``get_parameter``
+methods, so this module does not import rclpy.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+import typing
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+REQUIRED = dataclasses.MISSING
+
+
+def param(default=REQUIRED, *, unit: str = "", lo=None, hi=None, gt=None, lt=None, length=None,
+          choices=None, doc: str = "", allow_inf: bool = False):
+    """A dataclass field with validation metadata.
+
+    default: the default value (lists are copied per instance); omit it to make the field required.
+    unit: SI unit shown in docs and errors ("" for dimensionless).
+    lo/hi: inclusive bounds; gt/lt: exclusive bounds (applied to every element of a list).
+    length: required list length; choices: allowed values of a string.
+    allow_inf: accept +-inf (e.g. "no limit"); NaN is never accepted.
+    """
+    meta = dict(unit=unit, lo=lo, hi=hi, gt=gt, lt=lt, length=length, choices=choices, doc=doc,
+                allow_inf=allow_inf)
+    if default is REQUIRED:
+        return dataclasses.field(metadata=meta)
+    if isinstance(default, (list, dict)):
+        return dataclasses.field(default_factory=lambda d=default: _deepcopy(d), metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def _deepcopy(x):
+    if isinstance(x, list):
+        return [_deepcopy(i) for i in x]
+    if isinstance(x, dict):
+        return {k: _deepcopy(v) for k, v in x.items()}
+    return x
+
+
+class _Err:
+    def __init__(self, source: str):
+        self.source = source
+
+    def __call__(self, path: str, msg: str) -> ValueError:
+        where = f"field '{path}'" if path else "top level"
+        return ValueError(f"{self.source}: {where}: {msg}")
+
+
+def _check_number(val, path, meta, err, is_int: bool):
+    if isinstance(val, bool) or not isinstance(val, (int, float)):
+        raise err(path, f"expected {'an integer' if is_int else 'a number'}, got {type(val).__name__} {val!r}")
+    if is_int:
+        if isinstance(val, float):
+            if not val.is_integer():
+                raise err(path, f"expected an integer, got {val!r}")
+            val = int(val)
+    else:
+        val = float(val)
+        if math.isnan(val):
+            raise err(path, "NaN is not allowed")
+        if math.isinf(val) and not meta.get("allow_inf"):
+            raise err(path, "Inf is not allowed")
+    unit = f" {meta.get('unit')}" if meta.get("unit") else ""
+    lo, hi, gt, lt = meta.get("lo"), meta.get("hi"), meta.get("gt"), meta.get("lt")
+    if lo is not None and val < lo:
+        raise err(path, f"{val}{unit} is below the minimum {lo}{unit}")
+    if hi is not None and val > hi:
+        raise err(path, f"{val}{unit} is above the maximum {hi}{unit}")
+    if gt is not None and not val > gt:
+        raise err(path, f"{val}{unit} must be > {gt}{unit}")
+    if lt is not None and not val < lt:
+        raise err(path, f"{val}{unit} must be < {lt}{unit}")
+    return val
+
+
+def _convert(val, tp, path: str, meta: dict, err: _Err):
+    origin = typing.get_origin(tp)
+    if origin is typing.Union:  # Optional[X]
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if val is None:
+            return None
+        return _convert(val, args[0], path, meta, err)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(val, dict):
+            raise err(path, f"expected a mapping, got {type(val).__name__}")
+        return _build(tp, val, path, err)
+    if origin in (list, tuple) or tp in (list, tuple):
+        if not isinstance(val, (list, tuple)):
+            raise err(path, f"expected a list, got {type(val).__name__} {val!r}")
+        n = meta.get("length")
+        if n is not None and len(val) != n:
+            raise err(path, f"expected a list of {n} values, got {len(val)}")
+        args = typing.get_args(tp)
+        item_tp = args[0] if args else Any
+        item_meta = {k: v for k, v in meta.items() if k != "length"}
+        return [_convert(v, item_tp, f"{path}[{i}]", item_meta, err) for i, v in enumerate(val)]
+    if origin is dict or tp is dict:
+        if not isinstance(val, dict):
+            raise err(path, f"expected a mapping, got {type(val).__name__}")
+        return val
+    if tp is bool:
+        if not isinstance(val, bool):
+            raise err(path, f"expected true/false, got {val!r}")
+        return val
+    if tp is float:
+        return _check_number(val, path, meta, err, is_int=False)
+    if tp is int:
+        return _check_number(val, path, meta, err, is_int=True)
+    if tp is str:
+        if not isinstance(val, str):
+            raise err(path, f"expected a string, got {type(val).__name__} {val!r}")
+        ch = meta.get("choices")
+        if ch and val not in ch:
+            raise err(path, f"{val!r} is not one of {list(ch)}")
+        return val
+    if tp is Any:
+        return val
+    raise err(path, f"unsupported field type {tp!r}")
+
+
+def _build(cls, data: dict, prefix: str, err: _Err):
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(map(str, data)) - set(fields))
+    if unknown:
+        where = f" in '{prefix}'" if prefix else ""
+        raise err(f"{prefix + '.' if prefix else ''}{unknown[0]}",
+                  f"unknown key{where} (known keys: {', '.join(sorted(fields))})")
+    kwargs = {}
+    for name, f in fields.items():
+        path = f"{prefix}.{name}" if prefix else name
+        if name not in data:
+            if f.default is REQUIRED and f.default_factory is REQUIRED:
+                unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
+                raise err(path, f"missing required key{unit}")
+            continue
+        kwargs[name] = _convert(data[name], hints[name], path, dict(f.metadata), err)
+    try:
+        return cls(**kwargs)
+    except ValueError as e:  # cross-field checks in __post_init__
+        raise err(prefix, str(e)) from None
+
+
+def config_from_dict(cls, data: dict, source: str = "<dict>"):
+    """Build and validate a config dataclass ``cls`` from a (nested) mapping."""
+    err = _Err(source)
+    if not isinstance(data, dict):
+        raise err("", f"expected a mapping, got {type(data).__name__}")
+    return _build(cls, data, "", err)
+
+
+def read_yaml(path) -> Any:
+    """Parse a YAML file; a missing file or malformed YAML raises ValueError naming the file."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise ValueError(f"{p}: cannot read: {e.strerror or e}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ValueError(f"{p}: malformed YAML: {e}") from None
+
+
+def ros_parameters_section(data: Any, source: str, node_name: str | None = None) -> dict:
+    """The ``ros__parameters`` mapping of a ROS 2 parameter file.
+
+    Looks for ``/node_name``, ``node_name`` and ``/**`` (in that order); with ``node_name``
+    None the file must hold exactly one node section.
+    """
+    err = _Err(source)
+    if not isinstance(data, dict) or not data:
+        raise err("", "expected a ROS 2 parameter file ('/node_name: ros__parameters: ...')")
+    if node_name is None:
+        if len(data) != 1:
+            raise err("", f"expected one node section, found {sorted(map(str, data))}")
+        key = next(iter(data))
+    else:
+        bare = node_name.lstrip("/")
+        for key in (f"/{bare}", bare, "/**"):
+            if key in data:
+                break
+        else:
+            raise err("", f"no section for node '{bare}' (found {sorted(map(str, data))})")
+    sec = data[key]
+    if not isinstance(sec, dict) or "ros__parameters" not in sec:
+        raise err(str(key), "expected a 'ros__parameters' mapping")
+    extra = sorted(set(sec) - {"ros__parameters"})
+    if extra:
+        raise err(f"{key}.{extra[0]}", "unknown key beside 'ros__parameters'")
+    params = sec["ros__parameters"]
+    if params is None:
+        params = {}
+    if not isinstance(params, dict):
+        raise err(f"{key}.ros__parameters", "expected a mapping")
+    return params
+
+
+def load_config(cls, path, node_name: str | None = None, section: str | None = "ros",
+                overrides: dict | None = None):
+    """Load and validate ``cls`` from a YAML file.
+
+    section: ``"ros"`` for the ROS 2 parameter-file layout (``node_name`` selects the
+    section), ``None`` for a plain mapping. overrides: nested or dotted-key mapping merged
+    over the file's values before validation.
+    """
+    source = str(path)
+    data = read_yaml(path)
+    if section == "ros":
+        data = ros_parameters_section(data, source, node_name)
+    elif data is None:
+        data = {}
+    if overrides:
+        if not isinstance(data, dict):
+            raise ValueError(f"{source}: top level: expected a mapping")
+        data = merge(data, unflatten(overrides))
+    return config_from_dict(cls, data, source)
+
+
+def merge(base: dict, over: dict) -> dict:
+    """Recursive merge of nested mappings; values of ``over`` win."""
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def unflatten(flat: dict) -> dict:
+    """``{"a.b": 1}`` -> ``{"a": {"b": 1}}`` (nested mappings pass through)."""
+    out: dict = {}
+    for key, val in flat.items():
+        parts = str(key).split(".")
+        d = out
+        for p in parts[:-1]:
+            d = d.setdefault(p, {})
+        if isinstance(val, dict) and isinstance(d.get(parts[-1]), dict):
+            d[parts[-1]] = merge(d[parts[-1]], val)
+        else:
+            d[parts[-1]] = val
+    return out
+
+
+def to_dict(cfg) -> dict:
+    """Nested plain-Python mapping of a config dataclass (the inverse of config_from_dict)."""
+    return dataclasses.asdict(cfg)
+
+
+def flatten(data: dict, prefix: str = "") -> dict:
+    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``. Lists (of scalars or mappings) are kept as leaves."""
+    out = {}
+    for k, v in data.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _ros_parameterizable(value) -> bool:
+    if isinstance(value, (bool, int, float, str)):
+        return True
+    if isinstance(value, list) and value:
+        kinds = {bool if isinstance(v, bool) else type(v) for v in value}
+        return len(kinds) == 1 and kinds <= {bool, int, float, str}
+    return False
+
+
+def declare_node_config(node, cls, path, node_name: str | None = None):
+    """Declare ``cls``'s fields as ROS parameters of ``node`` (defaults from ``path``) and load them.
+
+    Returns the validated config. Fields whose values cannot be ROS parameters (lists of
+    mappings, empty lists) keep the file's value. ``node`` is any object with rclpy's
+    ``declare_parameter(name, value)`` and ``get_parameter(name).value``.
+    """
+    name = node_name or node.get_name()
+    base = load_config(cls, path, node_name=name)
+    flat = flatten(to_dict(base))
+    values = {}
+    for key, default in flat.items():
+        if not _ros_parameterizable(default):
+            continue
+        node.declare_parameter(key, default)
+        val = node.get_parameter(key).value
+        if isinstance(default, float) and isinstance(val, int) and not isinstance(val, bool):
+            val = float(val)
+        values[key] = list(val) if isinstance(val, (list, tuple)) or type(val).__name__ == "array" else val
+    return config_from_dict(cls, merge(to_dict(base), unflatten(values)), f"{path} (+ ROS parameters)")
+
+
+def package_share(package: str) -> Path:
+    """The ``share/<package>`` folder of an installed package (config, scenarios).
+
+    Tries, in order: the ament index (colcon / ROS install), ``<sys.prefix>/share/<package>``
+    (pip install), and the source tree next to the imported module (editable install).
+    Raises ValueError if none holds the package's ``package.xml``.
+    """
+    candidates = []
+    try:  # a ROS install: AMENT_PREFIX_PATH is set
+        from ament_index_python.packages import get_package_share_directory
+
+        if os.environ.get("AMENT_PREFIX_PATH"):
+            candidates.append(Path(get_package_share_directory(package)))
+    except Exception:  # noqa: BLE001 - not installed through ament, fall through
+        pass
+    mod = sys.modules.get(package)
+    if mod is None:
+        try:
+            mod = __import__(package)
+        except ImportError:
+            mod = None
+    if mod is not None and getattr(mod, "__file__", None):
+        candidates.append(Path(mod.__file__).resolve().parent.parent)
+    candidates.append(Path(sys.prefix) / "share" / package)
+    for c in candidates:
+        if (c / "package.xml").is_file():
+            return c
+    raise ValueError(f"cannot find the share folder of package '{package}' (looked in {[str(c) for c in candidates]})")
+
+
+def package_config(package: str, filename: str) -> Path:
+    """Path of ``config/<filename>`` of ``package`` (see :func:`package_share`)."""
+    p = package_share(package) / "config" / filename
+    if not p.is_file():
+        raise ValueError(f"package '{package}' has no config file '{filename}' ({p})")
+    return p

@@ -1,0 +1,1 @@
+"""seal_observer (see the package README and ../README.md)."""

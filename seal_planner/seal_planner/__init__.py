@@ -1,0 +1,1 @@
+"""seal_planner (see the package README and ../README.md)."""

@@ -1,0 +1,1 @@
+"""seal_sim (see the package README and ../README.md)."""

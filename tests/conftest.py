@@ -1,0 +1,33 @@
+"""Shared test fixtures.
+
+Every test that starts ROS gets its own ``ROS_DOMAIN_ID`` (so concurrent test runs and a
+running demo do not see each other) and DDS discovery limited to this host.
+"""
+from __future__ import annotations
+
+import os
+import random
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+VENV_BIN = Path(sys.executable).parent
+# scripts/ is the place that joins the cores; make its modules importable in tests.
+if str(ROOT / "scripts") not in sys.path:
+    sys.path.insert(0, str(ROOT / "scripts"))
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+
+@pytest.fixture
+def ros_env(monkeypatch):
+    """Environment for child processes that use ROS: a private domain id, localhost discovery."""
+    domain = str(random.SystemRandom().randint(1, 101))
+    monkeypatch.setenv("ROS_DOMAIN_ID", domain)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env = dict(os.environ)
+    env["PATH"] = f"{VENV_BIN}{os.pathsep}{env.get('PATH', '')}"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
