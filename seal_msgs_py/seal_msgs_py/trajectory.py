@@ -138,13 +138,15 @@ class Trajectory:
         return float(out[0]) if scalar else out
 
     def sample_times(self, dt: float) -> np.ndarray:
-        """Absolute times every ``dt`` [s] from t0 to t_end, plus every piece boundary (sorted)."""
+        """Absolute times about every ``dt`` [s] from t0 to t_end including every piece boundary (sorted;
+        uniform samples closer than dt/4 to a boundary are dropped)."""
         if not dt > 0:
             raise ValueError("dt must be > 0")
         n = int(np.floor(self.duration / dt + 1e-9))
-        rel = np.union1d(np.arange(n + 1) * dt, self.knots)
-        rel = rel[np.concatenate([[True], np.diff(rel) > 1e-9])]
-        return self.t0 + rel
+        uniform = np.arange(n + 1) * dt
+        # drop uniform samples within dt/4 of a knot: tiny intervals make Hermite rebuilds ill-conditioned
+        near = np.min(np.abs(uniform[:, None] - self.knots[None, :]), axis=1) < 0.25 * dt
+        return self.t0 + np.union1d(uniform[~near], self.knots)
 
     # ------------------------------------------------------------------ constructors
     @classmethod

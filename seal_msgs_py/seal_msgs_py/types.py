@@ -48,7 +48,7 @@ class State(_Checked):
     """Vehicle state.
 
     p (3,) [m] position, world ENU; v (3,) [m/s] velocity, world ENU;
-    q (4,) attitude quaternion (x, y, z, w), body FLU -> world ENU;
+    q (4,) attitude quaternion (x, y, z, w), body FLU -> world ENU (normalised on construction);
     w (3,) [rad/s] body rates, FLU; t [s] time stamp.
     """
 
@@ -61,7 +61,9 @@ class State(_Checked):
     def __post_init__(self):
         self.p = _vec(self.p, 3, "State.p")
         self.v = _vec(self.v, 3, "State.v")
-        self.q = _vec(self.q, 4, "State.q")
+        q = _vec(self.q, 4, "State.q")
+        # normalised (w >= 0) when finite; a NaN quaternion is kept for check_finite to report
+        self.q = frames.quat_normalize(q) if np.all(np.isfinite(q)) and np.linalg.norm(q) > 1e-12 else q
         self.w = _vec(self.w, 3, "State.w")
         self.t = float(self.t)
 

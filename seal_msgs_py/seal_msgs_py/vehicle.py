@@ -148,14 +148,15 @@ def nominal_jacobians(x, u, vp: VehicleParams):
 
 
 # --------------------------------------------------------------------------- differential flatness
-def flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: VehicleParams, iterations: int = 3):
+def flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: VehicleParams, iterations: int = 6):
     """Nominal state and input that fly a trajectory under a disturbance (batched).
 
     vel, acc, jerk: (..., 3) world [m/s, m/s^2, m/s^3]; yaw, yaw_rate: (...) [rad, rad/s];
     force, force_rate: (..., 3) the disturbance estimate and its rate [N, N/s].
 
     The thrust vector is ``t = m (a + g e3) + R D R^T v - F`` (implicit in R through the drag
-    term: solved by ``iterations`` fixed-point steps from the drag-free attitude);
+    term: solved by ``iterations`` fixed-point steps from the drag-free attitude; each step
+    gains about a factor 10 for the default vehicle at 9 m/s, so 6 steps reach ~1e-6 m/s^2);
     ``T = |t|``, the body z axis is ``t / |t|``, roll and pitch follow from it and the yaw.
     Euler rates come from ``t_dot = m j + R D R^T a - F_dot`` (the drag term's attitude
     rate is neglected). Returns ``(euler (..., 3), u (..., 4))`` with
