@@ -57,7 +57,7 @@ def test_colcon_build_and_every_executable_starts(workspace, ros_env):
         deadline = time.time() + 8.0
         while time.time() < deadline and any(p.poll() is None for p in procs.values()):
             time.sleep(0.2)
-        for name, p in procs.items():
+        for p in procs.values():
             if p.poll() is None:  # a node: still running after start-up -> stop it like Ctrl-C
                 p.send_signal(signal.SIGINT)
         for name, p in procs.items():
