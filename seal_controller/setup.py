@@ -28,6 +28,7 @@ setup(
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [
+            "mavlink_bridge_node = seal_controller.mavlink_bridge_node:main",
         ],
     },
 )

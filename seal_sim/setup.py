@@ -28,6 +28,8 @@ setup(
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [
+            "px4_endpoint = seal_sim.px4_endpoint:main",
+            "map_publisher_node = seal_sim.map_publisher_node:main",
         ],
     },
 )
