@@ -1,0 +1,252 @@
+"""Disturbance-aware NMPC tracker (paper eqs. 25-26, DESIGN.md section 6).
+
+``Nmpc.solve(state, reference, t, disturbance) -> Command`` runs one real-time iteration
+(RTI): a single Gauss-Newton SQP step of CasADi ``sqpmethod`` with the structure-exploiting
+QP solver hpipm, warm-started from the previous solution shifted to the current time. The
+prediction model is the shared nominal model with the disturbance estimate
+``F_hat + tau F_hat_dot`` inside (``disturbance=None``: the baseline NMPC, ``F = 0``); the
+reference states and inputs come from differential flatness (see :mod:`.reference`), the
+problem layout from :mod:`.ocp`.
+
+Output: collective thrust [N] along body +z and body rates [rad/s, FLU], the latter
+``W(phi, theta) euler_dot_0`` at the *measured* attitude (``seal_msgs_py.frames``), both
+clipped to the vehicle limits.
+
+Failure handling (never NaN): if the solver reports a failure, or its solution is not
+finite, the previous solution shifted to ``t`` supplies the command for at most
+``fallback_ticks`` consecutive calls (``status = "fallback_shifted"``); after that, or without
+a usable previous solution, a level hover command (``"fallback_hover"``: thrust ``m g``,
+body rates ``-level_gain * [phi, theta, 0]``) is returned and the warm start is dropped.
+Non-finite *inputs* (state, disturbance, time) raise ``ValueError`` and change nothing.
+
+Per-call cost: everything CasADi is built in ``__init__``; the RTI solver is called
+through a preallocated ``Function.buffer()`` (no numpy -> DM conversion per call).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from seal_msgs_py.frames import euler_rates_to_body_rates
+from seal_msgs_py.types import Command, Disturbance, State, Trajectory
+from seal_msgs_py.vehicle import NU, NX, VehicleParams, load_vehicle
+
+from .config import NmpcConfig, NmpcWeights, load_nmpc_config
+from .ocp import Ocp
+from .reference import HorizonReference
+
+__all__ = ["Nmpc", "NmpcConfig", "NmpcWeights", "load_nmpc_config"]
+
+#: sqpmethod / ipopt return statuses that mean "the returned iterate is usable"
+_OK_STATUS = frozenset({"rti_step", "Solve_Succeeded", "Maximum_Iterations_Exceeded", "Solved_To_Acceptable_Level",
+                        "Search_Direction_Becomes_Too_Small", "Maximum_Iterations_Reached"})
+
+
+class Nmpc:
+    """NMPC tracker. ``Nmpc(config, vehicle=None)``; vehicle defaults to ``load_vehicle()``.
+
+    After each :meth:`solve`: ``last_prediction = (states (N+1, 9), inputs (N, 4))`` (the
+    solution the command came from: p v euler / T euler_dot, world ENU), ``last_reference``
+    the same shapes for the reference, and ``last_stats`` (dict: ``solve_ms``, ``status`` in
+    ``ok | fallback_shifted | fallback_hover``, ``solver_status``, ``iterations``, ``cost``,
+    ``reference_recomputed``, ``failures`` (consecutive)).
+    """
+
+    def __init__(self, config: NmpcConfig | None = None, vehicle: VehicleParams | None = None):
+        self.cfg = config if config is not None else load_nmpc_config()
+        self.vp = vehicle if vehicle is not None else load_vehicle()
+        self.ocp = Ocp(self.cfg, self.vp)
+        self.N, self.dt = self.cfg.horizon_steps, self.cfg.dt
+        self.solver = self.ocp.make_solver()
+        self.reference = HorizonReference(self.N, self.dt, self.vp, self.cfg.force_max, self.cfg.force_rate_horizon,
+                                          self.cfg.reference_refresh, self.cfg.reference_force_tol)
+        o = self.ocp
+        self._args = {
+            "x0": np.zeros(o.nw), "p": np.zeros(o.np), "lbx": o.lbx.copy(), "ubx": o.ubx.copy(),
+            "lbg": o.lbg.copy(), "ubg": o.ubg.copy(), "lam_x0": np.zeros(o.nw), "lam_g0": np.zeros(o.ng),
+        }
+        self._res = {name: np.zeros(self.solver.numel_out(i)) for i, name in enumerate(self.solver.name_out())}
+        self._use_buffer = self.cfg.solver == "rti"
+        if self._use_buffer:
+            self._buf, self._eval = self.solver.buffer()
+            for i, name in enumerate(self.solver.name_in()):
+                self._buf.set_arg(i, memoryview(self._args[name]))
+            for i, name in enumerate(self.solver.name_out()):
+                self._buf.set_res(i, memoryview(self._res[name]))
+        self._rate_max = np.asarray(self.vp.body_rate_max, float)
+        self._prev_w: np.ndarray | None = None
+        self._prev_t = 0.0
+        self._failures = 0
+        self._X = np.zeros((self.N + 1, NX))
+        self._U = np.zeros((self.N, NU))
+        self.last_prediction: tuple[np.ndarray, np.ndarray] | None = None
+        self.last_reference: tuple[np.ndarray, np.ndarray] | None = None
+        self.last_stats: dict = {}
+
+    # ------------------------------------------------------------------ public
+    def reset(self):
+        """Forget the warm start, the failure count and the cached reference."""
+        self._prev_w = None
+        self._failures = 0
+        self.reference.invalidate()
+
+    def solve(self, state: State, reference: Trajectory, t: float, disturbance: Disturbance | None = None) -> Command:
+        """One NMPC step at time ``t`` [s] (node clock) from the measured ``state``.
+
+        reference: the trajectory to track (evaluated at ``t + k dt``, clamped to its ends);
+        disturbance: the observer's estimate, or None for the baseline NMPC.
+        Returns the command (thrust [N], body rates [rad/s FLU], stamp ``t``); never NaN.
+        Raises ValueError for non-finite state, disturbance or time.
+        """
+        tic = time.perf_counter()
+        if not math.isfinite(t):
+            raise ValueError(f"Nmpc.solve: time {t} is not finite")
+        state.check_finite()
+        if disturbance is not None:
+            disturbance.check_finite()
+        euler0 = state.euler
+        x0 = np.concatenate([state.p, state.v, euler0])
+        o, a = self.ocp, self._args
+        recomputed = self.reference.recomputed
+        xref, uref, force = self.reference.compute(reference, t, disturbance, yaw_now=float(euler0[2]))
+        p = a["p"]
+        n1, n2 = (self.N + 1) * NX, (self.N + 1) * NX + self.N * NU
+        p[:n1] = xref.ravel()
+        p[n1:n2] = uref.ravel()
+        p[n2:] = force.ravel()
+        self._warm_start(t, x0, xref, uref)
+        a["lbx"][:NX] = x0
+        a["ubx"][:NX] = x0
+        o.tilt_bounds(a["lbx"], a["ubx"], euler0)
+
+        w, solver_status, iterations = self._call_solver()
+        ok = solver_status in _OK_STATUS and bool(np.all(np.isfinite(w)))
+        cmd = None
+        if ok:
+            X, U = o.split(w)
+            cmd = self._command(U[0, 0], U[0, 1:], euler0, t)
+            ok = cmd is not None
+        if ok:
+            self._failures = 0
+            self._prev_w = np.array(w, copy=True)
+            self._prev_t = t
+            self.last_prediction = (X.copy(), U.copy())
+            status = "ok"
+        else:
+            self._failures += 1
+            cmd, status = self._fallback(state, euler0, t)
+        self.last_reference = (xref.copy(), uref.copy())
+        self.last_stats = {
+            "solve_ms": (time.perf_counter() - tic) * 1e3, "status": status, "solver_status": solver_status,
+            "iterations": iterations, "cost": float(self._res["f"][0]) if ok else float("nan"),
+            "reference_recomputed": self.reference.recomputed != recomputed or self.cfg.reference_refresh <= 0.0,
+            "failures": self._failures, "nlp_ms": self._nlp_ms,
+        }
+        return cmd
+
+    def hover_command(self, state: State | None = None, t: float = 0.0) -> Command:
+        """Level hover: thrust ``m g`` [N]; body rates ``-level_gain [phi, theta, 0]`` from ``state``
+        (zero rates without a state, e.g. when odometry is stale), clipped to the limits."""
+        rates = np.zeros(3)
+        if state is not None and state.is_finite():
+            e = state.euler
+            rates[:2] = -self.cfg.level_gain * e[:2]
+            rates = np.clip(rates, -self._rate_max, self._rate_max)
+        return Command(thrust=float(np.clip(self.vp.hover_thrust, self.vp.thrust_min, self.vp.thrust_max)),
+                       rates=rates, t=t)
+
+    # ------------------------------------------------------------------ internals
+    def _call_solver(self):
+        """Run the solver on ``self._args``; returns ``(w (nw,), status str, iterations)``.
+
+        The RTI path never asks CasADi for ``stats()`` (about 0.4 ms per call here, and
+        sqpmethod's status does not reveal a failed QP anyway): the step is checked
+        instead (:meth:`_step_ok`).
+        """
+        tic = time.perf_counter()
+        try:
+            if self._use_buffer:
+                self._eval()
+            else:
+                sol = self.solver(**self._args)
+                for k in self._res:
+                    self._res[k][:] = np.asarray(sol[k]).ravel()
+        except RuntimeError as e:  # CasADi raises on ill-posed input or internal errors
+            self._nlp_ms = (time.perf_counter() - tic) * 1e3
+            return self._res["x"], f"exception: {str(e).splitlines()[-1][:120]}", 0
+        self._nlp_ms = (time.perf_counter() - tic) * 1e3
+        if self._use_buffer:
+            return self._res["x"], "rti_step" if self._step_ok() else "rti_step_invalid", 1
+        st = self.solver.stats()
+        status = str(st.get("return_status", "unknown"))
+        return self._res["x"], status if self._step_ok() else status + "_invalid", int(st.get("iter_count", -1))
+
+    def _step_ok(self) -> bool:
+        """The new iterate is finite, inside the simple bounds (1e-6 slack) and its
+        dynamics residual ``max |g_gap|`` is below ``gap_tol`` (a failed QP leaves large gaps)."""
+        w, a = self._res["x"], self._args
+        if not np.all(np.isfinite(w)):
+            return False
+        if np.any(w < a["lbx"] - 1e-6) or np.any(w > a["ubx"] + 1e-6):
+            return False
+        g = self._res["g"]
+        return bool(np.all(np.isfinite(g))) and float(np.max(np.abs(g))) <= self.cfg.gap_tol
+
+    def _shifted(self, t: float):
+        """Previous solution shifted to ``t``: (X (N+1, 9), U (N, 4)) or None if unusable."""
+        if self._prev_w is None:
+            return None
+        s = (t - self._prev_t) / self.dt
+        if not (0.0 <= s < self.N):
+            return None
+        Xp, Up = self.ocp.split(self._prev_w)
+        k = np.arange(self.N + 1) + s
+        i0 = np.minimum(k.astype(np.int64), self.N)
+        i1 = np.minimum(i0 + 1, self.N)
+        fr = (k - i0)[:, None]
+        X = Xp[i0] * (1.0 - fr) + Xp[i1] * fr
+        ku = k[:self.N]
+        j0 = np.minimum(ku.astype(np.int64), self.N - 1)
+        j1 = np.minimum(j0 + 1, self.N - 1)
+        fu = (ku - j0)[:, None]
+        U = Up[j0] * (1.0 - fu) + Up[j1] * fu
+        return X, U
+
+    def _warm_start(self, t, x0, xref, uref):
+        sh = self._shifted(t)
+        if sh is None:
+            X, U = self._X, self._U
+            X[:] = xref
+            U[:] = uref
+        else:
+            X, U = sh
+            turns = np.round((x0[8] - X[0, 8]) / (2.0 * np.pi))
+            if turns != 0.0:
+                X[:, 8] += 2.0 * np.pi * turns
+        X[0] = x0
+        self.ocp.join(X, U, out=self._args["x0"])
+
+    def _command(self, thrust, euler_dot, euler0, t) -> Command | None:
+        rates = euler_rates_to_body_rates(euler0, euler_dot)
+        thrust = float(np.clip(thrust, self.vp.thrust_min, self.vp.thrust_max))
+        rates = np.clip(rates, -self._rate_max, self._rate_max)
+        if not (math.isfinite(thrust) and np.all(np.isfinite(rates))):
+            return None
+        return Command(thrust=thrust, rates=rates, t=t)
+
+    def _fallback(self, state, euler0, t):
+        if self._failures <= self.cfg.fallback_ticks:
+            sh = self._shifted(t)
+            if sh is not None:
+                X, U = sh
+                cmd = self._command(U[0, 0], U[0, 1:], euler0, t)
+                if cmd is not None:
+                    self.last_prediction = (X.copy(), U.copy())
+                    return cmd, "fallback_shifted"
+        self._prev_w = None
+        self.reference.invalidate()
+        self.last_prediction = None
+        return self.hover_command(state, t), "fallback_hover"
+
+

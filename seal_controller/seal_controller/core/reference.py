@@ -1,0 +1,124 @@
+"""Horizon reference by differential flatness, and the disturbance predicted over the horizon.
+
+For the node times ``t_k = t + k dt`` (k = 0..N) the trajectory gives p, v, a, jerk [world,
+SI] and yaw, yaw rate; ``seal_msgs_py.vehicle.flat_reference`` maps them, with the
+disturbance predicted at ``t_k``, to the nominal Euler angles and inputs
+``u = [T, phi_dot, theta_dot, psi_dot]`` (DESIGN.md section 6). The reference yaw is
+shifted by a multiple of 2 pi to lie within pi of the measured yaw, so the Euler-angle
+error the NMPC sees is never a full turn.
+
+Disturbance prediction (eq. 26b with ``F_hat``): ``F_k = clip(F_hat + tau_k F_hat_dot,
+-force_max, force_max)`` with ``tau_k = min(t_k - t_stamp, force_rate_horizon)`` (at least 0):
+the estimate's rate is extrapolated from the estimate's own stamp, for at most
+``force_rate_horizon`` seconds, because a rate extrapolated over a whole second of gusts
+overshoots more often than it helps. ``None`` (the baseline NMPC) is ``F = 0``.
+
+Cost of the flatness map: ``flat_reference`` is vectorised numpy, about 1.5 ms per call
+whatever the number of samples (call overhead). :class:`HorizonReference` therefore
+evaluates it on a fine grid (step ``dt / 5``) covering the horizon plus
+``reference_refresh`` seconds and linearly interpolates the Euler angles and inputs at the
+node times (positions and velocities too: the interpolation error is below
+``|a| h^2 / 8``, 0.06 mm at 5 m/s^2 for h = 0.01 s). The grid is recomputed when the
+trajectory changes, when it no longer covers the horizon, when it is older than
+``reference_refresh`` or when ``F_hat`` moved by more than ``reference_force_tol``. The
+model disturbance ``F_k`` of the prediction is always the fresh one: the cached part
+only shapes the cost (the attitude and input references). ``reference_refresh = 0``
+evaluates everything exactly at the nodes on every call.
+"""
+from __future__ import annotations
+
+import numpy as np
+from seal_msgs_py.types import Disturbance, Trajectory
+from seal_msgs_py.vehicle import NF, NU, NX, VehicleParams, flat_reference
+
+
+def predict_disturbance(dist: Disturbance | None, times: np.ndarray, force_max, rate_horizon: float):
+    """Force (K, 3) [N, world] and rate (K, 3) [N/s] at absolute ``times`` (K,) [s]."""
+    K = times.shape[0]
+    if dist is None:
+        return np.zeros((K, NF)), np.zeros((K, NF))
+    tau = np.clip(times - dist.t, 0.0, rate_horizon)
+    fm = np.asarray(force_max, float)
+    F = np.clip(dist.force[None, :] + tau[:, None] * dist.force_rate[None, :], -fm, fm)
+    Fd = np.broadcast_to(dist.force_rate, (K, NF)).copy()
+    Fd[(np.abs(F) >= fm) | (times[:, None] - dist.t >= rate_horizon)] = 0.0  # the prediction stops changing there
+    return F, Fd
+
+
+def flat_at(traj: Trajectory, times: np.ndarray, dist: Disturbance | None, vp: VehicleParams, force_max, rate_horizon: float):
+    """Positions, velocities, Euler angles (K, 3 each) and inputs (K, 4) of the flatness map at ``times`` (K,) [s]."""
+    V = traj.derivative(times, 1)
+    A = traj.derivative(times, 2)
+    Jk = traj.derivative(times, 3)
+    yaw = np.asarray(traj.yaw_at(times), float)
+    yaw_rate = np.asarray(traj.yaw_at(times, 1), float)
+    F, Fd = predict_disturbance(dist, times, force_max, rate_horizon)
+    euler, u = flat_reference(V, A, Jk, yaw, yaw_rate, F, Fd, vp)
+    return traj.derivative(times, 0), V, np.asarray(euler, float), np.asarray(u, float)
+
+
+class HorizonReference:
+    """Reference states (N+1, 9), inputs (N, 4) and model disturbance (N, 3) for the horizon."""
+
+    def __init__(self, N: int, dt: float, vp: VehicleParams, force_max, rate_horizon: float,
+                 refresh: float = 0.05, force_tol: float = 0.3):
+        self.N, self.dt, self.vp = N, dt, vp
+        self.force_max = np.asarray(force_max, float)
+        self.rate_horizon = float(rate_horizon)
+        self.refresh, self.force_tol = float(refresh), float(force_tol)
+        self.h = dt / 5.0
+        self.M = int(np.ceil((N * dt + refresh) / self.h)) + 2
+        self.offsets = dt * np.arange(N + 1)
+        self.xref = np.zeros((N + 1, NX))
+        self.uref = np.zeros((N, NU))
+        self.force = np.zeros((N, NF))
+        self.recomputed = 0  #: grid evaluations so far (statistics)
+        self.invalidate()
+
+    def invalidate(self):
+        """Forget the cached grid (next call recomputes)."""
+        self._traj = None
+        self._grid = None
+
+    def _stale(self, traj, t, t_last, dist):
+        if self._grid is None or traj is not self._traj:
+            return True
+        if t < self._t_grid or t_last > self._t_grid + self.M * self.h or t - self._t_grid > self.refresh:
+            return True
+        if (dist is None) != (self._f_grid is None):
+            return True
+        return dist is not None and float(np.max(np.abs(dist.force - self._f_grid))) > self.force_tol
+
+    def compute(self, traj: Trajectory, t: float, dist: Disturbance | None, yaw_now: float = 0.0):
+        """Fill and return ``(xref (N+1, 9), uref (N, 4), force (N, 3))`` for the horizon starting at ``t`` [s].
+
+        The returned arrays are this object's buffers (overwritten by the next call).
+        """
+        times = t + self.offsets
+        F, _ = predict_disturbance(dist, times[:self.N], self.force_max, self.rate_horizon)
+        self.force[:] = F
+        if self.refresh <= 0.0:
+            P, V, euler, u = flat_at(traj, times, dist, self.vp, self.force_max, self.rate_horizon)
+            self.xref[:, 0:3] = P
+            self.xref[:, 3:6] = V
+        else:
+            if self._stale(traj, t, times[-1], dist):
+                gt = t + self.h * np.arange(self.M + 1)
+                self._grid = np.concatenate(flat_at(traj, gt, dist, self.vp, self.force_max, self.rate_horizon), axis=1)
+                self._t_grid, self._traj = t, traj
+                self._f_grid = None if dist is None else dist.force.copy()
+                self.recomputed += 1
+            s = (times - self._t_grid) / self.h
+            i0 = np.minimum(s.astype(np.int64), self.M - 1)
+            fr = (s - i0)[:, None]
+            G = self._grid
+            val = G[i0] * (1.0 - fr) + G[i0 + 1] * fr
+            self.xref[:, 0:6] = val[:, 0:6]
+            euler, u = val[:, 6:9], val[:, 9:13]
+        self.xref[:, 6:9] = euler
+        shift = 2.0 * np.pi * np.round((yaw_now - euler[0, 2]) / (2.0 * np.pi))
+        if shift != 0.0:
+            self.xref[:, 8] += shift
+        self.uref[:] = u[:self.N]
+        np.clip(self.uref[:, 0], self.vp.thrust_min, self.vp.thrust_max, out=self.uref[:, 0])
+        return self.xref, self.uref, self.force
