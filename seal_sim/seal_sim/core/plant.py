@@ -1,0 +1,522 @@
+"""The simulated quadrotor plant: deliberately *not* the nominal model of the controller.
+
+Model (world ENU, body FLU, SI units)
+-------------------------------------
+State (14,) ``x = [p (3) m, v (3) m/s, q (4) (x, y, z, w) body->world, w (3) rad/s FLU, T (1) N]``::
+
+    p_dot = v
+    v_dot = (R e3 T + F_aero) / m - g e3
+    F_aero = -R D R^T v_a - c_q |v_a| v_a,      v_a = v - v_wind   (airspeed; wind acts through it)
+    q_dot = 1/2 q (x) [w, 0]                    (quaternion kinematics, renormalised every substep)
+    w_dot = (sat(w_cmd) - w) / rate_tau         (first-order body-rate response)
+    T_dot = (sat(T_cmd) - T) / thrust_tau       (thrust lag)
+
+``D = diag(vehicle.drag)`` is the linear rotor drag of the nominal model, ``c_q`` (``quad_drag``)
+the quadratic parasitic drag the nominal model does not know. Commands are saturated to
+``[thrust_min, thrust_max]`` and ``|w_i| <= body_rate_max_i``; so the actual thrust and rates
+stay inside the limits too (first-order lags are convex combinations).
+
+Ground contact: the ground is the plane ``z = ground_z`` for the vehicle centre. Reaching it with
+speed ``<= land_speed_max`` and tilt ``<= land_tilt_max`` is a landing (the vehicle rests, velocity
+zero, until the thrust lifts it); anything faster is a crash (:attr:`Plant.crashed`, the impact
+speed in :attr:`Plant.impact_speed`); the vehicle then also rests on the ground.
+
+Integration: fixed-step classical RK4 at ``rate_hz`` (>= 500 Hz); :meth:`Plant.step` splits
+``dt`` into ``ceil(dt * rate_hz)`` equal substeps with the command and the wind held.
+
+Why numba
+---------
+The simulator must run >= 200x real time (plant + wind + collision checks) so experiments with
+hundreds of flights stay short. A numpy implementation per RK4 substep costs ~15 us of
+interpreter and small-array overhead per call (about 12x real time measured for this model);
+a CasADi Function per tick still pays ~100 us of call overhead. A numba ``@njit(cache=True)``
+tick that runs all substeps, the ground contact and the exact geometric collision checks in
+one compiled call costs a few microseconds and compiles once (cached on disk afterwards), so
+the Python work per 10 ms tick is one call plus the wind update and the odometry model.
+:func:`plant_rhs_numpy` is the plain numpy reference the tests compare the kernel against.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+from seal_msgs_py.params import config_from_dict, merge, package_config, param, read_yaml, ros_parameters_section, to_dict, unflatten
+from seal_msgs_py.types import Command, State
+from seal_msgs_py.vehicle import VehicleParams
+
+NX = 14  #: plant state size
+
+# indices into the parameter vector of the kernel
+_P_MASS, _P_G, _P_D, _P_CQ, _P_RTAU, _P_TTAU, _P_TMIN, _P_TMAX, _P_WMAX = 0, 1, 2, 5, 6, 7, 8, 9, 10
+_P_LANDV, _P_LANDTILT, _P_GROUND, _P_RADIUS = 13, 14, 15, 16
+NPRM = 17
+
+# result slots of the tick kernel (see tick())
+R_MIN_DIST, R_MIN_KIND, R_MIN_INDEX = 0, 1, 2
+R_HIT_KIND, R_HIT_INDEX, R_HIT_T, R_HIT_DIST = 3, 4, 5, 6
+R_GROUND_MIN, R_CRASH_T, R_CRASH_SPEED = 7, 8, 9
+R_OOB_T, R_GOAL_T, R_GOAL_DIST = 10, 11, 12
+NRES = 13
+KIND_NONE, KIND_BOX, KIND_CYLINDER, KIND_MOVING, KIND_GROUND = 0, 1, 2, 3, 4
+KIND_NAMES = {KIND_BOX: "box", KIND_CYLINDER: "cylinder", KIND_MOVING: "moving_cylinder", KIND_GROUND: "ground"}
+
+
+@dataclass(kw_only=True)
+class OdometryNoise:
+    """White Gaussian noise on the measured odometry (standard deviations) and its latency."""
+
+    position: float = param(0.0, unit="m", lo=0.0, doc="position noise std per axis")
+    velocity: float = param(0.0, unit="m/s", lo=0.0, doc="velocity noise std per axis (world)")
+    attitude: float = param(0.0, unit="rad", lo=0.0, doc="attitude noise std per axis (small body rotation)")
+    rates: float = param(0.0, unit="rad/s", lo=0.0, doc="body-rate noise std per axis")
+    latency: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="age of the measured odometry (rounded down to whole ticks)")
+
+
+@dataclass(kw_only=True)
+class PlantParams:
+    """Vehicle parameters (``seal_msgs_py/config/vehicle.yaml``) plus the plant-only terms (``plant.yaml``)."""
+
+    vehicle: VehicleParams = param(doc="the shared vehicle parameters")
+    quad_drag: float = param(0.03, unit="N s^2/m^2", lo=0.0, doc="quadratic parasitic drag c_q (F = -c_q |v_a| v_a)")
+    rate_tau: float = param(0.03, unit="s", gt=0.0, hi=1.0, doc="body-rate response time constant")
+    thrust_tau: float = param(0.02, unit="s", gt=0.0, hi=1.0, doc="thrust lag time constant")
+    rate_hz: float = param(500.0, unit="Hz", lo=500.0, hi=20000.0, doc="RK4 substep rate")
+    land_speed_max: float = param(0.5, unit="m/s", lo=0.0, doc="ground contact slower than this is a landing, faster a crash")
+    land_tilt_max: float = param(0.35, unit="rad", gt=0.0, lt=1.6, doc="largest tilt at which ground contact is a landing")
+    ground_z: float = param(0.0, unit="m", doc="height of the ground plane (vehicle centre rests there)")
+    noise: OdometryNoise = field(default_factory=OdometryNoise, metadata=dict(doc="odometry noise and latency"))
+
+    def __post_init__(self):
+        h = 1.0 / self.rate_hz
+        for name in ("rate_tau", "thrust_tau"):
+            if getattr(self, name) < 0.4 * h:
+                raise ValueError(f"{name} ({getattr(self, name)} s) is too short for RK4 substeps of {h} s (need >= {0.4 * h} s)")
+
+    def vector(self) -> np.ndarray:
+        """Parameter vector (NPRM,) of the compiled kernel."""
+        vp = self.vehicle
+        prm = np.zeros(NPRM)
+        prm[_P_MASS], prm[_P_G] = vp.mass, vp.gravity
+        prm[_P_D:_P_D + 3] = vp.drag
+        prm[_P_CQ], prm[_P_RTAU], prm[_P_TTAU] = self.quad_drag, self.rate_tau, self.thrust_tau
+        prm[_P_TMIN], prm[_P_TMAX] = vp.thrust_min, vp.thrust_max
+        prm[_P_WMAX:_P_WMAX + 3] = vp.body_rate_max
+        prm[_P_LANDV], prm[_P_LANDTILT], prm[_P_GROUND] = self.land_speed_max, self.land_tilt_max, self.ground_z
+        prm[_P_RADIUS] = vp.radius
+        return prm
+
+
+def _vehicle_dict(path) -> dict:
+    return ros_parameters_section(read_yaml(path), str(path))
+
+
+def load_plant_params(path=None, vehicle_path=None, overrides: dict | None = None) -> PlantParams:
+    """Load :class:`PlantParams`.
+
+    path: plant YAML (ROS layout, one section, e.g. ``/**: ros__parameters: {quad_drag: ...}``);
+    default ``seal_sim/config/plant.yaml``. Its optional ``vehicle`` key is either a path to a
+    vehicle YAML (relative to the plant file) or a mapping of vehicle fields overriding it.
+    vehicle_path: the vehicle YAML (default ``seal_msgs_py/config/vehicle.yaml``).
+    overrides: nested or dotted keys merged last (e.g. ``{"quad_drag": 0.0, "vehicle.mass": 2.0}``).
+    Raises ValueError naming the file and field on any bad value.
+    """
+    path = Path(path) if path is not None else package_config("seal_sim", "plant.yaml")
+    data = dict(ros_parameters_section(read_yaml(path), str(path)))
+    veh = data.pop("vehicle", None)
+    if isinstance(veh, str):
+        vehicle_path = Path(veh) if Path(veh).is_absolute() else path.parent / veh
+        veh = None
+    vpath = vehicle_path or package_config("seal_msgs_py", "vehicle.yaml")
+    vdict = _vehicle_dict(vpath)
+    if veh is not None:
+        if not isinstance(veh, dict):
+            raise ValueError(f"{path}: field 'vehicle': expected a path or a mapping, got {veh!r}")
+        vdict = merge(vdict, veh)
+    data["vehicle"] = vdict
+    if overrides:
+        data = merge(data, unflatten(overrides))
+    return config_from_dict(PlantParams, data, f"{path} (+ {vpath})")
+
+
+def plant_params_from(vehicle: VehicleParams, **extra) -> PlantParams:
+    """PlantParams from a VehicleParams object and plant-only keyword overrides (validated)."""
+    return config_from_dict(PlantParams, {"vehicle": to_dict(vehicle), **extra}, "<plant_params_from>")
+
+
+# --------------------------------------------------------------------------- compiled model
+@njit(cache=True)
+def _rhs(x, Tc, wc, wind, prm, out):
+    """Plant derivative into out (14,); x (14,), Tc [N] and wc (3,) already saturated, wind (3,)."""
+    qx, qy, qz, qw = x[6], x[7], x[8], x[9]
+    # rotation matrix body -> world
+    r00 = 1 - 2 * (qy * qy + qz * qz)
+    r01 = 2 * (qx * qy - qz * qw)
+    r02 = 2 * (qx * qz + qy * qw)
+    r10 = 2 * (qx * qy + qz * qw)
+    r11 = 1 - 2 * (qx * qx + qz * qz)
+    r12 = 2 * (qy * qz - qx * qw)
+    r20 = 2 * (qx * qz - qy * qw)
+    r21 = 2 * (qy * qz + qx * qw)
+    r22 = 1 - 2 * (qx * qx + qy * qy)
+    ax, ay, az = x[3] - wind[0], x[4] - wind[1], x[5] - wind[2]
+    bx = prm[2] * (r00 * ax + r10 * ay + r20 * az)
+    by = prm[3] * (r01 * ax + r11 * ay + r21 * az)
+    bz = prm[4] * (r02 * ax + r12 * ay + r22 * az)
+    sp = math.sqrt(ax * ax + ay * ay + az * az) * prm[5]
+    fx = -(r00 * bx + r01 * by + r02 * bz) - sp * ax
+    fy = -(r10 * bx + r11 * by + r12 * bz) - sp * ay
+    fz = -(r20 * bx + r21 * by + r22 * bz) - sp * az
+    T = x[13]
+    m = prm[0]
+    out[0], out[1], out[2] = x[3], x[4], x[5]
+    out[3] = (r02 * T + fx) / m
+    out[4] = (r12 * T + fy) / m
+    out[5] = (r22 * T + fz) / m - prm[1]
+    p, q, r = x[10], x[11], x[12]
+    out[6] = 0.5 * (qw * p + qy * r - qz * q)
+    out[7] = 0.5 * (qw * q + qz * p - qx * r)
+    out[8] = 0.5 * (qw * r + qx * q - qy * p)
+    out[9] = -0.5 * (qx * p + qy * q + qz * r)
+    out[10] = (wc[0] - p) / prm[6]
+    out[11] = (wc[1] - q) / prm[6]
+    out[12] = (wc[2] - r) / prm[6]
+    out[13] = (Tc - T) / prm[7]
+
+
+@njit(cache=True)
+def aero_force(x, wind, prm, out):
+    """Aerodynamic force (3,) [N, world] on the body at state x with air velocity wind (3,)."""
+    qx, qy, qz, qw = x[6], x[7], x[8], x[9]
+    r00 = 1 - 2 * (qy * qy + qz * qz)
+    r01 = 2 * (qx * qy - qz * qw)
+    r02 = 2 * (qx * qz + qy * qw)
+    r10 = 2 * (qx * qy + qz * qw)
+    r11 = 1 - 2 * (qx * qx + qz * qz)
+    r12 = 2 * (qy * qz - qx * qw)
+    r20 = 2 * (qx * qz - qy * qw)
+    r21 = 2 * (qy * qz + qx * qw)
+    r22 = 1 - 2 * (qx * qx + qy * qy)
+    ax, ay, az = x[3] - wind[0], x[4] - wind[1], x[5] - wind[2]
+    bx = prm[2] * (r00 * ax + r10 * ay + r20 * az)
+    by = prm[3] * (r01 * ax + r11 * ay + r21 * az)
+    bz = prm[4] * (r02 * ax + r12 * ay + r22 * az)
+    sp = math.sqrt(ax * ax + ay * ay + az * az) * prm[5]
+    out[0] = -(r00 * bx + r01 * by + r02 * bz) - sp * ax
+    out[1] = -(r10 * bx + r11 * by + r12 * bz) - sp * ay
+    out[2] = -(r20 * bx + r21 * by + r22 * bz) - sp * az
+
+
+@njit(cache=True)
+def _rk4(x, Tc, wc, wind, h, prm, k1, k2, k3, k4, xt):
+    _rhs(x, Tc, wc, wind, prm, k1)
+    for i in range(NX):
+        xt[i] = x[i] + 0.5 * h * k1[i]
+    _rhs(xt, Tc, wc, wind, prm, k2)
+    for i in range(NX):
+        xt[i] = x[i] + 0.5 * h * k2[i]
+    _rhs(xt, Tc, wc, wind, prm, k3)
+    for i in range(NX):
+        xt[i] = x[i] + h * k3[i]
+    _rhs(xt, Tc, wc, wind, prm, k4)
+    for i in range(NX):
+        x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    n = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+    for i in range(6, 10):
+        x[i] /= n
+
+
+@njit(cache=True)
+def sd_box(px, py, pz, b):
+    """Signed distance [m] from a point to the axis-aligned box b = [xmin, ymin, zmin, xmax, ymax, zmax]."""
+    dx = max(b[0] - px, px - b[3])
+    dy = max(b[1] - py, py - b[4])
+    dz = max(b[2] - pz, pz - b[5])
+    ox, oy, oz = max(dx, 0.0), max(dy, 0.0), max(dz, 0.0)
+    return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(dx, max(dy, dz)), 0.0)
+
+
+@njit(cache=True)
+def sd_cylinder(px, py, pz, cx, cy, r, zlo, zhi):
+    """Signed distance [m] from a point to the vertical solid cylinder (axis (cx, cy), radius r, z in [zlo, zhi])."""
+    dr = math.hypot(px - cx, py - cy) - r
+    dz = max(zlo - pz, pz - zhi)
+    return min(max(dr, dz), 0.0) + math.hypot(max(dr, 0.0), max(dz, 0.0))
+
+
+@njit(cache=True)
+def moving_position(k, t, mov, wp, out):
+    """Centre (x, y) and velocity (vx, vy) of moving cylinder k at time t into out (4,).
+
+    mov[k] = [radius, zlo, zhi, speed, s0, first waypoint row, n waypoints, path length];
+    wp (N, 3) = [x, y, cumulative arc length]. Back and forth (ping-pong) along the polyline
+    at constant speed, starting at arc length s0 at t = 0.
+    """
+    first, n, L, speed = int(mov[k, 5]), int(mov[k, 6]), mov[k, 7], mov[k, 3]
+    if n < 2 or L <= 0.0 or speed <= 0.0:
+        out[0], out[1], out[2], out[3] = wp[first, 0], wp[first, 1], 0.0, 0.0
+        return
+    s = (mov[k, 4] + speed * t) % (2.0 * L)
+    sign = 1.0
+    if s > L:
+        s = 2.0 * L - s
+        sign = -1.0
+    j = first
+    while j < first + n - 2 and wp[j + 1, 2] < s:
+        j += 1
+    seg = wp[j + 1, 2] - wp[j, 2]
+    a = (s - wp[j, 2]) / seg if seg > 0 else 0.0
+    ex, ey = wp[j + 1, 0] - wp[j, 0], wp[j + 1, 1] - wp[j, 1]
+    out[0] = wp[j, 0] + a * ex
+    out[1] = wp[j, 1] + a * ey
+    out[2] = sign * speed * ex / seg if seg > 0 else 0.0
+    out[3] = sign * speed * ey / seg if seg > 0 else 0.0
+
+
+@njit(cache=True)
+def clearance(px, py, pz, t, boxes, cyls, mov, wp, tmp):
+    """(min signed distance [m], kind, index) from a point at time t to all obstacles (not the ground)."""
+    best, kind, idx = np.inf, 0, -1
+    for i in range(boxes.shape[0]):
+        d = sd_box(px, py, pz, boxes[i])
+        if d < best:
+            best, kind, idx = d, 1, i
+    for i in range(cyls.shape[0]):
+        d = sd_cylinder(px, py, pz, cyls[i, 0], cyls[i, 1], cyls[i, 2], cyls[i, 3], cyls[i, 4])
+        if d < best:
+            best, kind, idx = d, 2, i
+    for i in range(mov.shape[0]):
+        moving_position(i, t, mov, wp, tmp)
+        d = sd_cylinder(px, py, pz, tmp[0], tmp[1], mov[i, 0], mov[i, 1], mov[i, 2])
+        if d < best:
+            best, kind, idx = d, 3, i
+    return best, kind, idx
+
+
+@njit(cache=True)
+def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, goal, goal_tol, res, work):
+    """Advance the plant by dt [s] in nsub RK4 substeps and check the geometry after each substep.
+
+    x (14,) state (in place); flags (2,) int [landed, crashed] (in place); cmd (4,) [T N, p q r rad/s FLU];
+    wind (3,) air velocity [m/s world] held over dt; t0 [s] time at the start; prm (NPRM,);
+    boxes (nb, 6); cyls (nc, 5) [cx, cy, r, zlo, zhi]; mov (nm, 8), wp (N, 3) (see moving_position);
+    bounds (6,) [min xyz, max xyz] or empty to skip; goal (3,), goal_tol [m] (< 0: no goal);
+    res (NRES,) results (overwritten): minimum obstacle distance of the tick and where, the first
+    collision (distance < radius) [kind, index, t, distance], the minimum ground clearance, the
+    crash time/speed, the first out-of-bounds time and the first goal-reached time (NaN: none).
+    work (6, 14) scratch.
+    """
+    Tc = min(max(cmd[0], prm[_P_TMIN]), prm[_P_TMAX])
+    wc = work[5, 0:3]
+    for i in range(3):
+        wc[i] = min(max(cmd[1 + i], -prm[_P_WMAX + i]), prm[_P_WMAX + i])
+    h = dt / nsub
+    radius = prm[_P_RADIUS]
+    gz = prm[_P_GROUND]
+    res[R_MIN_DIST], res[R_MIN_KIND], res[R_MIN_INDEX] = np.inf, 0.0, -1.0
+    res[R_HIT_KIND], res[R_HIT_INDEX], res[R_HIT_T], res[R_HIT_DIST] = 0.0, -1.0, np.nan, np.nan
+    res[R_GROUND_MIN], res[R_CRASH_T], res[R_CRASH_SPEED] = np.inf, np.nan, np.nan
+    res[R_OOB_T], res[R_GOAL_T], res[R_GOAL_DIST] = np.nan, np.nan, np.inf
+    tmp = work[5, 4:8]
+    for s in range(nsub):
+        _rk4(x, Tc, wc, wind, h, prm, work[0], work[1], work[2], work[3], work[4])
+        t = t0 + (s + 1) * h
+        # ground contact
+        if x[2] <= gz:
+            if flags[0] == 0:
+                speed = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
+                tilt_cos = 1 - 2 * (x[6] * x[6] + x[7] * x[7])  # R[2, 2]
+                if speed > prm[_P_LANDV] or tilt_cos < math.cos(prm[_P_LANDTILT]):
+                    flags[1] = 1
+                    if math.isnan(res[R_CRASH_T]):
+                        res[R_CRASH_T], res[R_CRASH_SPEED] = t, speed
+                flags[0] = 1
+            x[2] = gz
+            x[3], x[4], x[5] = 0.0, 0.0, 0.0
+        elif flags[0] == 1 and x[2] > gz + 1e-6:
+            flags[0] = 0  # lifted off
+        px, py, pz = x[0], x[1], x[2]
+        g_cl = pz - gz
+        if g_cl < res[R_GROUND_MIN]:
+            res[R_GROUND_MIN] = g_cl
+        d, kind, idx = clearance(px, py, pz, t, boxes, cyls, mov, wp, tmp)
+        if d < res[R_MIN_DIST]:
+            res[R_MIN_DIST], res[R_MIN_KIND], res[R_MIN_INDEX] = d, kind, idx
+        if d < radius and res[R_HIT_KIND] == 0.0:
+            res[R_HIT_KIND], res[R_HIT_INDEX], res[R_HIT_T], res[R_HIT_DIST] = kind, idx, t, d
+        if bounds.shape[0] == 6 and math.isnan(res[R_OOB_T]):
+            if (px < bounds[0] or py < bounds[1] or pz < bounds[2] or px > bounds[3] or py > bounds[4] or pz > bounds[5]):
+                res[R_OOB_T] = t
+        if goal_tol >= 0.0:
+            gd = math.sqrt((px - goal[0]) ** 2 + (py - goal[1]) ** 2 + (pz - goal[2]) ** 2)
+            if gd < res[R_GOAL_DIST]:
+                res[R_GOAL_DIST] = gd
+            if gd <= goal_tol and math.isnan(res[R_GOAL_T]):
+                res[R_GOAL_T] = t
+
+
+# --------------------------------------------------------------------------- numpy reference
+def plant_rhs_numpy(x, cmd, wind, params: PlantParams) -> np.ndarray:
+    """Reference plant derivative (14,) in plain numpy (tests compare the kernel with it)."""
+    from seal_msgs_py.frames import quat_multiply, quat_to_rot
+
+    vp = params.vehicle
+    x = np.asarray(x, float)
+    T_c = np.clip(cmd[0], vp.thrust_min, vp.thrust_max)
+    w_c = np.clip(np.asarray(cmd[1:4], float), -np.asarray(vp.body_rate_max), vp.body_rate_max)
+    q = x[6:10] / np.linalg.norm(x[6:10])
+    R = quat_to_rot(q)
+    va = x[3:6] - np.asarray(wind, float)
+    F = -R @ np.diag(vp.drag) @ R.T @ va - params.quad_drag * np.linalg.norm(va) * va
+    acc = (R[:, 2] * x[13] + F) / vp.mass - np.array([0.0, 0.0, vp.gravity])
+    qdot = 0.5 * quat_multiply(x[6:10], np.r_[x[10:13], 0.0])
+    return np.concatenate([x[3:6], acc, qdot, (w_c - x[10:13]) / params.rate_tau, [(T_c - x[13]) / params.thrust_tau]])
+
+
+_EMPTY6 = np.zeros((0, 6))
+_EMPTY5 = np.zeros((0, 5))
+_EMPTY8 = np.zeros((0, 8))
+_EMPTY3 = np.zeros((0, 3))
+_NOBOUNDS = np.zeros(0)
+
+
+def state_to_vector(state: State, thrust: float) -> np.ndarray:
+    """Plant state vector (14,) from a :class:`State` and the current actual thrust [N]."""
+    state.check_finite()
+    from seal_msgs_py.frames import quat_normalize
+
+    return np.concatenate([state.p, state.v, quat_normalize(state.q), state.w, [float(thrust)]])
+
+
+def fast_state(x: np.ndarray, t: float) -> State:
+    """:class:`State` from a plant vector (14,) without the constructor's re-validation.
+
+    Only for vectors the kernel produced (finite, unit quaternion by construction); the
+    quaternion is returned with w >= 0 like ``State`` does. About 1 us instead of ~10 us.
+    """
+    s = object.__new__(State)
+    s.p = x[0:3].copy()
+    s.v = x[3:6].copy()
+    s.q = x[6:10].copy() if x[9] >= 0.0 else -x[6:10]
+    s.w = x[10:13].copy()
+    s.t = float(t)
+    return s
+
+
+class Plant:
+    """Rigid-body quadrotor with quaternion attitude, air-relative linear + quadratic drag,
+    first-order rate response, thrust lag, saturation and ground contact (see the module doc).
+
+    Deterministic: the plant itself has no randomness (``seed`` is kept for API symmetry and
+    seeds nothing here; noise lives in the simulator's odometry model).
+    """
+
+    def __init__(self, params: PlantParams, seed: int = 0):
+        self.params = params
+        self.seed = int(seed)
+        self._prm = params.vector()
+        self._x = np.zeros(NX)
+        self._flags = np.zeros(2, dtype=np.int64)
+        self._cmd = np.zeros(4)
+        self._wind = np.zeros(3)
+        self._res = np.zeros(NRES)
+        self._work = np.zeros((6, NX))
+        self._aero = np.zeros(3)
+        self._t = 0.0
+        self._nsub: dict[float, int] = {}
+        self.reset(State(p=[0.0, 0.0, 1.0]))
+
+    # ------------------------------------------------------------------ state
+    def reset(self, state: State, thrust: float | None = None) -> None:
+        """Set the true state; the actual thrust starts at ``thrust`` (default: hover, m g)."""
+        vp = self.params.vehicle
+        T = vp.hover_thrust if thrust is None else float(thrust)
+        self._x[:] = state_to_vector(state, np.clip(T, vp.thrust_min, vp.thrust_max))
+        self._t = state.t
+        self._flags[:] = 0
+        if self._x[2] <= self.params.ground_z:
+            self._x[2] = self.params.ground_z
+            self._flags[0] = 1
+        self._wind[:] = 0.0
+        aero_force(self._x, self._wind, self._prm, self._aero)
+
+    @property
+    def state(self) -> State:
+        """True state (copy) at :attr:`t`."""
+        return fast_state(self._x, self._t)
+
+    @property
+    def x(self) -> np.ndarray:
+        """Copy of the full plant state vector (14,) [p, v, q(x,y,z,w), w, T]."""
+        return self._x.copy()
+
+    @property
+    def t(self) -> float:
+        return self._t
+
+    @property
+    def thrust(self) -> float:
+        """Actual (lagged, saturated) collective thrust [N]."""
+        return float(self._x[13])
+
+    @property
+    def aero_force(self) -> np.ndarray:
+        """Aerodynamic force [N, world] on the body at the end of the last step (with that step's wind)."""
+        return self._aero.copy()
+
+    @property
+    def landed(self) -> bool:
+        return bool(self._flags[0])
+
+    @property
+    def crashed(self) -> bool:
+        """True once the vehicle hit the ground faster than ``land_speed_max`` (or too tilted)."""
+        return bool(self._flags[1])
+
+    @property
+    def impact_speed(self) -> float:
+        """Speed [m/s] of the last crash reported by :meth:`step_checked` (NaN if none)."""
+        return float(self._res[R_CRASH_SPEED])
+
+    def substeps(self, dt: float) -> int:
+        """Number of RK4 substeps for a step of dt [s]: ceil(dt * rate_hz)."""
+        n = self._nsub.get(dt)
+        if n is None:
+            n = max(1, int(math.ceil(dt * self.params.rate_hz - 1e-9)))
+            if len(self._nsub) < 64:
+                self._nsub[dt] = n
+        return n
+
+    # ------------------------------------------------------------------ stepping
+    def _load(self, cmd: Command, wind, dt: float):
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be finite and > 0, got {dt}")
+        c = self._cmd
+        c[0] = cmd.thrust
+        c[1:4] = cmd.rates
+        if not math.isfinite(c[0] + c[1] + c[2] + c[3]):
+            raise ValueError(f"command is not finite: thrust {cmd.thrust}, rates {cmd.rates}")
+        w = wind if isinstance(wind, np.ndarray) and wind.dtype == np.float64 else np.asarray(wind, dtype=float)
+        if w.shape != (3,) or not math.isfinite(w[0] + w[1] + w[2]):
+            raise ValueError(f"wind must be a finite (3,) vector, got {wind!r}")
+        self._wind[:] = w
+
+    def step(self, cmd: Command, wind, dt: float) -> None:
+        """Integrate dt [s] with the command and the air velocity wind (3,) [m/s, world] held."""
+        self.step_checked(cmd, wind, dt)
+
+    def step_checked(self, cmd: Command, wind, dt: float, boxes=_EMPTY6, cyls=_EMPTY5, mov=_EMPTY8, wp=_EMPTY3,
+                     bounds=_NOBOUNDS, goal=None, goal_tol: float = -1.0) -> np.ndarray:
+        """:meth:`step` plus the geometric checks of :func:`tick` after every substep; returns its result vector
+        (R_* slots; a view the next step overwrites)."""
+        self._load(cmd, wind, dt)
+        g = self._wind if goal is None else goal
+        tick(self._x, self._flags, self._cmd, self._wind, self._t, dt, self.substeps(dt), self._prm,
+             boxes, cyls, mov, wp, bounds, g, goal_tol if goal is not None else -1.0, self._res, self._work)
+        self._t = round(self._t + dt, 9)  # whole nanoseconds: no drift of the clock over long runs
+        aero_force(self._x, self._wind, self._prm, self._aero)
+        if not math.isfinite(float(self._x.sum())):
+            raise FloatingPointError(f"plant state became non-finite at t = {self._t} s: {self._x}")
+        return self._res

@@ -1,0 +1,165 @@
+"""Scenario files: schema, validating loader, shipped scenarios.
+
+A scenario is a plain YAML mapping (not the ROS parameter layout); every key, unit and
+default is documented in ``seal_sim/README.md`` and in the dataclasses below. The loader
+rejects unknown keys, wrong types, NaN/Inf, out-of-range values and inconsistent scenes
+(start or goal outside the map or inside an obstacle) with a ``ValueError`` naming the file
+and the field.
+
+Overrides (``load_scenario(path, overrides)``) are nested mappings or dotted keys merged over
+the file before validation, e.g. ``{"wind.mean": [0, 5.0, 0], "wind.sigma2": 1.0, "seed": 3}``.
+Keys used by the experiments: ``wind.mean`` (m/s, world), ``wind.sigma2`` (m^2/s^2),
+``wind.tau`` (s), ``wind.model``, ``seed``, ``time_limit``, ``obstacles.random.seed``,
+``obstacles.random.density``, ``start.position``, ``goals``, ``plant_overrides`` (a mapping of
+plant fields, e.g. ``{"plant_overrides": {"noise.position": 0.01}}``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from seal_msgs_py.params import load_config, package_share, param
+
+from .obstacles import BoxSpec, CylinderSpec, ObstacleArrays, ObstacleSet, generate_obstacles, pack, signed_distance
+from .plant import PlantParams, load_plant_params
+from .wind import WindConfig
+
+
+@dataclass(kw_only=True)
+class MapBounds:
+    """The flight volume; leaving it is an ``out_of_bounds`` event."""
+
+    min: list[float] = param(unit="m", length=3, doc="lower corner (world ENU)")
+    max: list[float] = param(unit="m", length=3, doc="upper corner")
+
+    def __post_init__(self):
+        if any(a >= b for a, b in zip(self.min, self.max)):
+            raise ValueError(f"map min {self.min} must be below max {self.max} on every axis")
+
+
+@dataclass(kw_only=True)
+class StartSpec:
+    """Initial state (level attitude with the given yaw, zero body rates, hover thrust)."""
+
+    position: list[float] = param(unit="m", length=3, doc="initial position (world)")
+    velocity: list[float] = param([0.0, 0.0, 0.0], unit="m/s", length=3, doc="initial velocity (world)")
+    yaw: float = param(0.0, unit="rad", doc="initial heading")
+
+
+@dataclass(kw_only=True)
+class Scenario:
+    """A simulation scene (see the module docstring and seal_sim/README.md)."""
+
+    name: str = param("", doc="label")
+    description: str = param("", doc="free text")
+    seed: int = param(0, lo=0, doc="run seed: turbulence and odometry noise")
+    time_limit: float = param(60.0, unit="s", gt=0.0, doc="episode ends with a time_limit event")
+    dt: float = param(0.01, unit="s", gt=0.0, hi=0.1, doc="simulator tick (command hold) used by the node")
+    map: MapBounds = param(doc="flight volume")
+    vehicle: str = param("", doc="vehicle YAML (relative to this file; empty: seal_msgs_py's)")
+    plant: str = param("", doc="plant YAML (relative to this file; empty: seal_sim/config/plant.yaml)")
+    plant_overrides: dict = param({}, doc="plant fields overriding the plant file (nested or dotted keys)")
+    start: StartSpec = param(doc="initial state")
+    goals: list[list[float]] = param([], unit="m", doc="goal positions [[x, y, z], ...] visited in order")
+    goal_tolerance: float = param(0.5, unit="m", gt=0.0, doc="goal reached within this distance")
+    obstacles: ObstacleSet = field(default_factory=ObstacleSet, metadata=dict(doc="static and moving obstacles"))
+    wind: WindConfig = field(default_factory=WindConfig, metadata=dict(doc="wind field"))
+    stop_on_collision: bool = param(True, doc="a collision ends the episode (and freezes the vehicle)")
+    stop_at_goal: bool = param(True, doc="reaching the last goal ends the episode")
+    start_clearance: float = param(0.1, unit="m", lo=0.0,
+                                   doc="start and goals must be this much farther than the vehicle radius from obstacles")
+
+    def __post_init__(self):
+        for i, g in enumerate(self.goals):
+            if len(g) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in g):
+                raise ValueError(f"field 'goals[{i}]': expected [x, y, z] finite numbers, got {g!r}")
+        # derived (set by load_scenario)
+        self.source: str = "<dict>"
+        self.plant_params: PlantParams | None = None
+        self.static_boxes: list[BoxSpec] = list(self.obstacles.boxes)
+        self.static_cylinders: list[CylinderSpec] = list(self.obstacles.cylinders)
+
+    @property
+    def bounds(self):
+        return np.asarray(self.map.min, float), np.asarray(self.map.max, float)
+
+    def arrays(self) -> ObstacleArrays:
+        """All obstacles (listed + generated) packed for the compiled checks."""
+        return pack(self.static_boxes, self.static_cylinders, self.obstacles.moving)
+
+
+def scenario_dir() -> Path:
+    return package_share("seal_sim") / "config" / "scenarios"
+
+
+def scenario_path(name: str) -> Path:
+    """Path of a scenario: an existing file path, or the name of a shipped one ("default" ->
+    ``seal_sim/config/scenarios/default.yaml``). Raises ValueError listing the shipped ones."""
+    p = Path(name)
+    if p.suffix in (".yaml", ".yml") and p.is_file():
+        return p
+    cand = scenario_dir() / f"{p.stem if p.suffix else name}.yaml"
+    if cand.is_file() and (p.parent == Path(".") or not p.suffix):
+        return cand
+    avail = sorted(q.stem for q in scenario_dir().glob("*.yaml"))
+    raise ValueError(f"no scenario '{name}' (not a file; shipped scenarios: {', '.join(avail)})")
+
+
+def _resolve(base: Path, s: str) -> Path | None:
+    if not s:
+        return None
+    p = Path(s).expanduser()
+    return p if p.is_absolute() else base / p
+
+
+def load_scenario(path, overrides: dict | None = None) -> Scenario:
+    """Load and validate a scenario (a path, or a shipped name like "default").
+
+    overrides: nested or dotted keys merged over the file before validation, e.g.
+    ``{"wind.mean": [0, 5.0, 0]}``, ``{"wind": {"sigma2": 1.0}}``, ``{"seed": 4}`` (see the module doc).
+    The random obstacle generator runs here (deterministic for ``obstacles.random.seed``);
+    its obstacles are added to ``static_boxes`` / ``static_cylinders``. The plant parameters
+    are loaded into ``scenario.plant_params``.
+    """
+    path = scenario_path(str(path))
+    src = str(path)
+    sc = load_config(Scenario, path, section=None, overrides=overrides)
+    sc.source = src
+
+    def err(fld, msg):
+        return ValueError(f"{src}: field '{fld}': {msg}")
+
+    base = path.parent
+    try:
+        sc.plant_params = load_plant_params(_resolve(base, sc.plant), _resolve(base, sc.vehicle),
+                                            overrides=sc.plant_overrides or None)
+    except ValueError as e:
+        raise ValueError(f"{src}: plant/vehicle: {e}") from None
+    radius = sc.plant_params.vehicle.radius
+    lo, hi = sc.bounds
+    keep = [sc.start.position] + list(sc.goals)
+    if sc.obstacles.random is not None:
+        boxes, cyls = generate_obstacles(sc.obstacles.random, keep)
+        sc.static_boxes += boxes
+        sc.static_cylinders += cyls
+    arr = sc.arrays()
+    need = radius + sc.start_clearance
+    checks: list[tuple[str, Any]] = [("start.position", sc.start.position)]
+    checks += [(f"goals[{i}]", g) for i, g in enumerate(sc.goals)]
+    for fld, p in checks:
+        p = np.asarray(p, float)
+        if np.any(p < lo) or np.any(p > hi):
+            raise err(fld, f"{p.tolist()} is outside the map [{lo.tolist()}, {hi.tolist()}]")
+        if p[2] < sc.plant_params.ground_z:
+            raise err(fld, f"{p.tolist()} is below the ground (z = {sc.plant_params.ground_z})")
+        d, kind, idx = signed_distance(p, arr, 0.0)
+        if fld != "start.position" and kind == "moving_cylinder":
+            # goals are checked against static obstacles only (moving ones pass by)
+            static = ObstacleArrays(arr.boxes, arr.cylinders, np.zeros((0, 8)), np.zeros((0, 3)), [])
+            d, kind, idx = signed_distance(p, static, 0.0)
+        if d < need:
+            raise err(fld, f"{p.tolist()} is {d:.3f} m from {kind} {idx} (needs > {need:.3f} m: radius + start_clearance)")
+    return sc
