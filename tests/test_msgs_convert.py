@@ -164,3 +164,14 @@ def test_qos_profiles():
     assert convert.qos_profile(topics.SENSOR).reliability == ReliabilityPolicy.BEST_EFFORT
     for name, (typ, spec, _) in topics.TOPICS.items():
         assert name.startswith("/") and "/msg/" in typ and spec.depth >= 1
+
+
+def test_message_class_lookup():
+    from nav_msgs.msg import Odometry
+
+    assert convert.message_class("nav_msgs/msg/Odometry") is Odometry
+    assert convert.message_class("nav_msgs/Odometry") is Odometry
+    with pytest.raises(ValueError):
+        convert.message_class("nav_msgs/msg/Nope")
+    with pytest.raises(ValueError):
+        convert.message_class("Odometry")

@@ -362,3 +362,21 @@ def trajectory_to_path(traj: Trajectory, dt: float = 0.1) -> Path:
     for k, t in enumerate(ts):
         m.poses.append(pose_stamped(P[k], float(t), float(Y[k]), traj.frame_id))
     return m
+
+
+# --------------------------------------------------------------------------- type lookup
+def message_class(type_name: str):
+    """The Python class of a ROS message type ``pkg/msg/Type`` (or ``pkg/Type``)."""
+    import importlib
+
+    parts = type_name.split("/")
+    if len(parts) == 3 and parts[1] == "msg":
+        pkg, name = parts[0], parts[2]
+    elif len(parts) == 2:
+        pkg, name = parts
+    else:
+        raise ValueError(f"expected pkg/msg/Type, got {type_name!r}")
+    try:
+        return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    except (ImportError, AttributeError):
+        raise ValueError(f"unknown message type {type_name!r}") from None

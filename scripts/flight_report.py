@@ -1,0 +1,138 @@
+"""Flight summary metrics and the flight plot, from what the launcher's monitor saw.
+
+Metric definitions (``summary.json``):
+
+* ``reached_goal``: the simulator reported ``goal_reached`` for the last goal;
+  ``collision``: it reported a ``collision`` event; ``success``: reached, no collision,
+  no node died, no time-out.
+* ``time_s``: simulated seconds from sending the first goal to the end of the run.
+* ``min_clearance_m``: the simulator's exact minimum clearance (vehicle sphere to obstacle
+  surfaces and ground) from its events; ``None`` if it never reported one.
+* ``tracking_err_avg_m`` / ``tracking_err_max_m``: distance between the odometry position
+  and the reference position of the trajectory in force at that time (the newest
+  trajectory received whose start is not after the odometry stamp).
+* ``replans``: trajectories received after the first one.
+* ``dropped_cmd_ticks``: 100 Hz command ticks missing from ``/seal/cmd`` (simulated-time
+  gaps between consecutive commands, rounded to whole 10 ms ticks, after the first command).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+CMD_PERIOD_S = 0.01
+
+
+def percentile(values, q):
+    v = [x for x in values if x is not None and np.isfinite(x)]
+    return float(np.percentile(v, q)) if v else None
+
+
+def tracking_errors(odom, trajectories) -> np.ndarray:
+    """Per-odometry-sample distance to the reference in force; (K,) [m]."""
+    if not odom or not trajectories:
+        return np.zeros(0)
+    errs = []
+    starts = np.array([tr.t0 for tr in trajectories])
+    for t, p in odom:
+        idx = np.nonzero(starts <= t)[0]
+        if idx.size == 0:
+            continue
+        tr = trajectories[idx[-1]]
+        errs.append(float(np.linalg.norm(p - tr.position(t))))
+    return np.asarray(errs)
+
+
+def dropped_ticks(cmd_times) -> int:
+    if len(cmd_times) < 2:
+        return 0
+    gaps = np.diff(np.sort(np.asarray(cmd_times)))
+    return int(np.sum(np.maximum(np.round(gaps / CMD_PERIOD_S) - 1, 0)))
+
+
+def event_of(events, kind):
+    return [e for e in events if e.get("type") == kind]
+
+
+def min_clearance(events):
+    vals = [e.get("min_clearance") for e in events if e.get("min_clearance") is not None]
+    return float(min(vals)) if vals else None
+
+
+def plot_flight(path, scenario, odom, trajectories, obstacle_tracks, events, frs=None, title=""):
+    """XY and XZ views: static obstacles, wind zones, planned vs flown path, moving-obstacle
+    tracks, the FRS radius along the final plan (if given as ``(points (K,3), radii (K,))``),
+    collisions marked. ``scenario`` is a seal_sim Scenario (or None)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Rectangle
+
+    fig, (ax_xy, ax_xz) = plt.subplots(2, 1, figsize=(11, 9), gridspec_kw={"height_ratios": [2, 1]})
+    if scenario is not None:
+        for box in scenario.static_boxes:
+            lo, hi = np.asarray(box.min, float), np.asarray(box.max, float)
+            ax_xy.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], color="0.45"))
+            ax_xz.add_patch(Rectangle(lo[[0, 2]], *(hi - lo)[[0, 2]], color="0.45", alpha=0.4))
+        for cyl in scenario.static_cylinders:
+            c = np.asarray(cyl.center, float)
+            ax_xy.add_patch(Circle(c, cyl.radius, color="0.45"))
+            ax_xz.add_patch(Rectangle((c[0] - cyl.radius, cyl.z_min), 2 * cyl.radius, cyl.z_max - cyl.z_min,
+                                      color="0.45", alpha=0.4))
+        for mv in scenario.obstacles.moving:
+            w = np.asarray(mv.waypoints, float)
+            ax_xy.plot(w[:, 0], w[:, 1], "--", color="tab:red", lw=0.8, alpha=0.6, label="moving obstacle route")
+        for z in scenario.wind.zones:
+            lo, hi = np.asarray(z.min, float), np.asarray(z.max, float)
+            ax_xy.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], color="tab:cyan", alpha=0.15, label="wind zone"))
+            vel = np.asarray(z.velocity, float)
+            ax_xy.arrow(*((lo[:2] + hi[:2]) / 2), *(vel[:2] * 0.3), width=0.06, color="tab:cyan")
+        mean = np.asarray(scenario.wind.mean, float)
+        if np.linalg.norm(mean[:2]) > 0:
+            ax_xy.annotate(f"mean wind {np.linalg.norm(mean):.1f} m/s", xy=(0.99, 0.02), xycoords="axes fraction",
+                           ha="right", fontsize=8, color="tab:cyan")
+        lo, hi = scenario.bounds
+        ax_xy.set_xlim(lo[0], hi[0])
+        ax_xy.set_ylim(lo[1], hi[1])
+        ax_xz.set_xlim(lo[0], hi[0])
+        ax_xz.set_ylim(min(lo[2], 0.0), hi[2])
+    for track in (obstacle_tracks or {}).values():
+        tr = np.asarray(track)
+        if len(tr):
+            ax_xy.plot(tr[:, 0], tr[:, 1], ":", color="tab:red", lw=1.5, label="moving obstacle (seen)")
+    for i, tr in enumerate(trajectories):
+        ts = np.linspace(tr.t0, tr.t_end, 200)
+        P = tr.position(ts)
+        last = i == len(trajectories) - 1
+        ax_xy.plot(P[:, 0], P[:, 1], "-", color="tab:blue", lw=1.8 if last else 0.6, alpha=1.0 if last else 0.35,
+                   label="planned (final)" if last else ("planned (replans)" if i == 0 else None))
+        ax_xz.plot(P[:, 0], P[:, 2], "-", color="tab:blue", lw=1.8 if last else 0.6, alpha=1.0 if last else 0.35)
+    if frs is not None:
+        pts, radii = frs
+        for p, r in zip(np.asarray(pts), np.asarray(radii)):
+            ax_xy.add_patch(Circle(p[:2], r, fill=False, color="tab:orange", lw=0.5, alpha=0.6))
+    if odom:
+        P = np.array([p for _, p in odom])
+        ax_xy.plot(P[:, 0], P[:, 1], "-", color="tab:green", lw=1.5, label="flown")
+        ax_xz.plot(P[:, 0], P[:, 2], "-", color="tab:green", lw=1.5)
+        ax_xy.plot(*P[0, :2], "o", color="k", label="start")
+    for e in events:
+        if e.get("type") == "collision" and e.get("position") is not None:
+            p = np.asarray(e["position"], float)
+            ax_xy.plot(p[0], p[1], "x", color="red", ms=14, mew=3, label="collision")
+            ax_xz.plot(p[0], p[2], "x", color="red", ms=14, mew=3)
+    for g in (scenario.goals if scenario is not None else []):
+        g = np.asarray(g, float)
+        ax_xy.plot(g[0], g[1], "*", color="gold", ms=16, mec="k", label="goal")
+    ax_xy.set_aspect("equal")
+    ax_xy.set_xlabel("x [m] (east)")
+    ax_xy.set_ylabel("y [m] (north)")
+    ax_xz.set_xlabel("x [m]")
+    ax_xz.set_ylabel("z [m]")
+    h, lab = ax_xy.get_legend_handles_labels()
+    uniq = dict(zip(lab, h))
+    ax_xy.legend(uniq.values(), uniq.keys(), loc="upper left", fontsize=8)
+    ax_xy.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,123 @@
+"""The launcher's own ROS node: records every topic of the graph, watches it, sends goals.
+
+* Subscribes to every topic of ``seal_msgs_py.topics.TOPICS`` and, as they appear, every
+  ``/seal/viz/*`` topic, as *raw* subscriptions: the serialized CDR bytes go to the MCAP log
+  unchanged (log time = receive time on the wall clock, publish time = the message's
+  ``header.stamp`` when it has one, else the simulated time).
+* Decodes what the launcher needs: run events, odometry (flown path), trajectories (planned
+  path, replan count), commands (command rate and gaps), planner state and diagnostics
+  (solve times).
+* Publishes goals on ``/goal_pose``.
+
+It runs with ``use_sim_time`` so its clock is the simulator's ``/clock``.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
+
+from seal_msgs_py import convert, topics
+
+DECODED = {topics.EVENTS, topics.ODOM, topics.TRAJECTORY, topics.CMD, topics.PLANNER_STATE, topics.DIAGNOSTICS}
+
+
+class GraphMonitor(Node):
+    def __init__(self, log=None, use_sim_time: bool = True):
+        super().__init__("seal_launcher", parameter_overrides=[Parameter("use_sim_time", value=use_sim_time)])
+        self.log = log
+        self.subs = {}
+        self.types = {}
+        self.msg_classes = {}
+        self.events: list[dict] = []
+        self.odom: list[tuple[float, np.ndarray]] = []  # (t, p)
+        self.trajectories: list = []  # seal_msgs_py Trajectory, in arrival order
+        self.cmd_times: list[float] = []
+        self.planner_states: list[dict] = []
+        self.diagnostics: list[dict] = []
+        self.first_seen: dict[str, float] = {}
+        self.bad_messages = 0
+        self.goal_pub = self.create_publisher(convert.message_class("geometry_msgs/msg/PoseStamped"), topics.GOAL,
+                                              convert.qos_profile(topics.RELIABLE))
+        for name, (typ, spec, _flow) in topics.TOPICS.items():
+            self._subscribe(name, typ, spec)
+        self.create_timer(1.0, self._discover, clock=self._wall_clock())
+
+    def _wall_clock(self):
+        from rclpy.clock import Clock, ClockType
+
+        return Clock(clock_type=ClockType.STEADY_TIME)
+
+    def sim_time(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _subscribe(self, name: str, typ: str, spec):
+        if name in self.subs:
+            return
+        cls = convert.message_class(typ)
+        self.msg_classes[name] = cls
+        self.types[name] = typ
+        self.subs[name] = self.create_subscription(cls, name, lambda data, n=name: self._on_raw(n, data),
+                                                   convert.qos_profile(spec), raw=True)
+
+    def _discover(self):
+        for name, types in self.get_topic_names_and_types():
+            if name.startswith(topics.VIZ_PREFIX) and types:
+                self._subscribe(name, types[0], topics.RELIABLE)
+
+    def _on_raw(self, name: str, data: bytes):
+        now_wall = time.time_ns()
+        t_sim = self.sim_time()
+        self.first_seen.setdefault(name, time.time())
+        stamp_ns = int(t_sim * 1e9)
+        msg = None
+        if name in DECODED or self.log is not None:
+            try:
+                msg = deserialize_message(data, self.msg_classes[name])
+                if hasattr(msg, "header"):
+                    stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            except Exception:  # noqa: BLE001 - a bad message is counted, never fatal
+                self.bad_messages += 1
+                return
+        if self.log is not None:
+            self.log.write(name, self.types[name], data, now_wall, stamp_ns)
+        if name in DECODED:
+            try:
+                self._decode(name, msg, t_sim)
+            except (ValueError, KeyError, TypeError):
+                self.bad_messages += 1
+
+    def _decode(self, name, msg, t_sim):
+        if name == topics.EVENTS:
+            ev = json.loads(msg.data)
+            ev.setdefault("t", t_sim)
+            self.events.append(ev)
+        elif name == topics.ODOM:
+            s = convert.odometry_to_state(msg)
+            self.odom.append((s.t, s.p))
+        elif name == topics.TRAJECTORY:
+            self.trajectories.append(convert.msg_to_trajectory(msg))
+        elif name == topics.CMD:
+            self.cmd_times.append(convert.time_from_msg(msg.header.stamp))
+        elif name == topics.PLANNER_STATE:
+            st = json.loads(msg.data)
+            st.setdefault("t", t_sim)
+            self.planner_states.append(st)
+        elif name == topics.DIAGNOSTICS:
+            for status in msg.status:
+                self.diagnostics.append({"name": status.name, "level": int.from_bytes(status.level, "little")
+                                         if isinstance(status.level, bytes) else int(status.level),
+                                         "message": status.message, **{kv.key: kv.value for kv in status.values}})
+
+    def send_goal(self, p, yaw: float = 0.0):
+        self.goal_pub.publish(convert.pose_stamped(p, max(self.sim_time(), 0.0), yaw))
+
+    def spin_for(self, seconds: float):
+        end = time.time() + seconds
+        while time.time() < end and rclpy.ok():
+            rclpy.spin_once(self, timeout_sec=min(0.05, max(end - time.time(), 0.0)))

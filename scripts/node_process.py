@@ -1,0 +1,93 @@
+"""Child processes of the launcher: one OS process per node, stopped cleanly, never orphaned.
+
+Each child runs in its own process group (``start_new_session``) with stdout and stderr
+appended to ``<log_dir>/<name>.log``. :meth:`NodeProcess.stop` sends SIGINT (what Ctrl-C
+sends; rclpy nodes shut down cleanly), then SIGTERM after a grace period, then SIGKILL, to
+the whole group, so nothing a node started survives. CPU time is read from
+``/proc/<pid>/stat`` while the process is alive (Linux) and kept for the summary.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from collections import deque
+from pathlib import Path
+
+
+class NodeProcess:
+    """One node as a child process. ``argv[0]`` is an executable (a console script on PATH)."""
+
+    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict[str, str]):
+        self.name = name
+        self.argv = list(argv)
+        self.log_path = Path(log_dir) / f"{name}.log"
+        self.env = env
+        self.proc: subprocess.Popen | None = None
+        self.cpu_s = 0.0
+        self.starts = 0
+        self.stopped_by_us = False
+
+    def start(self):
+        log = open(self.log_path, "ab")
+        log.write(f"\n=== start {time.strftime('%H:%M:%S')}: {' '.join(self.argv)}\n".encode())
+        log.flush()
+        self.proc = subprocess.Popen(self.argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     env=self.env, start_new_session=True)
+        log.close()
+        self.starts += 1
+        self.stopped_by_us = False
+
+    @property
+    def pid(self) -> int | None:
+        return self.proc.pid if self.proc else None
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    @property
+    def exit_code(self) -> int | None:
+        return None if self.proc is None else self.proc.poll()
+
+    def sample_cpu(self):
+        """Remember the child's CPU time (user + system, s) while it is alive."""
+        if not self.alive():
+            return
+        try:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            ticks = os.sysconf("SC_CLK_TCK")
+            self.cpu_s = (int(fields[11]) + int(fields[12])) / ticks
+        except (OSError, IndexError, ValueError):
+            pass
+
+    def tail(self, n: int = 20) -> list[str]:
+        """Last ``n`` lines of the child's log."""
+        try:
+            with open(self.log_path, "rb") as f:
+                return [ln.decode(errors="replace").rstrip() for ln in deque(f, maxlen=n)]
+        except OSError:
+            return []
+
+    def _signal_group(self, sig):
+        try:
+            os.killpg(self.proc.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            pass
+
+    def stop(self, grace_s: float = 5.0) -> int | None:
+        """SIGINT, then SIGTERM after ``grace_s``, then SIGKILL; returns the exit code."""
+        if self.proc is None:
+            return None
+        self.sample_cpu()
+        self.stopped_by_us = True
+        for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+            if self.proc.poll() is not None:
+                break
+            self._signal_group(sig)
+            try:
+                self.proc.wait(timeout=wait)
+            except subprocess.TimeoutExpired:
+                continue
+        self._signal_group(signal.SIGKILL)  # anything the node itself left in its group
+        return self.proc.poll()

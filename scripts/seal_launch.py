@@ -1,0 +1,281 @@
+#!/usr/bin/env python3
+"""Start the SEAL-py node graph, fly a scenario, record it, and report.
+
+``seal_launch.py [SCENARIO] [--real-time-factor R] [--headless] [--no-record] [--out DIR]
+[--bridge URL] [--domain-id N] [--respawn]``
+
+Starts one OS process per node — the same executables as ``ros2 run`` — with
+``use_sim_time`` and each node's YAML: ``sim_node`` (or, with ``--bridge``, the MAVLink
+bridge and the scenario's map publisher), ``observer_node``, ``controller_node``,
+``planner_node``. Waits until every node is up and odometry flows, sends the scenario's
+goals on ``/goal_pose`` one after the other, and ends on the last goal reached, a
+collision, the scenario's time limit, a node that died, or Ctrl-C. Every child is stopped
+with SIGINT, then SIGTERM after a grace period (process groups: no orphans).
+
+Writes ``<out>/<timestamp>/``: ``flight.mcap`` (every topic, ROS 2 CDR + schemas),
+``summary.json``, ``flight.png`` and ``logs/<node>.log``; prints a short summary. Exit
+code 0 only if the flight succeeded.
+
+ROS domain: ``--domain-id``, else ``$ROS_DOMAIN_ID``, else a random id in 1..101 (printed,
+so RViz/Foxglove can join with ``export ROS_DOMAIN_ID=<id>``); discovery is limited to this
+host. Two runs on one machine therefore do not see each other.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import shutil
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+EXIT_GRACE_S = 5.0
+
+
+def _executable(name: str) -> str:
+    exe = shutil.which(name, path=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    if exe is None:
+        raise RuntimeError(f"executable '{name}' not found: run `make setup` (or source your colcon install)")
+    return exe
+
+
+def node_commands(scenario_path: str, rtf: float, headless: bool, bridge: str | None) -> dict[str, list[str]]:
+    """name -> argv of every node of the graph."""
+    sim_args = ["-p", f"scenario:={scenario_path}", "-p", f"real_time_factor:={rtf}", "-p", f"publish_viz:={not headless}"]
+    timed = ["-p", "use_sim_time:=true"]
+    cmds: dict[str, list[str]] = {}
+    if bridge:
+        cmds["bridge"] = [_executable("mavlink_bridge_node"), "--ros-args", "-p", f"url:={bridge}"]
+        cmds["map_publisher"] = [_executable("map_publisher_node"), "--ros-args", "-p", f"scenario:={scenario_path}"]
+    else:
+        cmds["sim"] = [_executable("sim_node"), "--ros-args", *sim_args]
+    cmds["observer"] = [_executable("observer_node"), "--ros-args", *timed]
+    cmds["controller"] = [_executable("controller_node"), "--ros-args", *timed]
+    cmds["planner"] = [_executable("planner_node"), "--ros-args", *timed, "-p", f"publish_viz:={not headless}"]
+    return cmds
+
+
+def _progress(msg: str, quiet: bool):
+    if not quiet:
+        print(f"[seal_launch] {msg}", file=sys.stderr, flush=True)
+
+
+def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool = False, record: bool = True,
+        out: str = "runs", bridge: str | None = None, domain_id: int | None = None, respawn: bool = False,
+        startup_timeout: float = 90.0, quiet: bool = False, plot: bool = True, kill_after: dict | None = None) -> dict:
+    """Fly ``scenario`` through the node graph; returns the summary dict (also written to summary.json).
+
+    kill_after: ``{"planner": 6.0}`` kills that node (SIGKILL) after so many simulated seconds
+    of flight — the fault-injection hook the graph tests use.
+    """
+    import flight_report as fr
+    from node_process import NodeProcess
+    from seal_sim.core.scenario import load_scenario, scenario_path
+
+    path = str(scenario_path(scenario))
+    sc = load_scenario(path)
+    if not sc.goals:
+        raise ValueError(f"{path}: the scenario has no goals to fly to")
+    run_dir = Path(out) / time.strftime("%Y%m%d-%H%M%S")
+    n = 1
+    while run_dir.exists():
+        run_dir = Path(out) / (time.strftime("%Y%m%d-%H%M%S") + f"-{n}")
+        n += 1
+    (run_dir / "logs").mkdir(parents=True)
+    if domain_id is None:
+        domain_id = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else random.randint(1, 101)
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    _progress(f"scenario {path}; run folder {run_dir}; ROS_DOMAIN_ID={domain_id}", quiet)
+
+    import rclpy
+    from graph_monitor import GraphMonitor
+    from mcap_log import McapLog
+
+    rclpy.init()
+    log = McapLog(run_dir / "flight.mcap", metadata={"scenario": path, "domain_id": domain_id}) if record else None
+    monitor = GraphMonitor(log=log)
+    procs = {name: NodeProcess(name, argv, run_dir / "logs", env)
+             for name, argv in node_commands(path, real_time_factor, headless, bridge).items()}
+    outcome, reason, died = "failed", "", []
+    t_goal_sent = None
+    wall0 = time.time()
+    try:
+        for p in procs.values():
+            p.start()
+        _progress(f"started {', '.join(f'{k} (pid {p.pid})' for k, p in procs.items())}", quiet)
+        # ---- wait until every node is up and odometry and the clock flow
+        expected = {"sim_node" if not bridge else "mavlink_bridge_node", "observer_node", "controller_node", "planner_node"}
+        deadline = time.time() + startup_timeout
+        while time.time() < deadline:
+            monitor.spin_for(0.2)
+            dead = [k for k, p in procs.items() if not p.alive()]
+            if dead:
+                raise RuntimeError(f"node(s) {dead} exited during start-up")
+            names = set(monitor.get_node_names())
+            if expected <= names and monitor.odom and "/seal/cmd" in monitor.first_seen:
+                break
+        else:
+            names = set(monitor.get_node_names())
+            raise RuntimeError(f"graph not up after {startup_timeout:.0f} s: missing nodes {sorted(expected - names)}, "
+                               f"odometry {'ok' if monitor.odom else 'missing'}, commands "
+                               f"{'ok' if '/seal/cmd' in monitor.first_seen else 'missing'}")
+        _progress(f"graph up after {time.time() - wall0:.1f} s wall", quiet)
+        # ---- fly the goals in order
+        goal_idx = 0
+        t_goal_sent = monitor.sim_time()
+        last_send = 0.0
+        reached = 0
+        n_traj_at_goal = len(monitor.trajectories)
+        wall_limit = time.time() + sc.time_limit / max(real_time_factor, 1e-3) * 2.0 + 60.0
+        killed = set()
+        while True:
+            now = time.time()
+            if goal_idx < len(sc.goals) and (len(monitor.trajectories) == n_traj_at_goal) and now - last_send > 1.0:
+                monitor.send_goal(sc.goals[goal_idx])
+                last_send = now
+            monitor.spin_for(0.1)
+            for k, p in procs.items():
+                p.sample_cpu()
+            for name, t_kill in (kill_after or {}).items():
+                if name not in killed and monitor.sim_time() - t_goal_sent >= t_kill:
+                    _progress(f"fault injection: killing {name}", quiet)
+                    os.killpg(procs[name].pid, 9)
+                    killed.add(name)
+            new_dead = [k for k, p in procs.items() if not p.alive() and k not in died]
+            for k in new_dead:
+                died.append(k)
+                tail = "\n    ".join(procs[k].tail(15))
+                print(f"[seal_launch] node '{k}' died (exit {procs[k].exit_code}); last log lines:\n    {tail}", file=sys.stderr)
+                if respawn and k not in killed:
+                    procs[k].start()
+                    died.remove(k)
+                    _progress(f"respawned {k}", quiet)
+            if died and not respawn and not kill_after:
+                reason = f"node(s) {died} died"
+                break
+            evs = monitor.events
+            if fr.event_of(evs, "collision"):
+                reason = "collision"
+                if sc.stop_on_collision:
+                    break
+            n_reached = len(fr.event_of(evs, "goal_reached"))
+            if n_reached > reached:
+                reached = n_reached
+                goal_idx = min(reached, len(sc.goals))
+                n_traj_at_goal = len(monitor.trajectories)
+                _progress(f"goal {reached}/{len(sc.goals)} reached at t = {monitor.sim_time():.1f} s", quiet)
+                if reached >= len(sc.goals):
+                    outcome = "success" if not fr.event_of(evs, "collision") else "failed"
+                    reason = reason or "last goal reached"
+                    break
+            if fr.event_of(evs, "time_limit"):
+                reason = "time limit"
+                break
+            if fr.event_of(evs, "out_of_bounds"):
+                reason = "left the map"
+                break
+            if now > wall_limit:
+                reason = "wall-clock guard (simulation too slow)"
+                break
+            if kill_after and died and now - wall0 > 0 and monitor.sim_time() - t_goal_sent > max(kill_after.values()) + 8.0:
+                reason = f"node(s) {died} died"
+                break
+    except KeyboardInterrupt:
+        reason = "interrupted (Ctrl-C)"
+    except RuntimeError as e:
+        reason = str(e)
+        print(f"[seal_launch] {e}", file=sys.stderr)
+    finally:
+        t_end = monitor.sim_time()
+        for name in reversed(list(procs)):
+            procs[name].stop(EXIT_GRACE_S)
+        monitor.spin_for(0.2)
+        monitor.destroy_node()
+        rclpy.try_shutdown()
+        if log is not None:
+            log.close()
+    if died and outcome == "success":
+        outcome = "failed"
+        reason += f"; node(s) {died} died"
+    summary = summarize(monitor, sc, procs, outcome == "success", reason, t_goal_sent, t_end, died)
+    summary["run_dir"] = str(run_dir)
+    summary["domain_id"] = domain_id
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    if plot:
+        try:
+            fr.plot_flight(run_dir / "flight.png", sc, monitor.odom, monitor.trajectories, {}, monitor.events,
+                           title=f"{Path(path).stem}: {'SUCCESS' if summary['success'] else 'FAILED'} ({reason})")
+        except Exception as e:  # noqa: BLE001 - a plot problem must not hide the result
+            print(f"[seal_launch] plot failed: {e}", file=sys.stderr)
+    if not quiet:
+        print_summary(summary)
+    return summary
+
+
+def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end, died) -> dict:
+    import flight_report as fr
+    import numpy as np
+
+    errs = fr.tracking_errors(monitor.odom, monitor.trajectories)
+    solve = [float(d["solve_ms"]) for d in monitor.diagnostics if "solve_ms" in d]
+    return {
+        "success": bool(success),
+        "reason": reason,
+        "reached_goal": bool(len(fr.event_of(monitor.events, "goal_reached")) >= len(sc.goals)),
+        "collision": bool(fr.event_of(monitor.events, "collision")),
+        "time_s": float(t_end - t_goal_sent) if t_goal_sent is not None else None,
+        "min_clearance_m": fr.min_clearance(monitor.events),
+        "tracking_err_avg_m": float(np.mean(errs)) if errs.size else None,
+        "tracking_err_max_m": float(np.max(errs)) if errs.size else None,
+        "replans": max(len(monitor.trajectories) - 1, 0),
+        "dropped_cmd_ticks": fr.dropped_ticks(monitor.cmd_times),
+        "solve_ms_p99": fr.percentile(solve, 99),
+        "events": monitor.events,
+        "nodes": {k: {"cpu_s": round(p.cpu_s, 3), "exit_code": p.exit_code, "died": k in died} for k, p in procs.items()},
+        "messages": {k: v for k, v in (monitor.log.counts.items() if monitor.log else [])},
+        "bad_messages": monitor.bad_messages,
+    }
+
+
+def print_summary(s: dict):
+    ok = "SUCCESS" if s["success"] else "FAILED"
+    fmt = lambda v, unit="": "n/a" if v is None else (f"{v:.3f}{unit}" if isinstance(v, float) else f"{v}{unit}")  # noqa: E731
+    print(f"\n=== SEAL-py flight: {ok} ({s['reason']})")
+    print(f"    time {fmt(s['time_s'], ' s')}, min clearance {fmt(s['min_clearance_m'], ' m')}, "
+          f"tracking error avg {fmt(s['tracking_err_avg_m'], ' m')} / max {fmt(s['tracking_err_max_m'], ' m')}")
+    print(f"    replans {s['replans']}, dropped command ticks {s['dropped_cmd_ticks']}, NMPC solve p99 {fmt(s['solve_ms_p99'], ' ms')}")
+    print("    nodes: " + ", ".join(f"{k} cpu {v['cpu_s']:.1f} s exit {v['exit_code']}" for k, v in s["nodes"].items()))
+    print(f"    log:  {s['run_dir']}/flight.mcap   plot: {s['run_dir']}/flight.png   summary: {s['run_dir']}/summary.json")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("scenario", nargs="?", default="default", help="scenario file or shipped name (default: default)")
+    ap.add_argument("--real-time-factor", type=float, default=1.0, help="simulated seconds per wall second")
+    ap.add_argument("--headless", action="store_true", help="no visualisation topics")
+    ap.add_argument("--no-record", dest="record", action="store_false", help="do not write flight.mcap")
+    ap.add_argument("--out", default="runs", help="parent folder of the run folder")
+    ap.add_argument("--bridge", metavar="URL", default=None, help="MAVLink URL: fly PX4 through the bridge instead of the simulator")
+    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for this run")
+    ap.add_argument("--respawn", action="store_true", help="restart a node that dies instead of failing the run")
+    ap.add_argument("--quiet", action="store_true")
+    a = ap.parse_args(argv)
+    try:
+        s = run(scenario=a.scenario, real_time_factor=a.real_time_factor, headless=a.headless, record=a.record,
+                out=a.out, bridge=a.bridge, domain_id=a.domain_id, respawn=a.respawn, quiet=a.quiet)
+    except (ValueError, RuntimeError) as e:
+        print(f"seal_launch: {e}", file=sys.stderr)
+        return 2
+    return 0 if s["success"] else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
