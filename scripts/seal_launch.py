@@ -142,7 +142,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                 monitor.send_goal(sc.goals[goal_idx])
                 last_send = now
             monitor.spin_for(0.1)
-            for k, p in procs.items():
+            for p in procs.values():
                 p.sample_cpu()
             for name, t_kill in (kill_after or {}).items():
                 if name not in killed and monitor.sim_time() - t_goal_sent >= t_kill:
