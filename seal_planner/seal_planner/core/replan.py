@@ -165,6 +165,7 @@ class Replanner:
         self.replans = 0
         self.plans_ok = 0
         self.message = "waiting for a goal"
+        self.stop_reason = ""
         self.last_result = None
         self.last_check: CheckResult | None = None
         self._new_goal = False
@@ -283,11 +284,15 @@ class Replanner:
             self.message = f"planned ({why})"
             return self.trajectory
         self.failures += 1
+        if self.mode == Mode.EMERGENCY_STOP:
+            self.message = f"{self.stop_reason}; retry {self.failures} failed: {res.status}"
+            return None
         self.message = f"plan failed ({why}): {res.status} {res.message}".strip()
-        if self.failures >= self.cfg.max_failures and self.mode != Mode.EMERGENCY_STOP:
+        if self.failures >= self.cfg.max_failures:
             self.mode = Mode.EMERGENCY_STOP
-            self.message = f"emergency stop after {self.failures} failed plans: {res.status} {res.message}".strip()
-            return self._brake(t0, start)
+            self.stop_reason = f"emergency stop after {self.failures} failed plans: {res.status} {res.message}".strip()
+            self.message = self.stop_reason
+            return self._brake(t0, start) if not self.braking else None
         if self.trajectory is not None and chk.ok and not self.braking:
             self.mode = Mode.EXECUTE
             return None  # keep the current, still collision-free trajectory
