@@ -1,0 +1,596 @@
+"""A PX4-like MAVLink endpoint driving the seal_sim plant (no ROS, nothing of the flight stack).
+
+It speaks the subset of PX4's MAVLink behaviour that offboard clients (MAVSDK, MAVROS, the SEAL
+bridge) rely on, so the bridge can be tried and tested without PX4:
+
+Outgoing (rates configurable, changeable with ``MAV_CMD_SET_MESSAGE_INTERVAL``)
+    HEARTBEAT (type QUADROTOR, autopilot PX4, base_mode with CUSTOM_MODE_ENABLED / SAFETY_ARMED,
+    custom_mode = ``main_mode << 16 | sub_mode << 24`` as PX4), SYS_STATUS (gyro, accel, mag,
+    baro, GPS present/enabled/healthy; the PRE-ARM CHECK bit healthy only when pre-arm checks
+    pass; battery), EXTENDED_SYS_STATE (landed state), HOME_POSITION, ATTITUDE,
+    ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY (frame LOCAL_NED, child BODY_FRD, velocity
+    in the body frame as PX4 sends it), GLOBAL_POSITION_INT (flat earth around home),
+    COMMAND_ACK, STATUSTEXT, PARAM_VALUE, AUTOPILOT_VERSION.
+
+Commands (COMMAND_LONG and COMMAND_INT)
+    DO_SET_MODE (MANUAL, POSCTL, OFFBOARD, AUTO.LOITER, AUTO.TAKEOFF, AUTO.LAND; also the SET_MODE
+    message), COMPONENT_ARM_DISARM (force = 21196), NAV_TAKEOFF (param7 AMSL altitude, NaN: the
+    MIS_TAKEOFF_ALT above home), NAV_LAND, REQUEST_MESSAGE, SET_MESSAGE_INTERVAL,
+    REQUEST_AUTOPILOT_CAPABILITIES; anything else is acknowledged UNSUPPORTED. Parameters:
+    PARAM_REQUEST_LIST / _READ / PARAM_SET for the few PX4 parameters below.
+
+Offboard rules (as PX4's commander)
+    * switching to OFFBOARD is denied unless an offboard setpoint (SET_ATTITUDE_TARGET) arrived
+      within COM_OF_LOSS_T;
+    * arming is denied while pre-arm checks fail (``prearm_failure`` set: COMMAND_ACK
+      TEMPORARILY_REJECTED and STATUSTEXT "Preflight Fail: <reason>"), in OFFBOARD without a live
+      setpoint stream, and in AUTO.LAND;
+    * offboard loss: in OFFBOARD with no setpoint for COM_OF_LOSS_T the vehicle switches to
+      COM_OBL_RC_ACT (Hold = AUTO.LOITER, or Land) and says so in a STATUSTEXT;
+    * auto-disarm: armed without taking off for COM_DISARM_PRFLT, and COM_DISARM_LAND after
+      landing (a landing in any mode);
+    * disarming in the air is denied unless forced.
+
+Setpoints: SET_ATTITUDE_TARGET. With ATTITUDE_IGNORE (type_mask bit 128) the body rates
+(FRD, rad/s) are followed directly (converted to FLU with ``seal_msgs_py.frames``); otherwise the
+attitude quaternion (w, x, y, z, FRD->NED) is tracked with the rates as feed-forward. ``thrust``
+(0..1) maps to Newton through MPC_THR_HOVER (:func:`seal_sim.core.px4_control.throttle_to_thrust`).
+Other offboard setpoint types (position, velocity) are not supported: counted and ignored.
+
+Time: :meth:`Px4Endpoint.update(now)` advances the plant in fixed steps to ``now`` [s since
+boot]; ``time_boot_ms``/``time_usec`` are that clock. The CLI drives it in real time; tests drive
+it in lock-step with a virtual clock.
+
+Not modelled: RC, GPS loss, geofence, missions, RTL, estimator resets, battery failsafe. MANUAL and
+POSCTL act like a position hold (no sticks are simulated).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from seal_msgs_py.params import load_config, package_config, param
+from seal_msgs_py.types import Command, State
+from seal_msgs_py.vehicle import VehicleParams
+
+from seal_msgs_py import frames
+
+from .px4_control import HoldGains, attitude_command, hold_command, throttle_to_thrust
+from .px4_link import MavlinkLink, load_signing_key
+from .px4_link import mavlink2 as M
+
+# PX4 custom modes: custom_mode = main << 16 | sub << 24
+MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD = 1, 2, 3, 4, 5, 6
+SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
+MODES = {
+    "MANUAL": (MAIN_MANUAL, 0),
+    "POSCTL": (MAIN_POSCTL, 0),
+    "OFFBOARD": (MAIN_OFFBOARD, 0),
+    "AUTO.TAKEOFF": (MAIN_AUTO, SUB_TAKEOFF),
+    "AUTO.LOITER": (MAIN_AUTO, SUB_LOITER),
+    "AUTO.LAND": (MAIN_AUTO, SUB_LAND),
+}
+MODE_NAMES = {v: k for k, v in MODES.items()}
+FORCE_MAGIC = 21196
+ATTITUDE_IGNORE, THROTTLE_IGNORE = 128, 64
+
+SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+           | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS
+           | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+           | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+           | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_SENSOR_BATTERY | M.MAV_SYS_STATUS_PREARM_CHECK)
+
+
+def custom_mode(main: int, sub: int = 0) -> int:
+    """PX4 custom_mode word for a main/sub mode pair."""
+    return (int(main) << 16) | (int(sub) << 24)
+
+
+def decode_custom_mode(cm: int) -> tuple[int, int]:
+    """(main, sub) from a PX4 custom_mode word: main = (cm >> 16) & 0xFF, sub = (cm >> 24) & 0xFF."""
+    return (int(cm) >> 16) & 0xFF, (int(cm) >> 24) & 0xFF
+
+
+@dataclass(kw_only=True)
+class StreamRates:
+    """Telemetry rates [Hz] (0 = off); PX4's onboard-link defaults are similar."""
+
+    heartbeat: float = param(1.0, unit="Hz", lo=0.0, hi=50.0, doc="HEARTBEAT")
+    sys_status: float = param(2.0, unit="Hz", lo=0.0, hi=50.0, doc="SYS_STATUS")
+    extended_sys_state: float = param(5.0, unit="Hz", lo=0.0, hi=50.0, doc="EXTENDED_SYS_STATE")
+    home_position: float = param(0.5, unit="Hz", lo=0.0, hi=50.0, doc="HOME_POSITION")
+    attitude: float = param(50.0, unit="Hz", lo=0.0, hi=250.0, doc="ATTITUDE")
+    attitude_quaternion: float = param(50.0, unit="Hz", lo=0.0, hi=250.0, doc="ATTITUDE_QUATERNION")
+    local_position_ned: float = param(50.0, unit="Hz", lo=0.0, hi=250.0, doc="LOCAL_POSITION_NED")
+    odometry: float = param(50.0, unit="Hz", lo=0.0, hi=250.0, doc="ODOMETRY")
+    global_position_int: float = param(10.0, unit="Hz", lo=0.0, hi=250.0, doc="GLOBAL_POSITION_INT")
+
+
+@dataclass(kw_only=True)
+class EndpointConfig:
+    """Configuration of the PX4-like endpoint (``seal_sim/config/px4_endpoint.yaml``)."""
+
+    url: str = param("udpout:127.0.0.1:14540", doc="MAVLink link (PX4 SITL sends its offboard link to udp 14540)")
+    allow_remote: bool = param(False, doc="allow a non-loopback host in url")
+    system_id: int = param(1, lo=1, hi=255, doc="MAVLink system id of the vehicle")
+    component_id: int = param(1, lo=1, hi=255, doc="MAVLink component id (1 = autopilot)")
+    rate_hz: float = param(250.0, unit="Hz", lo=50.0, hi=2000.0, doc="control/physics step rate")
+    streams: StreamRates = field(default_factory=StreamRates, metadata=dict(doc="telemetry rates"))
+    hover_throttle: float = param(-1.0, unit="", lt=1.0, doc="MPC_THR_HOVER; <= 0: the vehicle YAML's hover_throttle")
+    offboard_loss_timeout: float = param(1.0, unit="s", gt=0.0, hi=60.0, doc="COM_OF_LOSS_T")
+    offboard_loss_action: str = param("hold", choices=("hold", "land"), doc="COM_OBL_RC_ACT: Hold or Land")
+    disarm_preflight: float = param(10.0, unit="s", gt=0.0, doc="COM_DISARM_PRFLT: auto-disarm if no take-off")
+    disarm_land: float = param(2.0, unit="s", gt=0.0, doc="COM_DISARM_LAND: auto-disarm after landing")
+    takeoff_altitude: float = param(2.5, unit="m", gt=0.0, doc="MIS_TAKEOFF_ALT above home")
+    land_speed: float = param(0.7, unit="m/s", gt=0.0, doc="MPC_LAND_SPEED")
+    prearm_failure: str = param("", doc="non-empty: pre-arm checks fail with this reason (arming is refused)")
+    home_lat: float = param(47.397742, unit="deg", lo=-90.0, hi=90.0, doc="home latitude (PX4 SITL default)")
+    home_lon: float = param(8.545594, unit="deg", lo=-180.0, hi=180.0, doc="home longitude")
+    home_alt: float = param(488.0, unit="m", doc="home altitude AMSL")
+    start: list[float] = param([0.0, 0.0, 0.0], unit="m", length=3, doc="start position, world ENU (on the ground)")
+    start_yaw: float = param(0.0, unit="rad", doc="start heading (ENU yaw)")
+    wind: list[float] = param([0.0, 0.0, 0.0], unit="m/s", length=3, doc="constant wind, world ENU")
+    battery_voltage: float = param(16.2, unit="V", gt=0.0, doc="reported battery voltage")
+    battery_drain: float = param(0.02, unit="%/s", lo=0.0, doc="battery percentage used per second armed")
+    signing_key_file: str = param("", doc="MAVLink 2 signing key file (empty: signing off)")
+    signing_key_env: str = param("", doc="environment variable holding the signing key")
+    allow_unsigned: bool = param(False, doc="with signing on, still accept unsigned frames")
+    gains: HoldGains = field(default_factory=HoldGains, metadata=dict(doc="hold controller gains"))
+
+
+def load_endpoint_config(path=None, overrides: dict | None = None) -> EndpointConfig:
+    """EndpointConfig from the YAML (default ``seal_sim/config/px4_endpoint.yaml``), validated."""
+    return load_config(EndpointConfig, path or package_config("seal_sim", "px4_endpoint.yaml"),
+                       node_name="px4_endpoint", overrides=overrides)
+
+
+# message ids of the streams, for SET_MESSAGE_INTERVAL / REQUEST_MESSAGE
+STREAM_IDS = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: "heartbeat", M.MAVLINK_MSG_ID_SYS_STATUS: "sys_status",
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: "extended_sys_state", M.MAVLINK_MSG_ID_HOME_POSITION: "home_position",
+    M.MAVLINK_MSG_ID_ATTITUDE: "attitude", M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "attitude_quaternion",
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "local_position_ned", M.MAVLINK_MSG_ID_ODOMETRY: "odometry",
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "global_position_int",
+}
+EARTH_RADIUS = 6_378_137.0
+
+
+class Px4Endpoint:
+    """The endpoint: a plant (``step(cmd, wind, dt)``, ``state``, ``landed``, ``crashed``) + a MAVLink link.
+
+    plant: a :class:`seal_sim.core.plant.Plant` (or anything with its interface); vehicle: its
+    VehicleParams. link: a :class:`MavlinkLink` (default: built from ``cfg.url``). Events worth a
+    log line are appended to :attr:`events` (list of str) and sent as STATUSTEXT.
+    """
+
+    def __init__(self, cfg: EndpointConfig, plant, vehicle: VehicleParams, link: MavlinkLink | None = None):
+        self.cfg, self.plant, self.vp = cfg, plant, vehicle
+        key = load_signing_key(cfg.signing_key_file, cfg.signing_key_env)
+        self.link = link or MavlinkLink(cfg.url, cfg.system_id, cfg.component_id, allow_remote=cfg.allow_remote,
+                                        signing_key=key, allow_unsigned=cfg.allow_unsigned)
+        self.dt = 1.0 / cfg.rate_hz
+        self.t = 0.0
+        self.params = {
+            "MPC_THR_HOVER": cfg.hover_throttle if cfg.hover_throttle > 0 else vehicle.hover_throttle,
+            "COM_OF_LOSS_T": cfg.offboard_loss_timeout,
+            "COM_OBL_RC_ACT": 1.0 if cfg.offboard_loss_action == "hold" else 2.0,  # PX4: 1 Hold, 2 Land
+            "COM_DISARM_PRFLT": cfg.disarm_preflight,
+            "COM_DISARM_LAND": cfg.disarm_land,
+            "MIS_TAKEOFF_ALT": cfg.takeoff_altitude,
+            "MPC_LAND_SPEED": cfg.land_speed,
+        }
+        self.rates = {k: float(getattr(cfg.streams, k)) for k in STREAM_IDS.values()}
+        self._next = {k: 0.0 for k in self.rates}
+        self.mode = MODES["POSCTL"]
+        self.armed = False
+        self.armed_t = 0.0
+        self.took_off = False
+        self.landed_since: float | None = None
+        self.setpoint: dict | None = None
+        self.setpoint_t = -math.inf
+        self.setpoint_count = 0
+        self.hold_p = np.asarray(cfg.start, float).copy()
+        self.hold_yaw = cfg.start_yaw
+        self.takeoff_z = 0.0
+        self.home = np.asarray(cfg.start, float).copy()
+        self.battery = 100.0
+        self.events: list[str] = []
+        self.counters = {"commands": 0, "setpoints": 0, "unsupported": 0, "invalid": 0, "bad_data": 0}
+        self._wind = np.asarray(cfg.wind, float)
+        self._cmd = Command(thrust=vehicle.thrust_min)
+        self.plant.reset(State.from_euler(self.home, [0, 0, 0], [0.0, 0.0, cfg.start_yaw]), thrust=vehicle.thrust_min)
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES.get(self.mode, f"{self.mode}")
+
+    @property
+    def prearm_ok(self) -> bool:
+        return not self.cfg.prearm_failure
+
+    @property
+    def hover_throttle(self) -> float:
+        return float(self.params["MPC_THR_HOVER"])
+
+    def offboard_alive(self, now: float | None = None) -> bool:
+        """True when an offboard setpoint arrived within COM_OF_LOSS_T."""
+        now = self.t if now is None else now
+        return now - self.setpoint_t <= self.params["COM_OF_LOSS_T"]
+
+    @property
+    def landed(self) -> bool:
+        s = self.plant.state
+        return bool(self.plant.landed or (s.p[2] - self.home[2] < 0.05 and abs(s.v[2]) < 0.1 and not self.took_off))
+
+    def landed_state(self) -> int:
+        if self.landed:
+            return M.MAV_LANDED_STATE_ON_GROUND
+        if self.mode == MODES["AUTO.LAND"]:
+            return M.MAV_LANDED_STATE_LANDING
+        if self.mode == MODES["AUTO.TAKEOFF"]:
+            return M.MAV_LANDED_STATE_TAKEOFF
+        return M.MAV_LANDED_STATE_IN_AIR
+
+    def statustext(self, severity: int, text: str) -> None:
+        self.events.append(text)
+        if self.link.is_open:
+            self.link.send(self.link.mav.statustext_encode(severity, text[:50].encode()))
+
+    def _set_mode(self, name: str, why: str = "") -> None:
+        if MODES[name] == self.mode:
+            return
+        s = self.plant.state
+        if name in ("AUTO.LOITER", "POSCTL", "MANUAL", "AUTO.LAND"):
+            self.hold_p = s.p.copy()
+            self.hold_yaw = float(s.euler[2])
+        self.mode = MODES[name]
+        if why:
+            self.statustext(M.MAV_SEVERITY_WARNING, why)
+
+    def _disarm(self, why: str) -> None:
+        if self.armed:
+            self.armed = False
+            self.took_off = False
+            self.landed_since = None
+            self.statustext(M.MAV_SEVERITY_INFO, why)
+            if self.mode == MODES["AUTO.LAND"] or self.mode == MODES["AUTO.TAKEOFF"]:
+                self.mode = MODES["AUTO.LOITER"]
+
+    # ------------------------------------------------------------------ main loop
+    def open(self) -> None:
+        self.link.open()
+
+    def close(self) -> None:
+        self.link.close()
+
+    def update(self, now: float) -> None:
+        """Handle incoming messages, advance the plant to ``now`` [s since boot], apply the rules, stream."""
+        if not self.link.is_open:
+            try:
+                self.link.open()
+            except OSError as e:
+                self.events.append(f"link open failed: {e}")
+        for m in self.link.poll():
+            try:
+                self._handle(m)
+            except Exception as e:  # noqa: BLE001 - a malformed message never stops the vehicle
+                self.counters["invalid"] += 1
+                self.events.append(f"ignored {m.get_type()}: {e}")
+        steps = int(math.floor((now - self.t) / self.dt + 1e-9))
+        if steps > int(0.5 / self.dt):  # fell far behind (paused process): skip instead of spiralling
+            self.t = now - 0.5
+            steps = int(0.5 / self.dt)
+        for _ in range(max(steps, 0)):
+            self._rules()
+            self._cmd = self._control()
+            self.plant.step(self._cmd, self._wind, self.dt)
+            self.t = round(self.t + self.dt, 9)
+            if self.armed:
+                self.battery = max(self.battery - self.cfg.battery_drain * self.dt, 0.0)
+        self._streams()
+
+    # ------------------------------------------------------------------ rules and control
+    def _rules(self) -> None:
+        t = self.t
+        landed = self.landed
+        if self.armed and not landed:
+            self.took_off = True
+        if self.mode == MODES["OFFBOARD"] and not self.offboard_alive(t):
+            action = "AUTO.LOITER" if self.params["COM_OBL_RC_ACT"] < 1.5 else "AUTO.LAND"
+            self._set_mode(action, f"Failsafe: offboard signal lost, {'Hold' if action == 'AUTO.LOITER' else 'Land'}")
+        if self.armed and not self.took_off and t - self.armed_t > self.params["COM_DISARM_PRFLT"] \
+                and self.mode != MODES["AUTO.TAKEOFF"]:
+            self._disarm("Disarmed: no takeoff (auto disarm)")
+        if self.armed and self.took_off and landed:
+            if self.landed_since is None:
+                self.landed_since = t
+            elif t - self.landed_since > self.params["COM_DISARM_LAND"]:
+                self._disarm("Landing detected, disarmed")
+        else:
+            self.landed_since = None
+        if self.mode == MODES["AUTO.TAKEOFF"] and self.armed:
+            if self.plant.state.p[2] >= self.takeoff_z - 0.1:
+                self.hold_p[2] = self.takeoff_z
+                self.mode = MODES["AUTO.LOITER"]
+                self.statustext(M.MAV_SEVERITY_INFO, "Takeoff complete, holding")
+
+    def _control(self) -> Command:
+        vp, g, s = self.vp, self.cfg.gains, self.plant.state
+        idle = Command(thrust=vp.thrust_min, t=self.t)
+        if not self.armed:
+            return idle
+        if self.mode == MODES["OFFBOARD"] and self.setpoint is not None:
+            sp = self.setpoint
+            thrust = self._cmd.thrust if sp["type_mask"] & THROTTLE_IGNORE else \
+                throttle_to_thrust(sp["thrust"], vp, self.hover_throttle)
+            rates_flu = frames.frd_to_flu(sp["rates_frd"])
+            if sp["type_mask"] & ATTITUDE_IGNORE:
+                return Command(thrust=thrust, rates=rates_flu, t=self.t)
+            return attitude_command(s, sp["q_flu_enu"], thrust, vp, g, rates_ff=rates_flu, t=self.t)
+        if self.mode == MODES["AUTO.TAKEOFF"]:
+            return hold_command(s, [self.hold_p[0], self.hold_p[1], self.takeoff_z], np.zeros(3), self.hold_yaw,
+                                vp, g, self.t)
+        if self.landed and self.mode != MODES["OFFBOARD"]:
+            return idle  # armed on the ground, sticks centred: motors at idle
+        if self.mode == MODES["AUTO.LAND"]:
+            ref = np.array([self.hold_p[0], self.hold_p[1], s.p[2]])
+            return hold_command(s, ref, [0.0, 0.0, -self.params["MPC_LAND_SPEED"]], self.hold_yaw, vp, g, self.t)
+        return hold_command(s, self.hold_p, np.zeros(3), self.hold_yaw, vp, g, self.t)
+
+    # ------------------------------------------------------------------ incoming
+    def _for_me(self, m, ts_field="target_system", tc_field="target_component") -> bool:
+        ts = getattr(m, ts_field, 0)
+        tc = getattr(m, tc_field, 0)
+        return ts in (0, self.cfg.system_id) and tc in (0, self.cfg.component_id)
+
+    def _handle(self, m) -> None:
+        typ = m.get_type()
+        if typ == "BAD_DATA":
+            self.counters["bad_data"] += 1
+            return
+        if m.get_srcSystem() == self.cfg.system_id and m.get_srcComponent() == self.cfg.component_id:
+            return  # our own echo
+        if typ == "SET_ATTITUDE_TARGET":
+            if self._for_me(m):
+                self._on_attitude_target(m)
+        elif typ in ("COMMAND_LONG", "COMMAND_INT"):
+            if self._for_me(m):
+                self._on_command(m)
+        elif typ == "SET_MODE":
+            if m.target_system == self.cfg.system_id:
+                ok, reason = self._request_mode(*decode_custom_mode(m.custom_mode))
+                if not ok:
+                    self.statustext(M.MAV_SEVERITY_CRITICAL, reason)
+        elif typ in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            if self._for_me(m):
+                self._on_param(m)
+        elif typ in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ACTUATOR_CONTROL_TARGET"):
+            self.counters["unsupported"] += 1
+
+    def _on_attitude_target(self, m) -> None:
+        vals = [m.thrust, m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate]
+        if not np.all(np.isfinite(vals)):
+            self.counters["invalid"] += 1
+            return
+        q_wxyz = np.asarray(m.q, float)
+        if not m.type_mask & ATTITUDE_IGNORE:
+            if not np.all(np.isfinite(q_wxyz)) or abs(np.linalg.norm(q_wxyz) - 1.0) > 0.05:
+                self.counters["invalid"] += 1
+                return
+            q_flu_enu = frames.quat_ned_frd_to_enu_flu(np.r_[q_wxyz[1:], q_wxyz[0]])
+        else:
+            q_flu_enu = np.array([0.0, 0.0, 0.0, 1.0])
+        self.setpoint = dict(type_mask=int(m.type_mask), thrust=float(m.thrust), q_flu_enu=q_flu_enu,
+                             rates_frd=np.array(vals[1:], float))
+        self.setpoint_t = self.t
+        self.setpoint_count += 1
+        self.counters["setpoints"] += 1
+
+    def _ack(self, m, command: int, result: int) -> None:
+        self.link.send(self.link.mav.command_ack_encode(command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))
+
+    def _request_mode(self, main: int, sub: int) -> tuple[bool, str]:
+        name = MODE_NAMES.get((main, sub if main == MAIN_AUTO else 0))
+        if name is None:
+            return False, f"Mode {main}/{sub} not supported"
+        if name == "OFFBOARD" and not self.offboard_alive():
+            return False, "Switching to Offboard is currently not available"
+        if name == "AUTO.TAKEOFF":
+            if not self.armed:
+                return False, "Takeoff denied: disarmed"
+            self.takeoff_z = self.home[2] + self.params["MIS_TAKEOFF_ALT"]
+            self.hold_p = self.plant.state.p.copy()
+        self._set_mode(name)
+        return True, ""
+
+    def _on_command(self, m) -> None:
+        self.counters["commands"] += 1
+        cmd = m.command
+        p = [m.param1, m.param2, m.param3, m.param4]
+        p7 = m.z if m.get_type() == "COMMAND_INT" else m.param7
+        A, DENY, TEMP, UNSUP = (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_TEMPORARILY_REJECTED,
+                                M.MAV_RESULT_UNSUPPORTED)
+        if cmd == M.MAV_CMD_DO_SET_MODE:
+            if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                self._ack(m, cmd, DENY)
+                return
+            ok, reason = self._request_mode(int(p[1]), int(p[2]))
+            if not ok:
+                self.statustext(M.MAV_SEVERITY_CRITICAL, reason)
+            self._ack(m, cmd, A if ok else DENY)
+        elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            force = int(round(p[1])) == FORCE_MAGIC
+            if p[0] > 0.5:
+                reason = self._arm_check() if not force else ""
+                if reason:
+                    self.statustext(M.MAV_SEVERITY_CRITICAL, reason)
+                    self._ack(m, cmd, TEMP)
+                    return
+                if not self.armed:
+                    self.armed, self.armed_t, self.took_off = True, self.t, False
+                    self.hold_p = self.plant.state.p.copy()
+                    self.statustext(M.MAV_SEVERITY_INFO, "Armed by external command")
+                self._ack(m, cmd, A)
+            else:
+                if self.armed and not self.landed and not force:
+                    self.statustext(M.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
+                    self._ack(m, cmd, DENY)
+                    return
+                self._disarm("Disarmed by external command")
+                self._ack(m, cmd, A)
+        elif cmd == M.MAV_CMD_NAV_TAKEOFF:
+            if not self.armed:
+                self.statustext(M.MAV_SEVERITY_CRITICAL, "Takeoff denied: disarmed")
+                self._ack(m, cmd, TEMP)
+                return
+            alt = (p7 - self.cfg.home_alt) if math.isfinite(p7) else self.params["MIS_TAKEOFF_ALT"]
+            if not alt > 0.5:
+                self._ack(m, cmd, DENY)
+                return
+            self.hold_p = self.plant.state.p.copy()
+            self.takeoff_z = self.home[2] + alt
+            self.mode = MODES["AUTO.TAKEOFF"]
+            self._ack(m, cmd, A)
+        elif cmd == M.MAV_CMD_NAV_LAND:
+            self._set_mode("AUTO.LAND")
+            self._ack(m, cmd, A)
+        elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            name = STREAM_IDS.get(int(p[0]))
+            if name is None:
+                self._ack(m, cmd, UNSUP)
+                return
+            iv = p[1]
+            if iv == 0:
+                self.rates[name] = float(getattr(self.cfg.streams, name))
+            else:
+                self.rates[name] = 0.0 if iv < 0 else min(1e6 / iv, self.cfg.rate_hz)
+            self._ack(m, cmd, A)
+        elif cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
+            msg_id = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd != M.MAV_CMD_REQUEST_MESSAGE else int(p[0])
+            if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+                self._ack(m, cmd, A)
+                self._send_autopilot_version()
+            elif msg_id in STREAM_IDS:
+                self._ack(m, cmd, A)
+                self._send(STREAM_IDS[msg_id])
+            else:
+                self._ack(m, cmd, UNSUP)
+        else:
+            self.counters["unsupported"] += 1
+            self._ack(m, cmd, UNSUP)
+
+    def _arm_check(self) -> str:
+        if not self.prearm_ok:
+            return f"Preflight Fail: {self.cfg.prearm_failure}"
+        if self.mode == MODES["OFFBOARD"] and not self.offboard_alive():
+            return "Arming denied: offboard signal lost"
+        if self.mode == MODES["AUTO.LAND"]:
+            return "Arming denied: Land mode"
+        if self.plant.crashed:
+            return "Arming denied: vehicle crashed"
+        return ""
+
+    def _on_param(self, m) -> None:
+        names = list(self.params)
+        typ = m.get_type()
+        if typ == "PARAM_REQUEST_LIST":
+            for i, n in enumerate(names):
+                self._param_value(n, i)
+            return
+        pid = m.param_id.decode(errors="ignore") if isinstance(m.param_id, bytes) else str(m.param_id)
+        pid = pid.rstrip("\x00")
+        if typ == "PARAM_REQUEST_READ" and m.param_index >= 0:
+            if m.param_index < len(names):
+                self._param_value(names[m.param_index], m.param_index)
+            return
+        if pid not in self.params:
+            return  # PX4 stays silent for unknown parameters
+        if typ == "PARAM_SET":
+            val = float(m.param_value)
+            if pid == "MPC_THR_HOVER" and not 0.0 < val < 1.0 or not math.isfinite(val):
+                self.statustext(M.MAV_SEVERITY_WARNING, f"{pid}: value {val} rejected")
+            else:
+                self.params[pid] = val
+        self._param_value(pid, names.index(pid))
+
+    def _param_value(self, name: str, index: int) -> None:
+        self.link.send(self.link.mav.param_value_encode(name.encode(), float(self.params[name]),
+                                                         M.MAV_PARAM_TYPE_REAL32, len(self.params), index))
+
+    # ------------------------------------------------------------------ outgoing
+    def _streams(self) -> None:
+        for name, rate in self.rates.items():
+            if rate <= 0 or self.t < self._next[name]:
+                continue
+            self._next[name] = max(self._next[name] + 1.0 / rate, self.t)
+            self._send(name)
+
+    def _send(self, name: str) -> None:
+        mav, s = self.link.mav, self.plant.state
+        if mav is None:
+            return
+        ms, us = int(self.t * 1000) & 0xFFFFFFFF, int(self.t * 1e6)
+        R_nf = frames.rot_enu_flu_to_ned_frd(s.R)
+        q_nf = frames.rot_to_quat(R_nf)  # (x, y, z, w)
+        q_wxyz = [float(q_nf[3]), float(q_nf[0]), float(q_nf[1]), float(q_nf[2])]
+        w_frd = frames.flu_to_frd(s.w)
+        p_ned = frames.enu_to_ned(s.p - self.home)
+        v_ned = frames.enu_to_ned(s.v)
+        if name == "heartbeat":
+            base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
+            if self.mode[0] in (MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD):
+                base |= M.MAV_MODE_FLAG_GUIDED_ENABLED
+            if self.mode[0] == MAIN_AUTO:
+                base |= M.MAV_MODE_FLAG_AUTO_ENABLED
+            if self.armed:
+                base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+            status = M.MAV_STATE_ACTIVE if self.armed else M.MAV_STATE_STANDBY
+            self.link.send(mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
+                                                custom_mode(*self.mode), status, 3))
+        elif name == "sys_status":
+            health = SENSORS if self.prearm_ok else SENSORS & ~M.MAV_SYS_STATUS_PREARM_CHECK
+            self.link.send(mav.sys_status_encode(SENSORS, SENSORS, health, 200, int(self.cfg.battery_voltage * 1000),
+                                                 -1, int(round(self.battery)), 0, 0, 0, 0, 0, 0))
+        elif name == "extended_sys_state":
+            self.link.send(mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, self.landed_state()))
+        elif name == "home_position":
+            self.link.send(mav.home_position_encode(int(self.cfg.home_lat * 1e7), int(self.cfg.home_lon * 1e7),
+                                                    int(self.cfg.home_alt * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                                    0.0, 0.0, 0.0, us))
+        elif name == "attitude":
+            e = frames.rot_to_euler(R_nf)
+            self.link.send(mav.attitude_encode(ms, *map(float, e), *map(float, w_frd)))
+        elif name == "attitude_quaternion":
+            self.link.send(mav.attitude_quaternion_encode(ms, *q_wxyz, *map(float, w_frd)))
+        elif name == "local_position_ned":
+            self.link.send(mav.local_position_ned_encode(ms, *map(float, p_ned), *map(float, v_ned)))
+        elif name == "odometry":
+            v_frd = R_nf.T @ v_ned  # PX4 sends the velocity in the child (body FRD) frame
+            nan21 = [math.nan] + [0.0] * 20
+            self.link.send(mav.odometry_encode(us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, *map(float, p_ned),
+                                               q_wxyz, *map(float, v_frd), *map(float, w_frd), nan21, nan21, 0,
+                                               M.MAV_ESTIMATOR_TYPE_NAIVE, 100))
+        elif name == "global_position_int":
+            lat0 = math.radians(self.cfg.home_lat)
+            lat = self.cfg.home_lat + math.degrees(p_ned[0] / EARTH_RADIUS)
+            lon = self.cfg.home_lon + math.degrees(p_ned[1] / (EARTH_RADIUS * math.cos(lat0)))
+            hdg = int(round(math.degrees(frames.rot_to_euler(R_nf)[2]) % 360 * 100)) % 36000
+            self.link.send(mav.global_position_int_encode(
+                ms, int(lat * 1e7), int(lon * 1e7), int((self.cfg.home_alt - p_ned[2]) * 1000), int(-p_ned[2] * 1000),
+                int(v_ned[0] * 100), int(v_ned[1] * 100), int(v_ned[2] * 100), hdg))
+
+    def _send_autopilot_version(self) -> None:
+        caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
+        self.link.send(self.link.mav.autopilot_version_encode(caps, (1 << 24) | (15 << 16), 0, 0, 0, [0] * 8, [0] * 8,
+                                                              [0] * 8, 0, 0, 0x5EA1))
+
+    def status(self) -> dict:
+        """A snapshot for logs and tests."""
+        s = self.plant.state
+        return dict(t=self.t, mode=self.mode_name, armed=self.armed, landed=self.landed, position=s.p.tolist(),
+                    offboard_alive=self.offboard_alive(), setpoints=self.setpoint_count, counters=dict(self.counters),
+                    link=dict(rx=self.link.rx_messages, bad_data=self.link.rx_bad_data,
+                              bad_signature=self.link.rx_bad_signature))

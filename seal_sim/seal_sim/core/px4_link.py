@@ -1,0 +1,252 @@
+"""MAVLink 2 transport of the PX4-like endpoint (a copy of seal_controller's bridge transport, kept
+separate because packages never import each other's internals): connection URLs, byte I/O, parsing, signing (no ROS).
+
+URLs
+----
+* ``udpin:HOST:PORT``   listen on HOST:PORT (PX4 SITL's offboard link sends to 14540); replies go to
+  whoever sent to us last (pymavlink's UDP server behaviour).
+* ``udpout:HOST:PORT``  send to HOST:PORT from an ephemeral local port.
+* ``tcp:HOST:PORT``     TCP client (e.g. PX4 SITL's TCP port, a telemetry radio bridge).
+* ``serial:/dev/ttyACM0:921600`` or ``/dev/ttyACM0:921600``  serial port at a baud rate (hardware;
+  needs ``pyserial``). A bare ``DEVICE:BAUD`` is recognised when DEVICE starts with ``/dev/`` or
+  ``COM`` (pymavlink alone would read ``/dev/ttyACM0:921600`` as a UDP address).
+
+Security: a UDP/TCP host that is not a loopback address is refused unless ``allow_remote`` is
+set (binding ``0.0.0.0`` exposes the vehicle link to the network).
+
+Parsing uses a private ``pymavlink.dialects.v20.common.MAVLink`` object per link (MAVLink 2
+only, robust parsing): a datagram holding several messages yields them all; bytes that are not
+MAVLink, frames with a wrong CRC and frames with a bad or missing signature (when signing is on)
+come back as ``BAD_DATA`` messages whose ``reason`` says why. pymavlink's process-global dialect
+switching (``MAVLINK20``, ``mavutil.set_dialect``) is not used.
+
+Signing (MAVLink 2, 32-byte secret key): :func:`load_signing_key` reads it from a file or an
+environment variable, as 64 hex digits, 32 raw bytes, or a passphrase (then ``sha256(passphrase)``,
+the MAVProxy ``signing setup`` convention). The key is never logged or put in status output.
+"""
+from __future__ import annotations
+
+import hashlib
+import ipaddress
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+__all__ = ["LinkUrl", "parse_url", "load_signing_key", "MavlinkLink", "mavlink2"]
+
+
+@dataclass(frozen=True)
+class LinkUrl:
+    """A parsed connection URL: kind in {"udpin", "udpout", "tcp", "serial"}; host/port or device/baud."""
+
+    kind: str
+    host: str = ""
+    port: int = 0
+    device: str = ""
+    baud: int = 0
+
+    def __str__(self) -> str:
+        if self.kind == "serial":
+            return f"serial:{self.device}:{self.baud}"
+        return f"{self.kind}:{self.host}:{self.port}"
+
+
+def _is_loopback(host: str) -> bool:
+    if host in ("localhost",):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def parse_url(url: str, allow_remote: bool = False) -> LinkUrl:
+    """Parse a connection URL (see the module doc); ValueError with the reason on a bad one."""
+    if not isinstance(url, str) or not url.strip():
+        raise ValueError("connection URL is empty")
+    url = url.strip()
+    if url.startswith("serial:") or url.startswith("/dev/") or url.upper().startswith("COM"):
+        rest = url[len("serial:"):] if url.startswith("serial:") else url
+        dev, sep, baud = rest.rpartition(":")
+        if not sep or not dev or not baud.isdigit() or int(baud) <= 0:
+            raise ValueError(f"serial URL '{url}' must be 'serial:DEVICE:BAUD', e.g. serial:/dev/ttyACM0:921600")
+        return LinkUrl("serial", device=dev, baud=int(baud))
+    kind, sep, rest = url.partition(":")
+    if not sep or kind not in ("udpin", "udpout", "tcp"):
+        raise ValueError(f"connection URL '{url}': scheme must be udpin, udpout, tcp or serial")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"connection URL '{url}' must be '{kind}:HOST:PORT' with 0 < PORT < 65536")
+    if not allow_remote and not _is_loopback(host):
+        raise ValueError(f"connection URL '{url}': host '{host}' is not a loopback address; "
+                         "set allow_remote to expose the link beyond this machine")
+    return LinkUrl(kind, host=host, port=int(port))
+
+
+def load_signing_key(key_file: str = "", key_env: str = "") -> bytes | None:
+    """The 32-byte MAVLink 2 signing key from ``key_file`` or the environment variable ``key_env``.
+
+    Returns None when both are empty (signing off). The content may be 64 hex digits, exactly 32
+    raw bytes, or a passphrase (hashed with sha256). Raises ValueError naming the *source* (never
+    the key) when the file is unreadable, the variable unset or the content empty.
+    """
+    if key_file and key_env:
+        raise ValueError("give the signing key by file or by environment variable, not both")
+    if key_file:
+        try:
+            raw = Path(key_file).expanduser().read_bytes()
+        except OSError as e:
+            raise ValueError(f"signing key file '{key_file}' cannot be read: {e.strerror or e}") from None
+        source = f"signing key file '{key_file}'"
+    elif key_env:
+        val = os.environ.get(key_env)
+        if val is None:
+            raise ValueError(f"signing key environment variable '{key_env}' is not set")
+        raw = val.encode()
+        source = f"signing key variable '{key_env}'"
+    else:
+        return None
+    if len(raw) == 32 and not raw.isascii() or (len(raw) == 32 and any(b < 32 for b in raw)):
+        return bytes(raw)  # a binary key file (32 raw bytes)
+    text = raw.strip()
+    if not text:
+        raise ValueError(f"{source} is empty")
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    return hashlib.sha256(text).digest()  # a passphrase
+
+
+_EPOCH_2015 = 1420070400
+
+
+class MavlinkLink:
+    """One MAVLink 2 connection: open/close, non-blocking :meth:`poll`, :meth:`send`.
+
+    source_system/source_component: our ids in every frame we send. signing_key: 32 bytes or None;
+    with a key every outgoing frame is signed and incoming frames must carry a valid signature
+    (unsigned ones are rejected unless ``allow_unsigned``). Counters (``rx_bytes``, ``rx_messages``,
+    ``rx_bad_data``, ``rx_bad_signature``, ``tx_messages``, ``tx_errors``) are plain ints.
+    """
+
+    def __init__(self, url: str, source_system: int, source_component: int, *, allow_remote: bool = False,
+                 signing_key: bytes | None = None, allow_unsigned: bool = False, link_id: int = 0):
+        self.url = parse_url(url, allow_remote)
+        if not (1 <= source_system <= 255 and 0 <= source_component <= 255):
+            raise ValueError(f"MAVLink ids out of range: system {source_system}, component {source_component}")
+        if signing_key is not None and len(signing_key) != 32:
+            raise ValueError("a MAVLink 2 signing key has 32 bytes")
+        self.source_system, self.source_component = int(source_system), int(source_component)
+        self._key, self._allow_unsigned, self._link_id = signing_key, allow_unsigned, int(link_id)
+        self.conn = None
+        self.mav: mavlink2.MAVLink | None = None
+        self.rx_bytes = self.rx_messages = self.rx_bad_data = self.rx_bad_signature = 0
+        self.tx_messages = self.tx_errors = 0
+        self.last_error = ""
+
+    @property
+    def signing(self) -> bool:
+        return self._key is not None
+
+    @property
+    def is_open(self) -> bool:
+        return self.conn is not None
+
+    def open(self) -> None:
+        """Open the transport (idempotent). Raises OSError/ValueError with the reason."""
+        if self.conn is not None:
+            return
+        u = self.url
+        if u.kind == "serial":
+            try:
+                import serial  # noqa: F401 - pymavlink needs it for serial ports
+            except ImportError:
+                raise ValueError("serial links need the 'pyserial' package (pip install pyserial)") from None
+            conn = mavutil.mavserial(u.device, baud=u.baud, source_system=self.source_system,
+                                     source_component=self.source_component)
+        elif u.kind == "tcp":
+            conn = mavutil.mavtcp(f"{u.host}:{u.port}", source_system=self.source_system,
+                                  source_component=self.source_component, retries=0)
+        else:
+            conn = mavutil.mavudp(f"{u.host}:{u.port}", input=(u.kind == "udpin"),
+                                  source_system=self.source_system, source_component=self.source_component)
+        mav = mavlink2.MAVLink(conn, srcSystem=self.source_system, srcComponent=self.source_component)
+        mav.robust_parsing = True
+        if self._key is not None:
+            mav.signing.secret_key = self._key
+            mav.signing.sign_outgoing = True
+            mav.signing.link_id = self._link_id
+            mav.signing.timestamp = int(max(time.time() - _EPOCH_2015, 0) * 100_000)
+            mav.signing.allow_unsigned_callback = (lambda _mav, _msgid: True) if self._allow_unsigned else None
+        conn.mav = mav
+        self.conn, self.mav = conn, mav
+
+    def close(self) -> None:
+        if self.conn is not None:
+            try:
+                self.conn.close()
+            except OSError:
+                pass
+        self.conn = self.mav = None
+
+    def poll(self, max_reads: int = 400) -> list:
+        """All messages that arrived since the last call (BAD_DATA entries included; never blocks).
+
+        A transport error closes the link (``last_error`` says why) and returns what was parsed;
+        call :meth:`open` again to reconnect.
+        """
+        if self.conn is None:
+            return []
+        out = []
+        for _ in range(max_reads):
+            try:
+                data = self.conn.recv(4096)
+            except OSError as e:
+                self.last_error = f"receive failed: {e}"
+                self.close()
+                break
+            except Exception as e:  # noqa: BLE001 - pyserial raises its own SerialException
+                self.last_error = f"receive failed: {e}"
+                self.close()
+                break
+            if not data:
+                break
+            self.rx_bytes += len(data)
+            msgs = self.mav.parse_buffer(bytearray(data) if not isinstance(data, bytearray) else data)
+            for m in msgs or ():
+                self._count(m)
+                out.append(m)
+        return out
+
+    def _count(self, m) -> None:
+        if m.get_type() == "BAD_DATA":
+            if "signature" in str(getattr(m, "reason", "")).lower():
+                self.rx_bad_signature += 1
+            else:
+                self.rx_bad_data += 1
+        else:
+            self.rx_messages += 1
+
+    def send(self, msg) -> bool:
+        """Send one pymavlink message object (e.g. ``link.mav.heartbeat_encode(...)``); False if not sent."""
+        if self.conn is None:
+            return False
+        try:
+            self.mav.send(msg)
+            self.tx_messages += 1
+            return True
+        except Exception as e:  # noqa: BLE001 - a transport error must never escape into the node
+            self.tx_errors += 1
+            self.last_error = f"send failed: {e}"
+            return False
+
+    def send_raw(self, data: bytes) -> None:
+        """Write raw bytes on the transport (tests inject garbage and corrupted frames with it)."""
+        if self.conn is not None:
+            self.conn.write(bytes(data))
