@@ -174,6 +174,10 @@ class ObstacleArrays:
     waypoints: np.ndarray  # (N, 3) [x, y, cumulative arc length]
     moving_ids: list[int]
 
+    def packed(self) -> np.ndarray:
+        """The flat geometry array of :func:`seal_sim.core.plant.pack_geometry`."""
+        return _k.pack_geometry(self.boxes, self.cylinders, self.moving, self.waypoints)
+
 
 def pack(boxes: list[BoxSpec], cylinders: list[CylinderSpec], moving: list[MovingCylinderSpec]) -> ObstacleArrays:
     b = np.array([[*o.min, *o.max] for o in boxes], float).reshape(-1, 6)

@@ -299,7 +299,7 @@ def clearance(px, py, pz, t, boxes, cyls, mov, wp, tmp):
 def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, goal, goal_tol, res, work):
     """Advance the plant by dt [s] in nsub RK4 substeps and check the geometry after each substep.
 
-    x (14,) state (in place); flags (2,) int [landed, crashed] (in place); cmd (4,) [T N, p q r rad/s FLU];
+    x (14,) state (in place); flags (2,) [landed, crashed] as 0.0/1.0 (in place); cmd (4,) [T N, p q r rad/s FLU];
     wind (3,) air velocity [m/s world] held over dt; t0 [s] time at the start; prm (NPRM,);
     boxes (nb, 6); cyls (nc, 5) [cx, cy, r, zlo, zhi]; mov (nm, 8), wp (N, 3) (see moving_position);
     bounds (6,) [min xyz, max xyz] or empty to skip; goal (3,), goal_tol [m] (< 0: no goal);
@@ -325,18 +325,18 @@ def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, g
         t = t0 + (s + 1) * h
         # ground contact
         if x[2] <= gz:
-            if flags[0] == 0:
+            if flags[0] == 0.0:
                 speed = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5])
                 tilt_cos = 1 - 2 * (x[6] * x[6] + x[7] * x[7])  # R[2, 2]
                 if speed > prm[_P_LANDV] or tilt_cos < math.cos(prm[_P_LANDTILT]):
-                    flags[1] = 1
+                    flags[1] = 1.0
                     if math.isnan(res[R_CRASH_T]):
                         res[R_CRASH_T], res[R_CRASH_SPEED] = t, speed
-                flags[0] = 1
+                flags[0] = 1.0
             x[2] = gz
             x[3], x[4], x[5] = 0.0, 0.0, 0.0
-        elif flags[0] == 1 and x[2] > gz + 1e-6:
-            flags[0] = 0  # lifted off
+        elif flags[0] == 1.0 and x[2] > gz + 1e-6:
+            flags[0] = 0.0  # lifted off
         px, py, pz = x[0], x[1], x[2]
         g_cl = pz - gz
         if g_cl < res[R_GROUND_MIN]:
@@ -357,6 +357,51 @@ def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, g
                 res[R_GOAL_T] = t
 
 
+# layout of the single float buffer a Plant hands to the kernel (numba's dispatch costs
+# ~0.5 us per argument, so the per-tick call takes two arrays instead of seventeen)
+B_X, B_CMD, B_WIND, B_PRM = 0, 14, 18, 21
+B_RES = B_PRM + NPRM
+B_AERO = B_RES + NRES
+B_BOUNDS = B_AERO + 3
+B_GOAL = B_BOUNDS + 6
+B_T0, B_DT, B_NSUB, B_GOALTOL, B_HASBOUNDS = B_GOAL + 3, B_GOAL + 4, B_GOAL + 5, B_GOAL + 6, B_GOAL + 7
+B_FLAGS = B_GOAL + 8
+B_WORK = B_FLAGS + 2
+NBUF = B_WORK + 6 * NX
+
+
+def pack_geometry(boxes, cyls, mov, wp) -> np.ndarray:
+    """One flat array ``[nb, nc, nm, nw, boxes (nb*6), cyls (nc*5), mov (nm*8), wp (nw*3)]`` for :func:`tick_packed`."""
+    parts = [np.asarray(a, float).reshape(-1, k) for a, k in ((boxes, 6), (cyls, 5), (mov, 8), (wp, 3))]
+    head = np.array([p.shape[0] for p in parts], float)
+    return np.ascontiguousarray(np.concatenate([head] + [p.ravel() for p in parts]))
+
+
+EMPTY_GEOMETRY = pack_geometry(np.zeros((0, 6)), np.zeros((0, 5)), np.zeros((0, 8)), np.zeros((0, 3)))
+
+
+@njit(cache=True)
+def tick_packed(buf, geo):
+    """:func:`tick` on the Plant buffer layout (B_* offsets) and packed geometry; also updates the aero force."""
+    nb, nc, nm, nw = int(geo[0]), int(geo[1]), int(geo[2]), int(geo[3])
+    o = 4
+    boxes = geo[o:o + nb * 6].reshape((nb, 6))
+    o += nb * 6
+    cyls = geo[o:o + nc * 5].reshape((nc, 5))
+    o += nc * 5
+    mov = geo[o:o + nm * 8].reshape((nm, 8))
+    o += nm * 8
+    wp = geo[o:o + nw * 3].reshape((nw, 3))
+    x = buf[B_X:B_X + NX]
+    wind = buf[B_WIND:B_WIND + 3]
+    prm = buf[B_PRM:B_PRM + NPRM]
+    nbounds = 6 if buf[B_HASBOUNDS] > 0 else 0
+    tick(x, buf[B_FLAGS:B_FLAGS + 2], buf[B_CMD:B_CMD + 4], wind, buf[B_T0], buf[B_DT], int(buf[B_NSUB]), prm,
+         boxes, cyls, mov, wp, buf[B_BOUNDS:B_BOUNDS + nbounds], buf[B_GOAL:B_GOAL + 3], buf[B_GOALTOL],
+         buf[B_RES:B_RES + NRES], buf[B_WORK:B_WORK + 6 * NX].reshape((6, NX)))
+    aero_force(x, wind, prm, buf[B_AERO:B_AERO + 3])
+
+
 # --------------------------------------------------------------------------- numpy reference
 def plant_rhs_numpy(x, cmd, wind, params: PlantParams) -> np.ndarray:
     """Reference plant derivative (14,) in plain numpy (tests compare the kernel with it)."""
@@ -373,13 +418,6 @@ def plant_rhs_numpy(x, cmd, wind, params: PlantParams) -> np.ndarray:
     acc = (R[:, 2] * x[13] + F) / vp.mass - np.array([0.0, 0.0, vp.gravity])
     qdot = 0.5 * quat_multiply(x[6:10], np.r_[x[10:13], 0.0])
     return np.concatenate([x[3:6], acc, qdot, (w_c - x[10:13]) / params.rate_tau, [(T_c - x[13]) / params.thrust_tau]])
-
-
-_EMPTY6 = np.zeros((0, 6))
-_EMPTY5 = np.zeros((0, 5))
-_EMPTY8 = np.zeros((0, 8))
-_EMPTY3 = np.zeros((0, 3))
-_NOBOUNDS = np.zeros(0)
 
 
 def state_to_vector(state: State, thrust: float) -> np.ndarray:
@@ -416,14 +454,16 @@ class Plant:
     def __init__(self, params: PlantParams, seed: int = 0):
         self.params = params
         self.seed = int(seed)
-        self._prm = params.vector()
-        self._x = np.zeros(NX)
-        self._flags = np.zeros(2, dtype=np.int64)
-        self._cmd = np.zeros(4)
-        self._wind = np.zeros(3)
-        self._res = np.zeros(NRES)
-        self._work = np.zeros((6, NX))
-        self._aero = np.zeros(3)
+        self._buf = np.zeros(NBUF)
+        b = self._buf
+        self._prm = b[B_PRM:B_PRM + NPRM]
+        self._prm[:] = params.vector()
+        self._x = b[B_X:B_X + NX]
+        self._flags = b[B_FLAGS:B_FLAGS + 2]
+        self._cmd = b[B_CMD:B_CMD + 4]
+        self._wind = b[B_WIND:B_WIND + 3]
+        self._res = b[B_RES:B_RES + NRES]
+        self._aero = b[B_AERO:B_AERO + 3]
         self._t = 0.0
         self._nsub: dict[float, int] = {}
         self.reset(State(p=[0.0, 0.0, 1.0]))
@@ -507,16 +547,28 @@ class Plant:
         """Integrate dt [s] with the command and the air velocity wind (3,) [m/s, world] held."""
         self.step_checked(cmd, wind, dt)
 
-    def step_checked(self, cmd: Command, wind, dt: float, boxes=_EMPTY6, cyls=_EMPTY5, mov=_EMPTY8, wp=_EMPTY3,
-                     bounds=_NOBOUNDS, goal=None, goal_tol: float = -1.0) -> np.ndarray:
-        """:meth:`step` plus the geometric checks of :func:`tick` after every substep; returns its result vector
+    def step_checked(self, cmd: Command, wind, dt: float, geometry: np.ndarray = EMPTY_GEOMETRY,
+                     bounds=None, goal=None, goal_tol: float = -1.0) -> np.ndarray:
+        """:meth:`step` plus the geometric checks of :func:`tick` after every substep.
+
+        geometry: :func:`pack_geometry` of the obstacles; bounds (6,) [min xyz, max xyz] or None;
+        goal (3,) and goal_tol [m] or None. Returns the result vector
         (R_* slots; a view the next step overwrites)."""
         self._load(cmd, wind, dt)
-        g = self._wind if goal is None else goal
-        tick(self._x, self._flags, self._cmd, self._wind, self._t, dt, self.substeps(dt), self._prm,
-             boxes, cyls, mov, wp, bounds, g, goal_tol if goal is not None else -1.0, self._res, self._work)
+        b = self._buf
+        b[B_T0], b[B_DT], b[B_NSUB] = self._t, dt, self.substeps(dt)
+        if bounds is None:
+            b[B_HASBOUNDS] = 0.0
+        else:
+            b[B_HASBOUNDS] = 1.0
+            b[B_BOUNDS:B_BOUNDS + 6] = bounds
+        if goal is None:
+            b[B_GOALTOL] = -1.0
+        else:
+            b[B_GOAL:B_GOAL + 3] = goal
+            b[B_GOALTOL] = goal_tol
+        tick_packed(b, geometry)
         self._t = round(self._t + dt, 9)  # whole nanoseconds: no drift of the clock over long runs
-        aero_force(self._x, self._wind, self._prm, self._aero)
         if not math.isfinite(float(self._x.sum())):
             raise FloatingPointError(f"plant state became non-finite at t = {self._t} s: {self._x}")
         return self._res

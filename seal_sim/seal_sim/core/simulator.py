@@ -70,6 +70,7 @@ class Simulator:
         self.radius = self.params.vehicle.radius
         self.plant = Plant(self.params, seed=self.seed)
         self.arrays = scenario.arrays()
+        self._geometry = self.arrays.packed()
         lo, hi = scenario.bounds
         self._bounds = np.r_[lo, hi]
         self._goals = [np.asarray(g, float) for g in scenario.goals]
@@ -126,9 +127,7 @@ class Simulator:
             res = None
         else:
             goal = self._goals[self.goal_index] if self.goal_index < len(self._goals) else None
-            a = self.arrays
-            res = p.step_checked(cmd, self._wind_now, dt, a.boxes, a.cylinders, a.moving, a.waypoints,
-                                 self._bounds, goal, self.scenario.goal_tolerance)
+            res = p.step_checked(cmd, self._wind_now, dt, self._geometry, self._bounds, goal, self.scenario.goal_tolerance)
         self.wind.step(dt)
         self._wind_now = self.wind.velocity(p._x[0:3])
         if res is not None:

@@ -1,0 +1,82 @@
+"""Simulator speed: simulated seconds per wall second (plant + wind + collision checks, no ROS).
+
+Runs ``Simulator.step`` (10 ms ticks, RK4 substeps at the plant rate, exact geometric checks
+after every substep against every obstacle, wind field + turbulence, odometry model) on a
+forest scenario with about ``--cylinders`` static cylinders and the scenario's moving
+obstacles, with a slowly varying command, and also times the compiled tick kernel alone.
+
+Last stdout line (``--json``): ``{"plant_hz", "real_time_factor", "steps_per_s", ...}``.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+
+def add_arguments(parser):
+    parser.add_argument("--scenario", default="forest_wind", help="scenario name or path")
+    parser.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per repetition")
+    parser.add_argument("--repeats", type=int, default=3, help="repetitions (the best is reported)")
+    parser.add_argument("--cylinders", type=int, default=60, help="static cylinders to generate (0: the scenario's own map)")
+    parser.add_argument("--dt", type=float, default=0.01, help="simulator tick [s]")
+
+
+def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, cylinders: int = 60,
+        dt: float = 0.01, **_) -> dict:
+    from seal_msgs_py.types import Command
+    from seal_sim.core.scenario import load_scenario
+    from seal_sim.core.simulator import Simulator
+
+    ov = {"stop_on_collision": False, "stop_at_goal": False, "time_limit": 1e9}
+    if cylinders > 0:
+        ov.update({"map.min": [-50.0, -50.0, 0.0], "map.max": [50.0, 50.0, 10.0],
+                   "obstacles.random": {"seed": 5, "region_min": [-8.0, -8.0], "region_max": [8.0, 8.0],
+                                        "density": cylinders / 256.0, "box_fraction": 0.0, "min_gap": 0.3,
+                                        "radius": [0.2, 0.4], "keep_clear": 0.6},
+                   "start.position": [0.0, 0.0, 1.5], "goals": []})
+    sc = load_scenario(scenario, ov)
+    t0 = time.perf_counter()
+    sim = Simulator(sc, seed=1)
+    vp = sc.plant_params.vehicle
+    n_steps = int(round(seconds / dt))
+    # a gentle, varying command so the vehicle moves about (precomputed: no cost inside the loop)
+    k = np.arange(n_steps)
+    cmds = [Command(thrust=vp.hover_thrust * (1.0 + 0.02 * np.sin(0.01 * i)),
+                    rates=[0.3 * np.sin(0.013 * i), 0.3 * np.cos(0.011 * i), 0.1]) for i in k]
+    sim.step(cmds[0], dt)  # first call (compiled code loaded from cache or compiled)
+    first_call = time.perf_counter() - t0
+    best = np.inf
+    for r in range(repeats):
+        sim.reset()
+        t = time.perf_counter()
+        for c in cmds:
+            sim.step(c, dt)
+        el = time.perf_counter() - t
+        best = min(best, el)
+        print(f"repeat {r + 1}/{repeats}: {seconds / el:.0f}x real time", file=sys.stderr)
+    # the compiled tick alone (plant + geometry, no wind/odometry/event bookkeeping)
+    p, a = sim.plant, sim.arrays
+    wind = np.array([0.0, 3.0, 0.0])
+    bounds = np.r_[sim.bounds[0], sim.bounds[1]]
+    geo = a.packed()
+    sim.reset()
+    t = time.perf_counter()
+    for c in cmds:
+        p.step_checked(c, wind, dt, geo, bounds)
+    kernel = time.perf_counter() - t
+    n_obs = a.boxes.shape[0] + a.cylinders.shape[0] + a.moving.shape[0]
+    return {
+        "plant_hz": float(sc.plant_params.rate_hz),
+        "real_time_factor": round(seconds / best, 1),
+        "steps_per_s": round(n_steps / best, 1),
+        "substeps_per_tick": p.substeps(dt),
+        "us_per_tick": round(best / n_steps * 1e6, 2),
+        "kernel_real_time_factor": round(seconds / kernel, 1),
+        "n_obstacles": int(n_obs),
+        "first_call_s": round(first_call, 3),
+        "simulated_s": seconds,
+        "scenario": sc.name,
+        "note": "wall time on a shared 2-core machine (other jobs running); best of the repeats",
+    }
