@@ -1,0 +1,236 @@
+"""Planning comparison (paper Table I): SEAL (FRS on) vs the fixed-clearance baseline in wind.
+
+The baseline is the same planner with the FRS off (fixed clearance r_ego + d_s): it stands
+in for EGO-Planner-v2, which is C++/ROS 1 and not run here. Both fly with the NMPC and the
+GPIO observer, as in the paper.
+
+Set-up (fixed from first principles, not tuned toward the paper's numbers): the
+``forest_wind`` scenario of seal_sim (30 m x 16 m, seeded random boxes and cylinders, start
+and goal 27 m apart, 60 s limit), a wind field over the whole map along +y with mean 3.5,
+5 and 6.5 m/s and per-axis turbulence variance 1 m^2/s^2 (Gauss-Markov, tau 1 s). Trial i
+of every condition uses map seed 100 + i and run seed i (turbulence, odometry noise), so
+both methods meet the same maps and the same wind realisations. Success = goal reached
+without collision within the time limit; a timeout is a run that neither collided nor
+arrived.
+
+Each finished trial is appended to ``<out>/planning_trials.jsonl``; a rerun with the same
+``--out`` skips the trials already there (resume after an interruption). ``--jobs N`` runs
+trials in N processes; ``--backend ray [--address ADDR]`` runs them as Ray tasks (Ray is an
+optional extra: ``pip install 'ray[default]'``). Prints the table; ``--json`` prints the
+summary object last; writes ``planning.json`` and ``planning.png`` (success bars + one
+6.5 m/s flight of each method in XY, like the paper's Fig. 7).
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+WINDS = (3.5, 5.0, 6.5)
+METHODS = ("seal", "baseline")
+TRIAL_KEYS = ("success", "collision", "reached_goal", "time_s", "min_clearance_m", "tracking_err_avg_m", "frs_coverage", "replans")
+
+
+def trial_overrides(wind: float, sigma2: float, i: int) -> dict:
+    return {"wind.mean": [0.0, float(wind), 0.0], "wind.sigma2": float(sigma2), "obstacles.random.seed": 100 + i}
+
+
+def run_trial(spec: dict) -> dict:
+    """One flight; ``spec`` = {scenario, wind, sigma2, method, trial}. Returns a JSON-able record."""
+    sys.path.insert(0, str(HERE))
+    import closed_loop
+
+    r = closed_loop.fly(spec["scenario"], planner=spec["method"], use_observer=True, seed=spec["trial"],
+                        overrides=trial_overrides(spec["wind"], spec["sigma2"], spec["trial"]))
+    rec = {k: spec[k] for k in ("scenario", "wind", "sigma2", "method", "trial")}
+    rec.update({k: r[k] for k in TRIAL_KEYS})
+    rec["timeout"] = not r["collision"] and not r["reached_goal"]
+    rec["wall_s"] = r["wall_s"]
+    rec["plan_ms_p99"] = r["plan_ms_p99"]
+    return rec
+
+
+def _key(rec) -> tuple:
+    return (rec["scenario"], float(rec["wind"]), float(rec["sigma2"]), rec["method"], int(rec["trial"]))
+
+
+def load_done(path: Path) -> dict:
+    done = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                rec = json.loads(line)
+                done[_key(rec)] = rec
+            except (json.JSONDecodeError, KeyError):
+                continue  # a line cut by an interruption: that trial runs again
+    return done
+
+
+def _execute(specs, jobs: int, backend: str, address: str | None):
+    """Yield trial records as they finish."""
+    if backend == "ray":
+        try:
+            import ray
+        except ImportError:
+            raise RuntimeError("--backend ray needs Ray: pip install 'ray[default]'") from None
+        started_here = not ray.is_initialized()
+        if started_here:
+            ray.init(address=address, num_cpus=None if address else max(jobs, 1), include_dashboard=False,
+                     runtime_env={"env_vars": {"PYTHONPATH": str(HERE)}} if address is None else None,
+                     ignore_reinit_error=True)
+        remote = ray.remote(run_trial)
+        pending = [remote.remote(s) for s in specs]
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                yield ray.get(ready[0])
+        finally:
+            if started_here:
+                ray.shutdown()
+    elif jobs > 1:
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as ex:
+            futs = [ex.submit(run_trial, s) for s in specs]
+            for f in cf.as_completed(futs):
+                yield f.result()
+    else:
+        for s in specs:
+            yield run_trial(s)
+
+
+def aggregate(records: list[dict], winds, sigma2: float, trials: int) -> dict:
+    conds = []
+    for w in winds:
+        c = {"wind_mps": float(w), "sigma2": float(sigma2)}
+        for m in METHODS:
+            rs = [r for r in records if float(r["wind"]) == float(w) and r["method"] == m]
+            n = len(rs)
+            clear = [r["min_clearance_m"] for r in rs if r["min_clearance_m"] is not None]
+            trk = [r["tracking_err_avg_m"] for r in rs if r["tracking_err_avg_m"] is not None]
+            cov = [r["frs_coverage"] for r in rs if r["frs_coverage"] is not None]
+            c[m] = {
+                "trials": n,
+                "success_rate": (sum(r["success"] for r in rs) / n) if n else None,
+                "collisions": sum(r["collision"] for r in rs),
+                "timeouts": sum(r["timeout"] for r in rs),
+                "min_clearance_m_p5": float(np.percentile(clear, 5)) if clear else None,
+                "tracking_err_avg_m": float(np.mean(trk)) if trk else None,
+                "frs_coverage": float(np.mean(cov)) if cov else None,
+                "time_s_avg": float(np.mean([r["time_s"] for r in rs if r["success"]])) if any(r["success"] for r in rs) else None,
+            }
+        conds.append(c)
+    return {"trials_per_condition": trials, "baseline_note": "baseline = same planner with FRS off (fixed clearance r_ego + d_s), "
+            "standing in for EGO-Planner-v2 (C++/ROS 1, not run here)", "conditions": conds}
+
+
+def print_table(summary: dict):
+    print("\nPlanning comparison (Table I style). Baseline = FRS off, stands in for EGO-Planner-v2.")
+    print(f"{'wind m/s':>8} {'method':>9} {'succ':>6} {'coll':>5} {'tout':>5} {'clear p5 m':>10} {'track m':>8} {'FRS cov':>8} {'time s':>7}")
+    f = lambda v, spec: "   n/a" if v is None else format(v, spec)  # noqa: E731
+    for c in summary["conditions"]:
+        for m in METHODS:
+            r = c[m]
+            print(f"{c['wind_mps']:>8.1f} {m:>9} {f(r['success_rate'], '6.2f')} {r['collisions']:>5} {r['timeouts']:>5} "
+                  f"{f(r['min_clearance_m_p5'], '10.3f')} {f(r['tracking_err_avg_m'], '8.3f')} {f(r['frs_coverage'], '8.2f')} "
+                  f"{f(r['time_s_avg'], '7.1f')}")
+
+
+def plot(summary: dict, out: Path, scenario: str, sigma2: float, wind_plot: float):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import closed_loop
+    import flight_report
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(17, 5), gridspec_kw={"width_ratios": [1, 1.4, 1.4]})
+    winds = [c["wind_mps"] for c in summary["conditions"]]
+    x = np.arange(len(winds))
+    for j, m in enumerate(METHODS):
+        vals = [c[m]["success_rate"] or 0.0 for c in summary["conditions"]]
+        axes[0].bar(x + (j - 0.5) * 0.38, vals, 0.38, label="SEAL (FRS)" if m == "seal" else "baseline (FRS off; for EGO-Planner-v2)")
+    axes[0].set_xticks(x, [f"{w:g} m/s" for w in winds])
+    axes[0].set_ylim(0, 1.05)
+    axes[0].set_ylabel("success rate")
+    axes[0].legend(fontsize=7, loc="lower left")
+    axes[0].set_title(f"success, sigma^2 = {sigma2:g} m^2/s^2")
+    for ax, m in zip(axes[1:], METHODS):
+        r = closed_loop.fly(scenario, planner=m, seed=0, overrides=trial_overrides(wind_plot, sigma2, 0), keep_trace=True)
+        path = out / f"_flight_{m}.png"
+        flight_report.plot_flight(path, r["scenario"], list(zip(r["trace"]["t"], r["trace"]["p"])), r["trajectories"][-1:],
+                                  {}, r["events"])
+        img = plt.imread(path)
+        path.unlink()
+        ax.imshow(img)
+        ax.axis("off")
+        ax.set_title(f"{m}: {wind_plot:g} m/s, trial 0: {'success' if r['success'] else 'FAILED'}")
+    fig.tight_layout()
+    fig.savefig(out / "planning.png", dpi=110)
+    plt.close(fig)
+
+
+def run(trials: int = 30, winds=WINDS, sigma2: float = 1.0, scenario: str = "forest_wind", out: str = "runs/planning",
+        jobs: int = 1, backend: str = "local", address: str | None = None, quick: bool = False, no_plot: bool = False) -> dict:
+    """Run (or resume) the comparison; returns the summary (keys of the issue)."""
+    if quick:
+        trials, winds = min(trials, 2), (6.5,)
+    winds = tuple(float(w) for w in winds)
+    if backend not in ("local", "ray"):
+        raise ValueError("backend must be 'local' or 'ray'")
+    outp = Path(out)
+    outp.mkdir(parents=True, exist_ok=True)
+    jsonl = outp / "planning_trials.jsonl"
+    done = load_done(jsonl)
+    specs = [{"scenario": scenario, "wind": w, "sigma2": float(sigma2), "method": m, "trial": i}
+             for w in winds for i in range(trials) for m in METHODS]
+    todo = [s for s in specs if _key(s) not in done]
+    t0 = time.time()
+    n_total, n_done = len(specs), len(specs) - len(todo)
+    print(f"[planning] {n_total} trials, {n_done} already in {jsonl}, {len(todo)} to run "
+          f"({backend}, jobs={jobs})", file=sys.stderr, flush=True)
+    with open(jsonl, "a") as f:
+        for rec in _execute(todo, jobs, backend, address):
+            f.write(json.dumps(rec) + "\n")
+            f.flush()
+            done[_key(rec)] = rec
+            n_done += 1
+            el = time.time() - t0
+            bar = "#" * int(30 * n_done / n_total)
+            print(f"\r[planning] [{bar:<30}] {n_done}/{n_total}  {rec['method']:>8} wind {rec['wind']:.1f} trial {rec['trial']:>2}: "
+                  f"{'ok ' if rec['success'] else 'FAIL'}  {el:.0f} s", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    records = [done[_key(s)] for s in specs]
+    summary = aggregate(records, winds, sigma2, trials)
+    (outp / "planning.json").write_text(json.dumps(summary, indent=2))
+    print_table(summary)
+    if not no_plot:
+        try:
+            plot(summary, outp, scenario, sigma2, max(winds))
+            print(f"plot: {outp / 'planning.png'}")
+        except Exception as e:  # noqa: BLE001 - the numbers stand without the picture
+            print(f"[planning] plot failed: {e}", file=sys.stderr)
+    return summary
+
+
+def add_arguments(p):
+    p.add_argument("--trials", type=int, default=30, help="trials per condition and method")
+    p.add_argument("--winds", type=float, nargs="+", default=list(WINDS), help="mean wind speeds along +y [m/s]")
+    p.add_argument("--sigma2", type=float, default=1.0, help="turbulence variance per axis [m^2/s^2]")
+    p.add_argument("--scenario", default="forest_wind")
+    p.add_argument("--out", default="runs/planning", help="folder for the JSONL, JSON and plot")
+    p.add_argument("--jobs", type=int, default=1, help="parallel processes")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
+    p.add_argument("--quick", action="store_true", help="CI-sized: 2 trials at 6.5 m/s")
+    p.add_argument("--no-plot", action="store_true")
