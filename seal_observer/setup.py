@@ -28,6 +28,7 @@ setup(
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [
+            "observer_node = seal_observer.observer_node:main",
         ],
     },
 )

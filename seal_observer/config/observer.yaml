@@ -17,7 +17,7 @@
     bound_sigma: 3.0          # [-] standard deviations of estimate noise in b_bar
     bound_cap: 10.0           # [N] b_bar <= this
     bound_warmup: 2.0         # [N] b_bar >= this until settled after a reset
-    settle_tolerance: 0.02    # [-] settled = force-step error below 2 % (t = 8.1 / lambda)
+    settle_tolerance: 0.02    # [-] settled = force-step error below 2 % (t = 7.89 / lambda)
     vehicle_config: ""        # vehicle YAML ("" = seal_msgs_py/config/vehicle.yaml)
     odom_timeout: 0.2         # [s] node: stale odometry
     cmd_timeout: 0.2          # [s] node: stale command

@@ -58,7 +58,7 @@ class ObserverConfig:
                                 doc="lower limit of the bound until the estimate has settled after a reset")
     settle_tolerance: float = param(0.02, unit="", gt=0.0, lt=1.0,
                                     doc="the estimate counts as settled when a force step's error is below this "
-                                        "fraction (settling time 8.1/lambda at 0.02)")
+                                        "fraction (settling time 7.89/lambda at 0.02)")
     # -- node only
     vehicle_config: str = param("", doc="vehicle YAML; empty = seal_msgs_py/config/vehicle.yaml")
     odom_timeout: float = param(0.2, unit="s", gt=0.0, doc="node: odometry older than this is stale")

@@ -10,7 +10,7 @@ Continuous time, one axis, true force ``F`` (N), estimate ``F_hat = z1``. From e
   ``|F_hat_dot| <= sup |F_dot|``).
 * after a force step the normalised error is ``e(t) = e^{-tau} (1 + tau - tau^2)``,
   ``tau = lam t``: a zero crossing at ``tau = 1.618`` and an overshoot of
-  ``5 e^{-3} = 24.9 %`` at ``tau = 3``; within 2 % from ``tau = 8.10`` (:func:`settling_time`).
+  ``5 e^{-3} = 24.9 %`` at ``tau = 3``; within 2 % from ``tau = 7.89`` (:func:`settling_time`).
 * lag bound: the error is ``e1 = g * F_dot`` with ``g(t) = e^{-lam t}(1 + lam t - lam^2 t^2)``,
   so ``|e1| <= (LAG_L1 / lam) sup |F_dot|`` with ``LAG_L1 = int |g| lam dt = 2 (phi + phi^2) e^{-phi}``
   = 1.680 (``phi`` = golden ratio), for every force whose rate is bounded (after transients).

@@ -1,0 +1,127 @@
+"""``observer_node``: the GPIO wind-force observer as a ROS 2 node (thin adapter over ``core.gpio``).
+
+Subscribes ``/seal/odom`` (nav_msgs/Odometry; velocity, attitude, stamp) and ``/seal/cmd``
+(geometry_msgs/TwistStamped; the applied collective thrust). For every odometry message
+with a fresh command it updates the observer and publishes, with the odometry's stamp,
+``/seal/disturbance`` (WrenchStamped, force = F_hat [N, world]) and
+``/seal/disturbance/rate_bound`` (WrenchStamped, force = F_hat_dot [N/s], torque = b_bar [N])
+through ``seal_msgs_py.convert.disturbance_to_msgs``.
+
+Staleness is judged on the node clock (simulated time with ``use_sim_time``) by the
+receipt time of the inputs: no command within ``cmd_timeout`` -> no estimate is published
+(the thrust is unknown); no odometry within ``odom_timeout`` -> nothing to publish. Each is
+logged once per episode, and again once when the inputs are fresh. A bad message (NaN,
+wrong frame) is dropped and logged once. Parameters: ``config/observer.yaml`` (every key
+is a ROS parameter).
+"""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from geometry_msgs.msg import TwistStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from seal_msgs_py import convert, params, topics, vehicle
+
+from .core.config import NODE_NAME, ObserverConfig, default_config_path
+from .core.gpio import Gpio, Update
+
+
+class ObserverNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self.cfg = params.declare_node_config(self, ObserverConfig, default_config_path())
+        self.gpio = Gpio(self.cfg, vehicle.load_vehicle(self.cfg.vehicle_config or None))
+        self.cmd = None
+        self.cmd_rx = None  # node-clock receipt times [s]
+        self.odom_rx = None
+        self._said: set[str] = set()
+        sensor = convert.qos_profile(topics.SENSOR)
+        self.pub_force = self.create_publisher(WrenchStamped, topics.DISTURBANCE, sensor)
+        self.pub_rate = self.create_publisher(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, sensor)
+        self.create_subscription(Odometry, topics.ODOM, self.on_odom, sensor)
+        self.create_subscription(TwistStamped, topics.CMD, self.on_cmd, convert.qos_profile(topics.COMMAND))
+        self.create_timer(self.cfg.status_period, self.on_timer)
+        self.get_logger().info(f"GPIO observer: lambda = {self.gpio.lam} rad/s, mass = {self.gpio.mass} kg, "
+                               f"settling {self.gpio.settle_time:.2f} s")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _say_once(self, key: str, text: str, warn: bool = True):
+        if key not in self._said:
+            self._said.add(key)
+            (self.get_logger().warning if warn else self.get_logger().info)(text)
+
+    def _fresh(self, key: str, text: str):
+        if key in self._said:
+            self._said.discard(key)
+            self.get_logger().info(text)
+
+    def on_cmd(self, msg: TwistStamped):
+        try:
+            self.cmd = convert.msg_to_command(msg)
+        except ValueError as e:
+            self._say_once("bad_cmd", f"dropping bad command: {e}")
+            return
+        self.cmd_rx = self._now()
+
+    def on_odom(self, msg: Odometry):
+        now = self._now()
+        try:
+            state = convert.odometry_to_state(msg)
+        except ValueError as e:
+            self._say_once("bad_odom", f"dropping bad odometry: {e}")
+            return
+        self.odom_rx = now
+        if self.cmd is None or now - self.cmd_rx > self.cfg.cmd_timeout:
+            self._say_once("stale_cmd", f"no command on {topics.CMD} within {self.cfg.cmd_timeout} s: "
+                                        "not publishing disturbance estimates")
+            return
+        self._fresh("stale_cmd", "commands fresh again: estimating")
+        code = self.gpio.update_state(state, self.cmd.thrust)
+        if code < 0:
+            self._say_once(f"reject{int(code)}", f"odometry sample not used: {self.gpio.last_event}")
+            return
+        if code in (Update.RESET_GAP, Update.RESET_DIVERGED, Update.RESET_CLOCK):
+            self.get_logger().warning(self.gpio.last_event, throttle_duration_sec=5.0)
+        try:
+            force, rate_bound = convert.disturbance_to_msgs(self.gpio.disturbance())
+        except ValueError as e:  # cannot happen (the core clamps), but never publish NaN
+            self._say_once("nan", f"not publishing a non-finite estimate: {e}")
+            return
+        self.pub_force.publish(force)
+        self.pub_rate.publish(rate_bound)
+
+    def on_timer(self):
+        now = self._now()
+        if self.odom_rx is None or now - self.odom_rx > self.cfg.odom_timeout:
+            self._say_once("stale_odom", f"no odometry on {topics.ODOM} within {self.cfg.odom_timeout} s: "
+                                         "no disturbance estimates")
+        else:
+            self._fresh("stale_odom", "odometry fresh again")
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ObserverNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as e:  # configuration errors name the file and field
+        print(f"observer_node: {e}", file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
