@@ -190,8 +190,8 @@ class Nmpc:
             return False
         if np.any(w < a["lbx"] - 1e-6) or np.any(w > a["ubx"] + 1e-6):
             return False
-        g = self._res["g"]
-        return bool(np.all(np.isfinite(g))) and float(np.max(np.abs(g))) <= self.cfg.gap_tol
+        gaps = self._res["g"].reshape(self.N, self.ocp.ng_stage)[:, :NX]
+        return bool(np.all(np.isfinite(gaps))) and float(np.max(np.abs(gaps))) <= self.cfg.gap_tol
 
     def _shifted(self, t: float):
         """Previous solution shifted to ``t``: (X (N+1, 9), U (N, 4)) or None if unusable."""
