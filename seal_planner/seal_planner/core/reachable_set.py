@@ -1,0 +1,391 @@
+"""Forward reachable set (FRS) of the tracking error under a bounded disturbance (paper eqs. 3-8).
+
+Per constraint sample ``k`` (spaced ``delta`` [s] from the trajectory start) the error
+``e = x - x_ref`` (9,) = [position (m), velocity (m/s), ZYX Euler angles (rad)] obeys the linear
+system ``e_dot = Phi^k e + D w`` (eq. 3) with ``|w_i| <= b_bar_i`` [N] per world axis, and the set
+of reachable errors is bounded by the ellipsoid ``{e : e^T Q^-1 e <= 1}`` (shape matrix ``Q``).
+
+Linearisation (DESIGN.md §7)
+    The nominal state and input at each sample come from differential flatness
+    (:func:`seal_msgs_py.vehicle.flat_reference`) of the planned velocity, acceleration, jerk
+    and yaw *with the disturbance estimate* ``F_hat = disturbance.force`` included (the wind
+    tilts the vehicle and changes the thrust); ``F_hat`` is taken constant over the plan
+    (its rate is not extrapolated) and the yaw rate is the finite difference of the sampled yaw.
+    ``A, B, D`` are :func:`seal_msgs_py.vehicle.nominal_jacobians` there.
+
+Closed-loop surrogate of the NMPC: ``Phi^k = A^k + B^k K^k``
+    ``K`` is the continuous-time LQR gain (``scipy.linalg.solve_continuous_are``) of the hover
+    linearisation with NMPC-like diagonal weights on position, velocity, Euler angles and the
+    input ``u = [T, phi_dot, theta_dot, psi_dot]`` (:class:`FrsConfig`). It is computed once;
+    at a sample with yaw ``psi`` it is rotated, ``K^k = K_0 diag(Rz(psi), Rz(psi), I)^T``, which is
+    the exact LQR gain of hover at that yaw (the hover model and the weights are invariant under
+    a yaw rotation, hence equal x and y weights). ``A^k, B^k`` are the full linearisation at the
+    sample (tilt, thrust, drag, wind), so the closed loop sees the wind; solving a Riccati
+    equation per sample would cost ~0.2 ms each and is not done.
+
+Per-channel sets (eq. 5, as resolved in DESIGN.md §7)
+    ``X_i = int_0^delta e^{-Phi s} N_i e^{-Phi^T s} ds`` with ``N_i = delta b_bar_i^2 D_i D_i^T``
+    (the solution of ``Phi X + X Phi^T = N_i - e^{-Phi delta} N_i e^{-Phi^T delta}``), and
+    ``Q_i = X_i + epsilon delta^2 I``. ``D_i = e_{3+i} / m``, so ``N_i`` has rank one and
+    ``X_i = delta b_bar_i^2 / m^2 int y y^T ds`` with ``y(s) = e^{-Phi s} e_{3+i}``: the integral is
+    evaluated by 6-point Gauss-Legendre quadrature (relative error < 1e-9 for ``|Phi delta| <= 4``,
+    checked against a Van Loan block exponential in the tests), ``y`` and ``e^{Phi delta}`` by
+    Taylor series with scaling and squaring, all in one ``@njit`` kernel. A channel with
+    ``b_bar_i = 0`` has no disturbance and is left out (its ``epsilon`` term too), so a zero bound
+    with ``q0 = 0`` gives exactly ``r_ego``.
+
+Combination and propagation
+    Channels are summed with the trace-optimal Minkowski sum (eq. 4) into ``Q_d^k``; the error
+    ellipsoid propagates as ``Q(k+1) = e^{Phi^k delta} (Q(k) ⊕ Q_d^k) e^{Phi^k,T delta}`` (eqs. 6-8,
+    ``Q_0^k`` read as the previous error ellipsoid), with ``Q1 ⊕ Q2 = (1 + b/a) Q1 + (1 + a/b) Q2``,
+    ``a = sqrt(tr Q1)``, ``b = sqrt(tr Q2)`` (eq. 7; an empty operand drops out).
+    ``Q(0) = q0^2 I`` is the initial error (a ball of radius ``q0`` in the mixed units above).
+    Sample ``k`` is at time ``k delta``, so ``radii[0]`` is the initial error only.
+
+Radius
+    ``d_q^k = sqrt(lambda_max(Q_pp^k)) + r_ego`` [m] with ``Q_pp`` the position block (eq. 17 for a
+    spherical vehicle envelope of radius ``vehicle.radius``). The planner treats ``d_q^k`` as
+    constant within one optimisation (it depends on the trajectory only through the flat
+    states) and recomputes it between optimisation rounds / replans.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.linalg import solve_continuous_are
+from seal_msgs_py.params import param
+from seal_msgs_py.types import Disturbance
+from seal_msgs_py.vehicle import NX, VehicleParams, flat_reference, nominal_jacobians
+
+__all__ = ["FrsConfig", "ReachableSet", "hover_lqr_gain", "propagate_frs", "channel_shapes"]
+
+
+@dataclass(kw_only=True)
+class FrsConfig:
+    """Forward-reachable-set parameters (``frs`` section of the planner YAML)."""
+
+    enabled: bool = param(True, doc="compute the FRS; false = fixed radius r_ego (the baseline planner)")
+    delta: float = param(0.1, unit="s", gt=0.0, hi=1.0, doc="sample period of the constraint points and of the FRS")
+    epsilon: float = param(1e-4, unit="(state unit)^2/s^2", lo=0.0,
+                           doc="conservativeness: epsilon delta^2 I added to each active channel's shape (eq. 5)")
+    q0: float = param(0.0, unit="m | m/s | rad", lo=0.0, doc="radius of the initial error ball Q(0) = q0^2 I")
+    weight_position: list[float] = param([60.0, 60.0, 120.0], unit="1/m^2", length=3, gt=0.0,
+                                         doc="LQR weight on the position error (x = y required)")
+    weight_velocity: list[float] = param([8.0, 8.0, 12.0], unit="s^2/m^2", length=3, gt=0.0,
+                                         doc="LQR weight on the velocity error (x = y required)")
+    weight_euler: list[float] = param([2.0, 2.0, 2.0], unit="1/rad^2", length=3, gt=0.0,
+                                      doc="LQR weight on the roll, pitch, yaw error")
+    weight_input: list[float] = param([0.05, 0.5, 0.5, 0.5], unit="1/N^2 | s^2/rad^2", length=4, gt=0.0,
+                                      doc="LQR weight on thrust [N] and Euler rates [rad/s]")
+
+    def __post_init__(self):
+        for name in ("weight_position", "weight_velocity"):
+            w = getattr(self, name)
+            if w[0] != w[1]:
+                raise ValueError(f"{name}: x and y weights must be equal (the yaw-rotated hover gain needs it), got {w}")
+
+
+def hover_lqr_gain(config: FrsConfig, vehicle: VehicleParams) -> np.ndarray:
+    """LQR gain K (4, 9) of the hover linearisation at yaw 0: ``u - u_ref = K e``, ``Phi = A + B K`` Hurwitz."""
+    x = np.zeros(NX)
+    u = np.array([vehicle.hover_thrust, 0.0, 0.0, 0.0])
+    A, B, _ = nominal_jacobians(x, u, vehicle)
+    Qw = np.diag(np.concatenate([config.weight_position, config.weight_velocity, config.weight_euler]))
+    Rw = np.diag(config.weight_input)
+    P = solve_continuous_are(A, B, Qw, Rw)
+    K = -np.linalg.solve(Rw, B.T @ P)
+    if not np.all(np.linalg.eigvals(A + B @ K).real < 0):
+        raise ValueError("FRS: the hover LQR closed loop is not stable; check the frs weights")
+    return K
+
+
+# --------------------------------------------------------------------------- compiled kernel
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(6)
+_GL_NODES = np.ascontiguousarray((_GL_NODES + 1.0) / 2.0)  # on [0, 1]
+_GL_WEIGHTS = np.ascontiguousarray(_GL_WEIGHTS / 2.0)
+
+
+@njit(cache=True)
+def _matmul(A, B, out):
+    """out = A @ B for small dense matrices (no allocation; out must not alias A or B)."""
+    n, m = A.shape
+    p = B.shape[1]
+    for i in range(n):
+        for j in range(p):
+            s = 0.0
+            for k in range(m):
+                s += A[i, k] * B[k, j]
+            out[i, j] = s
+
+
+@njit(cache=True)
+def _expm_into(M, out, work1, work2):
+    """out = exp(M) (n, n): Taylor series of degree 12 after scaling |M|_1 <= 0.5 (error < 3e-14), then squaring."""
+    n = M.shape[0]
+    norm = 0.0
+    for j in range(n):
+        s = 0.0
+        for i in range(n):
+            s += abs(M[i, j])
+        norm = max(norm, s)
+    sq = 0
+    while norm > 0.5:
+        norm *= 0.5
+        sq += 1
+    scale = 0.5 ** sq
+    # Horner: E = I + A (I + A/2 (I + A/3 (...)))
+    for i in range(n):
+        for j in range(n):
+            work1[i, j] = 1.0 if i == j else 0.0
+    for k in range(12, 0, -1):
+        _matmul(M, work1, work2)
+        c = scale / k
+        for i in range(n):
+            for j in range(n):
+                work1[i, j] = work2[i, j] * c + (1.0 if i == j else 0.0)
+    for _ in range(sq):
+        _matmul(work1, work1, work2)
+        work1[:, :] = work2
+    out[:, :] = work1
+
+
+def _expm_taylor(M):
+    """exp(M) with the kernel's method (for tests)."""
+    M = np.ascontiguousarray(M, dtype=float)
+    out, w1, w2 = np.empty_like(M), np.empty_like(M), np.empty_like(M)
+    _expm_into(M, out, w1, w2)
+    return out
+
+
+@njit(cache=True)
+def _trace(Q):
+    s = 0.0
+    for i in range(Q.shape[0]):
+        s += Q[i, i]
+    return s
+
+
+@njit(cache=True)
+def _channel_shapes_into(Phi, dcols, bound, delta, epsilon, nodes, weights, Q, E, work1, work2, U, Y):
+    """Kernel of :func:`channel_shapes` writing into preallocated Q (3, n, n), E (n, n)."""
+    n = Phi.shape[0]
+    M = Phi * delta
+    _expm_into(M, E, work1, work2)
+    Q[:, :, :] = 0.0
+    active = False
+    for i in range(3):
+        if bound[i] > 0.0:
+            active = True
+    if not active:
+        return
+    # y(x delta) = e^{-Phi x delta} D = sum_k x^k U_k with U_k = (-M)^k D / k!  (Taylor in x on [0, 1])
+    nn = nodes.shape[0]
+    Y[:, :, :] = 0.0
+    U[:, :] = dcols
+    for j in range(nn):
+        Y[j, :, :] = U
+    unorm0 = 0.0
+    for r in range(n):
+        for c in range(3):
+            unorm0 = max(unorm0, abs(U[r, c]))
+    k = 0
+    while k < 80:
+        k += 1
+        unorm = 0.0
+        for r in range(n):
+            for c in range(3):
+                s = 0.0
+                for q in range(n):
+                    s -= M[r, q] * U[q, c]
+                work1[r, c] = s / k
+        for r in range(n):
+            for c in range(3):
+                U[r, c] = work1[r, c]
+                unorm = max(unorm, abs(U[r, c]))
+        for j in range(nn):
+            xk = nodes[j] ** k
+            for r in range(n):
+                for c in range(3):
+                    Y[j, r, c] += xk * U[r, c]
+        if unorm <= 1e-17 * unorm0:
+            break
+    for j in range(nn):
+        for i in range(3):
+            if bound[i] <= 0.0:
+                continue
+            cw = weights[j] * delta * delta * bound[i] * bound[i]  # quadrature weight * delta * (delta b^2 of N_i)
+            for r in range(n):
+                yr = Y[j, r, i] * cw
+                for q in range(n):
+                    Q[i, r, q] += yr * Y[j, q, i]
+    for i in range(3):
+        if bound[i] > 0.0:
+            for r in range(n):
+                Q[i, r, r] += epsilon * delta * delta
+
+
+def channel_shapes(Phi, dcols, bound, delta, epsilon, nodes=None, weights=None):
+    """Per-channel shapes Q_i (3, n, n) = X_i + epsilon delta^2 I and E = e^{Phi delta} (n, n) for one sample.
+
+    Phi (n, n); dcols (n, 3) the disturbance columns D_i; bound (3,) b_bar_i [N]. A channel with
+    a zero bound gets a zero matrix.
+    """
+    Phi = np.ascontiguousarray(Phi, dtype=float)
+    n = Phi.shape[0]
+    nodes = _GL_NODES if nodes is None else nodes
+    weights = _GL_WEIGHTS if weights is None else weights
+    Q, E = np.zeros((3, n, n)), np.zeros((n, n))
+    _channel_shapes_into(Phi, np.ascontiguousarray(dcols, dtype=float), np.asarray(bound, float), float(delta),
+                         float(epsilon), nodes, weights, Q, E, np.empty((n, n)), np.empty((n, n)),
+                         np.empty((n, 3)), np.empty((nodes.shape[0], n, 3)))
+    return Q, E
+
+
+@njit(cache=True)
+def propagate_frs(Phi, dcols, bound, delta, epsilon, q0, nodes, weights, out_shapes, out_full):
+    """Propagate the error ellipsoid over the K samples of Phi (K, n, n).
+
+    Fills out_full (K, n, n) with Q(k delta) and out_shapes (K, 3, 3) with its position block.
+    """
+    K = Phi.shape[0]
+    n = Phi.shape[1]
+    Qe = np.eye(n) * (q0 * q0)
+    Qc = np.zeros((3, n, n))
+    E = np.zeros((n, n))
+    Qd = np.zeros((n, n))
+    S = np.zeros((n, n))
+    T = np.zeros((n, n))
+    work1 = np.zeros((n, n))
+    work2 = np.zeros((n, n))
+    U = np.zeros((n, 3))
+    Y = np.zeros((nodes.shape[0], n, 3))
+    for k in range(K):
+        out_full[k] = Qe
+        out_shapes[k] = Qe[:3, :3]
+        if k == K - 1:
+            break
+        _channel_shapes_into(Phi[k], dcols, bound, delta, epsilon, nodes, weights, Qc, E, work1, work2, U, Y)
+        # eq. 4: trace-optimal Minkowski sum over the channels (channels without disturbance drop out)
+        ssum = 0.0
+        for i in range(3):
+            ssum += math.sqrt(max(_trace(Qc[i]), 0.0))
+        Qd[:, :] = 0.0
+        if ssum > 0.0:
+            for i in range(3):
+                ti = math.sqrt(max(_trace(Qc[i]), 0.0))
+                if ti > 0.0:
+                    Qd += Qc[i] * (ssum / ti)
+        # eq. 7: previous error (+) this step's disturbance set; an empty operand drops out
+        a = math.sqrt(max(_trace(Qe), 0.0))
+        b = math.sqrt(max(_trace(Qd), 0.0))
+        if a <= 0.0:
+            S[:, :] = Qd
+        elif b <= 0.0:
+            S[:, :] = Qe
+        else:
+            S[:, :] = (1.0 + b / a) * Qe + (1.0 + a / b) * Qd
+        # eq. 8: Q <- E S E^T (symmetrised)
+        _matmul(E, S, T)
+        for i in range(n):
+            for j in range(n):
+                s = 0.0
+                for q in range(n):
+                    s += T[i, q] * E[j, q]
+                work1[i, j] = s
+        for i in range(n):
+            for j in range(n):
+                Qe[i, j] = 0.5 * (work1[i, j] + work1[j, i])
+
+
+# --------------------------------------------------------------------------- public class
+class ReachableSet:
+    """FRS radii along a trajectory; see the module docstring for the model and its assumptions."""
+
+    def __init__(self, config: FrsConfig, vehicle: VehicleParams):
+        self.config = config
+        self.vehicle = vehicle
+        self.gain = hover_lqr_gain(config, vehicle)  # (4, 9) at yaw 0
+        self.last_shapes = np.zeros((0, 3, 3))  #: position blocks Q_pp^k of the last call [m^2]
+        self.last_full = np.zeros((0, NX, NX))  #: full error shapes Q^k of the last call
+        self._dcols = np.zeros((NX, 3))
+        self._dcols[3:6, :] = np.eye(3) / vehicle.mass
+
+    # ------------------------------------------------------------------ pieces (also for tests)
+    def gains(self, yaw) -> np.ndarray:
+        """Yaw-rotated hover gains K^k (K, 4, 9)."""
+        yaw = np.asarray(yaw, float)
+        c, s = np.cos(yaw), np.sin(yaw)
+        T = np.zeros(yaw.shape + (NX, NX))
+        Rz = np.zeros(yaw.shape + (3, 3))
+        Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
+        T[..., 0:3, 0:3] = Rz
+        T[..., 3:6, 3:6] = Rz
+        T[..., 6:9, 6:9] = np.eye(3)
+        return self.gain @ np.swapaxes(T, -1, -2)
+
+    def closed_loop(self, vel, acc, jerk, yaw, disturbance: Disturbance):
+        """Linearise along the samples: returns (Phi (K, 9, 9), D (9, 3)). Inputs as in :meth:`radii`."""
+        vel, acc, jerk, yaw = self._check(vel, acc, jerk, yaw, disturbance)
+        Kn = yaw.shape[0]
+        delta = self.config.delta
+        yaw_u = np.unwrap(yaw)
+        yaw_rate = np.gradient(yaw_u, delta) if Kn > 1 else np.zeros(Kn)
+        force = np.broadcast_to(disturbance.force, (Kn, 3))
+        euler, u = flat_reference(vel, acc, jerk, yaw_u, yaw_rate, force, np.zeros((Kn, 3)), self.vehicle)
+        x = np.concatenate([np.zeros((Kn, 3)), vel, euler], axis=1)
+        A, B, _ = nominal_jacobians(x, u, self.vehicle)
+        Phi = A + B @ self.gains(euler[:, 2])
+        return np.ascontiguousarray(Phi), self._dcols.copy()
+
+    def _check(self, vel, acc, jerk, yaw, disturbance):
+        arrs = [np.asarray(a, float) for a in (vel, acc, jerk)]
+        yaw = np.asarray(yaw, float).reshape(-1)
+        Kn = yaw.shape[0]
+        for name, a in zip(("vel", "acc", "jerk"), arrs):
+            if a.shape != (Kn, 3):
+                raise ValueError(f"ReachableSet: {name} must have shape (K={Kn}, 3), got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"ReachableSet: {name} is not finite")
+        if not np.all(np.isfinite(yaw)):
+            raise ValueError("ReachableSet: yaw is not finite")
+        if not isinstance(disturbance, Disturbance):
+            raise ValueError(f"ReachableSet: disturbance must be a Disturbance, got {type(disturbance).__name__}")
+        disturbance.check_finite()
+        return arrs[0], arrs[1], arrs[2], yaw
+
+    # ------------------------------------------------------------------ main entry
+    def radii(self, vel, acc, jerk, yaw, disturbance: Disturbance) -> np.ndarray:
+        """FRS radius d_q^k [m] (K,) including ``vehicle.radius``, one per sample at ``k delta``.
+
+        vel, acc, jerk: (K, 3) world [m/s, m/s^2, m/s^3] of the planned trajectory at the samples;
+        yaw: (K,) [rad]; disturbance: ``force`` (F_hat, used in the linearisation) and ``bound``
+        (b_bar, the FRS input) [N]. Disabled -> ``vehicle.radius`` everywhere.
+        Raises ValueError on bad shapes or non-finite input.
+        """
+        vel, acc, jerk, yaw = self._check(vel, acc, jerk, yaw, disturbance)
+        Kn = yaw.shape[0]
+        r_ego = self.vehicle.radius
+        if Kn == 0:
+            self.last_shapes = np.zeros((0, 3, 3))
+            self.last_full = np.zeros((0, NX, NX))
+            return np.zeros(0)
+        cfg = self.config
+        if not cfg.enabled:
+            self.last_shapes = np.zeros((Kn, 3, 3))
+            self.last_full = np.zeros((Kn, NX, NX))
+            return np.full(Kn, r_ego)
+        Phi, dcols = self.closed_loop(vel, acc, jerk, yaw, disturbance)
+        shapes = np.empty((Kn, 3, 3))
+        full = np.empty((Kn, NX, NX))
+        bound = np.ascontiguousarray(disturbance.bound, dtype=float)
+        propagate_frs(Phi, dcols, bound, cfg.delta, cfg.epsilon, cfg.q0, _GL_NODES, _GL_WEIGHTS, shapes, full)
+        self.last_shapes = shapes
+        self.last_full = full
+        lam = np.linalg.eigvalsh(shapes)[:, -1]
+        radii = np.sqrt(np.maximum(lam, 0.0)) + r_ego
+        if not np.all(np.isfinite(radii)):
+            raise ValueError("ReachableSet: non-finite radius (unstable linearisation?)")
+        return radii
