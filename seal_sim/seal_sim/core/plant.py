@@ -304,7 +304,9 @@ def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, g
     boxes (nb, 6); cyls (nc, 5) [cx, cy, r, zlo, zhi]; mov (nm, 8), wp (N, 3) (see moving_position);
     bounds (6,) [min xyz, max xyz] or empty to skip; goal (3,), goal_tol [m] (< 0: no goal);
     res (NRES,) results (overwritten): minimum obstacle distance of the tick and where, the first
-    collision (distance < radius) [kind, index, t, distance], the minimum ground clearance, the
+    collision [kind, index, t, distance] (obstacle distance < radius, or the centre lower than the
+    radius above the ground while not landed and descending or moving sideways faster than
+    land_speed_max: kind 4 "ground"), the minimum ground clearance, the
     crash time/speed, the first out-of-bounds time and the first goal-reached time (NaN: none).
     work (6, 14) scratch.
     """
@@ -341,6 +343,10 @@ def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, g
         g_cl = pz - gz
         if g_cl < res[R_GROUND_MIN]:
             res[R_GROUND_MIN] = g_cl
+        if res[R_HIT_KIND] == 0.0 and flags[0] == 0.0 and g_cl < radius:
+            # near the ground: a collision unless it is a slow, gentle approach (a landing)
+            if x[5] < -prm[_P_LANDV] or math.hypot(x[3], x[4]) > prm[_P_LANDV]:
+                res[R_HIT_KIND], res[R_HIT_INDEX], res[R_HIT_T], res[R_HIT_DIST] = 4.0, -1.0, t, g_cl
         d, kind, idx = clearance(px, py, pz, t, boxes, cyls, mov, wp, tmp)
         if d < res[R_MIN_DIST]:
             res[R_MIN_DIST], res[R_MIN_KIND], res[R_MIN_INDEX] = d, kind, idx

@@ -157,15 +157,9 @@ class Simulator:
                 o["id"] = self.arrays.moving_ids[idx]
             hit = (float(res[R_HIT_T]), {"obstacle": o, "distance": float(res[R_HIT_DIST]),
                                          "speed": float(np.linalg.norm(x[3:6]))})
-        if not math.isnan(res[R_CRASH_T]):
-            g = (float(res[R_CRASH_T]), {"obstacle": {"kind": KIND_NAMES[KIND_GROUND], "index": -1},
-                                         "impact_speed": float(res[R_CRASH_SPEED])})
-            hit = g if hit is None or g[0] < hit[0] else hit
-        elif hit is None and res[R_GROUND_MIN] < self.radius and not self.plant.landed:
-            vh, vz = math.hypot(x[3], x[4]), x[5]
-            if vz < -self.params.land_speed_max or vh > self.params.land_speed_max:
-                hit = (self.plant.t, {"obstacle": {"kind": KIND_NAMES[KIND_GROUND], "index": -1},
-                                      "distance": float(res[R_GROUND_MIN]), "speed": float(math.hypot(vh, vz))})
+        if not math.isnan(res[R_CRASH_T]) and (hit is None or res[R_CRASH_T] < hit[0]):
+            hit = (float(res[R_CRASH_T]), {"obstacle": {"kind": KIND_NAMES[KIND_GROUND], "index": -1},
+                                           "distance": 0.0, "impact_speed": float(res[R_CRASH_SPEED])})
         if hit is not None and not self.done:
             self._event("collision", hit[0], hit[1])
             if sc.stop_on_collision:
