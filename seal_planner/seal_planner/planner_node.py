@@ -1,0 +1,196 @@
+"""planner_node: SEAL planner + replanning state machine as a ROS 2 node.
+
+Subscribes ``/seal/odom``, ``/seal/map/cloud`` (transient-local; the ESDF is rebuilt when a
+new map arrives), ``/seal/obstacles``, ``/seal/disturbance`` (+ ``/rate_bound``),
+``/goal_pose``. Publishes ``/seal/trajectory``, ``/seal/planner/state`` (JSON) and, unless
+``publish_viz`` is false, ``/seal/viz/trajectory`` (Path) and ``/seal/viz/planner``
+(MarkerArray: FRS spheres, front-end path, predicted obstacles). The state machine runs on
+a timer of ``update_rate`` on the node clock (simulated time works).
+
+Stale inputs (documented decisions): no map -> goals are held until one arrives; odometry
+older than ``odom_timeout`` -> no planning (the controller holds); obstacles are
+extrapolated with constant velocity for at most ``obstacle_timeout`` after their stamp,
+after that they are kept where last predicted with their radius grown by ``speed * age``
+(conservative); a disturbance estimate older than ``disturbance_timeout`` is dropped (the
+planner then uses no estimate, as without the observer).
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from seal_msgs_py.params import declare_node_config, package_config
+from seal_msgs_py.types import Obstacle
+from seal_msgs_py.vehicle import load_vehicle
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from seal_msgs_py import convert, topics
+from seal_planner.core.config import PlannerConfig
+from seal_planner.core.esdf import Esdf
+from seal_planner.core.optimizer import Planner
+from seal_planner.core.replan import Replanner
+from seal_planner.markers import planner_markers
+
+
+class PlannerNode(Node):
+    def __init__(self):
+        super().__init__("planner_node")
+        self.declare_parameter("config", "")
+        path = self.get_parameter("config").value or str(package_config("seal_planner", "planner.yaml"))
+        self.cfg: PlannerConfig = declare_node_config(self, PlannerConfig, path)
+        self.vehicle = load_vehicle()
+        self.planner = Planner(self.cfg, self.vehicle)
+        self.rp = Replanner(self.cfg.replan, self.planner, r_ego=self.vehicle.radius, d_s=self.cfg.d_s)
+        self.esdf = None
+        self.state = None
+        self.obstacles: list[Obstacle] = []
+        self.dist = None
+        self.dist_rb = None
+        self.pending_goal = None
+        self.warned = set()
+        q = convert.qos_profile
+        self.create_subscription(Odometry, topics.ODOM, self.on_odom, q(topics.SENSOR))
+        self.create_subscription(PointCloud2, topics.MAP_CLOUD, self.on_map, q(topics.LATCHED))
+        self.create_subscription(PointCloud2, topics.OBSTACLES, self.on_obstacles, q(topics.SENSOR))
+        self.create_subscription(WrenchStamped, topics.DISTURBANCE, self.on_dist, q(topics.SENSOR))
+        self.create_subscription(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, self.on_dist_rb, q(topics.SENSOR))
+        self.create_subscription(PoseStamped, topics.GOAL, self.on_goal, q(topics.RELIABLE))
+        self.pub_traj = self.create_publisher(MultiDOFJointTrajectory, topics.TRAJECTORY, q(topics.RELIABLE))
+        self.pub_state = self.create_publisher(String, topics.PLANNER_STATE, q(topics.RELIABLE))
+        if self.cfg.publish_viz:
+            self.pub_path = self.create_publisher(Path, topics.viz("trajectory"), q(topics.RELIABLE))
+            self.pub_markers = self.create_publisher(MarkerArray, topics.viz("planner"), q(topics.RELIABLE))
+        self.create_timer(1.0 / self.cfg.update_rate, self.tick)
+        self.create_timer(1.0, self.publish_state)
+
+    # ------------------------------------------------------------------ inputs
+    def now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def warn_once(self, key, msg):
+        if key not in self.warned:
+            self.warned.add(key)
+            self.get_logger().warning(msg)
+
+    def _convert(self, fn, msg, what):
+        try:
+            return fn(msg)
+        except ValueError as e:
+            self.warn_once(f"bad {what}", f"dropping bad {what}: {e}")
+            return None
+
+    def on_odom(self, msg):
+        s = self._convert(convert.odometry_to_state, msg, "odometry")
+        if s is not None:
+            self.state = s
+
+    def on_map(self, msg):
+        pts = self._convert(convert.cloud_to_points, msg, "map cloud")
+        if pts is None:
+            return
+        self.esdf = Esdf.from_points(pts, self.cfg.map_min, self.cfg.map_max, self.cfg.map_resolution)
+        self.get_logger().info(f"map: {len(pts)} occupied voxels, ESDF {self.esdf.shape.tolist()} at {self.cfg.map_resolution} m")
+        if self.pending_goal is not None:
+            self.accept_goal(self.pending_goal)
+
+    def on_obstacles(self, msg):
+        obs = self._convert(convert.cloud_to_obstacles, msg, "obstacles")
+        if obs is not None:
+            self.obstacles = obs
+
+    def on_dist(self, msg):
+        self.dist = msg
+        self.dist_rb = self.dist_rb if self.dist_rb is not None and self.dist_rb.header.stamp == msg.header.stamp else None
+
+    def on_dist_rb(self, msg):
+        self.dist_rb = msg
+
+    def on_goal(self, msg):
+        g = self._convert(convert.pose_stamped_to_goal, msg, "goal")
+        if g is None:
+            return
+        if self.esdf is None:
+            self.pending_goal = g[0]
+            self.get_logger().info("goal received, waiting for the map")
+            return
+        self.accept_goal(g[0])
+
+    def accept_goal(self, p):
+        self.pending_goal = None
+        ok, why = self.rp.set_goal(p, self.esdf)
+        (self.get_logger().info if ok else self.get_logger().error)(why)
+        self.publish_state()
+
+    # ------------------------------------------------------------------ the state machine
+    def current_obstacles(self, t: float) -> list[Obstacle]:
+        out = []
+        for o in self.obstacles:
+            age = t - o.t
+            if age <= self.cfg.obstacle_timeout:
+                out.append(o)
+            else:  # stale: frozen at the last trusted prediction, grown by what it could have moved since
+                grow = float(np.linalg.norm(o.velocity)) * (age - self.cfg.obstacle_timeout)
+                out.append(Obstacle(id=o.id, position=o.predict(o.t + self.cfg.obstacle_timeout), velocity=np.zeros(3),
+                                    radius=o.radius + grow, height=o.height, t=t))
+        return out
+
+    def current_disturbance(self, t: float):
+        if self.dist is None:
+            return None
+        d = self._convert(lambda m: convert.msgs_to_disturbance(m, self.dist_rb), self.dist, "disturbance")
+        if d is None or t - d.t > self.cfg.disturbance_timeout:
+            self.warn_once("stale disturbance", "disturbance estimate is stale: planning without it")
+            return None
+        return d
+
+    def tick(self):
+        if self.esdf is None or self.state is None or self.rp.goal is None:
+            return
+        t = self.now()
+        if t - self.state.t > self.cfg.odom_timeout:
+            self.warn_once("stale odom", f"odometry is {t - self.state.t:.2f} s old: not planning")
+            return
+        obstacles = self.current_obstacles(t)
+        traj = self.rp.update(t, self.state, self.esdf, obstacles, self.current_disturbance(t))
+        if traj is None:
+            return
+        self.pub_traj.publish(convert.trajectory_to_msg(traj))
+        res = self.rp.last_result
+        self.get_logger().info(f"{self.rp.message}; {res.status if res else ''} "
+                               f"{'' if res is None else f'{res.total_ms:.1f} ms'}")
+        if self.cfg.publish_viz:
+            self.pub_path.publish(convert.trajectory_to_path(traj))
+            self.pub_markers.publish(planner_markers(traj, self.rp.radii, self.cfg.delta, res, obstacles, t))
+        self.publish_state()
+
+    def publish_state(self):
+        st = self.rp.status()
+        res = self.rp.last_result
+        if res is not None:
+            st.update({"status": res.status, "plan_ms": round(res.total_ms, 3)})
+        self.pub_state.publish(String(data=json.dumps(st)))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlannerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
