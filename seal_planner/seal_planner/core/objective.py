@@ -1,0 +1,507 @@
+"""The planner's cost function (paper eqs. 11-23): one function returning cost and gradient.
+
+Decision variables ``x = [q.ravel() (3(M-1),), tau (M,)]``: inner waypoints ``q`` [m, world
+ENU] and unconstrained time variables ``tau`` mapped to durations ``T`` [s] by the C^2 map
+of :mod:`seal_planner.core.minco`. The cost is::
+
+    K = w_E * sum_i J_i  +  rho * T_sum  +  lambda_s J^s + lambda_d J^d + lambda_f J^f
+
+* ``J_i``: jerk energy of piece i (closed form, minco module).
+* ``J^*`` (eq. 13): penalties sampled at fixed times ``t_k = k delta`` after the trajectory
+  start, ``k = 0..kappa``, ``kappa = floor(T_sum / delta)``, trapezoid weights
+  ``delta * (1/2, 1, ..., 1, 1/2)`` plus the last partial interval
+  ``(T_sum - kappa delta) / 2 * [P(kappa delta) + P(T_sum)]``, so the cost is continuous in ``T``
+  when ``kappa`` jumps (the end sample then uses the quantities of sample ``kappa + 1``).
+  A sample at fixed time ``k delta`` lies in piece ``j`` at local time ``k delta - T_l``, so
+  ``d t_local / d T_i = -1`` for the pieces ``i < j`` before it and 0 otherwise; the end sample
+  ``P(T_sum)`` sits at local time ``T_{M-1}`` of the last piece.
+* static clearance (eqs. 18-19): ``max(d_a^k - d(p_k), 0)^3``, ``d_a^k = d_q^k + d_s``, ``d`` the
+  ESDF distance (trilinear, analytic gradient).
+* dynamic clearance (eqs. 20-22): for each predicted obstacle ``mu`` (constant velocity),
+  ``max((d_r^k + r_mu)^2 - dist_mu(p_k, t_k)^2, 0)^3`` with ``d_r^k = d_q^k + d_c``. Obstacles are
+  vertical cylinders of radius ``r_mu`` and half height ``h_mu``: ``dist`` is the distance from
+  ``p`` to the cylinder's axis segment, i.e. the horizontal distance to the axis while ``p`` is
+  within the obstacle's height and the distance to the segment's end point above/below it
+  (a capsule around the axis: exact horizontal clearance ``d_r^k`` from the surface at the side,
+  slightly conservative, rounded, above the top). The obstacle radius is added to ``d_r^k``
+  because eq. 21 measures from the obstacle centre. Samples later than the obstacle's
+  prediction horizon (eq. 20's ``tau``) are not penalised (the replanner covers them).
+* feasibility (eq. 23): ``max(|v|^2 - v_max^2, 0)^3 + max(|a|^2 - a_max^2, 0)^3``.
+
+``d_q^k`` (the FRS radius incl. the vehicle radius, one per sample, from the reachable-set
+module) and the obstacle predictions at ``t_k`` are **constants within one optimisation**:
+they enter the cost but not its gradient with respect to ``(q, T)``; the planner recomputes
+them between optimisations (optimizer module). Samples beyond the end of the ``d_q`` array
+use its last value.
+
+:class:`Objective` evaluates everything (band fill, band LU, energy, sampling, adjoint) in a
+single ``@njit(cache=True)`` call with preallocated work arrays; :meth:`Objective.reference`
+is the plain numpy/scipy implementation (LAPACK band LU, vectorised sampling) the tests
+compare it with.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from . import minco
+from .esdf import trilinear_distance_gradient, trilinear_reference
+
+#: order of the entries of ``Objective.terms`` / the ``terms`` dict
+TERM_NAMES = ("energy", "time", "static", "dynamic", "velocity", "acceleration")
+
+
+@dataclass
+class ObjectiveProblem:
+    """Everything the cost needs besides the decision variables (SI units, world ENU).
+
+    head, tail: (3, 3) rows p, v, a of the start and end state. num_pieces M >= 1.
+    time_map: "rational" or "bounded"; t_lo, t_hi (M,) [s] bounds of the bounded map.
+    delta [s] sample period; dq (K,) [m] FRS radius incl. vehicle radius per sample k.
+    d_s, d_c [m] static / dynamic clearances; v_max [m/s], a_max [m/s^2]; rho [1/s] time weight;
+    w_energy jerk-energy weight; lambda_s, lambda_d, lambda_f penalty weights.
+    grid, origin, resolution: the ESDF (``Esdf.grid`` etc.); grid None = no static penalty.
+    obstacles (n, 8): [px, py, pz] centre at the trajectory start time, [vx, vy, vz] [m/s],
+    radius [m], half height [m]; obstacle_tmax (n,) [s]: last sample time (relative to the
+    trajectory start) that the obstacle's prediction covers.
+    """
+
+    head: np.ndarray
+    tail: np.ndarray
+    num_pieces: int
+    delta: float
+    dq: np.ndarray
+    d_s: float = 0.3
+    d_c: float = 0.5
+    v_max: float = 3.0
+    a_max: float = 4.0
+    rho: float = 100.0
+    w_energy: float = 1.0
+    lambda_s: float = 1.0e4
+    lambda_d: float = 1.0e4
+    lambda_f: float = 1.0e4
+    time_map: str = "rational"
+    t_lo: np.ndarray | None = None
+    t_hi: np.ndarray | None = None
+    grid: np.ndarray | None = None
+    origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    resolution: float = 0.1
+    obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 8)))
+    obstacle_tmax: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self):
+        self.head = np.ascontiguousarray(self.head, dtype=float).reshape(3, 3)
+        self.tail = np.ascontiguousarray(self.tail, dtype=float).reshape(3, 3)
+        self.num_pieces = int(self.num_pieces)
+        if self.num_pieces < 1:
+            raise ValueError("num_pieces must be >= 1")
+        if not (self.delta > 0 and math.isfinite(self.delta)):
+            raise ValueError("delta must be finite and > 0")
+        self.dq = np.ascontiguousarray(np.atleast_1d(self.dq), dtype=float)
+        if self.dq.ndim != 1 or self.dq.size == 0 or not np.all(np.isfinite(self.dq)) or np.any(self.dq < 0):
+            raise ValueError("dq must be a non-empty 1-D array of finite radii >= 0")
+        if not (np.all(np.isfinite(self.head)) and np.all(np.isfinite(self.tail))):
+            raise ValueError("head and tail states must be finite")
+        if self.time_map not in minco.TIME_MAPS:
+            raise ValueError(f"time_map must be one of {minco.TIME_MAPS}")
+        M = self.num_pieces
+        if self.time_map == "bounded":
+            self.t_lo = np.ascontiguousarray(np.broadcast_to(self.t_lo, (M,)), dtype=float)
+            self.t_hi = np.ascontiguousarray(np.broadcast_to(self.t_hi, (M,)), dtype=float)
+            if np.any(~(self.t_lo > 0)) or np.any(~(self.t_hi > self.t_lo)):
+                raise ValueError("bounded time map needs 0 < t_lo < t_hi")
+        else:
+            self.t_lo = np.zeros(M)
+            self.t_hi = np.ones(M)
+        if self.grid is not None:
+            self.grid = np.ascontiguousarray(self.grid, dtype=float)
+        self.origin = np.ascontiguousarray(self.origin, dtype=float).reshape(3)
+        self.obstacles = np.ascontiguousarray(np.asarray(self.obstacles, float).reshape(-1, 8))
+        self.obstacle_tmax = np.ascontiguousarray(np.asarray(self.obstacle_tmax, float).reshape(-1))
+        if self.obstacle_tmax.shape[0] != self.obstacles.shape[0]:
+            raise ValueError("obstacle_tmax needs one entry per obstacle")
+        if not (np.all(np.isfinite(self.obstacles)) and not np.any(np.isnan(self.obstacle_tmax))):
+            raise ValueError("obstacles must be finite")
+
+    @property
+    def num_vars(self) -> int:
+        return 3 * (self.num_pieces - 1) + self.num_pieces
+
+    def params_vector(self) -> np.ndarray:
+        return np.array([self.d_s, self.d_c, self.v_max, self.a_max, self.rho, self.w_energy,
+                         self.lambda_s, self.lambda_d, self.lambda_f, 0.0 if self.grid is None else 1.0])
+
+    # ------------------------------------------------------------------ variables
+    def pack(self, q, T) -> np.ndarray:
+        """x from waypoints q (M-1, 3) [m] and durations T (M,) [s]."""
+        q = np.asarray(q, float).reshape(-1, 3)
+        T = np.asarray(T, float).reshape(-1)
+        if q.shape[0] != self.num_pieces - 1 or T.shape[0] != self.num_pieces:
+            raise ValueError(f"expected {self.num_pieces - 1} waypoints and {self.num_pieces} durations")
+        tau = minco.tau_from_time(T, self.time_map, self.t_lo, self.t_hi)
+        return np.concatenate([q.ravel(), tau])
+
+    def unpack(self, x):
+        """(q (M-1, 3), T (M,)) from x."""
+        x = np.asarray(x, float)
+        nq = 3 * (self.num_pieces - 1)
+        q = x[:nq].reshape(-1, 3)
+        T = minco.time_from_tau(x[nq:], self.time_map, self.t_lo, self.t_hi)
+        return q, T
+
+
+# =========================================================================== compiled kernel
+@njit(cache=True)
+def _nb_objective(x, head, tail, tmode, tlo, thi, delta, dq, par, grid, origin, res, obs, obs_tmax,
+                  band, c, lam, q, T, dT, gT, S, grad, terms):
+    """Cost; writes the gradient w.r.t. x into grad and the unweighted terms into terms (6,).
+
+    Work arrays: band (6M, 13), c, lam (6M, 3), q (M-1, 3), T, dT, gT, S (M,). Returns inf if the MINCO
+    system is singular or the cost is not finite.
+    """
+    M = T.shape[0]
+    nq = M - 1
+    d_s, d_c, v_max, a_max, rho, w_e = par[0], par[1], par[2], par[3], par[4], par[5]
+    lam_s, lam_d, lam_f, use_static = par[6], par[7], par[8], par[9] > 0.5
+    for i in range(nq):
+        for d in range(3):
+            q[i, d] = x[3 * i + d]
+    minco._nb_time_map(x[3 * nq:], tmode, tlo, thi, T, dT)
+    for i in range(M):
+        if not (T[i] > 0.0) or not math.isfinite(T[i]):
+            return math.inf
+    if not minco._nb_solve_coeffs(T, head, tail, q, band, c):
+        return math.inf
+    lam[:, :] = 0.0
+    gT[:] = 0.0
+    S[:] = 0.0
+    for i in range(6):
+        terms[i] = 0.0
+    energy = minco._nb_energy(c, T, w_e, lam, gT)
+    terms[0] = energy
+    Tsum = 0.0
+    for i in range(M):
+        Tsum += T[i]
+        gT[i] += rho
+    cost = energy + rho * Tsum
+    terms[1] = Tsum
+    kappa = int(math.floor(Tsum / delta))
+    partial = 0.5 * (Tsum - kappa * delta)
+    K = dq.shape[0]
+    n_obs = obs.shape[0]
+    v2max = v_max * v_max
+    a2max = a_max * a_max
+    j = 0
+    tstart = 0.0
+    P_kappa = 0.0
+    P_end = 0.0
+    for k in range(kappa + 2):
+        if k <= kappa:
+            t_abs = k * delta
+            while j < M - 1 and t_abs >= tstart + T[j]:
+                tstart += T[j]
+                j += 1
+            s = t_abs - tstart
+            if kappa == 0:
+                w = partial
+            elif k == 0:
+                w = 0.5 * delta
+            elif k == kappa:
+                w = 0.5 * delta + partial
+            else:
+                w = delta
+        else:  # the end point P(T_sum), with the quantities of sample kappa + 1
+            j = M - 1
+            s = T[M - 1]
+            t_abs = (kappa + 1) * delta
+            w = partial
+        dqk = dq[min(k, K - 1)]
+        r = 6 * j
+        s2 = s * s
+        s3 = s2 * s
+        s4 = s3 * s
+        s5 = s4 * s
+        px, vx, ax, jx = _nb_piece_eval(c, r, 0, s, s2, s3, s4, s5)
+        py, vy, ay, jy = _nb_piece_eval(c, r, 1, s, s2, s3, s4, s5)
+        pz, vz, az, jz = _nb_piece_eval(c, r, 2, s, s2, s3, s4, s5)
+        gpx = 0.0
+        gpy = 0.0
+        gpz = 0.0
+        P = 0.0
+        # ---- static clearance
+        if use_static:
+            dist, ex, ey, ez = trilinear_distance_gradient(grid, origin, res, px, py, pz)
+            psi = dqk + d_s - dist
+            if psi > 0.0:
+                pen = psi * psi * psi
+                P += lam_s * pen
+                terms[2] += w * pen
+                gg = -lam_s * 3.0 * psi * psi
+                gpx += gg * ex
+                gpy += gg * ey
+                gpz += gg * ez
+        # ---- dynamic obstacles (capsule around the cylinder axis)
+        dr = dqk + d_c
+        for mu in range(n_obs):
+            if t_abs > obs_tmax[mu]:
+                continue
+            dx = px - (obs[mu, 0] + obs[mu, 3] * t_abs)
+            dy = py - (obs[mu, 1] + obs[mu, 4] * t_abs)
+            dzr = pz - (obs[mu, 2] + obs[mu, 5] * t_abs)
+            hh = obs[mu, 7]
+            if dzr > hh:
+                dz = dzr - hh
+            elif dzr < -hh:
+                dz = dzr + hh
+            else:
+                dz = 0.0
+            R = dr + obs[mu, 6]
+            psi = R * R - (dx * dx + dy * dy + dz * dz)
+            if psi > 0.0:
+                pen = psi * psi * psi
+                P += lam_d * pen
+                terms[3] += w * pen
+                gg = -lam_d * 6.0 * psi * psi
+                gpx += gg * dx
+                gpy += gg * dy
+                gpz += gg * dz
+        # ---- feasibility
+        gvx = 0.0
+        gvy = 0.0
+        gvz = 0.0
+        vv = vx * vx + vy * vy + vz * vz - v2max
+        if vv > 0.0:
+            pen = vv * vv * vv
+            P += lam_f * pen
+            terms[4] += w * pen
+            gg = lam_f * 6.0 * vv * vv
+            gvx = gg * vx
+            gvy = gg * vy
+            gvz = gg * vz
+        gax = 0.0
+        gay = 0.0
+        gaz = 0.0
+        aa = ax * ax + ay * ay + az * az - a2max
+        if aa > 0.0:
+            pen = aa * aa * aa
+            P += lam_f * pen
+            terms[5] += w * pen
+            gg = lam_f * 6.0 * aa * aa
+            gax = gg * ax
+            gay = gg * ay
+            gaz = gg * az
+        if k == kappa:
+            P_kappa = P
+        if k == kappa + 1:
+            P_end = P
+        if w != 0.0 and P != 0.0:
+            cost += w * P
+            gp = (gpx, gpy, gpz)
+            gv = (gvx, gvy, gvz)
+            ga = (gax, gay, gaz)
+            for d in range(3):
+                gpd = w * gp[d]
+                gvd = w * gv[d]
+                gad = w * ga[d]
+                lam[r, d] += gpd
+                lam[r + 1, d] += gpd * s + gvd
+                lam[r + 2, d] += gpd * s2 + 2.0 * gvd * s + 2.0 * gad
+                lam[r + 3, d] += gpd * s3 + 3.0 * gvd * s2 + 6.0 * gad * s
+                lam[r + 4, d] += gpd * s4 + 4.0 * gvd * s3 + 12.0 * gad * s2
+                lam[r + 5, d] += gpd * s5 + 5.0 * gvd * s4 + 20.0 * gad * s3
+            dts = w * (gpx * vx + gpy * vy + gpz * vz + gvx * ax + gvy * ay + gvz * az
+                       + gax * jx + gay * jy + gaz * jz)
+            if k <= kappa:
+                S[j] += dts
+            else:
+                gT[M - 1] += dts
+    # derivative of the partial interval's weight w.r.t. T_sum (= every T_i)
+    half = 0.5 * (P_kappa + P_end)
+    acc = 0.0
+    for i in range(M - 1, -1, -1):
+        gT[i] += half - acc
+        acc += S[i]
+    # adjoint through MINCO
+    minco._nb_propagate(band, c, T, lam, gT)
+    for i in range(nq):
+        for d in range(3):
+            grad[3 * i + d] = lam[6 * i + 5, d]
+    for i in range(M):
+        grad[3 * nq + i] = gT[i] * dT[i]
+    if not math.isfinite(cost):
+        return math.inf
+    return cost
+
+
+@njit(cache=True)
+def _nb_piece_eval(c, r, d, s, s2, s3, s4, s5):
+    """Position, velocity, acceleration, jerk (axis d) of the piece whose coefficients start at row r."""
+    c0, c1, c2, c3, c4, c5 = c[r, d], c[r + 1, d], c[r + 2, d], c[r + 3, d], c[r + 4, d], c[r + 5, d]
+    p = c0 + c1 * s + c2 * s2 + c3 * s3 + c4 * s4 + c5 * s5
+    v = c1 + 2.0 * c2 * s + 3.0 * c3 * s2 + 4.0 * c4 * s3 + 5.0 * c5 * s4
+    a = 2.0 * c2 + 6.0 * c3 * s + 12.0 * c4 * s2 + 20.0 * c5 * s3
+    j = 6.0 * c3 + 24.0 * c4 * s + 60.0 * c5 * s2
+    return p, v, a, j
+
+
+class Objective:
+    """Cost and gradient of an :class:`ObjectiveProblem`; callable as ``f, g = obj(x)``.
+
+    ``evaluations`` counts calls. Work arrays are allocated once, so one instance must not
+    be used from two threads at the same time.
+    """
+
+    def __init__(self, problem: ObjectiveProblem):
+        self.problem = problem
+        M = problem.num_pieces
+        self._band = np.zeros((6 * M, 2 * minco.BW + 1))
+        self._c = np.zeros((6 * M, 3))
+        self._lam = np.zeros((6 * M, 3))
+        self._q = np.zeros((M - 1, 3))
+        self._T = np.zeros(M)
+        self._dT = np.zeros(M)
+        self._gT = np.zeros(M)
+        self._S = np.zeros(M)
+        self._terms = np.zeros(len(TERM_NAMES))
+        self._par = problem.params_vector()
+        self._tmode = 0 if problem.time_map == "rational" else 1
+        self._grid = problem.grid if problem.grid is not None else np.zeros((1, 1, 1))
+        self.evaluations = 0
+
+    def __call__(self, x):
+        """(cost, gradient (n,)) at x (n,); cost is inf where the trajectory is undefined."""
+        x = np.ascontiguousarray(x, dtype=float)
+        g = np.zeros_like(x)
+        pb = self.problem
+        f = _nb_objective(x, pb.head, pb.tail, self._tmode, pb.t_lo, pb.t_hi, pb.delta, pb.dq, self._par,
+                          self._grid, pb.origin, pb.resolution, pb.obstacles, pb.obstacle_tmax,
+                          self._band, self._c, self._lam, self._q, self._T, self._dT, self._gT, self._S, g, self._terms)
+        self.evaluations += 1
+        return f, g
+
+    def terms(self, x) -> dict:
+        """The unweighted cost terms (TERM_NAMES) at x, e.g. ``static`` = J^s."""
+        self(x)
+        self.evaluations -= 1
+        return dict(zip(TERM_NAMES, self._terms.tolist()))
+
+    def coefficients(self, x):
+        """(coeffs (M, 6, 3), T (M,)) of the trajectory at x (numpy reference path)."""
+        q, T = self.problem.unpack(x)
+        m = minco.MincoS3(self.problem.head, self.problem.tail)
+        return m.set(q, T).reshape(-1, 6, 3), T
+
+    def reference(self, x):
+        """Plain numpy/scipy evaluation of the same cost: (cost, gradient); for tests."""
+        return reference_objective(x, self.problem)
+
+
+# =========================================================================== numpy reference
+def _poly_eval(c, s):
+    """p, v, a, jerk (K, 3) of pieces c (K, 6, 3) at local times s (K,)."""
+    pw = s[:, None] ** np.arange(6)[None, :]  # (K, 6)
+    k = np.arange(6)
+    d1 = np.zeros_like(pw)
+    d1[:, 1:] = k[1:] * pw[:, :-1]
+    d2 = np.zeros_like(pw)
+    d2[:, 2:] = (k[2:] * (k[2:] - 1)) * pw[:, :-2]
+    d3 = np.zeros_like(pw)
+    d3[:, 3:] = (k[3:] * (k[3:] - 1) * (k[3:] - 2)) * pw[:, :-3]
+    ev = lambda basis: np.einsum("kn,knd->kd", basis, c)  # noqa: E731
+    return ev(pw), ev(d1), ev(d2), ev(d3), (pw, d1, d2)
+
+
+def sample_penalties_reference(p, v, a, t_abs, dq, pb: ObjectiveProblem):
+    """Vectorised penalties at samples: P (K,) weighted sum, gp, gv, ga (K, 3), unweighted terms (K, 4)."""
+    K = p.shape[0]
+    P = np.zeros(K)
+    gp = np.zeros((K, 3))
+    gv = np.zeros((K, 3))
+    ga = np.zeros((K, 3))
+    raw = np.zeros((K, 4))
+    if pb.grid is not None:
+        dist, grad = trilinear_reference(pb.grid, pb.origin, pb.resolution, p)
+        psi = dq + pb.d_s - dist
+        on = psi > 0
+        raw[on, 0] = psi[on] ** 3
+        gp[on] += (-3.0 * pb.lambda_s * psi[on] ** 2)[:, None] * grad[on]
+    dr = dq + pb.d_c
+    for mu in range(pb.obstacles.shape[0]):
+        o = pb.obstacles[mu]
+        rel = p - (o[None, 0:3] + t_abs[:, None] * o[None, 3:6])
+        dz = rel[:, 2]
+        dz = np.where(dz > o[7], dz - o[7], np.where(dz < -o[7], dz + o[7], 0.0))
+        vec = np.stack([rel[:, 0], rel[:, 1], dz], axis=1)
+        psi = (dr + o[6]) ** 2 - np.sum(vec**2, axis=1)
+        on = (psi > 0) & (t_abs <= pb.obstacle_tmax[mu])
+        raw[on, 1] += psi[on] ** 3
+        gp[on] += (-6.0 * pb.lambda_d * psi[on] ** 2)[:, None] * vec[on]
+    vv = np.sum(v**2, axis=1) - pb.v_max**2
+    on = vv > 0
+    raw[on, 2] = vv[on] ** 3
+    gv[on] = (6.0 * pb.lambda_f * vv[on] ** 2)[:, None] * v[on]
+    aa = np.sum(a**2, axis=1) - pb.a_max**2
+    on = aa > 0
+    raw[on, 3] = aa[on] ** 3
+    ga[on] = (6.0 * pb.lambda_f * aa[on] ** 2)[:, None] * a[on]
+    P = pb.lambda_s * raw[:, 0] + pb.lambda_d * raw[:, 1] + pb.lambda_f * (raw[:, 2] + raw[:, 3])
+    return P, gp, gv, ga, raw
+
+
+def reference_objective(x, pb: ObjectiveProblem):
+    """Numpy/scipy reference of :class:`Objective`: (cost, gradient (n,))."""
+    x = np.asarray(x, float)
+    M = pb.num_pieces
+    nq = 3 * (M - 1)
+    q, T = pb.unpack(x)
+    dT = minco.dtime_dtau(x[nq:], pb.time_map, pb.t_lo, pb.t_hi)
+    mc = minco.MincoS3(pb.head, pb.tail)
+    c = mc.set(q, T)
+    E, gc, gT = mc.energy()
+    cost = pb.w_energy * E
+    gc = pb.w_energy * gc
+    gT = pb.w_energy * gT
+    Tsum = float(np.sum(T))
+    cost += pb.rho * Tsum
+    gT = gT + pb.rho
+    kappa = int(math.floor(Tsum / pb.delta))
+    partial = 0.5 * (Tsum - kappa * pb.delta)
+    knots = np.concatenate([[0.0], np.cumsum(T)])
+    k = np.arange(kappa + 1)
+    t_abs = k * pb.delta
+    # piece of each sample: the same rule as the kernel (t >= knot -> next piece)
+    j = np.zeros(kappa + 1, dtype=int)
+    for i in range(1, M):
+        j[t_abs >= knots[i]] = i
+    s = t_abs - knots[j]
+    w = np.full(kappa + 1, pb.delta)
+    if kappa == 0:
+        w[0] = partial
+    else:
+        w[0] = 0.5 * pb.delta
+        w[-1] = 0.5 * pb.delta + partial
+    # append the end sample
+    j = np.append(j, M - 1)
+    s = np.append(s, T[-1])
+    t_abs = np.append(t_abs, (kappa + 1) * pb.delta)
+    w = np.append(w, partial)
+    dq = pb.dq[np.minimum(np.arange(kappa + 2), pb.dq.shape[0] - 1)]
+    C = c.reshape(M, 6, 3)[j]
+    p, v, a, jk, (b0, b1, b2) = _poly_eval(C, s)
+    P, gp, gv, ga, _ = sample_penalties_reference(p, v, a, t_abs, dq, pb)
+    cost += float(np.sum(w * P))
+    gcs = (np.einsum("kn,kd->knd", b0, w[:, None] * gp) + np.einsum("kn,kd->knd", b1, w[:, None] * gv)
+           + np.einsum("kn,kd->knd", b2, w[:, None] * ga))
+    gc3 = gc.reshape(M, 6, 3).copy()
+    np.add.at(gc3, j, gcs)
+    dts = w * (np.sum(gp * v, axis=1) + np.sum(gv * a, axis=1) + np.sum(ga * jk, axis=1))
+    # regular samples: d t_local / d T_i = -1 for i < j
+    for kk in range(kappa + 1):
+        gT[: j[kk]] -= dts[kk]
+    gT[M - 1] += dts[-1]  # end sample: local time = T_{M-1}
+    gT += 0.5 * (P[kappa] + P[-1])
+    gq, gT_tot = mc.propagate(gc3.reshape(-1, 3), gT)
+    return cost, np.concatenate([gq.ravel(), gT_tot * dT])
