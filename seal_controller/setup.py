@@ -28,6 +28,7 @@ setup(
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [
+            "controller_node = seal_controller.controller_node:main",
             "mavlink_bridge_node = seal_controller.mavlink_bridge_node:main",
         ],
     },

@@ -1,0 +1,132 @@
+"""``controller_node``: the NMPC tracker as a ROS 2 node (thin adapter over ``core.supervisor``).
+
+Subscribes ``/seal/odom`` (nav_msgs/Odometry), ``/seal/trajectory``
+(trajectory_msgs/MultiDOFJointTrajectory via ``convert.msg_to_trajectory``),
+``/seal/disturbance`` + ``/seal/disturbance/rate_bound`` (WrenchStamped pair). Publishes
+``/seal/cmd`` (TwistStamped: thrust [N] in linear.z, body rates FLU) on a ``rate_hz`` timer
+of the node clock (``use_sim_time`` works), the predicted horizon as nav_msgs/Path on
+``/seal/viz/nmpc_horizon`` and solve time / status / mode on ``/diagnostics`` (10 Hz).
+Modes and staleness rules: :mod:`seal_controller.core.supervisor`. Parameters:
+``config/controller.yaml`` (every key is a ROS parameter, e.g. ``-p nmpc.dt:=0.04``).
+"""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped, WrenchStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from seal_msgs_py import convert, params, topics, vehicle
+
+from .core.config import NODE_NAME, ControllerConfig, default_config_path
+from .core.supervisor import Supervisor
+
+_LEVEL = {"track": DiagnosticStatus.OK, "hold": DiagnosticStatus.OK, "no_odometry": DiagnosticStatus.WARN,
+          "stale_odometry": DiagnosticStatus.ERROR, "error": DiagnosticStatus.ERROR}
+
+
+class ControllerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self.cfg = params.declare_node_config(self, ControllerConfig, default_config_path())
+        self.sup = Supervisor(self.cfg, vehicle.load_vehicle())
+        q = convert.qos_profile
+        self.pub_cmd = self.create_publisher(TwistStamped, topics.CMD, q(topics.COMMAND))
+        self.pub_path = self.create_publisher(Path, topics.viz("nmpc_horizon"), q(topics.RELIABLE))
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, q(topics.RELIABLE))
+        self.create_subscription(Odometry, topics.ODOM, self.on_odom, q(topics.SENSOR))
+        self.create_subscription(MultiDOFJointTrajectory, topics.TRAJECTORY, self.on_traj, q(topics.RELIABLE))
+        self.create_subscription(WrenchStamped, topics.DISTURBANCE, self.on_dist, q(topics.SENSOR))
+        self.create_subscription(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, self.on_rate_bound, q(topics.SENSOR))
+        self.rate_bound = None
+        self.ticks = 0
+        self.bad_input_logged: set[str] = set()
+        self.timer = self.create_timer(1.0 / self.cfg.rate_hz, self.on_timer)
+        self.get_logger().info(f"NMPC ready: N={self.cfg.nmpc.horizon_steps}, dt={self.cfg.nmpc.dt} s, "
+                               f"solver={self.cfg.nmpc.solver}, {self.cfg.rate_hz:.0f} Hz")
+
+    def now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _bad(self, what: str, err: Exception):
+        if what not in self.bad_input_logged:  # log once per kind until a good one arrives
+            self.bad_input_logged.add(what)
+            self.get_logger().warning(f"rejected {what}: {err}")
+
+    def on_odom(self, msg: Odometry):
+        try:
+            self.sup.on_odometry(convert.odometry_to_state(msg), self.now())
+            self.bad_input_logged.discard("odometry")
+        except ValueError as e:
+            self._bad("odometry", e)
+
+    def on_traj(self, msg: MultiDOFJointTrajectory):
+        try:
+            self.sup.on_trajectory(convert.msg_to_trajectory(msg), msg.header.frame_id)
+            self.bad_input_logged.discard("trajectory")
+            self.get_logger().info(f"trajectory accepted: {len(msg.points)} points")
+        except ValueError as e:
+            self.get_logger().warning(f"rejected trajectory: {e}")
+
+    def on_rate_bound(self, msg: WrenchStamped):
+        self.rate_bound = msg
+
+    def on_dist(self, msg: WrenchStamped):
+        try:
+            self.sup.on_disturbance(convert.msgs_to_disturbance(msg, self.rate_bound), self.now())
+            self.bad_input_logged.discard("disturbance")
+        except ValueError as e:
+            self._bad("disturbance", e)
+
+    def on_timer(self):
+        now = self.now()
+        res = self.sup.tick(now)
+        for w in res.warnings:
+            self.get_logger().warning(w)
+        if res.command is not None and res.command.is_finite():
+            self.pub_cmd.publish(convert.command_to_msg(res.command))
+        self.ticks += 1
+        pred = self.sup.nmpc.last_prediction
+        if res.mode in ("track", "hold") and pred is not None and self.ticks % self.cfg.horizon_viz_every == 0:
+            path = Path(header=convert.header(now, topics.FRAME_WORLD))
+            dt = self.cfg.nmpc.dt
+            path.poses = [convert.pose_stamped(x[:3], now + k * dt, float(x[8])) for k, x in enumerate(pred[0])]
+            self.pub_path.publish(path)
+        if self.ticks % max(1, int(round(self.cfg.rate_hz / 10.0))) == 0:
+            self.publish_diagnostics(res)
+
+    def publish_diagnostics(self, res):
+        st = self.sup.nmpc.last_stats
+        status = DiagnosticStatus(level=_LEVEL.get(res.mode, DiagnosticStatus.WARN), name="seal_controller: nmpc",
+                                  hardware_id="seal_controller", message=f"{res.mode}: {st.get('status', 'n/a')}")
+        if st.get("status") not in (None, "ok") and status.level == DiagnosticStatus.OK:
+            status.level = DiagnosticStatus.WARN
+        vals = {"mode": res.mode, "status": st.get("status", "n/a"), "solver_status": st.get("solver_status", "n/a"),
+                "solve_ms": f"{st.get('solve_ms', float('nan')):.3f}", "failures": str(st.get("failures", 0)),
+                "disturbance": "used" if res.using_disturbance else "none"}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
+        self.pub_diag.publish(DiagnosticArray(header=convert.header(self.now(), ""), status=[status]))
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = ControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

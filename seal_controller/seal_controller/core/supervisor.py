@@ -1,0 +1,105 @@
+"""What ``controller_node`` does each tick, without ROS: input freshness, hold, hover, NMPC.
+
+Inputs carry their *receipt* time on the node clock (simulated time under the simulator);
+:meth:`Supervisor.tick` decides the mode at time ``now`` [s]:
+
+* ``no_odometry``: nothing received yet -> no command (there is nothing to control).
+* ``stale_odometry``: the last odometry is older than ``odom_timeout`` -> level hover
+  command (thrust ``m g``, zero body rates: the attitude is unknown) and a warning.
+* ``hold``: odometry but no trajectory -> the NMPC holds the position (and yaw) where the
+  vehicle was when holding began (a hold trajectory, kept until a trajectory arrives).
+* ``track``: the NMPC tracks the last accepted trajectory (after its end it holds the end).
+* ``error``: the NMPC rejected its inputs (ValueError) -> level hover from the last state.
+
+A disturbance estimate older than ``disturbance_timeout`` is dropped (the NMPC then runs
+as the baseline, ``F = 0``), never reused forever. Trajectories are validated on arrival
+(:meth:`on_trajectory`): wrong frame, NaN or non-increasing stamps raise ValueError and the
+previous trajectory stays in force.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from seal_msgs_py.types import Command, Disturbance, State, Trajectory
+from seal_msgs_py.vehicle import VehicleParams
+
+from .config import ControllerConfig
+from .nmpc import Nmpc
+
+
+@dataclass
+class TickResult:
+    """Outcome of one tick: the command (None = publish nothing), the mode and new warnings."""
+
+    command: Command | None
+    mode: str
+    warnings: list[str] = field(default_factory=list)
+    using_disturbance: bool = False
+
+
+class Supervisor:
+    """Mode logic around :class:`Nmpc` (module docstring)."""
+
+    def __init__(self, cfg: ControllerConfig, vehicle: VehicleParams, nmpc: Nmpc | None = None):
+        self.cfg = cfg
+        self.nmpc = nmpc if nmpc is not None else Nmpc(cfg.nmpc, vehicle)
+        self.state: State | None = None
+        self.state_rx = -1.0
+        self.trajectory: Trajectory | None = None
+        self.hold: Trajectory | None = None
+        self.disturbance: Disturbance | None = None
+        self.disturbance_rx = -1.0
+        self.mode = "no_odometry"
+
+    def on_odometry(self, state: State, now: float):
+        state.check_finite()
+        self.state, self.state_rx = state, now
+
+    def on_trajectory(self, traj: Trajectory, frame_id: str):
+        """Accept a trajectory in the configured frame (raises ValueError otherwise)."""
+        if frame_id not in (self.cfg.trajectory_frame, ""):
+            raise ValueError(f"trajectory frame '{frame_id}' is not '{self.cfg.trajectory_frame}'")
+        if traj.frame_id not in (self.cfg.trajectory_frame, ""):
+            raise ValueError(f"trajectory frame '{traj.frame_id}' is not '{self.cfg.trajectory_frame}'")
+        self.trajectory = traj
+        self.hold = None
+
+    def on_disturbance(self, dist: Disturbance, now: float):
+        dist.check_finite()
+        self.disturbance, self.disturbance_rx = dist, now
+
+    def tick(self, now: float) -> TickResult:
+        warnings = []
+        if self.state is None:
+            return self._result(None, "no_odometry", warnings)
+        if now - self.state_rx > self.cfg.odom_timeout:
+            return self._result(self.nmpc.hover_command(None, now), "stale_odometry", warnings,
+                                f"odometry is {now - self.state_rx:.3f} s old (> {self.cfg.odom_timeout} s): level hover")
+        dist = self.disturbance
+        if dist is not None and now - self.disturbance_rx > self.cfg.disturbance_timeout:
+            warnings.append(f"disturbance estimate is {now - self.disturbance_rx:.3f} s old: dropped (baseline NMPC)")
+            self.disturbance = dist = None
+        traj, mode = self.trajectory, "track"
+        if traj is None:
+            if self.hold is None:
+                e = self.state.euler
+                self.hold = Trajectory.hold(self.state.p, now, yaw=float(e[2]))
+            traj, mode = self.hold, "hold"
+        try:
+            cmd = self.nmpc.solve(self.state, traj, now, dist)
+        except ValueError as err:
+            return self._result(self.nmpc.hover_command(self.state, now), "error", warnings, f"NMPC input rejected: {err}")
+        st = self.nmpc.last_stats.get("status")
+        if st != "ok" and self.nmpc.last_stats.get("failures") == 1:
+            warnings.append(f"NMPC solver failed ({self.nmpc.last_stats.get('solver_status')}): {st}")
+        res = self._result(cmd, mode, warnings)
+        res.using_disturbance = dist is not None
+        return res
+
+    def _result(self, cmd, mode, warnings, mode_warning: str | None = None) -> TickResult:
+        if mode_warning is not None and mode != self.mode:
+            warnings.append(mode_warning)
+        if mode in ("track", "hold") and self.mode in ("stale_odometry", "error"):
+            warnings.append(f"inputs fresh again: {mode}")
+        self.mode = mode
+        return TickResult(cmd, mode, warnings)

@@ -1,0 +1,114 @@
+"""controller_node in a subprocess under simulated time: hold, bad-trajectory rejection, tracking, stale odometry."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from seal_msgs_py.types import Disturbance, State, Trajectory
+from seal_msgs_py.vehicle import load_vehicle
+
+
+@pytest.mark.ros
+def test_controller_node_modes_under_sim_time(ros_env, tmp_path):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import TwistStamped, WrenchStamped
+    from nav_msgs.msg import Odometry, Path
+    from rosgraph_msgs.msg import Clock
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from seal_msgs_py import convert, topics
+
+    vp = load_vehicle()
+    log = open(tmp_path / "node.log", "w+")
+    proc = subprocess.Popen([sys.executable, "-m", "seal_controller.controller_node", "--ros-args", "-p", "use_sim_time:=true"],
+                            env=ros_env, stdout=log, stderr=subprocess.STDOUT, text=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("test_controller_driver", context=ctx)
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        q = convert.qos_profile
+        pub_clock = node.create_publisher(Clock, topics.CLOCK_TOPIC, q(topics.CLOCK))
+        pub_odom = node.create_publisher(Odometry, topics.ODOM, q(topics.SENSOR))
+        pub_traj = node.create_publisher(MultiDOFJointTrajectory, topics.TRAJECTORY, q(topics.RELIABLE))
+        pub_dist = node.create_publisher(WrenchStamped, topics.DISTURBANCE, q(topics.SENSOR))
+        pub_rb = node.create_publisher(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, q(topics.SENSOR))
+        cmds, paths, diags = [], [], []
+        node.create_subscription(TwistStamped, topics.CMD, lambda m: cmds.append((sim[0], convert.msg_to_command(m))), q(topics.COMMAND))
+        node.create_subscription(Path, topics.viz("nmpc_horizon"), paths.append, q(topics.RELIABLE))
+        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, diags.append, q(topics.RELIABLE))
+        sim = [0.0]
+        state = State.from_euler([0.0, 0.0, 1.0], [0, 0, 0], [0, 0, 0])
+
+        def advance(seconds, odom=True, dist=False):
+            for _ in range(int(round(seconds / 0.01))):
+                sim[0] = round(sim[0] + 0.01, 6)
+                pub_clock.publish(convert.clock_to_msg(sim[0]))
+                if odom:
+                    state.t = sim[0]
+                    pub_odom.publish(convert.state_to_odometry(state))
+                if dist:
+                    w, rb = convert.disturbance_to_msgs(Disturbance(force=[0.5, 0, 0], force_rate=[0, 0, 0], t=sim[0]))
+                    pub_rb.publish(rb)
+                    pub_dist.publish(w)
+                end = time.monotonic() + 0.004
+                while time.monotonic() < end:
+                    ex.spin_once(timeout_sec=0.001)
+
+        # wait for discovery: the node publishes nothing before odometry, so wait for commands after odometry
+        deadline = time.monotonic() + 40
+        while not cmds and time.monotonic() < deadline:
+            advance(0.1)
+            assert proc.poll() is None, open(tmp_path / "node.log").read()
+        assert cmds, "no command from controller_node"
+        # A: odometry, no trajectory -> holds the current position at hover thrust, stamps are simulated time
+        n0 = len(cmds)
+        advance(1.0, dist=True)
+        hold = [c for t, c in cmds[n0:]]
+        assert 50 <= len(hold) <= 150, len(hold)
+        assert all(c.t < 1000.0 for c in hold)  # simulated time, not the wall clock
+        assert abs(np.median([c.thrust for c in hold]) - vp.hover_thrust) < 0.3
+        assert max(abs(c.rates[1]) for c in hold[-20:]) < 1.0
+        # B: a trajectory with a NaN is rejected with a log line
+        good = Trajectory.from_hermite(sim[0] + np.array([0.0, 2.0, 4.0]), [[0, 0, 1], [2, 0, 1], [4, 0, 1]],
+                                       [[0, 0, 0], [1, 0, 0], [0, 0, 0]], np.zeros((3, 3)))
+        bad = convert.trajectory_to_msg(good)
+        bad.points[3].transforms[0].translation.x = float("nan")
+        pub_traj.publish(bad)
+        advance(0.3, dist=True)
+        # C: a good trajectory is tracked: the vehicle is commanded to pitch towards +x
+        n1 = len(cmds)
+        pub_traj.publish(convert.trajectory_to_msg(good))
+        advance(0.5, dist=True)
+        track = [c for t, c in cmds[n1:]]
+        assert max(abs(c.rates[1]) for c in track) > 0.2
+        assert paths and len(paths[-1].poses) == 21
+        modes = [kv.value for d in diags for s in d.status for kv in s.values if kv.key == "mode"]
+        assert "hold" in modes and "track" in modes
+        # D: odometry stops -> level hover: m g, zero rates
+        n2 = len(cmds)
+        advance(0.5, odom=False)
+        late = [c for t, c in cmds[n2:]][-10:]
+        assert late and all(c.thrust == pytest.approx(vp.hover_thrust) and np.all(c.rates == 0.0) for c in late)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=15) == 0
+        text = open(tmp_path / "node.log").read()
+        assert "rejected trajectory" in text and "NaN" in text
+        assert "trajectory accepted" in text
+        assert "level hover" in text
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+        log.close()
