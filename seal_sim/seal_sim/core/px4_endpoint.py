@@ -408,7 +408,7 @@ class Px4Endpoint:
     def _on_command(self, m) -> None:
         self.counters["commands"] += 1
         cmd = m.command
-        p = [m.param1, m.param2, m.param3, m.param4]
+        p = [x if math.isfinite(x) else 0.0 for x in (m.param1, m.param2, m.param3, m.param4)]  # NaN = unused
         p7 = m.z if m.get_type() == "COMMAND_INT" else m.param7
         A, DENY, TEMP, UNSUP = (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_TEMPORARILY_REJECTED,
                                 M.MAV_RESULT_UNSUPPORTED)
@@ -594,3 +594,64 @@ class Px4Endpoint:
                     offboard_alive=self.offboard_alive(), setpoints=self.setpoint_count, counters=dict(self.counters),
                     link=dict(rx=self.link.rx_messages, bad_data=self.link.rx_bad_data,
                               bad_signature=self.link.rx_bad_signature))
+
+
+class SimulatorPlant:
+    """Adapter giving a :class:`seal_sim.core.simulator.Simulator` the plant interface the endpoint drives.
+
+    The scenario's wind, obstacles and events apply (the endpoint's own ``wind`` is ignored); the
+    state PX4 would report is the simulator's *measured* odometry (noise/latency as configured).
+    New simulator events (collision, goal_reached, ...) are collected in :attr:`new_events`.
+    """
+
+    def __init__(self, sim):
+        self.sim = sim
+        self.new_events: list[dict] = []
+        self._n = len(sim.events)
+
+    def reset(self, state: State, thrust: float | None = None) -> None:
+        self.sim.reset()
+        self.sim.plant.reset(state, thrust)
+        self.sim._measured = self.sim.plant.state  # the measured state starts where the plant now is
+        self._n = len(self.sim.events)
+
+    def step(self, cmd: Command, wind, dt: float) -> None:
+        self.sim.step(cmd, dt)
+        if len(self.sim.events) > self._n:
+            self.new_events.extend(self.sim.events[self._n:])
+            self._n = len(self.sim.events)
+
+    @property
+    def state(self) -> State:
+        return self.sim.measured_state
+
+    @property
+    def landed(self) -> bool:
+        return self.sim.plant.landed
+
+    @property
+    def crashed(self) -> bool:
+        return self.sim.plant.crashed or any(e["type"] == "collision" for e in self.sim.events)
+
+
+def make_endpoint(cfg: EndpointConfig, scenario: str = "", seed: int | None = None) -> Px4Endpoint:
+    """An endpoint on a bare plant (``seal_sim/config/plant.yaml``) or on a scenario's simulator.
+
+    With a scenario the vehicle starts on the ground below the scenario's start position, with
+    its heading, and the scenario's wind/obstacles/events apply.
+    """
+    from .plant import Plant, load_plant_params
+
+    if not scenario:
+        pp = load_plant_params()
+        return Px4Endpoint(cfg, Plant(pp, seed=seed or 0), pp.vehicle)
+    from .scenario import load_scenario, scenario_path
+    from .simulator import Simulator
+
+    sc = load_scenario(scenario_path(scenario))
+    sim = Simulator(sc, seed=seed)
+    ground = sc.plant_params.ground_z
+    start = [float(sc.start.position[0]), float(sc.start.position[1]), float(ground)]
+    cfg = EndpointConfig(**{**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__}, "start": start,
+                            "start_yaw": float(sc.start.yaw)})
+    return Px4Endpoint(cfg, SimulatorPlant(sim), sc.plant_params.vehicle)

@@ -1,0 +1,33 @@
+# MAVLink bridge to PX4 offboard (seal_controller.core.mavlink_bridge.BridgeConfig). SI units.
+# Every key is also a ROS parameter: --ros-args -p url:=serial:/dev/ttyACM0:921600
+/mavlink_bridge:
+  ros__parameters:
+    url: "udpin:127.0.0.1:14540"     # PX4 SITL offboard link; hardware: "serial:/dev/ttyACM0:921600"
+    allow_remote: false              # refuse non-loopback hosts (binding 0.0.0.0 exposes the vehicle)
+    system_id: 255                   # our MAVLink ids
+    component_id: 191                # 191 = MAV_COMP_ID_ONBOARD_COMPUTER
+    target_system: 0                 # 0 = first PX4 heartbeat heard
+    target_component: 1
+    heartbeat_type: "gcs"            # gcs | onboard_controller
+    setpoint_rate_hz: 50.0           # [Hz] SET_ATTITUDE_TARGET stream (>= 50)
+    heartbeat_rate_hz: 1.0           # [Hz]
+    telemetry_rate_hz: 50.0          # [Hz] requested ODOMETRY / ATTITUDE_QUATERNION / LOCAL_POSITION_NED rate
+    link_timeout: 3.0                # [s] no PX4 heartbeat -> link lost
+    reconnect_period: 2.0            # [s] reopen a failed transport
+    cmd_timeout: 0.2                 # [s] /seal/cmd older than this is stale
+    hover_hold_time: 1.0             # [s] stale: level hover this long, then safe_mode
+    safe_mode: "hold"                # hold (AUTO.LOITER) | land (AUTO.LAND)
+    stream_before_offboard: 1.2      # [s] setpoint streaming before requesting OFFBOARD (> 1)
+    command_timeout: 1.0             # [s] COMMAND_ACK / heartbeat confirmation wait
+    command_retries: 3
+    takeoff_timeout: 5.0             # [s] < PX4 COM_DISARM_PRFLT (10 s): armed but still on the ground -> disarm
+    idle_throttle: 0.0               # [0..1] armed on the ground without commands
+    hover_throttle: -1.0             # [0..1] MPC_THR_HOVER for the thrust mapping; <= 0: vehicle.yaml hover_throttle
+    hover_throttle_from_vehicle: false  # adopt the vehicle's MPC_THR_HOVER when read over MAVLink
+    signing_key_file: ""             # MAVLink 2 signing key file (64 hex digits, 32 raw bytes, or a passphrase)
+    signing_key_env: ""              # or the name of an environment variable holding it (never logged)
+    signing_link_id: 0
+    allow_unsigned: false
+    vehicle_config: ""               # vehicle YAML (empty: seal_msgs_py/config/vehicle.yaml)
+    takeoff_altitude: 1.5            # [m] above the current position
+    takeoff_via: "goal"              # goal (/goal_pose, planner) | trajectory (/seal/trajectory hold, NMPC only)

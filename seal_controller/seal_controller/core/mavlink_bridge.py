@@ -1,0 +1,637 @@
+"""MAVLink bridge to PX4 offboard rate control: state machine + pymavlink I/O (no ROS).
+
+The bridge turns the controller's commands (collective thrust [N] + body rates [rad/s, FLU]) into
+PX4 ``SET_ATTITUDE_TARGET`` setpoints and PX4's telemetry into ENU/FLU :class:`State` samples.
+The ROS node (``mavlink_bridge_node``) only converts messages and calls :class:`MavlinkBridge`.
+Conventions and the full behaviour: ``seal_controller/README_mavlink.md``.
+
+Setpoints (streamed at ``setpoint_rate_hz`` >= 50 Hz whenever the link is open)
+    * fresh command: ``type_mask = 128`` (ATTITUDE_IGNORE), body rates FRD = ``flu_to_frd(rates)``
+      = (p, -q, -r), normalised thrust :func:`thrust_to_throttle`;
+    * stale command (none received for ``cmd_timeout``) while flying: a *level hover* setpoint
+      (attitude setpoint roll = pitch = 0 at the current heading, rates ignored, thrust =
+      hover throttle) for ``hover_hold_time``, then the bridge asks PX4 for ``safe_mode``
+      (Hold = AUTO.LOITER or Land) and reports it; on the ground: idle thrust, zero rates.
+
+Thrust mapping (PX4's linear thrust model through ``MPC_THR_HOVER``)
+    ``u = clamp(T * hover_throttle / (m g), 0, 1)``, T first clamped to the vehicle's
+    [thrust_min, thrust_max]. With hover_throttle 0.5 and m g = 14.7 N, u = 1 is 29.4 N.
+
+Offboard sequence (:meth:`MavlinkBridge.request_arm` / :meth:`request_takeoff`)
+    wait for a PX4 HEARTBEAT -> stream setpoints for ``stream_before_offboard`` (> 1 s) ->
+    ``DO_SET_MODE`` OFFBOARD, confirmed by COMMAND_ACK *and* the heartbeat's
+    ``(custom_mode >> 16) & 0xFF == 6`` -> ``COMPONENT_ARM_DISARM`` confirmed by ACK and the
+    heartbeat's SAFETY_ARMED flag -> "offboard": commands are forwarded. After a take-off request
+    the vehicle must leave the ground within ``takeoff_timeout`` (below PX4's COM_DISARM_PRFLT),
+    otherwise the bridge disarms and says why. Every refusal (ACK result != ACCEPTED, no ACK after
+    ``command_retries``, heartbeat not confirming) is an event with the ACK result name and the
+    STATUSTEXTs PX4 sent around it (e.g. "Preflight Fail: ..."); the sequence stops cleanly.
+
+Telemetry
+    ODOMETRY (preferred; velocity read in its ``child_frame_id``: BODY_FRD or LOCAL_NED) or
+    LOCAL_POSITION_NED + the latest ATTITUDE_QUATERNION, converted with ``seal_msgs_py.frames``
+    (NED->ENU, FRD->FLU). PX4 times (``time_usec``/``time_boot_ms``) are mapped to the caller's
+    clock by :class:`TimeMapper` (offset = least-delayed recent sample).
+
+Link supervision
+    no PX4 heartbeat for ``link_timeout`` -> "link_lost": pending mode/arm commands are dropped and
+    no new ones are sent (setpoints and our heartbeat continue, so PX4 sees us again at once);
+    when heartbeats return, the phase is re-derived from the heartbeat. A transport error closes
+    the link, which is reopened every ``reconnect_period``. Malformed frames (garbage, bad CRC,
+    bad signature), messages from other systems, and non-finite telemetry are counted and ignored.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from seal_msgs_py.params import load_config, package_config, param
+from seal_msgs_py.types import Command, State
+from seal_msgs_py.vehicle import VehicleParams
+
+from seal_msgs_py import frames
+
+from .mavlink_link import MavlinkLink, load_signing_key
+from .mavlink_link import mavlink2 as M
+
+MAIN_AUTO, MAIN_OFFBOARD = 4, 6
+SUB_LOITER, SUB_LAND = 3, 6
+ATTITUDE_IGNORE, RATES_IGNORE = 128, 0b111
+MAIN_NAMES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED",
+              8: "RATTITUDE"}
+AUTO_NAMES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 7: "RTGS",
+              8: "FOLLOW_TARGET", 9: "PRECLAND"}
+RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED", 4: "FAILED",
+                5: "IN_PROGRESS", 6: "CANCELLED"}
+LANDED_NAMES = {0: "undefined", 1: "on_ground", 2: "in_air", 3: "takeoff", 4: "landing"}
+
+
+def px4_mode_name(custom_mode: int) -> str:
+    """'OFFBOARD', 'AUTO.LOITER', ... from a PX4 custom_mode word (main = byte 2, sub = byte 3)."""
+    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+    name = MAIN_NAMES.get(main, f"MAIN{main}")
+    return f"{name}.{AUTO_NAMES.get(sub, sub)}" if main == MAIN_AUTO else name
+
+
+def thrust_to_throttle(thrust: float, vp: VehicleParams, hover_throttle: float) -> float:
+    """Normalised thrust 0..1 for PX4 from collective thrust [N] (see the module doc)."""
+    if not math.isfinite(thrust):
+        raise ValueError(f"thrust is not finite: {thrust}")
+    if not 0.0 < hover_throttle < 1.0:
+        raise ValueError(f"hover throttle must be in (0, 1), got {hover_throttle}")
+    T = min(max(thrust, vp.thrust_min), vp.thrust_max)
+    return float(min(max(T * hover_throttle / vp.hover_thrust, 0.0), 1.0))
+
+
+def throttle_to_thrust(u: float, vp: VehicleParams, hover_throttle: float) -> float:
+    """Inverse of :func:`thrust_to_throttle` on its unclamped range: T = u m g / hover_throttle [N]."""
+    return float(u) * vp.hover_thrust / hover_throttle
+
+
+@dataclass(kw_only=True)
+class BridgeConfig:
+    """Configuration of the MAVLink bridge (``seal_controller/config/mavlink_bridge.yaml``)."""
+
+    url: str = param("udpin:127.0.0.1:14540", doc="MAVLink connection URL (udpin/udpout/tcp/serial)")
+    allow_remote: bool = param(False, doc="allow a non-loopback host in url")
+    system_id: int = param(255, lo=1, hi=255, doc="our MAVLink system id")
+    component_id: int = param(191, lo=0, hi=255, doc="our component id (191 = onboard computer)")
+    target_system: int = param(0, lo=0, hi=255, doc="vehicle system id; 0 = the first PX4 heartbeat heard")
+    target_component: int = param(1, lo=0, hi=255, doc="vehicle component id (1 = autopilot)")
+    heartbeat_type: str = param("gcs", choices=("gcs", "onboard_controller"), doc="MAV_TYPE of our heartbeat")
+    setpoint_rate_hz: float = param(50.0, unit="Hz", lo=50.0, hi=500.0, doc="SET_ATTITUDE_TARGET stream rate")
+    heartbeat_rate_hz: float = param(1.0, unit="Hz", gt=0.0, hi=10.0, doc="our heartbeat rate")
+    telemetry_rate_hz: float = param(50.0, unit="Hz", lo=0.0, hi=250.0,
+                                     doc="rate requested for ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED (0: leave PX4's)")
+    link_timeout: float = param(3.0, unit="s", gt=0.0, doc="no PX4 heartbeat for this long = link lost")
+    reconnect_period: float = param(2.0, unit="s", gt=0.0, doc="retry period for reopening a failed transport")
+    cmd_timeout: float = param(0.2, unit="s", gt=0.0, hi=2.0, doc="/seal/cmd older than this is stale")
+    hover_hold_time: float = param(1.0, unit="s", gt=0.0, hi=10.0, doc="stale command: level hover this long, then safe mode")
+    safe_mode: str = param("hold", choices=("hold", "land"), doc="mode requested after the hover hold")
+    stream_before_offboard: float = param(1.2, unit="s", gt=1.0, hi=10.0, doc="setpoint streaming before the OFFBOARD request")
+    command_timeout: float = param(1.0, unit="s", gt=0.0, doc="wait for COMMAND_ACK / heartbeat confirmation")
+    command_retries: int = param(3, lo=1, hi=10, doc="attempts per command before giving up")
+    takeoff_timeout: float = param(5.0, unit="s", gt=0.0, doc="armed for take-off but still on the ground -> disarm")
+    idle_throttle: float = param(0.0, unit="", lo=0.0, hi=0.3, doc="normalised thrust while armed on the ground without commands")
+    hover_throttle: float = param(-1.0, unit="", lt=1.0, doc="MPC_THR_HOVER used for the mapping; <= 0: vehicle.yaml's")
+    hover_throttle_from_vehicle: bool = param(False, doc="adopt the vehicle's MPC_THR_HOVER parameter when read")
+    signing_key_file: str = param("", doc="MAVLink 2 signing key file (never logged)")
+    signing_key_env: str = param("", doc="environment variable holding the signing key")
+    signing_link_id: int = param(0, lo=0, hi=255, doc="MAVLink 2 signing link id")
+    allow_unsigned: bool = param(False, doc="with signing on, still accept unsigned frames")
+    vehicle_config: str = param("", doc="vehicle YAML (empty: seal_msgs_py/config/vehicle.yaml)")
+    takeoff_altitude: float = param(1.5, unit="m", gt=0.0, hi=100.0, doc="take-off height above the current position")
+    takeoff_via: str = param("goal", choices=("goal", "trajectory"),
+                             doc="take-off reference: a /goal_pose for the planner, or a /seal/trajectory hold for the NMPC")
+
+
+def load_bridge_config(path=None, overrides: dict | None = None) -> BridgeConfig:
+    return load_config(BridgeConfig, path or package_config("seal_controller", "mavlink_bridge.yaml"),
+                       node_name="mavlink_bridge", overrides=overrides)
+
+
+class TimeMapper:
+    """Maps a remote clock (PX4 boot time, s) to the local clock (s).
+
+    offset = min over the last ``window`` samples of (local receive time - remote time): the
+    least-delayed sample bounds the transport latency best and follows slow drift. A remote clock
+    that jumps back by more than ``reset_jump`` (reboot) restarts the estimate.
+    """
+
+    def __init__(self, window: int = 200, reset_jump: float = 0.5):
+        self._off: deque = deque(maxlen=window)
+        self._last_remote: float | None = None
+        self.reset_jump = reset_jump
+        self.resets = 0
+
+    def map(self, t_remote: float, t_local_rx: float) -> float:
+        if self._last_remote is not None and t_remote < self._last_remote - self.reset_jump:
+            self._off.clear()
+            self.resets += 1
+        self._last_remote = t_remote
+        self._off.append(t_local_rx - t_remote)
+        return t_remote + min(self._off)
+
+
+@dataclass
+class _Pending:
+    name: str
+    command: int
+    params: list
+    confirm: object  # callable() -> bool: the heartbeat shows the effect
+    sent_t: float = -math.inf
+    tries: int = 0
+    acked: bool = False
+    acked_t: float = 0.0
+
+
+@dataclass
+class BridgeOutput:
+    """What one :meth:`MavlinkBridge.update` produced: new odometry samples, log events, a take-off trigger."""
+
+    odometry: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    takeoff: bool = False
+
+
+class MavlinkBridge:
+    """ROS-free bridge core. Call :meth:`update(now)` periodically (>= setpoint rate) with the local clock [s]."""
+
+    def __init__(self, cfg: BridgeConfig, vehicle: VehicleParams, link: MavlinkLink | None = None):
+        self.cfg, self.vp = cfg, vehicle
+        key = load_signing_key(cfg.signing_key_file, cfg.signing_key_env)
+        self.link = link or MavlinkLink(cfg.url, cfg.system_id, cfg.component_id, allow_remote=cfg.allow_remote,
+                                        signing_key=key, allow_unsigned=cfg.allow_unsigned,
+                                        link_id=cfg.signing_link_id)
+        self.hover_throttle = cfg.hover_throttle if cfg.hover_throttle > 0 else vehicle.hover_throttle
+        self.target = cfg.target_system
+        self.phase = "no_link"
+        self.link_ok = False
+        self.last_hb = -math.inf
+        self.armed = False
+        self.custom_mode = 0
+        self.system_status = 0
+        self.landed_state = 0
+        self.prearm_ok: bool | None = None
+        self.battery_v = math.nan
+        self.battery_pct = -1
+        self.vehicle_hover_throttle: float | None = None
+        self.cmd: Command | None = None
+        self.cmd_rx = -math.inf
+        self.stale_since: float | None = None
+        self.safe_mode_requested = False
+        self.stream_start: float | None = None
+        self.pending: _Pending | None = None
+        self.after_arm_takeoff = False
+        self.takeoff_t: float | None = None
+        self.last_error = ""
+        self.statustexts: deque = deque(maxlen=20)
+        self.counters = dict(setpoints=0, commands=0, other_system=0, invalid=0, ignored=0, link_losses=0)
+        self._next_sp = -math.inf
+        self._next_hb = -math.inf
+        self._next_open = -math.inf
+        self._att: tuple | None = None  # (t_local, q_flu_enu, w_flu)
+        self._last_odom_rx = -math.inf
+        self._tm = TimeMapper()
+        self._yaw = 0.0
+        self._out = BridgeOutput()
+
+    # ------------------------------------------------------------------ vehicle state
+    @property
+    def main_mode(self) -> int:
+        return (self.custom_mode >> 16) & 0xFF
+
+    @property
+    def sub_mode(self) -> int:
+        return (self.custom_mode >> 24) & 0xFF
+
+    @property
+    def mode_name(self) -> str:
+        return px4_mode_name(self.custom_mode) if self.link_ok or self.last_hb > -math.inf else "unknown"
+
+    @property
+    def in_offboard(self) -> bool:
+        return self.main_mode == MAIN_OFFBOARD
+
+    @property
+    def flying(self) -> bool:
+        """Armed and not reported on the ground (an unknown landed state counts as flying: hover beats idle)."""
+        return self.armed and self.landed_state != M.MAV_LANDED_STATE_ON_GROUND
+
+    # ------------------------------------------------------------------ requests
+    def set_command(self, cmd: Command, now: float) -> None:
+        """New controller command (thrust N, rates FLU). Raises ValueError on NaN/Inf or negative thrust."""
+        cmd.check_finite()
+        if cmd.thrust < 0:
+            raise ValueError(f"command thrust {cmd.thrust} N is negative")
+        self.cmd, self.cmd_rx = cmd, now
+        if self.stale_since is not None:
+            self._event(f"commands resumed after {now - self.stale_since:.2f} s")
+        self.stale_since = None
+
+    def request_arm(self, now: float, takeoff: bool = False) -> tuple[bool, str]:
+        """Start the offboard sequence (stream -> OFFBOARD -> arm). Returns (accepted, message)."""
+        if not self.link_ok:
+            return False, "no link to the vehicle (no PX4 heartbeat)"
+        if self.pending is not None or self.phase in ("starting",):
+            return False, f"busy: {self.phase}"
+        if self.armed and self.in_offboard:
+            self.phase = "offboard"
+            if takeoff:
+                self._start_takeoff(now)
+            return True, "already armed in offboard"
+        if self.prearm_ok is False:
+            self._event("warning: PX4 reports failing pre-arm checks; arming will likely be refused")
+        self.after_arm_takeoff = takeoff
+        self.phase = "starting"
+        self.stream_start = now
+        return True, f"streaming setpoints for {self.cfg.stream_before_offboard:.1f} s, then OFFBOARD and arm"
+
+    def request_takeoff(self, now: float) -> tuple[bool, str]:
+        """Arm in offboard (if needed), then signal a take-off (``BridgeOutput.takeoff``) for the node."""
+        return self.request_arm(now, takeoff=True)
+
+    def request_disarm(self, now: float) -> tuple[bool, str]:
+        if not self.link_ok:
+            return False, "no link to the vehicle"
+        self.after_arm_takeoff = False
+        self.takeoff_t = None
+        self._send_cmd(_Pending("disarm", M.MAV_CMD_COMPONENT_ARM_DISARM, [0, 0, 0, 0, 0, 0, 0],
+                                lambda: not self.armed), now)
+        return True, "disarm requested"
+
+    def request_land(self, now: float) -> tuple[bool, str]:
+        if not self.link_ok:
+            return False, "no link to the vehicle"
+        self.takeoff_t = None
+        self._send_cmd(_Pending("land", M.MAV_CMD_NAV_LAND, [0, 0, 0, math.nan, math.nan, math.nan, math.nan],
+                                lambda: self.main_mode == MAIN_AUTO and self.sub_mode == SUB_LAND), now)
+        return True, "landing requested (AUTO.LAND)"
+
+    def request_safe_mode(self, now: float, why: str) -> None:
+        if self.cfg.safe_mode == "land":
+            p = _Pending("safe mode (land)", M.MAV_CMD_NAV_LAND, [0, 0, 0, math.nan, math.nan, math.nan, math.nan],
+                         lambda: self.main_mode == MAIN_AUTO and self.sub_mode == SUB_LAND)
+        else:
+            p = _Pending("safe mode (hold)", M.MAV_CMD_DO_SET_MODE,
+                         [M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_AUTO, SUB_LOITER, 0, 0, 0, 0],
+                         lambda: self.main_mode == MAIN_AUTO and self.sub_mode == SUB_LOITER)
+        self._event(f"{why}: requesting {p.name}")
+        self.pending = None
+        self._send_cmd(p, now)
+        self.phase = "safe_mode"
+
+    # ------------------------------------------------------------------ main loop
+    def open(self) -> None:
+        self.link.open()
+
+    def close(self) -> None:
+        self.link.close()
+
+    def update(self, now: float) -> BridgeOutput:
+        """Poll the link, run the state machine, stream setpoints/heartbeat. Never raises on link trouble."""
+        self._out = BridgeOutput()
+        if not self.link.is_open and now >= self._next_open:
+            self._next_open = now + self.cfg.reconnect_period
+            try:
+                self.link.open()
+                self._event(f"link open: {self.link.url}" + (" (signed)" if self.link.signing else ""))
+            except (OSError, ValueError) as e:
+                if str(e) != self.last_error:
+                    self._event(f"cannot open {self.link.url}: {e}")
+                self.last_error = str(e)
+        if self.link.is_open:
+            for m in self.link.poll():
+                try:
+                    self._handle(m, now)
+                except (ValueError, TypeError, AttributeError, IndexError) as e:
+                    self.counters["invalid"] += 1
+                    self.last_error = f"{m.get_type()}: {e}"
+            if not self.link.is_open:
+                self._event(f"transport error, reconnecting: {self.link.last_error}")
+        self._supervise(now)
+        self._sequence(now)
+        if self.link.is_open:
+            if now >= self._next_hb:
+                self._next_hb = max(self._next_hb + 1.0 / self.cfg.heartbeat_rate_hz, now)
+                typ = M.MAV_TYPE_GCS if self.cfg.heartbeat_type == "gcs" else M.MAV_TYPE_ONBOARD_CONTROLLER
+                self.link.send(self.link.mav.heartbeat_encode(typ, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE))
+            if now >= self._next_sp:
+                self._next_sp = max(self._next_sp + 1.0 / self.cfg.setpoint_rate_hz, now)
+                self._send_setpoint(now)
+        return self._out
+
+    # ------------------------------------------------------------------ incoming
+    def _event(self, text: str) -> None:
+        self._out.events.append(text)
+
+    def _handle(self, m, now: float) -> None:
+        typ = m.get_type()
+        if typ == "BAD_DATA" or typ.startswith("UNKNOWN"):
+            return  # counted by the link
+        src = m.get_srcSystem()
+        if typ == "HEARTBEAT":
+            if m.autopilot != M.MAV_AUTOPILOT_PX4 or m.type in (M.MAV_TYPE_GCS, M.MAV_TYPE_ONBOARD_CONTROLLER):
+                if src != self.target:
+                    self.counters["other_system"] += 1
+                return
+            if self.target == 0:
+                self.target = src
+                self._event(f"vehicle found: system {src} (PX4)")
+            if src != self.target or m.get_srcComponent() != self.cfg.target_component:
+                self.counters["other_system"] += 1
+                return
+            was_armed, old_mode = self.armed, self.custom_mode
+            self.last_hb = now
+            self.armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+            self.custom_mode = int(m.custom_mode)
+            self.system_status = int(m.system_status)
+            if not self.link_ok:
+                self._link_up(now)
+            if old_mode != self.custom_mode:
+                self._event(f"vehicle mode {px4_mode_name(old_mode)} -> {self.mode_name}")
+            if was_armed != self.armed:
+                self._event("vehicle armed" if self.armed else "vehicle disarmed" + self._recent_text(now, 3.0))
+            return
+        if src != self.target:
+            self.counters["other_system"] += 1
+            return
+        if typ == "COMMAND_ACK":
+            self._on_ack(m, now)
+        elif typ == "STATUSTEXT":
+            text = m.text.decode(errors="replace") if isinstance(m.text, bytes) else str(m.text)
+            text = text.rstrip("\x00")
+            self.statustexts.append((now, int(m.severity), text))
+            self._event(f"PX4: {text}")
+        elif typ == "SYS_STATUS":
+            self.prearm_ok = bool(m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK) \
+                if m.onboard_control_sensors_present & M.MAV_SYS_STATUS_PREARM_CHECK else None
+            self.battery_v = m.voltage_battery / 1000.0 if m.voltage_battery != 0xFFFF else math.nan
+            self.battery_pct = int(m.battery_remaining)
+        elif typ == "EXTENDED_SYS_STATE":
+            if m.landed_state != self.landed_state:
+                self._event(f"landed state: {LANDED_NAMES.get(m.landed_state, m.landed_state)}")
+            self.landed_state = int(m.landed_state)
+        elif typ == "ODOMETRY":
+            self._on_odometry(m, now)
+        elif typ == "ATTITUDE_QUATERNION":
+            q = np.array([m.q2, m.q3, m.q4, m.q1], float)
+            w = np.array([m.rollspeed, m.pitchspeed, m.yawspeed], float)
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))) or abs(np.linalg.norm(q) - 1) > 0.05:
+                self.counters["invalid"] += 1
+                return
+            q_enu = frames.quat_ned_frd_to_enu_flu(q)
+            self._att = (now, q_enu, frames.frd_to_flu(w))
+            self._yaw = float(frames.quat_to_euler(q_enu)[2])
+        elif typ == "LOCAL_POSITION_NED":
+            if now - self._last_odom_rx < 0.5 or self._att is None or now - self._att[0] > 0.2:
+                return
+            p = np.array([m.x, m.y, m.z], float)
+            v = np.array([m.vx, m.vy, m.vz], float)
+            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+                self.counters["invalid"] += 1
+                return
+            t = self._tm.map(m.time_boot_ms * 1e-3, now)
+            self._out.odometry.append(State(p=frames.ned_to_enu(p), v=frames.ned_to_enu(v), q=self._att[1],
+                                            w=self._att[2], t=t))
+        elif typ == "PARAM_VALUE":
+            pid = m.param_id.decode(errors="ignore") if isinstance(m.param_id, bytes) else str(m.param_id)
+            if pid.rstrip("\x00") == "MPC_THR_HOVER" and 0.0 < m.param_value < 1.0:
+                self.vehicle_hover_throttle = float(m.param_value)
+                if abs(self.vehicle_hover_throttle - self.hover_throttle) > 0.02:
+                    if self.cfg.hover_throttle_from_vehicle:
+                        self._event(f"using the vehicle's MPC_THR_HOVER = {self.vehicle_hover_throttle:.3f}")
+                        self.hover_throttle = self.vehicle_hover_throttle
+                    else:
+                        self._event(f"warning: vehicle MPC_THR_HOVER = {self.vehicle_hover_throttle:.3f} differs from "
+                                    f"the bridge's hover_throttle {self.hover_throttle:.3f}")
+        else:
+            self.counters["ignored"] += 1
+
+    def _on_odometry(self, m, now: float) -> None:
+        q_wxyz = np.asarray(m.q, float)
+        p = np.array([m.x, m.y, m.z], float)
+        v = np.array([m.vx, m.vy, m.vz], float)
+        w = np.array([m.rollspeed, m.pitchspeed, m.yawspeed], float)
+        if not all(np.all(np.isfinite(a)) for a in (q_wxyz, p, v, w)) or abs(np.linalg.norm(q_wxyz) - 1) > 0.05:
+            self.counters["invalid"] += 1
+            return
+        if m.frame_id not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_FRD):
+            self.counters["invalid"] += 1
+            return
+        q_enu = frames.quat_ned_frd_to_enu_flu(np.r_[q_wxyz[1:], q_wxyz[0]])
+        if m.child_frame_id in (M.MAV_FRAME_BODY_FRD, M.MAV_FRAME_BODY_NED):  # PX4: velocity in the body frame
+            v_enu = frames.quat_rotate(q_enu, frames.frd_to_flu(v))
+        elif m.child_frame_id == M.MAV_FRAME_LOCAL_NED:
+            v_enu = frames.ned_to_enu(v)
+        else:
+            self.counters["invalid"] += 1
+            return
+        self._last_odom_rx = now
+        self._yaw = float(frames.quat_to_euler(q_enu)[2])
+        t = self._tm.map(m.time_usec * 1e-6, now)
+        self._out.odometry.append(State(p=frames.ned_to_enu(p), v=v_enu, q=q_enu, w=frames.frd_to_flu(w), t=t))
+
+    def _recent_text(self, now: float, window: float) -> str:
+        txt = [t for (ts, _sev, t) in self.statustexts if now - ts <= window]
+        return f" (PX4: {'; '.join(txt[-3:])})" if txt else ""
+
+    def _on_ack(self, m, now: float) -> None:
+        p = self.pending
+        if p is None or m.command != p.command:
+            return
+        if m.result == M.MAV_RESULT_IN_PROGRESS:
+            return
+        if m.result != M.MAV_RESULT_ACCEPTED:
+            self._fail(f"{p.name} refused: {RESULT_NAMES.get(m.result, m.result)}" + self._recent_text(now, 2.0))
+            return
+        p.acked, p.acked_t = True, now
+
+    # ------------------------------------------------------------------ supervision and sequence
+    def _link_up(self, now: float) -> None:
+        self.link_ok = True
+        self._event(f"link ok: PX4 system {self.target}, mode {self.mode_name}, {'armed' if self.armed else 'disarmed'}")
+        self.phase = "offboard" if (self.armed and self.in_offboard) else "idle"
+        mav = self.link.mav
+        if self.cfg.telemetry_rate_hz > 0:
+            us = 1e6 / self.cfg.telemetry_rate_hz
+            for mid, interval in ((M.MAVLINK_MSG_ID_ODOMETRY, us), (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, us),
+                                  (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, us), (M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 2e5)):
+                self.link.send(mav.command_long_encode(self.target, self.cfg.target_component,
+                                                       M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, interval, 0, 0, 0, 0, 0))
+        self.link.send(mav.param_request_read_encode(self.target, self.cfg.target_component, b"MPC_THR_HOVER", -1))
+
+    def _supervise(self, now: float) -> None:
+        if self.link_ok and now - self.last_hb > self.cfg.link_timeout:
+            self.link_ok = False
+            self.counters["link_losses"] += 1
+            if self.pending is not None:
+                self._event(f"{self.pending.name} abandoned: link lost")
+                self.pending = None
+            self.phase = "link_lost"
+            self.after_arm_takeoff = False
+            self._event(f"link lost: no PX4 heartbeat for {now - self.last_hb:.1f} s; "
+                        "arm/mode commands suspended, still trying")
+
+    def _fail(self, why: str) -> None:
+        self._event(why)
+        self.last_error = why
+        self.pending = None
+        self.after_arm_takeoff = False
+        self.phase = "offboard" if (self.armed and self.in_offboard) else "idle"
+
+    def _send_cmd(self, p: _Pending, now: float) -> None:
+        if not self.link_ok:
+            return
+        self.pending = p
+        p.tries += 1
+        p.sent_t = now
+        p.acked = False
+        self.counters["commands"] += 1
+        self.link.send(self.link.mav.command_long_encode(self.target, self.cfg.target_component, p.command,
+                                                         p.tries - 1, *[float(x) for x in p.params]))
+
+    def _start_takeoff(self, now: float) -> None:
+        self.takeoff_t = now
+        self._out.takeoff = True
+        self._event("take-off: reference above the current position handed to the controller")
+
+    def _sequence(self, now: float) -> None:
+        if not self.link_ok:
+            return
+        p = self.pending
+        if p is not None:
+            if p.acked and p.confirm():
+                self.pending = None
+                self._on_done(p, now)
+            elif p.acked and now - p.acked_t > 2 * self.cfg.command_timeout:
+                self._fail(f"{p.name}: ACK accepted but the heartbeat shows mode {self.mode_name}, "
+                           f"{'armed' if self.armed else 'disarmed'}" + self._recent_text(now, 3.0))
+            elif not p.acked and now - p.sent_t > self.cfg.command_timeout:
+                if p.tries >= self.cfg.command_retries:
+                    self._fail(f"{p.name}: no COMMAND_ACK after {p.tries} attempts")
+                else:
+                    self._send_cmd(p, now)
+            return
+        if self.phase == "starting" and now - self.stream_start >= self.cfg.stream_before_offboard:
+            if self.in_offboard:
+                self._on_done(_Pending("offboard", 0, [], None), now)
+            else:
+                self.phase = "set_offboard"
+                self._send_cmd(_Pending("offboard switch", M.MAV_CMD_DO_SET_MODE,
+                                        [M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAIN_OFFBOARD, 0, 0, 0, 0, 0],
+                                        lambda: self.in_offboard), now)
+        elif self.phase in ("offboard", "safe_mode"):
+            if self.phase == "offboard" and not self.in_offboard:
+                self._event(f"vehicle left offboard: now {self.mode_name}" + self._recent_text(now, 3.0))
+                self.phase = "idle"
+            elif self.phase == "offboard" and not self.armed:
+                self.phase = "idle"
+            elif self.phase == "safe_mode" and not self.armed:
+                self.phase = "idle"
+        if self.takeoff_t is not None:
+            if self.landed_state not in (0, 1):
+                self.takeoff_t = None
+            elif now - self.takeoff_t > self.cfg.takeoff_timeout and self.armed:
+                self.takeoff_t = None
+                self._event(f"take-off did not start within {self.cfg.takeoff_timeout:.1f} s "
+                            "(is the controller publishing /seal/cmd?): disarming")
+                self.request_disarm(now)
+
+    def _on_done(self, p: _Pending, now: float) -> None:
+        if p.name in ("offboard switch", "offboard"):
+            self._event("OFFBOARD confirmed (ACK + heartbeat)" if p.command else "already in OFFBOARD")
+            if self.armed:
+                self._armed_in_offboard(now)
+            else:
+                self.phase = "arming"
+                self._send_cmd(_Pending("arm", M.MAV_CMD_COMPONENT_ARM_DISARM, [1, 0, 0, 0, 0, 0, 0],
+                                        lambda: self.armed), now)
+        elif p.name == "arm":
+            self._event("armed in OFFBOARD (ACK + heartbeat)")
+            self._armed_in_offboard(now)
+        elif p.name == "disarm":
+            self._event("disarmed (ACK + heartbeat)")
+            self.phase = "idle"
+        elif p.name == "land":
+            self._event("AUTO.LAND confirmed")
+            self.phase = "landing"
+        else:
+            self._event(f"{p.name} confirmed")
+
+    def _armed_in_offboard(self, now: float) -> None:
+        self.phase = "offboard"
+        self.safe_mode_requested = False
+        if self.after_arm_takeoff:
+            self.after_arm_takeoff = False
+            self._start_takeoff(now)
+
+    # ------------------------------------------------------------------ setpoints
+    def _send_setpoint(self, now: float) -> None:
+        mav = self.link.mav
+        fresh = self.cmd is not None and now - self.cmd_rx <= self.cfg.cmd_timeout
+        flying = self.flying
+        ms = int(now * 1000) & 0xFFFFFFFF
+        tgt, tc = self.target, self.cfg.target_component
+        if fresh:
+            u = thrust_to_throttle(self.cmd.thrust, self.vp, self.hover_throttle)
+            r = frames.flu_to_frd(self.cmd.rates)
+            msg = mav.set_attitude_target_encode(ms, tgt, tc, ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0],
+                                                 float(r[0]), float(r[1]), float(r[2]), u)
+        elif flying:
+            if self.stale_since is None:
+                self.stale_since = now
+                self._event(f"/seal/cmd stale (> {self.cfg.cmd_timeout:.2f} s): level hover setpoint")
+            q = frames.quat_enu_flu_to_ned_frd(frames.yaw_to_quat(self._yaw))  # level, current heading
+            msg = mav.set_attitude_target_encode(ms, tgt, tc, RATES_IGNORE, [float(q[3]), float(q[0]), float(q[1]),
+                                                                             float(q[2])], 0.0, 0.0, 0.0,
+                                                 float(self.hover_throttle))
+            if (now - self.stale_since > self.cfg.hover_hold_time and not self.safe_mode_requested
+                    and self.in_offboard and self.phase == "offboard"):
+                self.safe_mode_requested = True
+                self.request_safe_mode(now, f"no command for {now - self.cmd_rx:.1f} s")
+        else:
+            msg = mav.set_attitude_target_encode(ms, tgt, tc, ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+                                                 float(self.cfg.idle_throttle))
+        if self.link.send(msg):
+            self.counters["setpoints"] += 1
+
+    # ------------------------------------------------------------------ status
+    def status(self, now: float) -> dict:
+        """Status for the status topic and /diagnostics (never contains the signing key)."""
+        return dict(
+            link="ok" if self.link_ok else ("lost" if self.phase == "link_lost" else "none"),
+            phase=self.phase, url=str(self.link.url), signing=self.link.signing, target_system=self.target,
+            armed=self.armed, mode=self.mode_name, landed_state=LANDED_NAMES.get(self.landed_state, "undefined"),
+            prearm_ok=self.prearm_ok, battery_voltage=None if math.isnan(self.battery_v) else self.battery_v,
+            battery_remaining=self.battery_pct, hover_throttle=self.hover_throttle,
+            vehicle_hover_throttle=self.vehicle_hover_throttle,
+            heartbeat_age=None if self.last_hb == -math.inf else round(now - self.last_hb, 3),
+            cmd_age=None if self.cmd_rx == -math.inf else round(now - self.cmd_rx, 3),
+            pending=self.pending.name if self.pending else None, last_error=self.last_error,
+            counters=dict(self.counters, rx=self.link.rx_messages, rx_bad_data=self.link.rx_bad_data,
+                          rx_bad_signature=self.link.rx_bad_signature, tx=self.link.tx_messages,
+                          time_resets=self._tm.resets),
+        )

@@ -1,0 +1,152 @@
+"""ROS 2 node ``mavlink_bridge``: /seal/cmd -> PX4 offboard setpoints, PX4 telemetry -> /seal/odom.
+
+Thin adapter around :class:`seal_controller.core.mavlink_bridge.MavlinkBridge` (behaviour, frames
+and the thrust mapping are documented there and in ``seal_controller/README_mavlink.md``).
+
+Topics: sub ``/seal/cmd`` (TwistStamped), ``/seal/bridge/takeoff`` (std_msgs/Float64, height [m]
+above the current position; <= 0 uses ``takeoff_altitude``); pub ``/seal/odom`` (Odometry),
+``/seal/bridge/status`` (std_msgs/String, JSON), ``/diagnostics``, and on take-off ``/goal_pose``
+(``takeoff_via: goal``) or ``/seal/trajectory`` (``takeoff_via: trajectory``).
+Services (std_srvs/Trigger): ``~/arm``, ``~/disarm``, ``~/takeoff``, ``~/land``.
+The vehicle runs in real time: do not run this node with ``use_sim_time`` against PX4.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from seal_msgs_py.params import declare_node_config, package_config
+from seal_msgs_py.trajectory import Trajectory
+from seal_msgs_py.vehicle import load_vehicle
+from std_msgs.msg import Float64, String
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from seal_msgs_py import convert, topics
+
+from .core.mavlink_bridge import BridgeConfig, MavlinkBridge
+
+STATUS_TOPIC = "/seal/bridge/status"
+TAKEOFF_TOPIC = "/seal/bridge/takeoff"
+
+
+class MavlinkBridgeNode(Node):
+    def __init__(self):
+        super().__init__("mavlink_bridge")
+        self.cfg = declare_node_config(self, BridgeConfig, package_config("seal_controller", "mavlink_bridge.yaml"))
+        self.core = MavlinkBridge(self.cfg, load_vehicle(self.cfg.vehicle_config or None))
+        q = convert.qos_profile
+        self.pub_odom = self.create_publisher(Odometry, topics.ODOM, q(topics.SENSOR))
+        self.pub_status = self.create_publisher(String, STATUS_TOPIC, q(topics.RELIABLE))
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, q(topics.RELIABLE))
+        self.pub_goal = self.create_publisher(PoseStamped, topics.GOAL, q(topics.RELIABLE))
+        self.pub_traj = self.create_publisher(MultiDOFJointTrajectory, topics.TRAJECTORY, q(topics.RELIABLE))
+        self.create_subscription(TwistStamped, topics.CMD, self.on_cmd, q(topics.COMMAND))
+        self.create_subscription(Float64, TAKEOFF_TOPIC, self.on_takeoff_topic, q(topics.RELIABLE))
+        for name, fn in (("arm", self.core.request_arm), ("disarm", self.core.request_disarm),
+                         ("takeoff", self.core.request_takeoff), ("land", self.core.request_land)):
+            self.create_service(Trigger, f"~/{name}", self._service(name, fn))
+        self.takeoff_height = self.cfg.takeoff_altitude
+        self.last_state = None
+        self._warned: set[str] = set()
+        self.create_timer(0.5 / self.cfg.setpoint_rate_hz, self.tick)
+        self.create_timer(1.0, self.publish_status)
+        self.get_logger().info(f"MAVLink bridge on {self.core.link.url} (signing {'on' if self.core.link.signing else 'off'})")
+
+    def now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self.get_logger().warning(text)
+
+    def _service(self, name, fn):
+        def handler(_req, res):
+            res.success, res.message = fn(self.now())
+            (self.get_logger().info if res.success else self.get_logger().warning)(f"{name}: {res.message}")
+            return res
+        return handler
+
+    def on_takeoff_topic(self, msg: Float64):
+        self.takeoff_height = msg.data if np.isfinite(msg.data) and msg.data > 0 else self.cfg.takeoff_altitude
+        ok, text = self.core.request_takeoff(self.now())
+        (self.get_logger().info if ok else self.get_logger().warning)(f"takeoff {self.takeoff_height:.2f} m: {text}")
+
+    def on_cmd(self, msg: TwistStamped):
+        try:
+            self.core.set_command(convert.msg_to_command(msg), self.now())
+        except ValueError as e:
+            self._warn_once("cmd", f"dropping invalid /seal/cmd: {e}")
+
+    def tick(self):
+        now = self.now()
+        out = self.core.update(now)
+        for ev in out.events:
+            self.get_logger().info(ev)
+        for s in out.odometry:
+            try:
+                self.pub_odom.publish(convert.state_to_odometry(s))
+                self.last_state = s
+            except ValueError as e:
+                self._warn_once("odom", f"dropping odometry: {e}")
+        if out.takeoff:
+            self.publish_takeoff(now)
+
+    def publish_takeoff(self, now: float):
+        s = self.last_state
+        if s is None:
+            self.get_logger().error("take-off: no odometry from the vehicle yet, no reference published")
+            return
+        h, yaw = self.takeoff_height, float(s.euler[2])
+        goal = s.p + np.array([0.0, 0.0, h])
+        if self.cfg.takeoff_via == "goal":
+            self.pub_goal.publish(convert.pose_stamped(goal, now, yaw))
+        else:  # a minimum-jerk climb then a hold, straight to the NMPC (no planner in the graph)
+            T = max(2.0, 1.875 * h / 0.75)  # peak climb rate 0.75 m/s
+            z3 = np.zeros((3, 3))
+            traj = Trajectory.from_hermite([now, now + T, now + T + 60.0], [s.p, goal, goal], z3, z3,
+                                           yaw=[yaw] * 3, yaw_rate=[0.0] * 3)
+            self.pub_traj.publish(convert.trajectory_to_msg(traj))
+        self.get_logger().info(f"take-off reference: {goal.round(2).tolist()} via {self.cfg.takeoff_via}")
+
+    def publish_status(self):
+        st = self.core.status(self.now())
+        self.pub_status.publish(String(data=json.dumps(st)))
+        level = DiagnosticStatus.OK if st["link"] == "ok" else DiagnosticStatus.ERROR
+        if level == DiagnosticStatus.OK and (st["last_error"] or st["prearm_ok"] is False):
+            level = DiagnosticStatus.WARN
+        ds = DiagnosticStatus(level=level, name="seal/mavlink_bridge", hardware_id=st["url"],
+                              message=f"link {st['link']}, {st['phase']}, {st['mode']}, "
+                                      f"{'armed' if st['armed'] else 'disarmed'}")
+        flat = {k: v for k, v in st.items() if k != "counters"} | st["counters"]
+        ds.values = [KeyValue(key=k, value=str(v)) for k, v in flat.items()]
+        diag = DiagnosticArray(status=[ds])
+        diag.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(diag)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = MavlinkBridgeNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.core.close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
