@@ -54,7 +54,10 @@ class ObserverNode(Node):
     def _say_once(self, key: str, text: str, warn: bool = True):
         if key not in self._said:
             self._said.add(key)
-            (self.get_logger().warning if warn else self.get_logger().info)(text)
+            if warn:  # separate call sites: rclpy refuses one site logging at two severities
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
 
     def _fresh(self, key: str, text: str):
         if key in self._said:
@@ -77,7 +80,10 @@ class ObserverNode(Node):
             self._say_once("bad_odom", f"dropping bad odometry: {e}")
             return
         self.odom_rx = now
-        if self.cmd is None or now - self.cmd_rx > self.cfg.cmd_timeout:
+        if self.cmd is None:
+            self._say_once("wait_cmd", f"waiting for the first command on {topics.CMD} (the applied thrust)", warn=False)
+            return
+        if now - self.cmd_rx > self.cfg.cmd_timeout:
             self._say_once("stale_cmd", f"no command on {topics.CMD} within {self.cfg.cmd_timeout} s: "
                                         "not publishing disturbance estimates")
             return
@@ -98,7 +104,9 @@ class ObserverNode(Node):
 
     def on_timer(self):
         now = self._now()
-        if self.odom_rx is None or now - self.odom_rx > self.cfg.odom_timeout:
+        if self.odom_rx is None:
+            self._say_once("wait_odom", f"waiting for odometry on {topics.ODOM}", warn=False)
+        elif now - self.odom_rx > self.cfg.odom_timeout:
             self._say_once("stale_odom", f"no odometry on {topics.ODOM} within {self.cfg.odom_timeout} s: "
                                          "no disturbance estimates")
         else:
