@@ -30,6 +30,7 @@ setup(
         "console_scripts": [
             "px4_endpoint = seal_sim.px4_endpoint:main",
             "map_publisher_node = seal_sim.map_publisher_node:main",
+            "sim_node = seal_sim.sim_node:main",
         ],
     },
 )

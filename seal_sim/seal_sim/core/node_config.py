@@ -1,0 +1,21 @@
+"""Parameters of ``sim_node`` (``seal_sim/config/sim_node.yaml``; each is also a ROS parameter)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from seal_msgs_py.params import param
+
+
+@dataclass(kw_only=True)
+class SimNodeConfig:
+    scenario: str = param("default", doc="scenario name (shipped) or path to a scenario YAML")
+    overrides: str = param("", doc='JSON mapping of scenario overrides, e.g. {"wind.mean": [0, 5.0, 0]}')
+    seed: int = param(-1, lo=-1, doc="run seed (-1: the scenario's)")
+    real_time_factor: float = param(1.0, gt=0.0, hi=1000.0, doc="simulated seconds per wall second")
+    odom_rate: float = param(100.0, unit="Hz", gt=0.0, hi=1000.0, doc="odometry publish rate (simulated time)")
+    obstacles_rate: float = param(20.0, unit="Hz", gt=0.0, hi=1000.0, doc="/seal/obstacles publish rate")
+    markers_rate: float = param(5.0, unit="Hz", gt=0.0, hi=100.0, doc="marker publish rate")
+    map_resolution: float = param(0.1, unit="m", gt=0.0, hi=5.0, doc="voxel size of /seal/map/cloud")
+    cmd_timeout: float = param(0.1, unit="s", gt=0.0, hi=10.0, doc="older commands are lost -> hover thrust, zero rates")
+    publish_truth: bool = param(True, doc="also publish the true odometry, wind and disturbance force (/seal/sim/*)")
+    max_steps_per_callback: int = param(200, gt=0, doc="catch-up limit per wall timer callback")

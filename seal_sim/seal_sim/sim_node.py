@@ -1,0 +1,165 @@
+"""sim_node: runs a seal_sim scenario and owns simulated time (publishes /clock).
+
+Pacing: a wall (steady-clock) timer steps the simulator until simulated time catches up with
+``real_time_factor`` x the elapsed wall time, so the node never depends on ``use_sim_time``.
+Publishes /clock (every tick), /seal/odom (measured), /seal/obstacles, /seal/map/cloud
+(transient-local, once), /seal/viz/obstacles, /seal/viz/wind_zones, /seal/events (JSON) and,
+with ``publish_truth``, /seal/sim/odom_true, /seal/sim/wind, /seal/sim/disturbance_true.
+Subscribes /seal/cmd; a command older than ``cmd_timeout`` (simulated) means hover thrust and
+zero rates (warned once per episode). Service /seal/sim/reset (std_srvs/Trigger) restarts.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import rclpy
+from geometry_msgs.msg import TwistStamped, Vector3, Vector3Stamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from seal_msgs_py.params import declare_node_config, package_config
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from seal_msgs_py import convert, topics
+
+from . import markers
+from .core import obstacles as obs
+from .core.command_hold import CommandHold
+from .core.node_config import SimNodeConfig
+from .core.scenario import load_scenario
+from .core.simulator import Simulator
+
+TRUE_ODOM, TRUE_WIND, TRUE_DIST = "/seal/sim/odom_true", "/seal/sim/wind", "/seal/sim/disturbance_true"
+
+
+def _v3(v) -> Vector3:
+    return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+class SimNode(Node):
+    def __init__(self):
+        super().__init__("sim_node")
+        self.cfg = c = declare_node_config(self, SimNodeConfig, package_config("seal_sim", "sim_node.yaml"))
+        self.sim = Simulator(load_scenario(c.scenario, json.loads(c.overrides) if c.overrides else None),
+                             seed=None if c.seed < 0 else c.seed)
+        self.dt = self.sim.scenario.dt
+        self.hold = CommandHold(self.sim.params.vehicle.hover_thrust, c.cmd_timeout)
+        q = convert.qos_profile
+        pub = self.create_publisher
+        self.p_clock = pub(ClockMsg, topics.CLOCK_TOPIC, q(topics.CLOCK))
+        self.p_odom = pub(Odometry, topics.ODOM, q(topics.SENSOR))
+        self.p_obst = pub(PointCloud2, topics.OBSTACLES, q(topics.SENSOR))
+        self.p_map = pub(PointCloud2, topics.MAP_CLOUD, q(topics.LATCHED))
+        self.p_events = pub(String, topics.EVENTS, q(topics.RELIABLE))
+        self.p_viz_obs = pub(MarkerArray, topics.viz("obstacles"), q(topics.RELIABLE))
+        self.p_viz_wind = pub(MarkerArray, topics.viz("wind_zones"), q(topics.LATCHED))
+        if c.publish_truth:
+            self.p_true = pub(Odometry, TRUE_ODOM, q(topics.SENSOR))
+            self.p_wind = pub(Vector3Stamped, TRUE_WIND, q(topics.SENSOR))
+            self.p_dist = pub(WrenchStamped, TRUE_DIST, q(topics.SENSOR))
+        self.create_subscription(TwistStamped, topics.CMD, self._on_cmd, q(topics.COMMAND))
+        self.create_service(Trigger, "/seal/sim/reset", self._on_reset)
+        self._bad_cmd_logged = False
+        self._restart()
+        pts = self.sim.occupied_points(c.map_resolution)
+        self.p_map.publish(convert.points_to_cloud(pts, 0.0))
+        lo, hi = self.sim.bounds
+        self.p_viz_wind.publish(markers.wind_zone_markers(self.sim.wind.zones, self.sim.wind.mean, lo, hi, 0.0))
+        period = min(max(self.dt / c.real_time_factor, 0.001), 0.02)
+        self.create_timer(period, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"scenario '{self.sim.scenario.name}' ({self.sim.scenario.source}), seed {self.sim.seed}, "
+                               f"{len(pts)} occupied voxels, real_time_factor {c.real_time_factor}")
+
+    def _restart(self):
+        self.odom = self.sim.reset()
+        self.hold.reset()
+        self.n_events = 0
+        self.wall0, self.sim_t0 = time.monotonic(), self.sim.t
+        self.next_pub = {"odom": 0.0, "obst": 0.0, "viz": 0.0}
+
+    def _on_cmd(self, msg):
+        try:
+            self.hold.update(convert.msg_to_command(msg), self.sim.t)
+        except ValueError as e:
+            if not self._bad_cmd_logged:
+                self.get_logger().warning(f"dropping bad command on {topics.CMD}: {e} (logged once)")
+                self._bad_cmd_logged = True
+
+    def _on_reset(self, _req, resp):
+        self._restart()
+        resp.success, resp.message = True, f"episode restarted at t = {self.sim.t:.3f} s"
+        return resp
+
+    def _due(self, key, rate) -> bool:
+        if self.sim.t + 1e-9 >= self.next_pub[key]:
+            self.next_pub[key] = max(self.next_pub[key] + 1.0 / rate, self.sim.t)
+            return True
+        return False
+
+    def _on_timer(self):
+        target = self.sim_t0 + (time.monotonic() - self.wall0) * self.cfg.real_time_factor
+        for _ in range(self.cfg.max_steps_per_callback):
+            if self.sim.t + self.dt > target + 1e-9:
+                break
+            cmd, warn = self.hold.select(self.sim.t)
+            if warn:
+                self.get_logger().warning(warn)
+            try:
+                self.odom = self.sim.step(cmd, self.dt)
+            except (ValueError, FloatingPointError) as e:  # never crash: report and restart the episode
+                self.get_logger().error(f"simulation step failed at t = {self.sim.t:.3f} s: {e}; restarting the episode")
+                self._restart()
+                return
+            self._publish()
+        else:  # too slow for the requested factor: do not accumulate an ever-growing backlog
+            self.wall0, self.sim_t0 = time.monotonic(), self.sim.t
+
+    def _publish(self):
+        s, c, t = self.sim, self.cfg, self.sim.t
+        self.p_clock.publish(convert.clock_to_msg(t))
+        if self._due("odom", c.odom_rate):
+            self.p_odom.publish(convert.state_to_odometry(self.odom))
+            if c.publish_truth:
+                self.p_true.publish(convert.state_to_odometry(s.true_state))
+                self.p_wind.publish(Vector3Stamped(header=convert.header(t), vector=_v3(s.wind_velocity)))
+                d = WrenchStamped(header=convert.header(t))
+                d.wrench.force = _v3(s.disturbance_force)
+                self.p_dist.publish(d)
+        if self._due("obst", c.obstacles_rate):
+            self.p_obst.publish(convert.obstacles_to_cloud(s.moving_obstacles(), t))
+        if self._due("viz", c.markers_rate):
+            self.p_viz_obs.publish(markers.obstacle_markers(s.arrays, obs.moving_state(s.arrays, t), t))
+        for ev in s.events[self.n_events:]:
+            self.p_events.publish(String(data=json.dumps(ev)))
+            log = self.get_logger().warning if ev["type"] in ("collision", "out_of_bounds") else self.get_logger().info
+            log(f"event {ev['type']} at t = {ev['t']:.3f} s: {json.dumps(ev['details'])}")
+        self.n_events = len(s.events)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as e:  # bad scenario / parameters: a clear message, no traceback
+        print(f"sim_node: {e}", flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
