@@ -11,5 +11,6 @@
     markers_rate: 5.0          # [Hz]
     map_resolution: 0.1        # [m] voxel size of /seal/map/cloud
     cmd_timeout: 0.1           # [s] simulated: then hover thrust + zero rates (warned once per episode)
+    publish_viz: true          # markers on /seal/viz/obstacles and /seal/viz/wind_zones
     publish_truth: true        # /seal/sim/odom_true, /seal/sim/wind, /seal/sim/disturbance_true
     max_steps_per_callback: 200

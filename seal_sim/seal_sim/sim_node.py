@@ -70,7 +70,8 @@ class SimNode(Node):
         pts = self.sim.occupied_points(c.map_resolution)
         self.p_map.publish(convert.points_to_cloud(pts, 0.0))
         lo, hi = self.sim.bounds
-        self.p_viz_wind.publish(markers.wind_zone_markers(self.sim.wind.zones, self.sim.wind.mean, lo, hi, 0.0))
+        if c.publish_viz:
+            self.p_viz_wind.publish(markers.wind_zone_markers(self.sim.wind.zones, self.sim.wind.mean, lo, hi, 0.0))
         period = min(max(self.dt / c.real_time_factor, 0.001), 0.02)
         self.create_timer(period, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"scenario '{self.sim.scenario.name}' ({self.sim.scenario.source}), seed {self.sim.seed}, "
@@ -133,7 +134,7 @@ class SimNode(Node):
                 self.p_dist.publish(d)
         if self._due("obst", c.obstacles_rate):
             self.p_obst.publish(convert.obstacles_to_cloud(s.moving_obstacles(), t))
-        if self._due("viz", c.markers_rate):
+        if c.publish_viz and self._due("viz", c.markers_rate):
             self.p_viz_obs.publish(markers.obstacle_markers(s.arrays, obs.moving_state(s.arrays, t), t))
         for ev in s.events[self.n_events:]:
             self.p_events.publish(String(data=json.dumps(ev)))

@@ -17,5 +17,6 @@ class SimNodeConfig:
     markers_rate: float = param(5.0, unit="Hz", gt=0.0, hi=100.0, doc="marker publish rate")
     map_resolution: float = param(0.1, unit="m", gt=0.0, hi=5.0, doc="voxel size of /seal/map/cloud")
     cmd_timeout: float = param(0.1, unit="s", gt=0.0, hi=10.0, doc="older commands are lost -> hover thrust, zero rates")
+    publish_viz: bool = param(True, doc="publish the obstacle and wind-zone markers on /seal/viz/*")
     publish_truth: bool = param(True, doc="also publish the true odometry, wind and disturbance force (/seal/sim/*)")
     max_steps_per_callback: int = param(200, gt=0, doc="catch-up limit per wall timer callback")
