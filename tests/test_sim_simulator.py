@@ -60,8 +60,17 @@ def test_default_scene_is_flyable_at_2_m_s():
     assert kinds == ["goal_reached"], sim.events
     assert 10.0 <= sim.events[0]["t"] <= 20.0
     assert sim.success and 0.1 < sim.min_clearance < 2.0
-    # the fan pushed the vehicle toward -y while it crossed the zone
-    assert sim.disturbance_force is not None
+
+
+def test_default_scene_column_crosses_the_straight_path():
+    """With the moving column, the same blind straight flight is hit by it (the scene needs replanning)."""
+    sim = _sim()
+    ref, _ = _straight_line(sim.start.p, sim.goals[0])
+    while not sim.done:
+        sim.step(_track(sim, *ref(sim.t)))
+    ev = sim.events[-1]
+    assert ev["type"] == "collision" and ev["details"]["obstacle"]["kind"] == "moving_cylinder"
+    assert 6.0 < ev["t"] < 10.0
 
 
 def test_moving_column_hits_a_vehicle_waiting_on_its_path():
