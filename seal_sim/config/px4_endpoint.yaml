@@ -24,6 +24,8 @@
     disarm_land: 2.0                # [s] [COM_DISARM_LAND]
     takeoff_altitude: 2.5           # [m] [MIS_TAKEOFF_ALT]
     land_speed: 0.7                 # [m/s] [MPC_LAND_SPEED]
+    land_crawl_speed: 0.3           # [m/s] [MPC_LAND_CRWL] below land_crawl_altitude
+    land_crawl_altitude: 1.0        # [m] [MPC_LAND_ALT3]
     prearm_failure: ""              # non-empty: pre-arm checks fail with this reason
     home_lat: 47.397742             # [deg] PX4 SITL default home
     home_lon: 8.545594              # [deg]

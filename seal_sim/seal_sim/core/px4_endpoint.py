@@ -28,7 +28,8 @@ Offboard rules (as PX4's commander)
     * offboard loss: in OFFBOARD with no setpoint for COM_OF_LOSS_T the vehicle switches to
       COM_OBL_RC_ACT (Hold = AUTO.LOITER, or Land) and says so in a STATUSTEXT;
     * auto-disarm: armed without taking off for COM_DISARM_PRFLT, and COM_DISARM_LAND after
-      landing (a landing in any mode);
+      landing (a landing in any mode); AUTO.LAND descends at MPC_LAND_SPEED, then MPC_LAND_CRWL below
+      MPC_LAND_ALT3;
     * disarming in the air is denied unless forced.
 
 Setpoints: SET_ATTITUDE_TARGET. With ATTITUDE_IGNORE (type_mask bit 128) the body rates
@@ -124,6 +125,8 @@ class EndpointConfig:
     disarm_land: float = param(2.0, unit="s", gt=0.0, doc="COM_DISARM_LAND: auto-disarm after landing")
     takeoff_altitude: float = param(2.5, unit="m", gt=0.0, doc="MIS_TAKEOFF_ALT above home")
     land_speed: float = param(0.7, unit="m/s", gt=0.0, doc="MPC_LAND_SPEED")
+    land_crawl_speed: float = param(0.3, unit="m/s", gt=0.0, doc="MPC_LAND_CRWL: descent rate near the ground")
+    land_crawl_altitude: float = param(1.0, unit="m", lo=0.0, doc="MPC_LAND_ALT3: below this height descend at the crawl speed")
     prearm_failure: str = param("", doc="non-empty: pre-arm checks fail with this reason (arming is refused)")
     home_lat: float = param(47.397742, unit="deg", lo=-90.0, hi=90.0, doc="home latitude (PX4 SITL default)")
     home_lon: float = param(8.545594, unit="deg", lo=-180.0, hi=180.0, doc="home longitude")
@@ -336,7 +339,9 @@ class Px4Endpoint:
             return idle  # armed on the ground, sticks centred: motors at idle
         if self.mode == MODES["AUTO.LAND"]:
             ref = np.array([self.hold_p[0], self.hold_p[1], s.p[2]])
-            return hold_command(s, ref, [0.0, 0.0, -self.params["MPC_LAND_SPEED"]], self.hold_yaw, vp, g, self.t)
+            crawl = s.p[2] - self.home[2] < self.cfg.land_crawl_altitude
+            v_down = self.cfg.land_crawl_speed if crawl else self.params["MPC_LAND_SPEED"]
+            return hold_command(s, ref, [0.0, 0.0, -v_down], self.hold_yaw, vp, g, self.t)
         return hold_command(s, self.hold_p, np.zeros(3), self.hold_yaw, vp, g, self.t)
 
     # ------------------------------------------------------------------ incoming

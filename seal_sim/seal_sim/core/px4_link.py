@@ -17,7 +17,8 @@ set (binding ``0.0.0.0`` exposes the vehicle link to the network).
 Parsing uses a private ``pymavlink.dialects.v20.common.MAVLink`` object per link (MAVLink 2
 only, robust parsing): a datagram holding several messages yields them all; bytes that are not
 MAVLink, frames with a wrong CRC and frames with a bad or missing signature (when signing is on)
-come back as ``BAD_DATA`` messages whose ``reason`` says why. pymavlink's process-global dialect
+come back as ``BAD_DATA`` messages whose ``reason`` says why. On UDP every datagram is parsed on its
+own (an unfinished frame at its end is dropped and counted), as a MAVLink frame never spans datagrams. pymavlink's process-global dialect
 switching (``MAVLINK20``, ``mavutil.set_dialect``) is not used.
 
 Signing (MAVLink 2, 32-byte secret key): :func:`load_signing_key` reads it from a file or an
@@ -222,6 +223,14 @@ class MavlinkLink:
             for m in msgs or ():
                 self._count(m)
                 out.append(m)
+            if self.url.kind in ("udpin", "udpout") and self.mav.buf_len() > 0:
+                # a MAVLink frame never spans UDP datagrams: drop the unfinished tail so a garbage
+                # datagram cannot swallow the next (valid) one
+                self.rx_bad_data += 1
+                self.mav.buf = bytearray()
+                self.mav.buf_index = 0
+                self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+                self.mav.have_prefix_error = False
         return out
 
     def _count(self, m) -> None:

@@ -1,0 +1,349 @@
+"""MAVLink bridge core vs the PX4-like endpoint, in one process over loopback UDP, lock-stepped on a virtual clock.
+
+A test-side hold controller (the endpoint's own, seal_sim.core.px4_control) stands in for the NMPC: it
+reads the bridge's ENU/FLU odometry and gives thrust [N] + FLU rates to the bridge, which sends FRD
+rates and normalised thrust to the endpoint, which converts back. A sign error anywhere in that chain
+flips the vehicle, so the flight tests also test the frames end to end.
+"""
+import json
+import math
+import socket
+
+import numpy as np
+import pytest
+from seal_controller.core.mavlink_bridge import (
+    ATTITUDE_IGNORE,
+    MavlinkBridge,
+    TimeMapper,
+    load_bridge_config,
+    px4_mode_name,
+    thrust_to_throttle,
+)
+from seal_controller.core.mavlink_bridge import throttle_to_thrust as bridge_inverse
+from seal_controller.core.mavlink_link import load_signing_key, mavlink2, parse_url
+from seal_msgs_py.types import Command, State
+from seal_msgs_py.vehicle import load_vehicle
+from seal_sim.core.plant import Plant, load_plant_params
+from seal_sim.core.px4_control import HoldGains, hold_command, throttle_to_thrust
+from seal_sim.core.px4_endpoint import MODES, Px4Endpoint, custom_mode, load_endpoint_config
+
+from seal_msgs_py import frames
+
+VP = load_vehicle()
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Rig:
+    """Endpoint + bridge on a fresh loopback port, stepped together every 10 ms of virtual time."""
+
+    def __init__(self, ep_over=None, br_over=None):
+        port = free_port()
+        ep_cfg = load_endpoint_config(overrides={"url": f"udpout:127.0.0.1:{port}", "rate_hz": 100.0, **(ep_over or {})})
+        pp = load_plant_params()
+        self.ep = Px4Endpoint(ep_cfg, Plant(pp), pp.vehicle)
+        self.br = MavlinkBridge(load_bridge_config(overrides={"url": f"udpin:127.0.0.1:{port}", **(br_over or {})}), VP)
+        self.br.open()
+        self.ep.open()
+        self.t = 0.0
+        self.events: list[tuple[float, str]] = []
+        self.odom: State | None = None
+        self.goal = None
+        self.control = False
+        self.pause_endpoint = False
+
+    def run(self, seconds: float, until=None) -> bool:
+        for _ in range(int(round(seconds / 0.01))):
+            self.t = round(self.t + 0.01, 6)
+            if not self.pause_endpoint:
+                self.ep.update(self.t)
+            out = self.br.update(self.t)
+            self.events += [(self.t, e) for e in out.events]
+            if out.odometry:
+                self.odom = out.odometry[-1]
+            if out.takeoff:
+                self.goal = self.odom.p + np.array([0.0, 0.0, 1.5])
+            if self.control and self.goal is not None and self.odom is not None:
+                self.br.set_command(hold_command(self.odom, self.goal, np.zeros(3), 0.0, VP, HoldGains(), self.t), self.t)
+            if until is not None and until():
+                return True
+        return until is None
+
+    def text(self) -> str:
+        return "\n".join(f"{t:7.2f} {e}" for t, e in self.events)
+
+    def close(self):
+        self.br.close()
+        self.ep.close()
+
+    def fly_to_hover(self):
+        assert self.run(2.0, lambda: self.br.link_ok), "no link"
+        ok, msg = self.br.request_takeoff(self.t)
+        assert ok, msg
+        self.control = True
+        assert self.run(10.0, lambda: self.br.phase == "offboard" and self.goal is not None), self.text()
+        assert self.run(8.0, lambda: abs(self.ep.plant.state.p[2] - 1.5) < 0.1 and np.linalg.norm(self.ep.plant.state.v) < 0.1), \
+            self.text()
+
+
+@pytest.fixture
+def rig_factory():
+    rigs = []
+
+    def make(**kw):
+        r = Rig(**kw)
+        rigs.append(r)
+        return r
+
+    yield make
+    for r in rigs:
+        r.close()
+
+
+# --------------------------------------------------------------------------- pure functions
+def test_thrust_mapping_is_px4_linear_model_and_clamped():
+    h = VP.hover_throttle
+    assert thrust_to_throttle(VP.hover_thrust, VP, h) == pytest.approx(h)
+    assert thrust_to_throttle(0.5 * VP.hover_thrust, VP, h) == pytest.approx(0.5 * h)
+    assert thrust_to_throttle(0.0, VP, h) == pytest.approx(VP.thrust_min * h / VP.hover_thrust)  # clamped to thrust_min
+    assert thrust_to_throttle(1e3, VP, h) == 1.0
+    for T in np.linspace(VP.thrust_min, VP.hover_thrust / h, 9):  # the unclamped range: both inverses agree
+        u = thrust_to_throttle(T, VP, h)
+        assert throttle_to_thrust(u, VP, h) == pytest.approx(T) == bridge_inverse(u, VP, h)
+    with pytest.raises(ValueError):
+        thrust_to_throttle(math.nan, VP, h)
+    with pytest.raises(ValueError):
+        thrust_to_throttle(10.0, VP, 1.2)
+
+
+def test_custom_mode_decoding_matches_px4_layout():
+    assert custom_mode(6) == 6 << 16 and (custom_mode(6) >> 16) & 0xFF == 6
+    assert px4_mode_name(custom_mode(*MODES["AUTO.LOITER"])) == "AUTO.LOITER"
+    assert px4_mode_name(custom_mode(*MODES["AUTO.LAND"])) == "AUTO.LAND"
+    assert px4_mode_name(custom_mode(*MODES["OFFBOARD"])) == "OFFBOARD"
+    assert px4_mode_name(393216) == "OFFBOARD"  # the value PX4 SITL really sends in OFFBOARD
+
+
+def test_time_mapper_finds_the_least_delayed_offset_and_resets_on_reboot():
+    rng = np.random.default_rng(3)
+    tm = TimeMapper()
+    offset = 1000.0
+    for k in range(300):
+        t_px4 = 0.02 * k
+        mapped = tm.map(t_px4, t_px4 + offset + 0.001 + rng.exponential(0.005))
+    assert mapped == pytest.approx(t_px4 + offset, abs=2e-3)
+    m2 = tm.map(0.1, 5000.0)  # PX4 rebooted: its clock restarted
+    assert tm.resets == 1 and m2 == pytest.approx(5000.0)
+
+
+def test_url_parsing_and_localhost_default():
+    assert parse_url("udpin:127.0.0.1:14540").kind == "udpin"
+    u = parse_url("/dev/ttyACM0:921600")
+    assert (u.kind, u.device, u.baud) == ("serial", "/dev/ttyACM0", 921600)
+    assert parse_url("serial:/dev/ttyUSB1:57600").baud == 57600
+    with pytest.raises(ValueError, match="loopback"):
+        parse_url("udpin:0.0.0.0:14540")
+    assert parse_url("udpin:0.0.0.0:14540", allow_remote=True).host == "0.0.0.0"
+    for bad in ("", "udp:1.2.3", "udpin:127.0.0.1:0", "serial:/dev/x", "ftp:127.0.0.1:5"):
+        with pytest.raises(ValueError):
+            parse_url(bad)
+
+
+def test_signing_key_sources(tmp_path, monkeypatch):
+    assert load_signing_key() is None
+    hexkey = "ab" * 32
+    (tmp_path / "k.hex").write_text(hexkey + "\n")
+    assert load_signing_key(str(tmp_path / "k.hex")) == bytes.fromhex(hexkey)
+    raw = bytes(range(32))
+    (tmp_path / "k.bin").write_bytes(raw)
+    assert load_signing_key(str(tmp_path / "k.bin")) == raw
+    monkeypatch.setenv("SEAL_TEST_KEY", "correct horse battery staple")
+    k = load_signing_key(key_env="SEAL_TEST_KEY")
+    assert len(k) == 32 and k == load_signing_key(key_env="SEAL_TEST_KEY")
+    with pytest.raises(ValueError) as e:
+        load_signing_key(key_env="SEAL_TEST_KEY_UNSET")
+    assert "SEAL_TEST_KEY_UNSET" in str(e.value)
+    with pytest.raises(ValueError):
+        load_signing_key(str(tmp_path / "missing"))
+
+
+# --------------------------------------------------------------------------- frames over the wire
+def test_odometry_frames_round_trip_over_mavlink(rig_factory):
+    """Random ENU/FLU states -> endpoint (NED/FRD ODOMETRY) -> bridge -> the same ENU/FLU state."""
+    r = rig_factory(br_over={"telemetry_rate_hz": 0.0})
+    assert r.run(2.0, lambda: r.br.link_ok)
+    rng = np.random.default_rng(7)
+    for src in ("odometry", "local_position_ned"):
+        for _ in range(5):
+            s = State.from_euler(rng.uniform(-5, 5, 3) + [0, 0, 10], rng.uniform(-2, 2, 3),
+                                 rng.uniform([-0.6, -0.6, -3], [0.6, 0.6, 3]), w=rng.uniform(-1, 1, 3))
+            r.ep.plant.reset(s)
+            r.ep._send("attitude_quaternion")
+            r.ep._send(src)
+            r.br._last_odom_rx = -math.inf  # let LOCAL_POSITION_NED through right after ODOMETRY
+            out = r.br.update(r.t)
+            assert out.odometry, src
+            got = out.odometry[-1]
+            assert np.allclose(got.p, s.p, atol=1e-5) and np.allclose(got.v, s.v, atol=1e-5), src
+            assert np.allclose(got.w, s.w, atol=1e-6) and abs(abs(got.q @ s.q) - 1) < 1e-6, src
+
+
+def test_hand_worked_frames_north_facing_vehicle(rig_factory):
+    """ENU yaw +90 deg (nose north) is PX4 yaw 0; FLU rates (p, q, r) go out as FRD (p, -q, -r)."""
+    r = rig_factory()
+    assert r.run(2.0, lambda: r.br.link_ok)
+    r.ep.plant.reset(State.from_euler([1.0, 2.0, 3.0], [0.0, 1.0, 0.0], [0.0, 0.0, math.pi / 2]))
+    R_nf = frames.rot_enu_flu_to_ned_frd(r.ep.plant.state.R)
+    e = frames.rot_to_euler(R_nf)
+    assert np.allclose(e, [0, 0, 0], atol=1e-9)  # level, heading north
+    assert np.allclose(frames.enu_to_ned([1.0, 2.0, 3.0]), [2.0, 1.0, -3.0])
+    r.br.set_command(Command(thrust=VP.hover_thrust, rates=[0.1, 0.2, 0.3]), r.t)
+    r.run(0.05)
+    sp = r.ep.setpoint
+    assert sp["type_mask"] == ATTITUDE_IGNORE and np.allclose(sp["rates_frd"], [0.1, -0.2, -0.3])
+    assert sp["thrust"] == pytest.approx(VP.hover_throttle)
+
+
+# --------------------------------------------------------------------------- offboard sequence and failsafes
+def test_takeoff_sequence_streams_first_then_offboard_then_arm_and_hovers(rig_factory):
+    r = rig_factory()
+    r.fly_to_hover()
+    ev = r.text()
+    i_off, i_arm, i_to = ev.index("OFFBOARD confirmed"), ev.index("armed in OFFBOARD"), ev.index("take-off:")
+    assert i_off < i_arm < i_to, ev
+    assert r.ep.mode == MODES["OFFBOARD"] and r.ep.armed and r.br.phase == "offboard"
+    # the OFFBOARD request came after > 1 s of streaming (the endpoint saw >= 1.2 s * 50 Hz setpoints first)
+    t_off = next(t for t, e in r.events if "OFFBOARD confirmed" in e)
+    assert t_off >= 1.2
+    st = r.br.status(r.t)
+    json.dumps(st)
+    assert st["link"] == "ok" and st["armed"] and st["mode"] == "OFFBOARD" and st["landed_state"] == "in_air"
+    assert abs(r.odom.p[2] - r.ep.plant.state.p[2]) < 0.05  # the bridge's odometry is the vehicle's
+
+
+def test_stale_commands_hover_level_then_request_hold(rig_factory):
+    r = rig_factory(br_over={"hover_hold_time": 1.0, "safe_mode": "hold"})
+    r.fly_to_hover()
+    z0 = r.ep.plant.state.p[2]
+    r.control = False  # the controller dies
+    assert r.run(0.6, lambda: r.ep.setpoint["type_mask"] != ATTITUDE_IGNORE)
+    sp = r.ep.setpoint
+    assert sp["thrust"] == pytest.approx(VP.hover_throttle) and r.ep.mode == MODES["OFFBOARD"]
+    assert np.allclose(frames.quat_to_euler(sp["q_flu_enu"])[:2], 0.0, atol=1e-9)  # level
+    assert r.run(4.0, lambda: r.ep.mode == MODES["AUTO.LOITER"]), r.text()
+    assert "requesting safe mode (hold)" in r.text() and r.br.phase == "safe_mode"
+    r.run(2.0)
+    assert r.ep.armed and abs(r.ep.plant.state.p[2] - z0) < 0.5  # held, not dropped
+
+
+def test_stale_commands_with_land_safe_mode_lands_and_disarms(rig_factory):
+    r = rig_factory(br_over={"safe_mode": "land"}, ep_over={"disarm_land": 1.0})
+    r.fly_to_hover()
+    r.control = False
+    assert r.run(4.0, lambda: r.ep.mode == MODES["AUTO.LAND"]), r.text()
+    assert r.run(8.0, lambda: not r.ep.armed), r.text()
+    assert r.run(1.5, lambda: not r.br.armed)  # the next heartbeat tells the bridge
+    assert r.br.phase == "idle" and not r.ep.plant.crashed and "vehicle disarmed" in r.text()
+
+
+def test_heartbeat_loss_link_lost_no_commands_then_recovery(rig_factory):
+    r = rig_factory(br_over={"link_timeout": 1.5})
+    r.fly_to_hover()
+    n_cmd = r.br.counters["commands"]
+    r.pause_endpoint = True
+    assert r.run(2.5, lambda: r.br.status(r.t)["link"] == "lost")
+    assert r.br.phase == "link_lost" and "link lost" in r.text()
+    ok, msg = r.br.request_arm(r.t)
+    assert not ok and "no link" in msg
+    r.run(2.0)
+    assert r.br.counters["commands"] == n_cmd  # no arm/mode commands while the link is down
+    assert r.br.counters["setpoints"] > 0
+    r.pause_endpoint = False
+    assert r.run(3.0, lambda: r.br.link_ok)
+    # the outage outlasted COM_OF_LOSS_T: PX4 (the endpoint) went to Hold; the bridge re-derives its phase
+    # from the heartbeat instead of assuming it is still in control
+    assert r.run(2.0, lambda: r.br.mode_name == "AUTO.LOITER")
+    assert r.br.phase == "idle" and r.br.armed and r.br.counters["link_losses"] == 1
+    ok, msg = r.br.request_arm(r.t)  # the operator takes control again: OFFBOARD re-entry, already armed
+    assert ok, msg
+    assert r.run(5.0, lambda: r.br.phase == "offboard"), r.text()
+    assert r.ep.mode == MODES["OFFBOARD"] and abs(r.ep.plant.state.p[2] - 1.5) < 0.3
+
+
+def test_arm_refused_by_prearm_check_is_a_clear_error(rig_factory):
+    r = rig_factory(ep_over={"prearm_failure": "Accel #0 uncalibrated"})
+    assert r.run(3.0, lambda: r.br.link_ok and r.br.prearm_ok is not None)
+    assert r.br.prearm_ok is False
+    ok, _ = r.br.request_arm(r.t)
+    assert ok
+    assert r.run(6.0, lambda: "refused" in r.text()), r.text()
+    line = next(e for _, e in r.events if "refused" in e)
+    assert "arm refused: TEMPORARILY_REJECTED" in line and "Preflight Fail: Accel #0 uncalibrated" in line
+    assert not r.ep.armed and not r.br.armed and r.br.phase == "idle" and r.br.pending is None
+    assert "Accel #0" in r.br.status(r.t)["last_error"]
+
+
+def test_takeoff_not_started_before_auto_disarm_makes_the_bridge_disarm(rig_factory):
+    r = rig_factory(br_over={"takeoff_timeout": 2.0})
+    assert r.run(2.0, lambda: r.br.link_ok)
+    r.br.request_takeoff(r.t)  # but no controller sends /seal/cmd
+    assert r.run(8.0, lambda: r.br.phase == "offboard")
+    assert r.run(5.0, lambda: not r.ep.armed), r.text()
+    assert "take-off did not start" in r.text()
+
+
+def _frame(msg_builder) -> bytes:
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    return bytes(msg_builder(mav).pack(mav))
+
+
+def test_garbage_bad_crc_and_nan_telemetry_are_counted_and_ignored(rig_factory):
+    r = rig_factory()
+    r.fly_to_hover()
+    port = r.br.link.url.port
+    rng = np.random.default_rng(1)
+    hb = _frame(lambda m: m.heartbeat_encode(2, 12, 129, custom_mode(*MODES["AUTO.LAND"]), 4))
+    bad_crc = bytearray(hb)
+    bad_crc[-1] ^= 0xFF
+    nan_odom = _frame(lambda m: m.odometry_encode(0, 1, 12, math.nan, 0, 0, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0,
+                                                  [math.nan] * 21, [math.nan] * 21))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for _ in range(20):
+            s.sendto(rng.integers(0, 256, int(rng.integers(1, 300)), dtype=np.uint8).tobytes(), ("127.0.0.1", port))
+            s.sendto(bytes(bad_crc), ("127.0.0.1", port))
+            s.sendto(nan_odom, ("127.0.0.1", port))
+            r.run(0.05)
+    st = r.br.status(r.t)
+    assert st["counters"]["rx_bad_data"] >= 20 and st["counters"]["invalid"] >= 20
+    assert r.br.mode_name == "OFFBOARD"  # the corrupted AUTO.LAND heartbeat was not believed
+    assert np.all(np.isfinite(r.odom.p)) and st["link"] == "ok"
+    # the endpoint ignores garbage too
+    r.br.link.send_raw(rng.integers(0, 256, 200, dtype=np.uint8).tobytes())
+    r.run(1.0)
+    assert r.ep.counters["bad_data"] >= 1 and r.ep.mode == MODES["OFFBOARD"]
+    assert abs(r.ep.plant.state.p[2] - 1.5) < 0.2
+
+
+def test_signing_right_key_works_wrong_key_and_unsigned_are_rejected(rig_factory, tmp_path, monkeypatch):
+    key_file = tmp_path / "key"
+    key_file.write_text("11" * 32)
+    monkeypatch.setenv("SEAL_WRONG_KEY", "a different passphrase")
+    good = rig_factory(ep_over={"signing_key_file": str(key_file)}, br_over={"signing_key_file": str(key_file)})
+    assert good.run(2.0, lambda: good.br.link_ok)
+    good.run(0.5)
+    assert good.ep.setpoint_count > 0 and good.ep.link.rx_bad_signature == 0 and good.br.link.rx_bad_signature == 0
+    st = json.dumps(good.br.status(good.t))
+    assert '"signing": true' in st and "11" * 8 not in st  # the key never shows in the status
+
+    wrong = rig_factory(ep_over={"signing_key_file": str(key_file)}, br_over={"signing_key_env": "SEAL_WRONG_KEY"})
+    assert not wrong.run(3.0, lambda: wrong.br.link_ok)
+    assert wrong.br.link.rx_bad_signature > 0 and wrong.ep.link.rx_bad_signature > 0
+    assert wrong.ep.setpoint_count == 0 and not wrong.br.request_arm(wrong.t)[0]
+
+    unsigned = rig_factory(br_over={"signing_key_file": str(key_file)})
+    assert not unsigned.run(2.0, lambda: unsigned.br.link_ok)
+    assert unsigned.br.link.rx_bad_signature > 0
