@@ -34,45 +34,76 @@ WINDS = (1.5, 3.0, 5.0)
 
 
 # --------------------------------------------------------------------------- reference
-def figure_eight(a: float = 4.0, vmax: float = 2.5, laps: float = 2.0, ramp: float = 3.0, center=(0.0, 0.0, 2.0),
-                 t0: float = 0.0, dt: float = 0.05) -> Trajectory:
-    """Lemniscate-of-Gerono reference (see the module docstring); starts and ends at rest... at the centre.
-
-    a [m] half-length along x; vmax [m/s] top speed after the ramp; laps: full laps at top
-    phase rate (plus the ramp-up and a matching ramp-down); ramp [s] smoothstep duration.
-    Returns a quintic-Hermite :class:`Trajectory` sampled every ``dt`` s (p, v, a exact at samples).
-    """
-    w = vmax / (a * math.sqrt(2.0))
-    T_cruise = laps * 2.0 * math.pi / w
-    T = T_cruise + 2.0 * ramp
+def phase_profile(rate: float, cruise: float, ramp: float, dt: float):
+    """Sample times (K,) and a phase phi, phi', phi'' (K,) that ramps from rest to ``rate`` [rad/s]
+    (quintic smoothstep over ``ramp`` s), cruises ``cruise`` s and ramps back down to rest."""
+    T = cruise + 2.0 * ramp
     ts = np.arange(0.0, T + 1e-9, dt)
     if ts[-1] < T - 1e-9:
         ts = np.append(ts, T)
     phi, dphi, ddphi = np.zeros_like(ts), np.zeros_like(ts), np.zeros_like(ts)
 
-    def s_int(u):  # integral of the quintic smoothstep r(u) = 10u^3 - 15u^4 + 6u^5, times ramp
+    def s_int(u):  # ramp * integral of the smoothstep r(u) = 10u^3 - 15u^4 + 6u^5
         return ramp * (2.5 * u**4 - 3.0 * u**5 + u**6)
 
     for i, t in enumerate(ts):
         if t < ramp:
             u = t / ramp
-            phi[i] = w * s_int(u)
-            dphi[i] = w * (10 * u**3 - 15 * u**4 + 6 * u**5)
-            ddphi[i] = w * (30 * u**2 - 60 * u**3 + 30 * u**4) / ramp
-        elif t <= ramp + T_cruise:
-            phi[i] = w * (s_int(1.0) + (t - ramp))
-            dphi[i] = w
-        else:  # ramp down, mirror of the ramp up
+            phi[i] = rate * s_int(u)
+            dphi[i] = rate * (10 * u**3 - 15 * u**4 + 6 * u**5)
+            ddphi[i] = rate * (30 * u**2 - 60 * u**3 + 30 * u**4) / ramp
+        elif t <= ramp + cruise:
+            phi[i] = rate * (s_int(1.0) + (t - ramp))
+            dphi[i] = rate
+        else:  # mirror of the ramp up
             u = (T - t) / ramp
-            phi[i] = w * (2.0 * s_int(1.0) + T_cruise - s_int(u))
-            dphi[i] = w * (10 * u**3 - 15 * u**4 + 6 * u**5)
-            ddphi[i] = -w * (30 * u**2 - 60 * u**3 + 30 * u**4) / ramp
+            phi[i] = rate * (2.0 * s_int(1.0) + cruise - s_int(u))
+            dphi[i] = rate * (10 * u**3 - 15 * u**4 + 6 * u**5)
+            ddphi[i] = -rate * (30 * u**2 - 60 * u**3 + 30 * u**4) / ramp
+    return ts, phi, dphi, ddphi
+
+
+def figure_eight(a: float = 4.0, vmax: float = 2.5, laps: float = 2.0, ramp: float = 3.0, center=(0.0, 0.0, 2.0),
+                 t0: float = 0.0, dt: float = 0.05) -> Trajectory:
+    """Lemniscate-of-Gerono reference (module docstring); starts and ends at rest at the centre.
+
+    a [m] half-length along x; vmax [m/s] top speed after the ramp; laps: laps at the top
+    phase rate (plus the ramp-up and a matching ramp-down); ramp [s] smoothstep duration.
+    Returns a quintic-Hermite :class:`Trajectory` sampled every ``dt`` s (p, v, a exact at samples).
+    """
+    w = vmax / (a * math.sqrt(2.0))
+    ts, phi, dphi, ddphi = phase_profile(w, laps * 2.0 * math.pi / w, ramp, dt)
     c = np.asarray(center, float)
     P = np.stack([c[0] + a * np.sin(phi), c[1] + 0.5 * a * np.sin(2 * phi), np.full_like(phi, c[2])], axis=1)
     V = np.stack([a * np.cos(phi) * dphi, a * np.cos(2 * phi) * dphi, np.zeros_like(phi)], axis=1)
     A = np.stack([-a * np.sin(phi) * dphi**2 + a * np.cos(phi) * ddphi,
                   -2 * a * np.sin(2 * phi) * dphi**2 + a * np.cos(2 * phi) * ddphi, np.zeros_like(phi)], axis=1)
     return Trajectory.from_hermite(t0 + ts, P, V, A)
+
+
+def circle(radius: float = 3.0, speed: float = 2.0, laps: float = 1.0, ramp: float = 2.0, center=(0.0, 0.0, 2.0),
+           t0: float = 0.0, dt: float = 0.05) -> Trajectory:
+    """Horizontal circle through the start point ``center - (radius, 0, 0)`` at ``speed`` [m/s] after a ramp."""
+    w = speed / radius
+    ts, phi, dphi, ddphi = phase_profile(w, laps * 2.0 * math.pi / w, ramp, dt)
+    c = np.asarray(center, float)
+    P = np.stack([c[0] - radius * np.cos(phi), c[1] - radius * np.sin(phi), np.full_like(phi, c[2])], axis=1)
+    V = np.stack([radius * np.sin(phi) * dphi, -radius * np.cos(phi) * dphi, np.zeros_like(phi)], axis=1)
+    A = np.stack([radius * (np.cos(phi) * dphi**2 + np.sin(phi) * ddphi),
+                  radius * (np.sin(phi) * dphi**2 - np.cos(phi) * ddphi), np.zeros_like(phi)], axis=1)
+    return Trajectory.from_hermite(t0 + ts, P, V, A)
+
+
+def straight_line(start=(0.0, 0.0, 2.0), end=(8.0, 4.0, 2.0), duration: float = 6.0, t0: float = 0.0,
+                  dt: float = 0.05) -> Trajectory:
+    """Rest-to-rest minimum-jerk straight line (quintic time scaling) from ``start`` to ``end`` [m] in ``duration`` s."""
+    ts = np.arange(0.0, duration + 1e-9, dt)
+    u = ts / duration
+    s = 10 * u**3 - 15 * u**4 + 6 * u**5
+    ds = (30 * u**2 - 60 * u**3 + 30 * u**4) / duration
+    dds = (60 * u - 180 * u**2 + 120 * u**3) / duration**2
+    d = np.asarray(end, float) - np.asarray(start, float)
+    return Trajectory.from_hermite(t0 + ts, np.asarray(start, float) + np.outer(s, d), np.outer(ds, d), np.outer(dds, d))
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -182,7 +213,7 @@ def _model_disturbance(sim, vp):
 
 # --------------------------------------------------------------------------- experiment
 def add_arguments(parser):
-    parser.add_argument("--quick", action="store_true", help="CI-sized run: 1 seed, 1 lap, winds 1.5 and 5 m/s")
+    parser.add_argument("--quick", action="store_true", help="CI-sized run: 1 seed, half a lap per condition")
     parser.add_argument("--seeds", type=int, default=3, help="seeds per condition")
     parser.add_argument("--laps", type=float, default=2.0, help="laps of the figure-eight at top speed")
     parser.add_argument("--winds", type=float, nargs="+", default=list(WINDS), help="mean wind speeds [m/s] along +y")
@@ -194,7 +225,7 @@ def add_arguments(parser):
 def run(quick: bool = False, seeds: int = 3, laps: float = 2.0, winds=WINDS, sigma2: float = 1.0, vmax: float = 2.5,
         out: str = "runs/ablation", plot: bool = True) -> dict:
     if quick:
-        seeds, laps = 1, min(laps, 1.0)
+        seeds, laps = 1, min(laps, 0.5)
     winds = [float(w) for w in winds]
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)

@@ -102,8 +102,9 @@ class Nmpc:
         tic = time.perf_counter()
         if not math.isfinite(t):
             raise ValueError(f"Nmpc.solve: time {t} is not finite")
-        state.check_finite()
-        if disturbance is not None:
+        if not math.isfinite(float(np.sum(state.p) + np.sum(state.v) + np.sum(state.q))):
+            state.check_finite()  # raises ValueError naming the field
+        if disturbance is not None and not math.isfinite(float(np.sum(disturbance.force) + np.sum(disturbance.force_rate))):
             disturbance.check_finite()
         euler0 = state.euler
         x0 = np.concatenate([state.p, state.v, euler0])
@@ -186,12 +187,13 @@ class Nmpc:
         """The new iterate is finite, inside the simple bounds (1e-6 slack) and its
         dynamics residual ``max |g_gap|`` is below ``gap_tol`` (a failed QP leaves large gaps)."""
         w, a = self._res["x"], self._args
-        if not np.all(np.isfinite(w)):
+        if not math.isfinite(float(w.sum())):  # a sum is finite iff every term is (overflow would be inf too)
             return False
-        if np.any(w < a["lbx"] - 1e-6) or np.any(w > a["ubx"] + 1e-6):
+        if float(np.max(a["lbx"] - w)) > 1e-6 or float(np.max(w - a["ubx"])) > 1e-6:
             return False
         gaps = self._res["g"].reshape(self.N, self.ocp.ng_stage)[:, :NX]
-        return bool(np.all(np.isfinite(gaps))) and float(np.max(np.abs(gaps))) <= self.cfg.gap_tol
+        gmax = float(np.max(np.abs(gaps)))
+        return math.isfinite(gmax) and gmax <= self.cfg.gap_tol
 
     def _shifted(self, t: float):
         """Previous solution shifted to ``t``: (X (N+1, 9), U (N, 4)) or None if unusable."""
