@@ -35,6 +35,8 @@ class OdometryModel:
 
     def measure(self, x: np.ndarray, t: float) -> State:
         """Record the true state x (14,) at time t and return the measured :class:`State`."""
+        if self._buf.maxlen == 1 and not self._noisy:
+            return fast_state(x, t)
         self._buf.append((x.copy(), t))
         xs, ts = self._buf[0]
         if not self._noisy:

@@ -222,6 +222,8 @@ class WindField:
         if seed is not None:
             self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
+        self._block = np.zeros(0)
+        self._k = 0
         self.t = 0.0
         if self.model == "gauss_markov":
             self._x = self._sigma * self.rng.standard_normal(3)
@@ -231,6 +233,15 @@ class WindField:
         else:
             self._x = np.zeros(3)
         self._update_turb()
+
+    def _normals(self, n: int) -> np.ndarray:
+        """n standard normals from a pre-drawn block (one generator call per ~1000 steps)."""
+        if self._k + n > self._block.size:
+            self._block = self.rng.standard_normal(4096 * n)
+            self._k = 0
+        out = self._block[self._k:self._k + n]
+        self._k += n
+        return out
 
     def _update_turb(self):
         if self.model == "gauss_markov":
@@ -252,10 +263,10 @@ class WindField:
                 ab = (a, self._sigma * np.sqrt(1.0 - a * a))
                 if len(self._gm) < 64:
                     self._gm[dt] = ab
-            self._x = ab[0] * self._x + ab[1] * self.rng.standard_normal(3)
+            self._x = ab[0] * self._x + ab[1] * self._normals(3)
         elif self.model == "dryden":
             Ad, Ld = self._dryden.discrete(float(dt))
-            self._x = Ad @ self._x + Ld @ self.rng.standard_normal(5)
+            self._x = Ad @ self._x + Ld @ self._normals(5)
         else:
             return
         self._update_turb()
