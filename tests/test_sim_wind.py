@@ -35,9 +35,13 @@ def test_gauss_markov_mean_variance_and_correlation(dt):
 
 def test_gauss_markov_variance_holds_at_the_first_step():
     """Started from the stationary law: across seeds, Var w = sigma^2 already after one step of any dt."""
-    cfg = WindConfig(sigma2=1.0, tau=1.0)
+    f = WindField(WindConfig(sigma2=1.0, tau=1.0))
     for dt in (0.01, 0.5):
-        w = np.array([(lambda f: (f.step(dt), f.turbulence)[1])(WindField(cfg, seed=s)) for s in range(2000)])
+        w = np.empty((2000, 3))
+        for s in range(2000):
+            f.reset(seed=s)
+            f.step(dt)
+            w[s] = f.turbulence
         np.testing.assert_allclose(w.var(0), 1.0, rtol=0.13)
 
 

@@ -224,6 +224,7 @@ class WindField:
         self.rng = np.random.default_rng(self.seed)
         self._block = np.zeros(0)
         self._k = 0
+        self._refills = 0
         self.t = 0.0
         if self.model == "gauss_markov":
             self._x = self._sigma * self.rng.standard_normal(3)
@@ -237,7 +238,8 @@ class WindField:
     def _normals(self, n: int) -> np.ndarray:
         """n standard normals from a pre-drawn block (one generator call per ~1000 steps)."""
         if self._k + n > self._block.size:
-            self._block = self.rng.standard_normal(4096 * n)
+            self._block = self.rng.standard_normal(min(4096, 16 << self._refills) * n)  # small first, then big
+            self._refills += 1
             self._k = 0
         out = self._block[self._k:self._k + n]
         self._k += n
