@@ -158,8 +158,8 @@ def test_mass_and_drag_error_converge_to_the_equivalent_force(mass_factor, drag_
     late = t >= 5.0
     bias = (r["F_hat"] - r["F_true"])[late]
     predicted = (F_eq - r["F_true"])[late]
-    report(f"mass x{mass_factor}, drag x{drag_factor}: F_hat - F_eq", (r["F_hat"] - F_eq)[late],
-           f"\n  bias F_hat - F_true mean {np.round(bias.mean(0), 4)} N, theory {np.round(predicted.mean(0), 4)} N")
+    report(f"mass x{mass_factor}, drag x{drag_factor}: F_hat - F_eq", 1e3 * (r["F_hat"] - F_eq)[late],
+           f"(x 1e-3)\n  bias F_hat - F_true mean {np.round(bias.mean(0), 4)} N, theory {np.round(predicted.mean(0), 4)} N")
     assert abs(predicted[:, 2].mean()) > 2.0  # the mass error is a large z bias (m_n - m_t) g ...
     assert abs(predicted[:, 0].mean()) > 0.1  # ... and the drag error one along the flight direction
     assert np.abs(r["F_hat"] - F_eq)[late].max() < 0.03  # converges to the equivalent force
