@@ -164,8 +164,12 @@ def test_step_rejects_bad_input_and_keeps_state(params):
         pl.step(Command(thrust=10.0), [0.0, float("inf"), 0.0], 0.01)
     with pytest.raises(ValueError, match="dt"):
         pl.step(Command(thrust=10.0), np.zeros(3), 0.0)
+    with pytest.raises(FloatingPointError, match="undone"):  # finite input, overflowing dynamics
+        pl.step(Command(thrust=10.0), np.array([1e200, 0.0, 0.0]), 0.01)
     np.testing.assert_array_equal(pl.x, x0)
     assert pl.t == 0.0
+    pl.step(Command(thrust=10.0), np.zeros(3), 0.01)  # still usable
+    assert pl.t == 0.01 and np.all(np.isfinite(pl.x))
 
 
 def test_substeps_respect_rate_hz(params):

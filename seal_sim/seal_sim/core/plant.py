@@ -59,7 +59,8 @@ R_MIN_DIST, R_MIN_KIND, R_MIN_INDEX = 0, 1, 2
 R_HIT_KIND, R_HIT_INDEX, R_HIT_T, R_HIT_DIST = 3, 4, 5, 6
 R_GROUND_MIN, R_CRASH_T, R_CRASH_SPEED = 7, 8, 9
 R_OOB_T, R_GOAL_T, R_GOAL_DIST = 10, 11, 12
-NRES = 13
+R_NONFINITE = 13  # 1.0: the step produced NaN/Inf and was undone
+NRES = 14
 KIND_NONE, KIND_BOX, KIND_CYLINDER, KIND_MOVING, KIND_GROUND = 0, 1, 2, 3, 4
 KIND_NAMES = {KIND_BOX: "box", KIND_CYLINDER: "cylinder", KIND_MOVING: "moving_cylinder", KIND_GROUND: "ground"}
 
@@ -373,7 +374,7 @@ B_GOAL = B_BOUNDS + 6
 B_T0, B_DT, B_NSUB, B_GOALTOL, B_HASBOUNDS = B_GOAL + 3, B_GOAL + 4, B_GOAL + 5, B_GOAL + 6, B_GOAL + 7
 B_FLAGS = B_GOAL + 8
 B_WORK = B_FLAGS + 2
-NBUF = B_WORK + 6 * NX
+NBUF = B_WORK + 7 * NX
 
 
 def pack_geometry(boxes, cyls, mov, wp) -> np.ndarray:
@@ -402,9 +403,23 @@ def tick_packed(buf, geo):
     wind = buf[B_WIND:B_WIND + 3]
     prm = buf[B_PRM:B_PRM + NPRM]
     nbounds = 6 if buf[B_HASBOUNDS] > 0 else 0
-    tick(x, buf[B_FLAGS:B_FLAGS + 2], buf[B_CMD:B_CMD + 4], wind, buf[B_T0], buf[B_DT], int(buf[B_NSUB]), prm,
+    work = buf[B_WORK:B_WORK + 7 * NX].reshape((7, NX))
+    flags = buf[B_FLAGS:B_FLAGS + 2]
+    backup = work[6]
+    backup[0:NX] = x
+    f0, f1 = flags[0], flags[1]
+    res = buf[B_RES:B_RES + NRES]
+    tick(x, flags, buf[B_CMD:B_CMD + 4], wind, buf[B_T0], buf[B_DT], int(buf[B_NSUB]), prm,
          boxes, cyls, mov, wp, buf[B_BOUNDS:B_BOUNDS + nbounds], buf[B_GOAL:B_GOAL + 3], buf[B_GOALTOL],
-         buf[B_RES:B_RES + NRES], buf[B_WORK:B_WORK + 6 * NX].reshape((6, NX)))
+         res, work[0:6])
+    total = 0.0
+    for i in range(NX):
+        total += x[i]
+    res[R_NONFINITE] = 0.0
+    if not math.isfinite(total):  # undo: the caller gets an error and the state before the step
+        x[0:NX] = backup[0:NX]
+        flags[0], flags[1] = f0, f1
+        res[R_NONFINITE] = 1.0
     aero_force(x, wind, prm, buf[B_AERO:B_AERO + 3])
 
 
@@ -472,6 +487,7 @@ class Plant:
         self._aero = b[B_AERO:B_AERO + 3]
         self._t = 0.0
         self._nsub: dict[float, int] = {}
+        self._bounds_src = self._goal_src = None
         self.reset(State(p=[0.0, 0.0, 1.0]))
 
     # ------------------------------------------------------------------ state
@@ -567,14 +583,18 @@ class Plant:
             b[B_HASBOUNDS] = 0.0
         else:
             b[B_HASBOUNDS] = 1.0
-            b[B_BOUNDS:B_BOUNDS + 6] = bounds
+            if bounds is not self._bounds_src:  # copy only when the caller hands a new array
+                b[B_BOUNDS:B_BOUNDS + 6] = bounds
+                self._bounds_src = bounds
         if goal is None:
             b[B_GOALTOL] = -1.0
         else:
-            b[B_GOAL:B_GOAL + 3] = goal
+            if goal is not self._goal_src:
+                b[B_GOAL:B_GOAL + 3] = goal
+                self._goal_src = goal
             b[B_GOALTOL] = goal_tol
         tick_packed(b, geometry)
+        if self._res[R_NONFINITE]:
+            raise FloatingPointError(f"plant state would become non-finite at t = {self._t} s (step undone)")
         self._t = round(self._t + dt, 9)  # whole nanoseconds: no drift of the clock over long runs
-        if not math.isfinite(float(self._x.sum())):
-            raise FloatingPointError(f"plant state became non-finite at t = {self._t} s: {self._x}")
         return self._res

@@ -120,7 +120,7 @@ class Simulator:
         if not math.isfinite(cmd.thrust + r[0] + r[1] + r[2]):
             raise ValueError(f"command is not finite: thrust {cmd.thrust}, rates {cmd.rates}")
         p = self.plant
-        t0 = p.t
+        t0 = p._t
         self._last_cmd = cmd
         if self.frozen:
             p._t = round(p._t + dt, 9)
@@ -129,13 +129,13 @@ class Simulator:
             goal = self._goals[self.goal_index] if self.goal_index < len(self._goals) else None
             res = p.step_checked(cmd, self._wind_now, dt, self._geometry, self._bounds, goal, self.scenario.goal_tolerance)
         self.wind.step(dt)
-        self._wind_now = self.wind.velocity(p._x[0:3])
+        self.wind.velocity_into(p._x, self._wind_now)
         if res is not None:
             self._process(res, t0)
-        if not self.done and p.t >= self.scenario.time_limit - 1e-9:
-            self._event("time_limit", p.t, {"time_limit": self.scenario.time_limit})
+        if not self.done and p._t >= self.scenario.time_limit - 1e-9:
+            self._event("time_limit", p._t, {"time_limit": self.scenario.time_limit})
             self.done = True
-        self._measured = self.odometry.measure(p._x, p.t)
+        self._measured = self.odometry.measure(p._x, p._t)
         return self._measured
 
     def _event(self, kind: str, t: float, details: dict, position=None):

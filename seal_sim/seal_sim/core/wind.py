@@ -252,6 +252,7 @@ class WindField:
             self._turb = self.wind_axes @ (self._dryden.C @ self._x)
         else:
             self._turb = np.zeros(3)
+        self._base = self.mean + self._turb  # uniform part of the wind: mean + turbulence
 
     def step(self, dt: float) -> None:
         """Advance the turbulence by dt [s] (exact discretisation; any dt > 0)."""
@@ -293,9 +294,12 @@ class WindField:
         if p.shape != (3,):
             raise ValueError(f"velocity() takes one position (3,), got shape {p.shape}; use mean_velocity for batches")
         out = np.empty(3)
-        _mean_at(p, self.mean, self.zones, out)
-        out += self._turb
+        _mean_at(p, self._base, self.zones, out)
         return out
+
+    def velocity_into(self, p: np.ndarray, out: np.ndarray) -> None:
+        """Fast :meth:`velocity`: p float64 array whose first 3 entries are the position; writes out (3,)."""
+        _mean_at(p, self._base, self.zones, out)
 
     def dryden_psd_shape(self, omega):
         """Two-sided PSD (3, K) [m^2/s^2 per rad/s] of the continuous u, v, w Dryden outputs at omega [rad/s].
