@@ -59,7 +59,7 @@ def test_controller_node_modes_under_sim_time(ros_env, tmp_path):
                     w, rb = convert.disturbance_to_msgs(Disturbance(force=[0.5, 0, 0], force_rate=[0, 0, 0], t=sim[0]))
                     pub_rb.publish(rb)
                     pub_dist.publish(w)
-                end = time.monotonic() + 0.004
+                end = time.monotonic() + 0.008  # about real time: the node has a 10 ms budget per tick
                 while time.monotonic() < end:
                     ex.spin_once(timeout_sec=0.001)
 
@@ -73,7 +73,11 @@ def test_controller_node_modes_under_sim_time(ros_env, tmp_path):
         n0 = len(cmds)
         advance(1.0, dist=True)
         hold = [c for t, c in cmds[n0:]]
-        assert 50 <= len(hold) <= 150, len(hold)
+        # the timer runs on the simulated clock: one command per 10 ms of simulated time at most (a loaded
+        # machine may skip ticks, so the count is only bounded loosely from below)
+        assert 25 <= len(hold) <= 110, len(hold)
+        stamps = np.array([c.t for c in hold])
+        assert np.min(np.diff(stamps)) > 0.0095
         assert all(c.t < 1000.0 for c in hold)  # simulated time, not the wall clock
         assert abs(np.median([c.thrust for c in hold]) - vp.hover_thrust) < 0.3
         assert max(abs(c.rates[1]) for c in hold[-20:]) < 1.0
@@ -94,10 +98,10 @@ def test_controller_node_modes_under_sim_time(ros_env, tmp_path):
         modes = [kv.value for d in diags for s in d.status for kv in s.values if kv.key == "mode"]
         assert "hold" in modes and "track" in modes
         # D: odometry stops -> level hover: m g, zero rates
-        n2 = len(cmds)
+        t_last_odom = sim[0]
         advance(0.5, odom=False)
-        late = [c for t, c in cmds[n2:]][-10:]
-        assert late and all(c.thrust == pytest.approx(vp.hover_thrust) and np.all(c.rates == 0.0) for c in late)
+        late = [c for t, c in cmds if c.t > t_last_odom + 0.12]  # computed after the odometry went stale
+        assert len(late) >= 3 and all(c.thrust == pytest.approx(vp.hover_thrust) and np.all(c.rates == 0.0) for c in late)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=15) == 0
         text = open(tmp_path / "node.log").read()

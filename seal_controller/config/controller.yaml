@@ -12,7 +12,7 @@
       horizon_steps: 20            # N shooting intervals
       dt: 0.05                     # [s] shooting interval (horizon N*dt = 1 s)
       solver: rti                  # rti (1 SQP iteration, hpipm) | sqp (converged, hpipm) | ipopt (converged)
-      hpipm_mode: speed            # hpipm IPM preset: speed_abs | speed | balance | robust
+      hpipm_mode: speed_abs        # hpipm IPM preset: speed_abs | speed | balance | robust
       hpipm_iter_max: 30           # IPM iterations per QP
       sqp_max_iter: 50             # SQP iterations of the converged 'sqp' solver
       rate_bounds: euler_box       # euler_box (Euler-rate box implied by body-rate limits) | body_exact

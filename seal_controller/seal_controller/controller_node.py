@@ -91,8 +91,8 @@ class ControllerNode(Node):
         if res.command is not None and res.command.is_finite():
             self.pub_cmd.publish(convert.command_to_msg(res.command))
         self.ticks += 1
-        pred = self.sup.nmpc.last_prediction
-        if res.mode in ("track", "hold") and pred is not None and self.ticks % self.cfg.horizon_viz_every == 0:
+        pred = self.sup.nmpc.last_prediction if self.ticks % self.cfg.horizon_viz_every == 0 else None
+        if res.mode in ("track", "hold") and pred is not None:
             path = Path(header=convert.header(now, topics.FRAME_WORLD))
             dt = self.cfg.nmpc.dt
             path.poses = [convert.pose_stamped(x[:3], now + k * dt, float(x[8])) for k, x in enumerate(pred[0])]

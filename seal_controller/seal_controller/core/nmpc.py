@@ -75,19 +75,37 @@ class Nmpc:
             for i, name in enumerate(self.solver.name_out()):
                 self._buf.set_res(i, memoryview(self._res[name]))
         self._rate_max = np.asarray(self.vp.body_rate_max, float)
-        self._prev_w: np.ndarray | None = None
+        self._prev_w: np.ndarray | None = None  # the previous accepted solution (a view of _prev_buf)
         self._prev_t = 0.0
         self._failures = 0
         self._X = np.zeros((self.N + 1, NX))
         self._U = np.zeros((self.N, NU))
-        self.last_prediction: tuple[np.ndarray, np.ndarray] | None = None
-        self.last_reference: tuple[np.ndarray, np.ndarray] | None = None
+        self._prev_buf = np.zeros(o.nw)
+        self._pred = None  # ("w", decision vector) or ("xu", X, U): what last_prediction shows
+        self._pad = np.zeros((self.N + 1, NX + NU))  # previous solution, one row per node (u_N := u_{N-1})
+        self._shift_cache = (None, None, None, None)
         self.last_stats: dict = {}
 
     # ------------------------------------------------------------------ public
+    @property
+    def last_prediction(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(states (N+1, 9), inputs (N, 4))`` the last command came from (copies), None after a hover fallback."""
+        if self._pred is None:
+            return None
+        if self._pred[0] == "w":
+            X, U = self.ocp.split(self._pred[1])
+            return X.copy(), U.copy()
+        return self._pred[1].copy(), self._pred[2].copy()
+
+    @property
+    def last_reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(x_ref (N+1, 9), u_ref (N, 4))`` of the last solve (copies)."""
+        return self.reference.xref.copy(), self.reference.uref.copy()
+
     def reset(self):
         """Forget the warm start, the failure count and the cached reference."""
         self._prev_w = None
+        self._pred = None
         self._failures = 0
         self.reference.invalidate()
 
@@ -122,22 +140,22 @@ class Nmpc:
         o.tilt_bounds(a["lbx"], a["ubx"], euler0)
 
         w, solver_status, iterations = self._call_solver()
-        ok = solver_status in _OK_STATUS and bool(np.all(np.isfinite(w)))
+        ok = solver_status in _OK_STATUS  # includes the step check (finite, bounds, gaps)
         cmd = None
         if ok:
-            X, U = o.split(w)
-            cmd = self._command(U[0, 0], U[0, 1:], euler0, t)
+            iu = NX
+            cmd = self._command(w[iu], w[iu + 1:iu + NU], euler0, t)
             ok = cmd is not None
         if ok:
             self._failures = 0
-            self._prev_w = np.array(w, copy=True)
+            np.copyto(self._prev_buf, w)
+            self._prev_w = self._prev_buf
             self._prev_t = t
-            self.last_prediction = (X.copy(), U.copy())
+            self._pred = ("w", self._prev_w)
             status = "ok"
         else:
             self._failures += 1
             cmd, status = self._fallback(state, euler0, t)
-        self.last_reference = (xref.copy(), uref.copy())
         self.last_stats = {
             "solve_ms": (time.perf_counter() - tic) * 1e3, "status": status, "solver_status": solver_status,
             "iterations": iterations, "cost": float(self._res["f"][0]) if ok else float("nan"),
@@ -196,24 +214,25 @@ class Nmpc:
         return math.isfinite(gmax) and gmax <= self.cfg.gap_tol
 
     def _shifted(self, t: float):
-        """Previous solution shifted to ``t``: (X (N+1, 9), U (N, 4)) or None if unusable."""
+        """Previous solution shifted to ``t`` by linear interpolation between nodes (the last node and
+        input are held): ``(X (N+1, 9), U (N, 4))`` views of a scratch buffer, or None if unusable."""
         if self._prev_w is None:
             return None
         s = (t - self._prev_t) / self.dt
         if not (0.0 <= s < self.N):
             return None
-        Xp, Up = self.ocp.split(self._prev_w)
-        k = np.arange(self.N + 1) + s
-        i0 = np.minimum(k.astype(np.int64), self.N)
-        i1 = np.minimum(i0 + 1, self.N)
-        fr = (k - i0)[:, None]
-        X = Xp[i0] * (1.0 - fr) + Xp[i1] * fr
-        ku = k[:self.N]
-        j0 = np.minimum(ku.astype(np.int64), self.N - 1)
-        j1 = np.minimum(j0 + 1, self.N - 1)
-        fu = (ku - j0)[:, None]
-        U = Up[j0] * (1.0 - fu) + Up[j1] * fu
-        return X, U
+        if self._shift_cache[0] != s:
+            k = np.arange(self.N + 1) + s
+            i0 = np.minimum(k.astype(np.int64), self.N)
+            i1 = np.minimum(i0 + 1, self.N)
+            self._shift_cache = (s, i0, i1, (k - i0)[:, None])
+        _, i0, i1, fr = self._shift_cache
+        P = self._pad
+        P[:self.N] = self._prev_w[:self.N * self.ocp.stride].reshape(self.N, self.ocp.stride)
+        P[self.N, :NX] = self._prev_w[self.N * self.ocp.stride:]
+        P[self.N, NX:] = P[self.N - 1, NX:]
+        S = P[i0] * (1.0 - fr) + P[i1] * fr
+        return S[:, :NX], S[:self.N, NX:]
 
     def _warm_start(self, t, x0, xref, uref):
         sh = self._shifted(t)
@@ -244,11 +263,11 @@ class Nmpc:
                 X, U = sh
                 cmd = self._command(U[0, 0], U[0, 1:], euler0, t)
                 if cmd is not None:
-                    self.last_prediction = (X.copy(), U.copy())
+                    self._pred = ("xu", X.copy(), U.copy())
                     return cmd, "fallback_shifted"
         self._prev_w = None
         self.reference.invalidate()
-        self.last_prediction = None
+        self._pred = None
         return self.hover_command(state, t), "fallback_hover"
 
 
