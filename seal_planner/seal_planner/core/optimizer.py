@@ -1,0 +1,416 @@
+"""The SEAL planner back end: A* seed -> FRS radii -> MINCO/L-BFGS -> FRS update -> check.
+
+``Planner(config, vehicle).plan(start, goal, t0, esdf, obstacles, disturbance) -> PlanResult``
+
+1. **Front end**: kinodynamic A* from the start (p, v, a) to the goal with clearance
+   ``d_q,hover + d_s`` (the FRS radius of hovering under the current disturbance estimate, so
+   the seed already leaves room for the tube); if that finds no path it is retried once with
+   the baseline clearance ``r_ego + d_s``. A* failures are returned with A*'s status.
+2. **Seed**: the A* path is cut into ``M = round(L / segment_length)`` pieces of equal arc
+   length (at most ``max_pieces``); the cut points are the initial waypoints and the A*
+   timing at them gives the initial durations (>= ``min_piece_duration``). The trajectory
+   starts at the start state and ends at rest at the path's end (the goal, or the local
+   horizon's end point when A* stopped short).
+3. **FRS radii** ``d_q^k`` (``frs: true``) are computed along the seed trajectory at
+   ``t_k = k delta`` (velocity, acceleration, jerk, constant yaw, disturbance estimate); with
+   ``frs: false`` they are ``r_ego`` (the fixed-clearance baseline). They are constants of the
+   optimisation (objective module).
+4. **Optimise** with L-BFGS (relative-decrease stop test over ``past`` iterations, iteration
+   and wall-clock budgets, durations bounded to ``[time_lower_ratio, time_upper_ratio]`` times
+   the seed's with the ``bounded`` time map).
+5. **FRS update**: the radii are recomputed once on the optimised trajectory; if any changed by
+   more than ``frs_tolerance`` the problem is re-optimised, warm-started, with the new radii.
+   The radii reported (``PlanResult.frs_radii``) and checked are those of the last round.
+6. **Check** on a fine time grid (``check_dt``): ESDF distance ``>= d_q(t) + d_s - tol``,
+   moving-obstacle clearance ``>= d_q(t) + d_c - tol`` (same capsule geometry and prediction
+   horizon as the cost), ``|v| <= (1 + limit_tolerance) v_max``, same for ``a``; ``d_q(t)`` is
+   interpolated between samples. A start that already violates a clearance relaxes that
+   requirement to "never closer than at the start" (the vehicle centre never closer than
+   ``r_ego`` in any case). On failure the problem is re-optimised up to ``max_retries`` times
+   with the penalty weights multiplied by ``retry_weight_gain``; a trajectory that still fails
+   is **not** returned as the plan (``trajectory = None``, ``candidate`` holds it for
+   diagnostics) and ``status`` names the violated check.
+
+Yaw: the trajectory carries a constant yaw, the start state's yaw when ``start`` is a
+``State`` (or the ``yaw`` argument), else 0; the FRS linearisation uses the same yaw.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from seal_msgs_py.trajectory import Trajectory
+from seal_msgs_py.types import Disturbance, Obstacle, State
+from seal_msgs_py.vehicle import VehicleParams, load_vehicle
+
+from . import lbfgs
+from .config import PlannerConfig, load_planner_config
+from .esdf import Esdf
+from .kinodynamic_astar import KinodynamicAstar
+from .minco import solve_coeffs
+from .objective import Objective, ObjectiveProblem
+from .reachable_set import ReachableSet
+
+
+@dataclass
+class PlanResult:
+    """Outcome of :meth:`Planner.plan`.
+
+    trajectory: the plan (``t0`` = the requested start time), None unless ``success``.
+    status: "success", an A* status ("start_in_collision", "goal_in_collision",
+    "goal_outside_map", "no_path", "budget_exhausted"), "invalid_input", "optimizer_failed",
+    "clearance_violated", "dynamic_clearance_violated" or "limits_violated".
+    reached_goal: the trajectory ends at the goal (False: at the front end's local horizon).
+    iterations, evaluations: L-BFGS totals over all rounds; rounds: optimisation rounds.
+    astar_ms, optimize_ms, frs_ms, check_ms, total_ms: wall time per stage [ms].
+    frs_radii (K,) [m]: d_q^k (incl. vehicle radius) at t0 + k delta, as used by the last round.
+    min_clearance [m]: smallest ESDF distance of the vehicle centre along the trajectory
+    (fine sampling); min_margin [m]: smallest (distance - d_q(t) - d_s); min_dynamic_clearance
+    [m]: smallest distance to a moving obstacle's surface (inf without obstacles);
+    max_speed [m/s], max_acceleration [m/s^2]. astar_positions (N, 3): the seed path.
+    candidate: the rejected trajectory when the check failed.
+    """
+
+    trajectory: Trajectory | None
+    status: str
+    success: bool
+    message: str = ""
+    reached_goal: bool = False
+    iterations: int = 0
+    evaluations: int = 0
+    rounds: int = 0
+    lbfgs_status: str = ""
+    astar_ms: float = 0.0
+    optimize_ms: float = 0.0
+    frs_ms: float = 0.0
+    check_ms: float = 0.0
+    total_ms: float = 0.0
+    frs_radii: np.ndarray | None = None
+    min_clearance: float = math.nan
+    min_margin: float = math.nan
+    min_dynamic_clearance: float = math.inf
+    max_speed: float = math.nan
+    max_acceleration: float = math.nan
+    astar_positions: np.ndarray | None = None
+    candidate: Trajectory | None = None
+    timings: dict = field(default_factory=dict)
+
+
+@dataclass
+class CheckReport:
+    ok: bool
+    status: str
+    message: str
+    min_clearance: float
+    min_margin: float
+    min_dynamic_clearance: float
+    max_speed: float
+    max_acceleration: float
+
+
+def _capsule_distance(p, centres, half_height):
+    """Distance (K,) from points p (K, 3) to vertical axis segments centred at centres (K, 3)."""
+    dz = p[:, 2] - centres[:, 2]
+    dz = np.where(dz > half_height, dz - half_height, np.where(dz < -half_height, dz + half_height, 0.0))
+    return np.sqrt((p[:, 0] - centres[:, 0]) ** 2 + (p[:, 1] - centres[:, 1]) ** 2 + dz**2)
+
+
+class Planner:
+    """The SEAL trajectory planner (module docstring). One instance is not thread-safe."""
+
+    def __init__(self, config: PlannerConfig | None = None, vehicle: VehicleParams | None = None):
+        self.config = config or load_planner_config()
+        self.vehicle = vehicle or load_vehicle()
+        self.astar = KinodynamicAstar(self.config.astar)
+        self.frs = ReachableSet(self.config.frs_config(), self.vehicle)
+
+    # ------------------------------------------------------------------ public API
+    def plan(self, start, goal, t0: float, esdf: Esdf, obstacles=(), disturbance: Disturbance | None = None,
+             yaw: float | None = None) -> PlanResult:
+        """Plan from ``start`` to ``goal`` starting at absolute time ``t0`` [s].
+
+        start: ``State`` (acceleration taken as 0) or array (3, 3) rows p [m], v [m/s], a [m/s^2]
+        (world ENU); goal (3,) [m]; esdf: the static map; obstacles: iterable of ``Obstacle``
+        (moving cylinders, predicted with constant velocity); disturbance: the observer's
+        estimate (None = no disturbance). Never raises on bad input: returns a failed result.
+        """
+        t_start = time.perf_counter()
+        cfg = self.config
+        try:
+            head, yaw_val = self._parse_start(start, yaw)
+            goal = np.asarray(goal, float).reshape(-1)
+            if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+                raise ValueError(f"goal must be 3 finite numbers, got {goal}")
+            if not math.isfinite(float(t0)):
+                raise ValueError("t0 must be finite")
+            if not isinstance(esdf, Esdf):
+                raise ValueError(f"esdf must be an Esdf, got {type(esdf).__name__}")
+            dist = self._parse_disturbance(disturbance)
+            obs = self._obstacle_arrays(obstacles, float(t0))
+        except (ValueError, TypeError) as e:
+            return PlanResult(None, "invalid_input", False, message=str(e),
+                              total_ms=1e3 * (time.perf_counter() - t_start))
+        # ---- front end
+        t = time.perf_counter()
+        frs_ms = 0.0
+        r_ego = self.vehicle.radius
+        clearance = r_ego + cfg.d_s
+        if cfg.frs and np.any(dist.bound > 0):
+            tf = time.perf_counter()
+            clearance = self._hover_radius(dist, yaw_val) + cfg.d_s
+            frs_ms += 1e3 * (time.perf_counter() - tf)
+        ar = self.astar.search(head[0], head[1], head[2], goal, esdf, clearance)
+        if not ar.success and ar.status in ("no_path", "budget_exhausted") and clearance > r_ego + cfg.d_s + 1e-9:
+            ar = self.astar.search(head[0], head[1], head[2], goal, esdf, r_ego + cfg.d_s)
+        astar_ms = 1e3 * (time.perf_counter() - t)
+        if not ar.success or ar.positions.shape[0] < 1:
+            return PlanResult(None, ar.status, False, message=f"front end: {ar.message}", astar_ms=astar_ms,
+                              frs_ms=frs_ms, total_ms=1e3 * (time.perf_counter() - t_start))
+        res = self.optimize_path(head, ar.positions, ar.times, float(t0), esdf, obs, dist, yaw_val)
+        res.reached_goal = bool(ar.reached_goal)
+        res.astar_positions = ar.positions
+        res.astar_ms = astar_ms
+        res.frs_ms += frs_ms
+        res.total_ms = 1e3 * (time.perf_counter() - t_start)
+        res.timings = dict(astar_ms=res.astar_ms, optimize_ms=res.optimize_ms, frs_ms=res.frs_ms,
+                           check_ms=res.check_ms, total_ms=res.total_ms)
+        return res
+
+    def optimize_path(self, head, path, path_times, t0: float, esdf: Esdf | None, obstacles, disturbance: Disturbance,
+                      yaw: float = 0.0) -> PlanResult:
+        """The back end alone: seed from a path (N, 3) [m] with times (N,) [s from the start].
+
+        head (3, 3) start p, v, a; obstacles: list of ``Obstacle`` or the packed arrays of
+        :meth:`_obstacle_arrays`; the trajectory ends at rest at ``path[-1]``.
+        """
+        t_start = time.perf_counter()
+        cfg = self.config
+        head = np.asarray(head, float).reshape(3, 3)
+        if not isinstance(obstacles, tuple) or len(obstacles) != 2 or not isinstance(obstacles[0], np.ndarray):
+            obstacles = self._obstacle_arrays(obstacles, t0)
+        q0, T0 = self._seed(head, np.asarray(path, float).reshape(-1, 3), np.asarray(path_times, float).reshape(-1))
+        tail = np.array([np.asarray(path, float).reshape(-1, 3)[-1], np.zeros(3), np.zeros(3)])
+        M = T0.shape[0]
+        lo = np.maximum(cfg.time_lower_ratio * T0, cfg.min_piece_duration)
+        hi = np.maximum(cfg.time_upper_ratio * T0, lo * 1.5)
+        T0 = np.clip(T0, lo * 1.01, hi * 0.99)
+        timing = dict(optimize=0.0, frs=0.0)
+
+        def frs_of(q, T, n_extra=2):
+            tf = time.perf_counter()
+            traj = self._trajectory(head, tail, q, T, t0, yaw)
+            K = int(math.ceil(traj.duration / cfg.delta)) + n_extra
+            tk = t0 + cfg.delta * np.arange(K)
+            if cfg.frs:
+                dq = self.frs.radii(traj.derivative(tk, 1), traj.derivative(tk, 2), traj.derivative(tk, 3),
+                                    np.full(K, yaw), disturbance)
+            else:
+                dq = np.full(K, self.vehicle.radius)
+            timing["frs"] += time.perf_counter() - tf
+            return dq
+
+        weights = dict(lambda_s=cfg.lambda_s, lambda_d=cfg.lambda_d, lambda_f=cfg.lambda_f)
+        deadline = time.perf_counter() + cfg.time_budget
+        totals = dict(iterations=0, evaluations=0, rounds=0)
+
+        def solve(x0, dq, w):
+            to = time.perf_counter()
+            pb = ObjectiveProblem(head=head, tail=tail, num_pieces=M, delta=cfg.delta, dq=dq, d_s=cfg.d_s, d_c=cfg.d_c,
+                                  v_max=cfg.v_max, a_max=cfg.a_max, rho=cfg.rho, time_map=cfg.time_map, t_lo=lo, t_hi=hi,
+                                  grid=None if esdf is None else esdf.grid,
+                                  origin=np.zeros(3) if esdf is None else esdf.origin,
+                                  resolution=1.0 if esdf is None else esdf.resolution,
+                                  obstacles=obstacles[0], obstacle_tmax=obstacles[1], **w)
+            if x0 is None:
+                x0 = pb.pack(q0, T0)
+            obj = Objective(pb)
+            prm = lbfgs.LbfgsParams(mem_size=cfg.mem_size, g_epsilon=cfg.g_epsilon, past=cfg.past,
+                                    delta=cfg.rel_decrease, max_iterations=cfg.max_iterations,
+                                    time_budget=max(deadline - time.perf_counter(), 1e-4))
+            r = lbfgs.minimize(obj, x0, prm)
+            totals["iterations"] += r.iterations
+            totals["evaluations"] += r.evaluations
+            totals["rounds"] += 1
+            timing["optimize"] += time.perf_counter() - to
+            return pb, r
+
+        def finish(status, success, message, traj=None, dq=None, rep=None, r=None, candidate=None):
+            return PlanResult(traj if success else None, status, success, message=message,
+                              iterations=totals["iterations"], evaluations=totals["evaluations"], rounds=totals["rounds"],
+                              lbfgs_status="" if r is None else r.status_name,
+                              optimize_ms=1e3 * timing["optimize"], frs_ms=1e3 * timing["frs"],
+                              check_ms=1e3 * timing.get("check", 0.0),
+                              total_ms=1e3 * (time.perf_counter() - t_start), frs_radii=dq,
+                              min_clearance=math.nan if rep is None else rep.min_clearance,
+                              min_margin=math.nan if rep is None else rep.min_margin,
+                              min_dynamic_clearance=math.inf if rep is None else rep.min_dynamic_clearance,
+                              max_speed=math.nan if rep is None else rep.max_speed,
+                              max_acceleration=math.nan if rep is None else rep.max_acceleration,
+                              candidate=candidate)
+
+        try:
+            dq = frs_of(q0, T0)
+            pb, r = solve(None, dq, weights)
+            if r.status == lbfgs.LBFGSERR_INVALID_FUNCVAL:
+                return finish("optimizer_failed", False, "the cost is not finite at the seed", r=r, dq=dq)
+            q, T = pb.unpack(r.x)
+            if cfg.frs:
+                dq_new = frs_of(q, T)
+                n = min(dq.shape[0], dq_new.shape[0])
+                if np.max(np.abs(dq_new[:n] - dq[:n])) > cfg.frs_tolerance and time.perf_counter() < deadline:
+                    pb, r = solve(r.x, dq_new, weights)
+                    q, T = pb.unpack(r.x)
+                dq = dq_new
+            traj = self._trajectory(head, tail, q, T, t0, yaw)
+            rep = self._check(traj, dq, esdf, obstacles, t0, timing)
+            retries = 0
+            while not rep.ok and retries < cfg.max_retries and time.perf_counter() < deadline:
+                retries += 1
+                w = {k: v * cfg.retry_weight_gain ** retries for k, v in weights.items()}
+                pb, r = solve(r.x, dq, w)
+                q, T = pb.unpack(r.x)
+                traj = self._trajectory(head, tail, q, T, t0, yaw)
+                rep = self._check(traj, dq, esdf, obstacles, t0, timing)
+        except ValueError as e:  # singular MINCO system, non-finite FRS, ...
+            return finish("optimizer_failed", False, str(e))
+        if not rep.ok:
+            return finish(rep.status, False, rep.message, dq=dq, rep=rep, r=r, candidate=traj)
+        return finish("success", True, f"L-BFGS {r.status_name} after {totals['iterations']} iterations", traj, dq, rep, r)
+
+    # ------------------------------------------------------------------ pieces
+    def _hover_radius(self, dist: Disturbance, yaw: float) -> float:
+        """Largest FRS radius [m] of hovering for 2.5 s under ``dist`` (the front end's clearance).
+
+        Only a heuristic for the seed, so it is cached on the disturbance rounded to 0.02 N
+        and the yaw to 0.05 rad (the observer's estimate drifts slowly; a new key costs one
+        25-sample FRS evaluation).
+        """
+        key = (tuple(np.round(dist.force / 0.02).astype(int)), tuple(np.round(dist.bound / 0.02).astype(int)),
+               int(round(yaw / 0.05)))
+        cache = self.__dict__.setdefault("_hover_cache", {})
+        if key not in cache:
+            if len(cache) > 256:
+                cache.clear()
+            K = 25
+            z = np.zeros((K, 3))
+            d = Disturbance(force=np.array(key[0]) * 0.02, bound=np.array(key[1]) * 0.02)
+            cache[key] = float(np.max(self.frs.radii(z, z, z, np.full(K, key[2] * 0.05), d)))
+        return cache[key]
+
+    @staticmethod
+    def _parse_start(start, yaw):
+        if isinstance(start, State):
+            start.check_finite()
+            head = np.array([start.p, start.v, np.zeros(3)])
+            y = float(start.euler[2]) if yaw is None else float(yaw)
+        else:
+            head = np.asarray(start, float)
+            if head.shape != (3, 3):
+                raise ValueError(f"start must be a State or an array (3, 3) of p, v, a; got shape {head.shape}")
+            y = 0.0 if yaw is None else float(yaw)
+        if not np.all(np.isfinite(head)) or not math.isfinite(y):
+            raise ValueError("start state is not finite")
+        return head.copy(), y
+
+    @staticmethod
+    def _parse_disturbance(d):
+        if d is None:
+            return Disturbance()
+        if not isinstance(d, Disturbance):
+            raise ValueError(f"disturbance must be a Disturbance, got {type(d).__name__}")
+        d.check_finite()
+        return d
+
+    def _obstacle_arrays(self, obstacles, t0: float):
+        """Pack obstacles: ((n, 8) [centre at t0, velocity, radius, half height], (n,) last covered time - t0)."""
+        rows, tmax = [], []
+        for o in obstacles or ():
+            if not isinstance(o, Obstacle):
+                raise ValueError(f"obstacles must be Obstacle instances, got {type(o).__name__}")
+            o.check_finite()
+            rows.append([*o.predict(t0), *o.velocity, o.radius, 0.5 * o.height])
+            tmax.append(o.t + self.config.prediction_horizon - t0)
+        return np.array(rows, float).reshape(-1, 8), np.array(tmax, float)
+
+    def _seed(self, head, path, times):
+        """Initial waypoints (M-1, 3) and durations (M,) from the front-end path."""
+        cfg = self.config
+        if path.shape[0] != times.shape[0] or path.shape[0] < 1:
+            raise ValueError("path and times must have the same length >= 1")
+        P = np.vstack([head[0], path]) if np.linalg.norm(path[0] - head[0]) > 1e-6 else path
+        tt = np.concatenate([[0.0], times]) if P.shape[0] > path.shape[0] else times
+        seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        L = float(s[-1])
+        tt = np.maximum.accumulate(tt - tt[0])
+        if L < 1e-3:
+            return np.zeros((0, 3)), np.array([max(float(tt[-1]), 0.5)])
+        M = int(np.clip(round(L / cfg.segment_length), 1, cfg.max_pieces))
+        sw = np.linspace(0.0, L, M + 1)
+        Q = np.stack([np.interp(sw, s, P[:, d]) for d in range(3)], axis=1)
+        tw = np.interp(sw, s, tt)
+        T = np.maximum(np.diff(tw), cfg.min_piece_duration)
+        return Q[1:-1], T
+
+    @staticmethod
+    def _trajectory(head, tail, q, T, t0, yaw) -> Trajectory:
+        c = solve_coeffs(q, T, head, tail)
+        return Trajectory(durations=T, coeffs=c.reshape(-1, 6, 3), t0=t0, yaw=yaw)
+
+    def _check(self, traj: Trajectory, dq, esdf, obstacles, t0: float, timing) -> CheckReport:
+        """The post-optimisation check of the module docstring."""
+        tc = time.perf_counter()
+        cfg = self.config
+        r_ego = self.vehicle.radius
+        tol = cfg.clearance_tolerance
+        rel = np.append(np.arange(0.0, traj.duration, cfg.check_dt), traj.duration)
+        t = t0 + rel
+        p, v, a = traj.position(t), traj.velocity(t), traj.acceleration(t)
+        dqt = np.interp(rel, cfg.delta * np.arange(dq.shape[0]), dq)
+        status, msg = "success", ""
+        min_clear = min_margin = math.inf
+        if esdf is not None:
+            d = esdf.distance(p)
+            min_clear = float(d.min())
+            req = dqt + cfg.d_s - tol
+            if d[0] < req[0]:  # the start is already too close: never closer than at the start
+                req = np.minimum(req, d[0] - 1e-6)
+            req = np.maximum(req, r_ego)
+            min_margin = float(np.min(d - dqt - cfg.d_s))
+            bad = np.flatnonzero(d < req)
+            if bad.size:
+                i = bad[0]
+                status = "clearance_violated"
+                msg = (f"static clearance {d[i]:.3f} m < required {req[i]:.3f} m at t0 + {rel[i]:.2f} s "
+                       f"(p = {np.round(p[i], 2).tolist()})")
+        min_dyn = math.inf
+        arr, tmax = obstacles
+        for mu in range(arr.shape[0]):
+            o = arr[mu]
+            inside = rel <= tmax[mu]
+            if not np.any(inside):
+                continue
+            centres = o[None, 0:3] + rel[inside, None] * o[None, 3:6]
+            dist = _capsule_distance(p[inside], centres, o[7]) - o[6]
+            min_dyn = min(min_dyn, float(dist.min()))
+            req = dqt[inside] + cfg.d_c - tol
+            if dist[0] < req[0] and rel[inside][0] == 0.0:
+                req = np.minimum(req, dist[0] - 1e-6)
+            req = np.maximum(req, r_ego)
+            bad = np.flatnonzero(dist < req)
+            if bad.size and status == "success":
+                i = bad[0]
+                status = "dynamic_clearance_violated"
+                msg = (f"moving obstacle {mu}: clearance {dist[i]:.3f} m < required {req[i]:.3f} m "
+                       f"at t0 + {rel[inside][i]:.2f} s")
+        vmax = float(np.max(np.linalg.norm(v, axis=1)))
+        amax = float(np.max(np.linalg.norm(a, axis=1)))
+        if status == "success":
+            if vmax > cfg.v_max * (1 + cfg.limit_tolerance):
+                status, msg = "limits_violated", f"speed {vmax:.2f} m/s > {cfg.v_max} m/s"
+            elif amax > cfg.a_max * (1 + cfg.limit_tolerance):
+                status, msg = "limits_violated", f"acceleration {amax:.2f} m/s^2 > {cfg.a_max} m/s^2"
+        timing["check"] = timing.get("check", 0.0) + time.perf_counter() - tc
+        return CheckReport(status == "success", status, msg, min_clear, min_margin, min_dyn, vmax, amax)
