@@ -41,7 +41,7 @@ class NmpcConfig:
     dt: float = param(0.05, unit="s", gt=0.0, hi=0.5, doc="shooting interval")
     solver: str = param("rti", choices=("rti", "sqp", "ipopt"),
                         doc="rti: one Gauss-Newton SQP iteration per call (hpipm); sqp/ipopt: converged solves")
-    hpipm_mode: str = param("speed", choices=("speed_abs", "speed", "balance", "robust"), doc="hpipm IPM preset")
+    hpipm_mode: str = param("speed_abs", choices=("speed_abs", "speed", "balance", "robust"), doc="hpipm IPM preset")
     hpipm_iter_max: int = param(30, lo=1, hi=500, doc="IPM iterations per QP")
     sqp_max_iter: int = param(50, lo=1, hi=1000, doc="SQP iterations of the converged 'sqp' solver")
     rate_bounds: str = param("euler_box", choices=("euler_box", "body_exact"),
