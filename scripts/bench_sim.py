@@ -21,10 +21,56 @@ def add_arguments(parser):
     parser.add_argument("--repeats", type=int, default=3, help="repetitions (the best is reported)")
     parser.add_argument("--cylinders", type=int, default=60, help="static cylinders to generate (0: the scenario's own map)")
     parser.add_argument("--dt", type=float, default=0.01, help="simulator tick [s]")
+    parser.add_argument("--plot", default="", help="write a top view of the scenario (its own map) to this PNG")
+
+
+def plot_scene(scenario: str, path: str) -> str:
+    """Top view of a scenario: obstacles, moving-obstacle paths, wind zones and mean wind, start, goals."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, Rectangle
+    from seal_sim.core.obstacles import moving_state
+    from seal_sim.core.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    lo, hi = sc.bounds
+    fig, ax = plt.subplots(figsize=(10, 10 * (hi[1] - lo[1]) / (hi[0] - lo[0]) + 1.0))
+    for z in sc.wind.zones:
+        ax.add_patch(Rectangle(z.min[:2], z.max[0] - z.min[0], z.max[1] - z.min[1], color="tab:blue", alpha=0.15))
+        c = 0.5 * (np.asarray(z.min) + np.asarray(z.max))
+        ax.arrow(c[0], c[1], z.velocity[0] * 0.5, z.velocity[1] * 0.5, width=0.08, color="tab:blue", zorder=5)
+    for b in sc.static_boxes:
+        ax.add_patch(Rectangle(b.min[:2], b.max[0] - b.min[0], b.max[1] - b.min[1], color="0.5"))
+    for c in sc.static_cylinders:
+        ax.add_patch(Circle(c.center, c.radius, color="0.5"))
+    st0 = moving_state(sc.arrays(), 0.0)
+    for m, s0 in zip(sc.obstacles.moving, st0):
+        w = np.asarray(m.waypoints)
+        ax.plot(w[:, 0], w[:, 1], "r--", lw=1)
+        ax.add_patch(Circle(s0[:2], m.radius, color="tab:red", alpha=0.6))  # at t = 0
+    if np.linalg.norm(sc.wind.mean) > 0:
+        c = 0.5 * (lo + hi)
+        ax.arrow(c[0], c[1], sc.wind.mean[0] * 0.5, sc.wind.mean[1] * 0.5, width=0.1, color="tab:cyan")
+    ax.plot(*sc.start.position[:2], "g^", ms=10, label="start")
+    for g in sc.goals:
+        ax.plot(*g[:2], "k*", ms=12, label="goal")
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m] (east)")
+    ax.set_ylabel("y [m] (north)")
+    ax.set_title(f"{sc.name}: {sc.description}", fontsize=9)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, cylinders: int = 60,
-        dt: float = 0.01, **_) -> dict:
+        dt: float = 0.01, plot: str = "", **_) -> dict:
     from seal_msgs_py.types import Command
     from seal_sim.core.scenario import load_scenario
     from seal_sim.core.simulator import Simulator
@@ -67,7 +113,8 @@ def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, 
         p.step_checked(c, wind, dt, geo, bounds)
     kernel = time.perf_counter() - t
     n_obs = a.boxes.shape[0] + a.cylinders.shape[0] + a.moving.shape[0]
-    return {
+    extra = {"plot": plot_scene(scenario, plot)} if plot else {}
+    return {**extra,
         "plant_hz": float(sc.plant_params.rate_hz),
         "real_time_factor": round(seconds / best, 1),
         "steps_per_s": round(n_steps / best, 1),
