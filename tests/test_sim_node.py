@@ -10,8 +10,6 @@ import time
 import pytest
 from seal_sim.core.command_hold import CommandHold
 
-pytestmark = pytest.mark.ros
-
 
 def test_command_hold_falls_back_and_warns_once():
     from seal_msgs_py.types import Command
@@ -47,6 +45,7 @@ def _stop(proc) -> tuple[int, str]:
     return proc.returncode, proc.stdout.read() if proc.stdout else ""
 
 
+@pytest.mark.ros
 def test_sim_node_clock_odometry_commands_events(ros_env):
     overrides = json.dumps({"obstacles.moving": [], "wind.sigma2": 0.0})
     proc = _start(ros_env, "real_time_factor:=2.0", f"overrides:='{overrides}'", "map_resolution:=0.25")
@@ -109,6 +108,7 @@ def test_sim_node_clock_odometry_commands_events(ros_env):
     assert out.count("command lost") == 1, out  # warned once per episode
 
 
+@pytest.mark.ros
 def test_sim_node_rejects_a_bad_scenario_cleanly(ros_env):
     proc = _start(ros_env, "scenario:=/nonexistent/scenario.yaml")
     try:
