@@ -45,7 +45,7 @@ def _v3(v) -> Vector3:
 class SimNode(Node):
     def __init__(self):
         super().__init__("sim_node")
-        self.cfg = c = declare_node_config(self, SimNodeConfig, package_config("seal_sim", "sim_node.yaml"))
+        self.cfg = c = declare_node_config(self, SimNodeConfig, package_config("seal_sim", "sim_node.yaml"), node_name="sim_node")
         self.sim = Simulator(load_scenario(c.scenario, json.loads(c.overrides) if c.overrides else None),
                              seed=None if c.seed < 0 else c.seed)
         self.dt = self.sim.scenario.dt
