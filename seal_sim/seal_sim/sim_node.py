@@ -155,6 +155,9 @@ def main(args=None):
     except ValueError as e:  # bad scenario / parameters: a clear message, no traceback
         print(f"sim_node: {e}", flush=True)
         code = 2
+    except Exception:  # noqa: BLE001 - Ctrl-C while starting up (e.g. compiling) shuts the context first
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
