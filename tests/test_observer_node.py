@@ -17,6 +17,7 @@ def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_
     import rclpy
     import seal_msgs_py.convert as convert
     import seal_msgs_py.topics as topics
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import TwistStamped, WrenchStamped
     from nav_msgs.msg import Odometry
     from seal_msgs_py.types import Command, State
@@ -30,13 +31,14 @@ def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node("observer_test_driver", context=ctx)
-    got_f, got_rb = [], []
+    got_f, got_rb, got_diag = [], [], []
     try:
         sensor = convert.qos_profile(topics.SENSOR)
         pub_odom = node.create_publisher(Odometry, topics.ODOM, sensor)
         pub_cmd = node.create_publisher(TwistStamped, topics.CMD, convert.qos_profile(topics.COMMAND))
         node.create_subscription(WrenchStamped, topics.DISTURBANCE, got_f.append, sensor)
         node.create_subscription(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, got_rb.append, sensor)
+        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, got_diag.append, convert.qos_profile(topics.RELIABLE))
         exe = rclpy.executors.SingleThreadedExecutor(context=ctx)
         exe.add_node(node)
 
@@ -83,6 +85,12 @@ def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_
                     m.wrench.torque.z]
             assert all(math.isfinite(x) for x in vals)
 
+        ours = [s for m in got_diag for s in m.status if s.name == "seal_observer: gpio"]
+        settled = [s for s in ours if s.message == "settled"]
+        assert settled, [s.message for s in ours]
+        vals = {kv.key: kv.value for kv in settled[-1].values}
+        assert int(vals["updates"]) > 100 and "rms_innovation" in vals
+
         # commands stop: after cmd_timeout no fresh estimates although odometry keeps coming
         n_before = None
         end = time.monotonic() + 1.5
@@ -95,6 +103,7 @@ def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_
         for _ in range(20):
             exe.spin_once(timeout_sec=0.01)
         assert len(got_f) == n_before, "estimates kept coming with a stale command"
+        assert any(s.message.startswith("inputs stale") for m in got_diag[-5:] for s in m.status)
     except BaseException as e:
         failure = e
     else:

@@ -5,7 +5,9 @@ Subscribes ``/seal/odom`` (nav_msgs/Odometry; velocity, attitude, stamp) and ``/
 with a fresh command it updates the observer and publishes, with the odometry's stamp,
 ``/seal/disturbance`` (WrenchStamped, force = F_hat [N, world]) and
 ``/seal/disturbance/rate_bound`` (WrenchStamped, force = F_hat_dot [N/s], torque = b_bar [N])
-through ``seal_msgs_py.convert.disturbance_to_msgs``.
+through ``seal_msgs_py.convert.disturbance_to_msgs``; every ``status_period`` the observer's
+counters and residual statistics go to ``/diagnostics`` (OK once settled, WARN while settling
+or with stale inputs).
 
 Staleness is judged on the node clock (simulated time with ``use_sim_time``) by the
 receipt time of the inputs: no command within ``cmd_timeout`` -> no estimate is published
@@ -19,6 +21,7 @@ from __future__ import annotations
 import sys
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
@@ -42,6 +45,7 @@ class ObserverNode(Node):
         sensor = convert.qos_profile(topics.SENSOR)
         self.pub_force = self.create_publisher(WrenchStamped, topics.DISTURBANCE, sensor)
         self.pub_rate = self.create_publisher(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, sensor)
+        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, convert.qos_profile(topics.RELIABLE))
         self.create_subscription(Odometry, topics.ODOM, self.on_odom, sensor)
         self.create_subscription(TwistStamped, topics.CMD, self.on_cmd, convert.qos_profile(topics.COMMAND))
         self.create_timer(self.cfg.status_period, self.on_timer)
@@ -87,6 +91,7 @@ class ObserverNode(Node):
             self._say_once("stale_cmd", f"no command on {topics.CMD} within {self.cfg.cmd_timeout} s: "
                                         "not publishing disturbance estimates")
             return
+        self._said.discard("wait_cmd")
         self._fresh("stale_cmd", "commands fresh again: estimating")
         code = self.gpio.update_state(state, self.cmd.thrust)
         if code < 0:
@@ -110,7 +115,15 @@ class ObserverNode(Node):
             self._say_once("stale_odom", f"no odometry on {topics.ODOM} within {self.cfg.odom_timeout} s: "
                                          "no disturbance estimates")
         else:
+            self._said.discard("wait_odom")
             self._fresh("stale_odom", "odometry fresh again")
+        stale = bool(self._said & {"wait_odom", "stale_odom", "wait_cmd", "stale_cmd"})
+        st = self.gpio.status()
+        level = DiagnosticStatus.WARN if stale or not st["settled"] else DiagnosticStatus.OK
+        msg = "inputs stale: not estimating" if stale else ("settled" if st["settled"] else "settling")
+        status = DiagnosticStatus(level=level, name="seal_observer: gpio", hardware_id="seal_observer", message=msg,
+                                  values=[KeyValue(key=k, value=str(v)) for k, v in st.items()])
+        self.pub_diag.publish(DiagnosticArray(header=convert.header(max(now, 0.0), ""), status=[status]))
 
 
 def main(args=None) -> int:

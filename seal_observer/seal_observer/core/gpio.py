@@ -375,6 +375,13 @@ class Gpio:
         return self.update(state.t, state.v, state.R, thrust)
 
     # ---------------------------------------------------------------- outputs
+    def status(self) -> dict:
+        """Counters, state and residual statistics for diagnostics (plain Python values)."""
+        return {"initialised": self.initialised, "settled": self.settled, "t_last": self.t_last,
+                "updates": self.n_updates, "rejected": self.n_rejected, "resets": self.n_resets,
+                "mean_dt": self.mean_dt, "force": self._X[1].tolist(), "force_rate": self._X[2].tolist(),
+                "bound": self._bound.tolist(), "last_event": self.last_event, **self.stats.as_dict()}
+
     def disturbance(self) -> Disturbance:
         """The estimate as a :class:`~seal_msgs_py.types.Disturbance` stamped with the last sample time."""
         return Disturbance(force=self._X[1], force_rate=self._X[2], bound=self._bound,
