@@ -13,6 +13,8 @@ The vehicle runs in real time: do not run this node with ``use_sim_time`` agains
 from __future__ import annotations
 
 import json
+import threading
+import time
 
 import numpy as np
 import rclpy
@@ -55,8 +57,13 @@ class MavlinkBridgeNode(Node):
         self.takeoff_height = self.cfg.takeoff_altitude
         self.last_state = None
         self._warned: set[str] = set()
-        self.create_timer(0.5 / self.cfg.setpoint_rate_hz, self.tick)
+        # MAVLink I/O runs in its own thread so a slow ROS callback can never starve the setpoint
+        # stream (PX4 leaves offboard after COM_OF_LOSS_T without setpoints); a lock guards the core
+        self.lock, self.stop, self.takeoff_pending = threading.Lock(), threading.Event(), False
+        self.io = threading.Thread(target=self.io_loop, name="mavlink_io", daemon=True)
+        self.create_timer(0.05, self.housekeeping)
         self.create_timer(1.0, self.publish_status)
+        self.io.start()
         self.get_logger().info(f"MAVLink bridge on {self.core.link.url} (signing {'on' if self.core.link.signing else 'off'})")
 
     def now(self) -> float:
@@ -69,25 +76,41 @@ class MavlinkBridgeNode(Node):
 
     def _service(self, name, fn):
         def handler(_req, res):
-            res.success, res.message = fn(self.now())
+            with self.lock:
+                res.success, res.message = fn(self.now())
             (self.get_logger().info if res.success else self.get_logger().warning)(f"{name}: {res.message}")
             return res
         return handler
 
     def on_takeoff_topic(self, msg: Float64):
         self.takeoff_height = msg.data if np.isfinite(msg.data) and msg.data > 0 else self.cfg.takeoff_altitude
-        ok, text = self.core.request_takeoff(self.now())
+        with self.lock:
+            ok, text = self.core.request_takeoff(self.now())
         (self.get_logger().info if ok else self.get_logger().warning)(f"takeoff {self.takeoff_height:.2f} m: {text}")
 
     def on_cmd(self, msg: TwistStamped):
         try:
-            self.core.set_command(convert.msg_to_command(msg), self.now())
+            cmd = convert.msg_to_command(msg)
+            with self.lock:
+                self.core.set_command(cmd, self.now())
         except ValueError as e:
             self._warn_once("cmd", f"dropping invalid /seal/cmd: {e}")
 
-    def tick(self):
-        now = self.now()
-        out = self.core.update(now)
+    def io_loop(self):
+        period = 0.5 / self.cfg.setpoint_rate_hz
+        while not self.stop.is_set():
+            t_wall = time.monotonic()
+            with self.lock:
+                out = self.core.update(self.now())
+            self.dispatch(out)
+            self.stop.wait(max(0.0, period - (time.monotonic() - t_wall)))
+
+    def housekeeping(self):
+        if self.takeoff_pending:
+            self.takeoff_pending = False
+            self.publish_takeoff(self.now())
+
+    def dispatch(self, out):
         for ev in out.events:
             self.get_logger().info(ev)
         for s in out.odometry:
@@ -97,7 +120,7 @@ class MavlinkBridgeNode(Node):
             except ValueError as e:
                 self._warn_once("odom", f"dropping odometry: {e}")
         if out.takeoff:
-            self.publish_takeoff(now)
+            self.takeoff_pending = True  # published from the executor, off the I/O thread
 
     def publish_takeoff(self, now: float):
         s = self.last_state
@@ -111,13 +134,14 @@ class MavlinkBridgeNode(Node):
         else:  # a minimum-jerk climb then a hold, straight to the NMPC (no planner in the graph)
             T = max(2.0, 1.875 * h / 0.75)  # peak climb rate 0.75 m/s
             z3 = np.zeros((3, 3))
-            traj = Trajectory.from_hermite([now, now + T, now + T + 60.0], [s.p, goal, goal], z3, z3,
+            traj = Trajectory.from_hermite([now, now + T, now + T + 5.0], [s.p, goal, goal], z3, z3,
                                            yaw=[yaw] * 3, yaw_rate=[0.0] * 3)
             self.pub_traj.publish(convert.trajectory_to_msg(traj))
         self.get_logger().info(f"take-off reference: {goal.round(2).tolist()} via {self.cfg.takeoff_via}")
 
     def publish_status(self):
-        st = self.core.status(self.now())
+        with self.lock:
+            st = self.core.status(self.now())
         self.pub_status.publish(String(data=json.dumps(st)))
         level = DiagnosticStatus.OK if st["link"] == "ok" else DiagnosticStatus.ERROR
         if level == DiagnosticStatus.OK and (st["last_error"] or st["prearm_ok"] is False):
@@ -135,18 +159,27 @@ class MavlinkBridgeNode(Node):
 def main(args=None):
     rclpy.init(args=args)
     node = None
+    code = 0
     try:
         node = MavlinkBridgeNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():  # a real failure; after SIGINT rclpy may raise this while taking a pending message
+            raise
+    except ValueError as e:  # bad parameters: a clear message, no traceback
+        print(f"mavlink_bridge_node: {e}", flush=True)
+        code = 2
     finally:
         if node is not None:
+            node.stop.set()
+            node.io.join(timeout=2.0)
             node.core.close()
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        rclpy.try_shutdown()
+    return code
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

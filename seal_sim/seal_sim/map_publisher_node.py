@@ -1,0 +1,85 @@
+"""map_publisher_node: the scenario's static map and moving obstacles as known prior (bridge mode).
+
+Publishes ``/seal/map/cloud`` (transient-local, once), ``/seal/obstacles`` at ``obstacles_rate`` with
+the moving cylinders advanced on the node clock, and ``/seal/viz/obstacles`` markers; the same topics
+and QoS as sim_node, so the planner works unchanged. Time origin and switching parts off:
+:mod:`seal_sim.core.px4_known_map`. Timers run on the node clock (``use_sim_time`` works).
+"""
+from __future__ import annotations
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from seal_msgs_py.params import declare_node_config, package_config
+from sensor_msgs.msg import PointCloud2
+from visualization_msgs.msg import MarkerArray
+
+from seal_msgs_py import convert, topics
+
+from . import markers
+from .core.px4_known_map import KnownMap, KnownMapConfig
+
+
+class MapPublisherNode(Node):
+    def __init__(self):
+        super().__init__("map_publisher")
+        self.cfg = c = declare_node_config(self, KnownMapConfig, package_config("seal_sim", "map_publisher.yaml"))
+        self.map = KnownMap(c)
+        q = convert.qos_profile
+        self.p_map = self.create_publisher(PointCloud2, topics.MAP_CLOUD, q(topics.LATCHED))
+        self.p_obst = self.create_publisher(PointCloud2, topics.OBSTACLES, q(topics.SENSOR))
+        self.p_viz = self.create_publisher(MarkerArray, topics.viz("obstacles"), q(topics.RELIABLE))
+        self.t_origin = c.time_origin or None  # set from the first tick when 0 (node start)
+        self.map_sent = False
+        self.create_timer(1.0 / c.obstacles_rate, self.tick)
+        if c.publish_viz:
+            self.create_timer(1.0 / c.markers_rate, self.viz)
+        self.get_logger().info(f"known map of scenario '{self.map.scenario.name}': map {'on' if c.publish_map else 'off'}, "
+                               f"{len(self.map.arrays.moving)} moving obstacles {'on' if c.publish_moving else 'off'}")
+
+    def now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def tick(self):
+        t = self.now()
+        if self.t_origin is None:
+            if t <= 0.0:
+                return  # use_sim_time and no /clock yet
+            self.t_origin = t
+        if self.cfg.publish_map and not self.map_sent:
+            self.p_map.publish(convert.points_to_cloud(self.map.static_points(), t))
+            self.map_sent = True
+        if self.cfg.publish_moving:
+            self.p_obst.publish(convert.obstacles_to_cloud(self.map.moving_at(t, self.t_origin), t))
+
+    def viz(self):
+        if self.t_origin is None:
+            return
+        t = self.now()
+        self.p_viz.publish(markers.obstacle_markers(self.map.arrays, self.map.moving_state(t, self.t_origin), t))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = MapPublisherNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        if rclpy.ok():  # a real failure; after SIGINT rclpy may raise this while taking a pending message
+            raise
+    except ValueError as e:
+        print(f"map_publisher_node: {e}", flush=True)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

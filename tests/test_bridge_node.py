@@ -1,0 +1,156 @@
+"""ROS side of bridge mode: mavlink_bridge_node against a px4_endpoint process, and map_publisher_node.
+
+The test process plays the controller (a simple hold on /seal/odom towards the take-off trajectory's
+end) so the bridge node is exercised through its real topics and services.
+"""
+import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop(p: subprocess.Popen, sig=signal.SIGINT, timeout=15.0):
+    if p.poll() is None:
+        p.send_signal(sig)
+        try:
+            p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    return p.returncode
+
+
+@pytest.fixture
+def rclpy_node(ros_env):
+    import rclpy
+
+    rclpy.init()
+    node = rclpy.create_node("test_bridge_client")
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def spin_until(node, cond, timeout):
+    import rclpy
+
+    end = time.time() + timeout
+    while time.time() < end:
+        rclpy.spin_once(node, timeout_sec=0.02)
+        if cond():
+            return True
+    return False
+
+
+def test_bridge_node_takes_off_through_mavlink_with_ros_topics(ros_env, rclpy_node):
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry
+    from seal_msgs_py.vehicle import load_vehicle
+    from seal_sim.core.px4_control import HoldGains, hold_command
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from seal_msgs_py import convert, topics
+
+    vp = load_vehicle()
+    port = free_port()
+    ep = subprocess.Popen([sys.executable, "-m", "seal_sim.px4_endpoint", "--url", f"udpout:127.0.0.1:{port}",
+                           "--duration", "90"], env=ros_env, stdout=subprocess.PIPE,
+                          stderr=subprocess.PIPE, text=True)
+    br = subprocess.Popen([sys.executable, "-m", "seal_controller.mavlink_bridge_node", "--ros-args",
+                           "-p", f"url:=udpin:127.0.0.1:{port}", "-p", "takeoff_via:=trajectory"],
+                          env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    node = rclpy_node
+    got = {"odom": None, "status": None, "traj": None, "n_odom": 0}
+    q = convert.qos_profile
+
+    def on_odom(m):
+        got["odom"] = convert.odometry_to_state(m)
+        got["n_odom"] += 1
+
+    node.create_subscription(Odometry, topics.ODOM, on_odom, q(topics.SENSOR))
+    node.create_subscription(String, "/seal/bridge/status", lambda m: got.update(status=json.loads(m.data)),
+                             q(topics.RELIABLE))
+    node.create_subscription(MultiDOFJointTrajectory, topics.TRAJECTORY,
+                             lambda m: got.update(traj=convert.msg_to_trajectory(m)), q(topics.RELIABLE))
+    pub = node.create_publisher(TwistStamped, topics.CMD, q(topics.COMMAND))
+    cli = node.create_client(Trigger, "/mavlink_bridge/takeoff")
+    try:
+        assert spin_until(node, lambda: got["status"] is not None and got["status"]["link"] == "ok" and got["odom"],
+                          30), got["status"]
+        assert got["status"]["mode"] == "POSCTL" and not got["status"]["armed"]
+        z0 = got["odom"].p[2]
+        assert cli.wait_for_service(timeout_sec=10)
+        fut = cli.call_async(Trigger.Request())
+        assert spin_until(node, fut.done, 10) and fut.result().success, fut.result()
+
+        def control():
+            if got["traj"] is not None and got["odom"] is not None:
+                goal = got["traj"].position(got["traj"].t_end)
+                c = hold_command(got["odom"], goal, np.zeros(3), 0.0, vp, HoldGains())
+                c.t = node.get_clock().now().nanoseconds * 1e-9
+                pub.publish(convert.command_to_msg(c))
+            return got["odom"] is not None and got["odom"].p[2] > z0 + 1.3
+
+        assert spin_until(node, control, 40), (got["status"], got["traj"] is not None)
+        st = got["status"]
+        assert spin_until(node, lambda: got["status"]["armed"] and got["status"]["phase"] == "offboard", 2.5), st
+        assert got["status"]["mode"] == "OFFBOARD"
+        assert abs(got["traj"].position(got["traj"].t_end)[2] - (z0 + 1.5)) < 0.05
+        assert got["n_odom"] > 50 and np.all(np.isfinite(got["odom"].v))
+    except AssertionError as e:
+        _stop(br)
+        _stop(ep, signal.SIGTERM)
+        raise AssertionError(f"{e}\n--- bridge log ---\n{br.stdout.read()[-4000:]}\n--- endpoint ---\n"
+                             f"{ep.stderr.read()[-2000:]}") from None
+    finally:
+        rc = _stop(br)
+        _stop(ep, signal.SIGTERM)
+        out = br.stdout.read()
+    assert rc == 0, out[-3000:]
+    assert "armed in OFFBOARD" in out and "take-off reference" in out, out[-3000:]
+
+
+def test_map_publisher_publishes_the_scenario_map_and_moving_obstacles(ros_env, rclpy_node):
+    from seal_sim.core.px4_known_map import KnownMap, KnownMapConfig
+    from sensor_msgs.msg import PointCloud2
+
+    from seal_msgs_py import convert, topics
+
+    origin = time.time() - 3.0
+    mp = subprocess.Popen([sys.executable, "-m", "seal_sim.map_publisher_node", "--ros-args", "-p",
+                           f"time_origin:={origin}"], env=ros_env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True)
+    node = rclpy_node
+    got = {}
+    node.create_subscription(PointCloud2, topics.MAP_CLOUD, lambda m: got.update(map=convert.cloud_to_points(m)),
+                             convert.qos_profile(topics.LATCHED))
+    node.create_subscription(PointCloud2, topics.OBSTACLES, lambda m: got.update(obs=convert.cloud_to_obstacles(m)),
+                             convert.qos_profile(topics.SENSOR))
+    try:
+        assert spin_until(node, lambda: "map" in got and "obs" in got, 30), got.keys()
+    finally:
+        rc = _stop(mp)
+        out = mp.stdout.read()
+    assert rc == 0, out[-2000:]
+    km = KnownMap(KnownMapConfig())
+    ref = km.static_points()
+    assert got["map"].shape == ref.shape and np.allclose(np.sort(got["map"], 0), np.sort(ref, 0), atol=1e-5)
+    o = got["obs"][0]
+    expect = km.moving_at(o.t, origin)[0]  # where the scenario puts it at the message's stamp
+    assert o.id == expect.id and np.allclose(o.position, expect.position, atol=1e-4)
+    assert np.allclose(o.velocity, expect.velocity, atol=1e-4) and o.radius == pytest.approx(expect.radius)
