@@ -93,6 +93,7 @@ def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_
 
         # commands stop: after cmd_timeout no fresh estimates although odometry keeps coming
         n_before = None
+        n_diag = len(got_diag)
         end = time.monotonic() + 1.5
         while time.monotonic() < end:
             send(False)
@@ -103,7 +104,7 @@ def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_
         for _ in range(20):
             exe.spin_once(timeout_sec=0.01)
         assert len(got_f) == n_before, "estimates kept coming with a stale command"
-        assert any(s.message.startswith("inputs stale") for m in got_diag[-5:] for s in m.status)
+        assert any(s.message.startswith("inputs stale") for m in got_diag[n_diag:] for s in m.status)
     except BaseException as e:
         failure = e
     else:
