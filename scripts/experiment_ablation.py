@@ -323,7 +323,7 @@ def _plots(outdir: Path, winds, xy, pooled):
     ax.set_xticks([3 * i + 0.5 for i in range(len(winds))])
     ax.set_xticklabels([f"{w:.1f} m/s" for w in winds])
     ax.set_ylabel("tracking error [m]")
-    ax.set_title("Tracking error (whiskers min/max, triangle mean): green w/ observer, purple w/o")
+    ax.set_title("Tracking error: green w/ observer, purple w/o\n(box quartiles, whiskers min/max, triangle mean)", fontsize=10)
     ax.grid(True, axis="y", alpha=0.3)
     fig.tight_layout()
     f5 = outdir / "fig5_box.png"

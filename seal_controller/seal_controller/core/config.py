@@ -46,7 +46,7 @@ class NmpcConfig:
     sqp_max_iter: int = param(50, lo=1, hi=1000, doc="SQP iterations of the converged 'sqp' solver")
     rate_bounds: str = param("euler_box", choices=("euler_box", "body_exact"),
                              doc="euler_box: Euler-rate box implied by the body-rate limits; body_exact: W(x) euler_dot bounded")
-    reference_refresh: float = param(0.05, unit="s", lo=0.0, hi=1.0,
+    reference_refresh: float = param(0.1, unit="s", lo=0.0, hi=1.0,
                                      doc="largest age of the cached flatness reference (0 = recompute every call)")
     reference_force_tol: float = param(0.3, unit="N", gt=0.0,
                                        doc="recompute the flatness reference when F_hat moved more than this")
