@@ -33,6 +33,7 @@ def add_arguments(p):
     p.add_argument("--frs", type=int, default=1, help="1 = SEAL (FRS clearance), 0 = fixed-clearance baseline")
     p.add_argument("--min-distance", type=float, default=8.0, help="smallest start-goal distance [m]")
     p.add_argument("--max-distance", type=float, default=20.0, help="largest start-goal distance [m]")
+    p.add_argument("--size", type=float, nargs=2, default=[40.0, 20.0], help="map size x y [m]")
     p.add_argument("--quick", action="store_true", help="20 plans, for CI")
     p.add_argument("--plot", default="", help="PNG path for a plot of the map and some plans ('' = none)")
 
@@ -93,7 +94,8 @@ def sample_pairs(esdf, n, rng, clearance, lo, hi, min_distance, max_distance, z=
     return pairs
 
 
-def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_distance=20.0, quick=False, plot=""):
+def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_distance=20.0, size=(40.0, 20.0),
+        quick=False, plot=""):
     from seal_msgs_py.types import Obstacle
     from seal_msgs_py.vehicle import load_vehicle
     from seal_planner.core.config import load_planner_config
@@ -104,7 +106,7 @@ def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_
     t_build = time.perf_counter()
     vehicle = load_vehicle()
     cfg = load_planner_config(overrides={"frs": bool(frs)})
-    esdf, arr, lo, hi = build_forest(density=density, seed=seed)
+    esdf, arr, lo, hi = build_forest(size=tuple(size), density=density, seed=seed)
     print(f"map {esdf.shape.tolist()} voxels, {len(arr.cylinders)} cylinders, {len(arr.boxes)} boxes, "
           f"built in {time.perf_counter() - t_build:.1f} s", file=sys.stderr)
     planner = Planner(cfg, vehicle)
@@ -159,6 +161,7 @@ def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_
         "min_clearance_m": float(np.min(col("exact_clearance", ok))) if ok else math.nan,
         "statuses": statuses,
         "frs": bool(frs),
+        "map_size_m": [float(size[0]), float(size[1])],
         "wind_m_s": wind,
         "vehicle_radius_m": vehicle.radius,
         "warmup_plans_excluded": warm,

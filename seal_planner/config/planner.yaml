@@ -18,7 +18,7 @@
     lambda_f: 10000.0           # velocity/acceleration-limit penalty weight
     prediction_horizon: 4.0     # [s] constant-velocity prediction of moving obstacles
     # seed from the front end
-    segment_length: 1.2         # [m] path arc length per MINCO piece
+    segment_length: 1.5         # [m] path arc length per MINCO piece
     max_pieces: 40
     min_piece_duration: 0.05    # [s]
     time_map: bounded           # durations bounded to [0.3, 3] x the seed's (or: rational, T > 0)
@@ -29,7 +29,7 @@
     max_iterations: 300         # per optimisation round
     g_epsilon: 1.0e-5
     past: 3
-    rel_decrease: 1.0e-4        # stop when the cost fell by < 0.01 % over `past` iterations
+    rel_decrease: 1.0e-3        # stop when the cost fell by < 0.1 % over `past` iterations
     time_budget: 0.08           # [s] all optimisation rounds of one plan
     # FRS update, retries, the check of the result
     frs_tolerance: 0.05         # [m] re-optimise once if d_q moved by more on the optimised trajectory

@@ -42,7 +42,7 @@ class PlannerConfig:
     prediction_horizon: float = param(4.0, unit="s", gt=0.0,
                                       doc="moving obstacles are predicted (constant velocity) this long after their stamp")
     # ---- seeding from the front end
-    segment_length: float = param(1.2, unit="m", gt=0.1, doc="arc length of the front-end path per MINCO piece")
+    segment_length: float = param(1.5, unit="m", gt=0.1, doc="arc length of the front-end path per MINCO piece")
     max_pieces: int = param(40, gt=0, doc="at most this many pieces (longer paths get longer pieces)")
     min_piece_duration: float = param(0.05, unit="s", gt=0.0, doc="lower bound of a piece duration")
     time_map: str = param("bounded", choices=list(TIME_MAPS),
@@ -54,7 +54,7 @@ class PlannerConfig:
     max_iterations: int = param(300, gt=0, doc="L-BFGS iterations per optimisation round")
     g_epsilon: float = param(1.0e-5, lo=0.0, doc="gradient stop |g|_inf / max(1, |x|_inf)")
     past: int = param(3, lo=0, doc="iterations of the relative-decrease stop test (0 = off)")
-    rel_decrease: float = param(1.0e-4, lo=0.0, doc="stop when the cost fell by less than this fraction over `past` iterations")
+    rel_decrease: float = param(1.0e-3, lo=0.0, doc="stop when the cost fell by less than this fraction over `past` iterations")
     time_budget: float = param(0.08, unit="s", gt=0.0, doc="wall-clock budget of all optimisation rounds of one plan")
     # ---- FRS rounds, retries, the final check
     frs_tolerance: float = param(0.05, unit="m", gt=0.0,

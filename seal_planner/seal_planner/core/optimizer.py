@@ -125,6 +125,24 @@ class Planner:
         self.vehicle = vehicle or load_vehicle()
         self.astar = KinodynamicAstar(self.config.astar)
         self.frs = ReachableSet(self.config.frs_config(), self.vehicle)
+        self._warm_up()
+
+    def _warm_up(self):
+        """Run the compiled kernels once on a tiny problem, so that loading numba's on-disk cache
+        (or compiling on a fresh install) happens here and not inside the first plan's budget."""
+        head = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+        tail = head.copy()
+        tail[0, 0] = 1.0
+        for tmap in ("rational", "bounded"):
+            pb = ObjectiveProblem(head=head, tail=tail, num_pieces=2, delta=0.1, dq=np.array([0.3]), time_map=tmap,
+                                  t_lo=np.full(2, 0.1), t_hi=np.full(2, 3.0), grid=np.ones((2, 2, 2)),
+                                  obstacles=np.array([[0.5, 1.0, 1.0, 0.0, 0.0, 0.0, 0.2, 0.5]]), obstacle_tmax=np.ones(1))
+            lbfgs.minimize(Objective(pb), pb.pack(np.array([[0.5, 0.0, 1.0]]), np.ones(2)),
+                           lbfgs.LbfgsParams(max_iterations=2))
+        z = np.zeros((3, 3))
+        self.frs.radii(z, z, z, np.zeros(3), Disturbance(bound=np.full(3, 0.1)))
+        free = Esdf.from_occupancy(np.zeros((20, 20, 20), bool), [0.05, 0.05, 0.05], 0.1, ground_z=None)
+        self.astar.search(np.array([0.5, 0.5, 1.0]), np.zeros(3), np.zeros(3), np.array([1.5, 1.5, 1.0]), free, 0.2)
 
     # ------------------------------------------------------------------ public API
     def plan(self, start, goal, t0: float, esdf: Esdf, obstacles=(), disturbance: Disturbance | None = None,
@@ -212,8 +230,10 @@ class Planner:
             return dq
 
         weights = dict(lambda_s=cfg.lambda_s, lambda_d=cfg.lambda_d, lambda_f=cfg.lambda_f)
-        deadline = time.perf_counter() + cfg.time_budget
         totals = dict(iterations=0, evaluations=0, rounds=0)
+
+        def budget_left():  # the budget covers the L-BFGS rounds only (not the FRS or the check)
+            return cfg.time_budget - timing["optimize"]
 
         def solve(x0, dq, w):
             to = time.perf_counter()
@@ -228,7 +248,7 @@ class Planner:
             obj = Objective(pb)
             prm = lbfgs.LbfgsParams(mem_size=cfg.mem_size, g_epsilon=cfg.g_epsilon, past=cfg.past,
                                     delta=cfg.rel_decrease, max_iterations=cfg.max_iterations,
-                                    time_budget=max(deadline - time.perf_counter(), 1e-4))
+                                    time_budget=max(budget_left(), 1e-4))
             r = lbfgs.minimize(obj, x0, prm)
             totals["iterations"] += r.iterations
             totals["evaluations"] += r.evaluations
@@ -259,14 +279,14 @@ class Planner:
             if cfg.frs:
                 dq_new = frs_of(q, T)
                 n = min(dq.shape[0], dq_new.shape[0])
-                if np.max(np.abs(dq_new[:n] - dq[:n])) > cfg.frs_tolerance and time.perf_counter() < deadline:
+                if np.max(np.abs(dq_new[:n] - dq[:n])) > cfg.frs_tolerance and budget_left() > 0:
                     pb, r = solve(r.x, dq_new, weights)
                     q, T = pb.unpack(r.x)
                 dq = dq_new
             traj = self._trajectory(head, tail, q, T, t0, yaw)
             rep = self._check(traj, dq, esdf, obstacles, t0, timing)
             retries = 0
-            while not rep.ok and retries < cfg.max_retries and time.perf_counter() < deadline:
+            while not rep.ok and retries < cfg.max_retries and budget_left() > 0:
                 retries += 1
                 w = {k: v * cfg.retry_weight_gain ** retries for k, v in weights.items()}
                 pb, r = solve(r.x, dq, w)
