@@ -28,6 +28,7 @@ setup(
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [
+            "planner_node = seal_planner.planner_node:main",
         ],
     },
 )

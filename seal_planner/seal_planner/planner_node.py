@@ -17,6 +17,7 @@ planner then uses no estimate, as without the observer).
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import rclpy
@@ -48,6 +49,7 @@ class PlannerNode(Node):
         self.vehicle = load_vehicle()
         self.planner = Planner(self.cfg, self.vehicle)
         self.rp = Replanner(self.cfg.replan, self.planner, r_ego=self.vehicle.radius, d_s=self.cfg.d_s)
+        self.warm_up()
         self.esdf = None
         self.state = None
         self.obstacles: list[Obstacle] = []
@@ -69,6 +71,13 @@ class PlannerNode(Node):
             self.pub_markers = self.create_publisher(MarkerArray, topics.viz("planner"), q(topics.RELIABLE))
         self.create_timer(1.0 / self.cfg.update_rate, self.tick)
         self.create_timer(1.0, self.publish_state)
+
+    def warm_up(self):
+        """One plan on a tiny empty map so the compiled kernels are loaded before the first goal."""
+        t = time.perf_counter()
+        esdf = Esdf.from_points(np.zeros((0, 3)), [0.0, 0.0, 0.0], [4.0, 2.0, 2.0], 0.1)
+        self.planner.plan(np.array([[0.5, 1.0, 1.0], [0.0] * 3, [0.0] * 3]), np.array([3.5, 1.0, 1.0]), 0.0, esdf)
+        self.get_logger().info(f"planner ready (kernels loaded in {time.perf_counter() - t:.1f} s)")
 
     # ------------------------------------------------------------------ inputs
     def now(self) -> float:
@@ -125,7 +134,10 @@ class PlannerNode(Node):
     def accept_goal(self, p):
         self.pending_goal = None
         ok, why = self.rp.set_goal(p, self.esdf)
-        (self.get_logger().info if ok else self.get_logger().error)(why)
+        if ok:
+            self.get_logger().info(why)
+        else:
+            self.get_logger().error(why)
         self.publish_state()
 
     # ------------------------------------------------------------------ the state machine

@@ -172,27 +172,34 @@ class Replanner:
 
     # ------------------------------------------------------------------ goals
     def set_goal(self, goal, esdf) -> tuple[bool, str]:
-        """Accept a goal (3,) [m, world]; returns (accepted, reason). See the module docstring."""
-        g = np.asarray(goal, float).reshape(3)
-        if not np.all(np.isfinite(g)):
-            return False, "goal is not finite"
-        if not bool(esdf.is_inside_map(g[None])[0]):
-            return False, f"goal {np.round(g, 2).tolist()} is outside the map"
-        need = self.r_ego + self.d_s
-        reason = "goal accepted"
-        if float(esdf.distance(g[None])[0]) < need:
-            moved = self._nearest_free(g, esdf, need)
-            if moved is None:
-                return False, f"goal {np.round(g, 2).tolist()} is inside an obstacle and no free point within " \
-                              f"{self.cfg.goal_search_radius} m"
-            reason = f"goal {np.round(g, 2).tolist()} is in an obstacle: moved to nearest free point {np.round(moved, 2).tolist()}"
-            g = moved
+        """Accept a goal (3,) [m, world]; returns (accepted, reason). See the module docstring.
+
+        A rejected goal leaves the current goal and trajectory as they were; the reason is
+        also the status message."""
+        ok, reason, g = self._check_goal(goal, esdf)
+        self.message = reason
+        if not ok:
+            return False, reason
         self.goal = g
         self.failures = 0
         self._new_goal = True
         self.mode = Mode.PLAN
-        self.message = reason
         return True, reason
+
+    def _check_goal(self, goal, esdf):
+        g = np.asarray(goal, float).reshape(3)
+        if not np.all(np.isfinite(g)):
+            return False, "goal rejected: not finite", None
+        if not bool(esdf.is_inside_map(g[None])[0]):
+            return False, f"goal {np.round(g, 2).tolist()} rejected: outside the map", None
+        need = self.r_ego + self.d_s
+        if float(esdf.distance(g[None])[0]) >= need:
+            return True, f"goal {np.round(g, 2).tolist()} accepted", g
+        moved = self._nearest_free(g, esdf, need)
+        if moved is None:
+            return False, (f"goal {np.round(g, 2).tolist()} rejected: inside an obstacle and no free point within "
+                           f"{self.cfg.goal_search_radius} m"), None
+        return True, f"goal {np.round(g, 2).tolist()} is in an obstacle: moved to nearest free point {np.round(moved, 2).tolist()}", moved
 
     def _nearest_free(self, g, esdf, need):
         R = self.cfg.goal_search_radius
