@@ -13,20 +13,22 @@ import pytest
 pytestmark = pytest.mark.ros
 
 
-def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_env):
+@pytest.mark.parametrize("sim_time", [False, True], ids=["wall_clock", "use_sim_time"])
+def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_env, sim_time):
     import rclpy
     import seal_msgs_py.convert as convert
     import seal_msgs_py.topics as topics
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import TwistStamped, WrenchStamped
     from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
     from seal_msgs_py.types import Command, State
     from seal_msgs_py.vehicle import load_vehicle
 
     vp = load_vehicle()
     extra = 0.9  # [N] thrust above hover while the vehicle does not move: F_hat_z -> -0.9 N
     proc = subprocess.Popen([sys.executable, "-m", "seal_observer.observer_node", "--ros-args",
-                             "-p", "cmd_timeout:=0.3", "-p", "bandwidth:=8.0"],
+                             "-p", "cmd_timeout:=0.3", "-p", "bandwidth:=8.0", "-p", f"use_sim_time:={str(sim_time).lower()}"],
                             env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ctx = rclpy.context.Context()
     rclpy.init(context=ctx)
@@ -36,6 +38,7 @@ def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_
         sensor = convert.qos_profile(topics.SENSOR)
         pub_odom = node.create_publisher(Odometry, topics.ODOM, sensor)
         pub_cmd = node.create_publisher(TwistStamped, topics.CMD, convert.qos_profile(topics.COMMAND))
+        pub_clock = node.create_publisher(Clock, topics.CLOCK_TOPIC, convert.qos_profile(topics.CLOCK))
         node.create_subscription(WrenchStamped, topics.DISTURBANCE, got_f.append, sensor)
         node.create_subscription(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, got_rb.append, sensor)
         node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, got_diag.append, convert.qos_profile(topics.RELIABLE))
@@ -55,16 +58,19 @@ def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_
             nonlocal k
             t = t0 + 0.01 * k
             k += 1
+            if sim_time:  # simulated time advances with the samples (staleness is judged on it)
+                pub_clock.publish(convert.clock_to_msg(t))
             if with_cmd:
                 pub_cmd.publish(convert.command_to_msg(Command(thrust=vp.hover_thrust + extra, t=t)))
             msg = convert.state_to_odometry(State(p=[0, 0, 2.0], t=t))
             if nan:
                 msg.twist.twist.linear.x = math.nan
             pub_odom.publish(msg)
-            exe.spin_once(timeout_sec=0.0)
+            for _ in range(4):  # force, rate/bound and diagnostics callbacks
+                exe.spin_once(timeout_sec=0.0)
             time.sleep(0.01)
 
-        end = time.monotonic() + 4.0
+        end = time.monotonic() + 2.0
         while time.monotonic() < end or len(got_f) < 150:
             send(True, nan=(k == 50))
             assert time.monotonic() < end + 20.0, f"only {len(got_f)} estimates received"
@@ -91,16 +97,16 @@ def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_
         vals = {kv.key: kv.value for kv in settled[-1].values}
         assert int(vals["updates"]) > 100 and "rms_innovation" in vals
 
-        # commands stop: after cmd_timeout no fresh estimates although odometry keeps coming
-        n_before = None
+        # commands stop: after cmd_timeout (0.3 s; 60 samples are >= 0.6 s on either clock) no fresh
+        # estimates although odometry keeps coming
         n_diag = len(got_diag)
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
+        for _ in range(60):
             send(False)
-            if n_before is None and time.monotonic() > end - 1.0:
-                for _ in range(5):
-                    exe.spin_once(timeout_sec=0.01)
-                n_before = len(got_f)
+        for _ in range(10):
+            exe.spin_once(timeout_sec=0.01)
+        n_before = len(got_f)
+        for _ in range(60):
+            send(False)
         for _ in range(20):
             exe.spin_once(timeout_sec=0.01)
         assert len(got_f) == n_before, "estimates kept coming with a stale command"
