@@ -13,10 +13,14 @@ per-stage disturbance -- written as users commonly write it in do-mpc 5.1.2 (a d
 ``bounds``) and solved by do-mpc's default IPOPT set-up (its default options; printing off),
 in its own closed loop on the same plant and wind. Only ``make_step`` is timed for the
 peer (its reference is prepared outside the timer), which favours the peer.
-The machine is shared (2 cores, other jobs running): numbers are measured under load.
+The machine is shared (2 cores, other jobs running): wall-clock numbers are measured under
+load; ``cpu_time`` repeats them as thread CPU time per call (``time.thread_time``), which
+excludes the time the process sat preempted, and ``load_average_1min`` says how busy the
+machine was.
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -92,7 +96,7 @@ def _peer_loop(nmpc, traj, ticks, wind, seed=0):
     s = sim.reset()
     ref = nmpc.reference
     ref.invalidate()
-    times, errs = [], []
+    times, cpu, errs = [], [], []
     N = nmpc.N
     first = True
     for k in range(ticks):
@@ -108,9 +112,10 @@ def _peer_loop(nmpc, traj, ticks, wind, seed=0):
             mpc.x0 = x0
             mpc.set_initial_guess()
             first = False
-        tic = time.perf_counter()
+        tic, tic_cpu = time.perf_counter(), time.thread_time()
         u0 = np.asarray(mpc.make_step(x0), float).ravel()
         times.append((time.perf_counter() - tic) * 1e3)
+        cpu.append((time.thread_time() - tic_cpu) * 1e3)
         rates = np.clip(euler_rates_to_body_rates(e0, u0[1:]), -np.asarray(vp.body_rate_max), vp.body_rate_max)
         cmd = Command(thrust=float(np.clip(u0[0], vp.thrust_min, vp.thrust_max)), rates=rates, t=t)
         s = sim.step(cmd, 0.01)
@@ -118,7 +123,7 @@ def _peer_loop(nmpc, traj, ticks, wind, seed=0):
         errs.append(float(np.linalg.norm(sim.true_state.p - traj.position(sim.t))))
         if k % 100 == 0:
             print(f"[bench nmpc] peer tick {k}/{ticks}: {np.median(times):.2f} ms median", file=sys.stderr, flush=True)
-    return np.array(times), np.array(errs)
+    return np.array(times), np.array(cpu), np.array(errs)
 
 
 def run(quick: bool = False, laps: float = 2.0, peer_ticks: int = 400, wind: float = 3.0) -> dict:
@@ -134,8 +139,9 @@ def run(quick: bool = False, laps: float = 2.0, peer_ticks: int = 400, wind: flo
     ts = r["solve_ms"][5:]  # the first calls include one-off allocations
     print(f"[bench nmpc] RTI: {ts.size} solves, median {np.median(ts):.3f} ms; peer: {peer_ticks} ticks ...",
           file=sys.stderr, flush=True)
-    pt, perr = _peer_loop(nmpc, traj, peer_ticks, wind)
-    pt = pt[2:]
+    pt, pcpu, perr = _peer_loop(nmpc, traj, peer_ticks, wind)
+    pt, pcpu = pt[2:], pcpu[2:]
+    tc = r["solve_cpu_ms"][5:]
     n_peer = min(len(perr), peer_ticks)
     res = {
         "solver": f"casadi sqpmethod (1 Gauss-Newton SQP iteration, RTI) + hpipm ({nmpc.cfg.hpipm_mode}), "
@@ -152,6 +158,11 @@ def run(quick: bool = False, laps: float = 2.0, peer_ticks: int = 400, wind: flo
         "wind_mps": wind, "measured_under_load": True,
     }
     res["speedup_p50"] = res["peer"]["solve_ms_p50"] / res["solve_ms_p50"]
+    # thread CPU time per call: the same calls without the time this process sat preempted by other jobs
+    res["cpu_time"] = {"solve_ms_p50": float(np.percentile(tc, 50)), "solve_ms_p99": float(np.percentile(tc, 99)),
+                       "peer_solve_ms_p50": float(np.percentile(pcpu, 50)), "peer_solve_ms_p99": float(np.percentile(pcpu, 99)),
+                       "speedup_p50": float(np.percentile(pcpu, 50) / np.percentile(tc, 50))}
+    res["load_average_1min"] = float(os.getloadavg()[0])
     res["targets"] = TARGETS
     res["targets_met"] = {"solve_ms_p50": res["solve_ms_p50"] <= TARGETS["solve_ms_p50"],
                           "solve_ms_p99": res["solve_ms_p99"] <= TARGETS["solve_ms_p99"],

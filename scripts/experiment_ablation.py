@@ -165,6 +165,7 @@ def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, 
     out = {k: np.zeros((K, 3)) for k in ("p", "p_ref", "force_true", "force_hat")}
     out["t"] = np.zeros(K)
     out["solve_ms"] = np.zeros(K)
+    out["solve_cpu_ms"] = np.zeros(K)
     status: dict[str, int] = {}
     s = sim.reset()
     for k in range(K):
@@ -173,6 +174,7 @@ def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, 
         cmd = nmpc.solve(s, traj, t, d)
         st = nmpc.last_stats
         out["solve_ms"][k] = st["solve_ms"]
+        out["solve_cpu_ms"][k] = st.get("solve_cpu_ms", np.nan)
         if timer is not None:
             timer(st["solve_ms"])
         status[st["status"]] = status.get(st["status"], 0) + 1

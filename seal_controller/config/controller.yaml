@@ -13,6 +13,7 @@
       dt: 0.05                     # [s] shooting interval (horizon N*dt = 1 s)
       solver: rti                  # rti (1 SQP iteration, hpipm) | sqp (converged, hpipm) | ipopt (converged)
       hpipm_mode: speed_abs        # hpipm IPM preset: speed_abs | speed | balance | robust
+      hpipm_tol: 0.0               # hpipm residual tolerances res_{g,b,d,m}_max; 0 = the preset's
       hpipm_iter_max: 30           # IPM iterations per QP
       sqp_max_iter: 50             # SQP iterations of the converged 'sqp' solver
       rate_bounds: euler_box       # euler_box (Euler-rate box implied by body-rate limits) | body_exact

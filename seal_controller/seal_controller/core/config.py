@@ -42,6 +42,8 @@ class NmpcConfig:
     solver: str = param("rti", choices=("rti", "sqp", "ipopt"),
                         doc="rti: one Gauss-Newton SQP iteration per call (hpipm); sqp/ipopt: converged solves")
     hpipm_mode: str = param("speed_abs", choices=("speed_abs", "speed", "balance", "robust"), doc="hpipm IPM preset")
+    hpipm_tol: float = param(0.0, unit="", lo=0.0, hi=1e-2,
+                             doc="hpipm residual tolerances res_g_max, res_b_max, res_d_max, res_m_max (0 = the preset's)")
     hpipm_iter_max: int = param(30, lo=1, hi=500, doc="IPM iterations per QP")
     sqp_max_iter: int = param(50, lo=1, hi=1000, doc="SQP iterations of the converged 'sqp' solver")
     rate_bounds: str = param("euler_box", choices=("euler_box", "body_exact"),

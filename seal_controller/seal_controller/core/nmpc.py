@@ -50,7 +50,8 @@ class Nmpc:
     solution the command came from: p v euler / T euler_dot, world ENU), ``last_reference``
     the same shapes for the reference, and ``last_stats`` (dict: ``solve_ms``, ``status`` in
     ``ok | fallback_shifted | fallback_hover``, ``solver_status``, ``iterations``, ``cost``,
-    ``reference_recomputed``, ``failures`` (consecutive)).
+    ``reference_recomputed``, ``failures`` (consecutive), ``nlp_ms`` (the CasADi call alone),
+    ``solve_cpu_ms`` (thread CPU time of the call: what it costs on a machine shared with other jobs)).
     """
 
     def __init__(self, config: NmpcConfig | None = None, vehicle: VehicleParams | None = None):
@@ -117,7 +118,7 @@ class Nmpc:
         Returns the command (thrust [N], body rates [rad/s FLU], stamp ``t``); never NaN.
         Raises ValueError for non-finite state, disturbance or time.
         """
-        tic = time.perf_counter()
+        tic, tic_cpu = time.perf_counter(), time.thread_time()
         if not math.isfinite(t):
             raise ValueError(f"Nmpc.solve: time {t} is not finite")
         if not math.isfinite(float(np.sum(state.p) + np.sum(state.v) + np.sum(state.q))):
@@ -161,6 +162,7 @@ class Nmpc:
             "iterations": iterations, "cost": float(self._res["f"][0]) if ok else float("nan"),
             "reference_recomputed": self.reference.recomputed != recomputed or self.cfg.reference_refresh <= 0.0,
             "failures": self._failures, "nlp_ms": self._nlp_ms,
+            "solve_cpu_ms": (time.thread_time() - tic_cpu) * 1e3,  # CPU time of this thread (excludes preemption)
         }
         return cmd
 

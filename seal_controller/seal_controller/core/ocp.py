@@ -192,8 +192,10 @@ class Ocp:
         kind = kind or self.cfg.solver
         quiet = {"print_time": False}
         if kind in ("rti", "sqp"):
-            qp_opts = {"error_on_fail": False, "print_time": False,
-                       "hpipm": {"mode": self.cfg.hpipm_mode, "iter_max": self.cfg.hpipm_iter_max}}
+            hp = {"mode": self.cfg.hpipm_mode, "iter_max": self.cfg.hpipm_iter_max}
+            if self.cfg.hpipm_tol > 0.0:
+                hp.update({k: self.cfg.hpipm_tol for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")})
+            qp_opts = {"error_on_fail": False, "print_time": False, "hpipm": hp}
             opts = dict(quiet, qpsol="hpipm", qpsol_options=qp_opts, hess_lag=self.hess_lag,
                         hessian_approximation="exact", print_header=False, print_iteration=False,
                         print_status=False, error_on_fail=False)
