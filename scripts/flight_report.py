@@ -73,12 +73,12 @@ def plot_flight(path, scenario, odom, trajectories, obstacle_tracks, events, frs
         for box in scenario.static_boxes:
             lo, hi = np.asarray(box.min, float), np.asarray(box.max, float)
             ax_xy.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], color="0.45"))
-            ax_xz.add_patch(Rectangle(lo[[0, 2]], *(hi - lo)[[0, 2]], color="0.45", alpha=0.4))
+            ax_xz.add_patch(Rectangle(lo[[0, 2]], *(hi - lo)[[0, 2]], color="0.45", alpha=0.12))
         for cyl in scenario.static_cylinders:
             c = np.asarray(cyl.center, float)
             ax_xy.add_patch(Circle(c, cyl.radius, color="0.45"))
             ax_xz.add_patch(Rectangle((c[0] - cyl.radius, cyl.z_min), 2 * cyl.radius, cyl.z_max - cyl.z_min,
-                                      color="0.45", alpha=0.4))
+                                      color="0.45", alpha=0.12))
         for mv in scenario.obstacles.moving:
             w = np.asarray(mv.waypoints, float)
             ax_xy.plot(w[:, 0], w[:, 1], "--", color="tab:red", lw=0.8, alpha=0.6, label="moving obstacle route")

@@ -44,10 +44,16 @@ def _executable(name: str) -> str:
     return exe
 
 
-def node_commands(scenario_path: str, rtf: float, headless: bool, bridge: str | None) -> dict[str, list[str]]:
-    """name -> argv of every node of the graph."""
-    sim_args = ["-p", f"scenario:={scenario_path}", "-p", f"real_time_factor:={rtf}", "-p", f"publish_viz:={not headless}"]
+def _ros_list(v) -> str:
+    return "[" + ", ".join(f"{float(x)!r}" for x in v) + "]"
+
+
+def node_commands(scenario_path: str, bounds, rtf: float, headless: bool, bridge: str | None) -> dict[str, list[str]]:
+    """name -> argv of every node of the graph (each node's own YAML plus these overrides)."""
+    viz = str(not headless).lower()
+    sim_args = ["-p", f"scenario:={scenario_path}", "-p", f"real_time_factor:={rtf}", "-p", f"publish_viz:={viz}"]
     timed = ["-p", "use_sim_time:=true"]
+    lo, hi = bounds
     cmds: dict[str, list[str]] = {}
     if bridge:
         cmds["bridge"] = [_executable("mavlink_bridge_node"), "--ros-args", "-p", f"url:={bridge}"]
@@ -56,7 +62,8 @@ def node_commands(scenario_path: str, rtf: float, headless: bool, bridge: str | 
         cmds["sim"] = [_executable("sim_node"), "--ros-args", *sim_args]
     cmds["observer"] = [_executable("observer_node"), "--ros-args", *timed]
     cmds["controller"] = [_executable("controller_node"), "--ros-args", *timed]
-    cmds["planner"] = [_executable("planner_node"), "--ros-args", *timed, "-p", f"publish_viz:={not headless}"]
+    cmds["planner"] = [_executable("planner_node"), "--ros-args", *timed, "-p", f"publish_viz:={viz}",
+                        "-p", f"map_min:={_ros_list(lo)}", "-p", f"map_max:={_ros_list(hi)}"]
     return cmds
 
 
@@ -99,11 +106,13 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     from graph_monitor import GraphMonitor
     from mcap_log import McapLog
 
+    from seal_msgs_py import topics
+
     rclpy.init()
     log = McapLog(run_dir / "flight.mcap", metadata={"scenario": path, "domain_id": domain_id}) if record else None
     monitor = GraphMonitor(log=log)
     procs = {name: NodeProcess(name, argv, run_dir / "logs", env)
-             for name, argv in node_commands(path, real_time_factor, headless, bridge).items()}
+             for name, argv in node_commands(path, sc.bounds, real_time_factor, headless, bridge).items()}
     outcome, reason, died = "failed", "", []
     t_goal_sent = None
     wall0 = time.time()
@@ -120,13 +129,14 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             if dead:
                 raise RuntimeError(f"node(s) {dead} exited during start-up")
             names = set(monitor.get_node_names())
-            if expected <= names and monitor.odom and "/seal/cmd" in monitor.first_seen:
-                break
+            if expected <= names and monitor.odom and {topics.CMD, topics.PLANNER_STATE} <= set(monitor.first_seen):
+                break  # nodes discovered, odometry and commands flow, the planner has loaded its kernels
         else:
             names = set(monitor.get_node_names())
             raise RuntimeError(f"graph not up after {startup_timeout:.0f} s: missing nodes {sorted(expected - names)}, "
                                f"odometry {'ok' if monitor.odom else 'missing'}, commands "
-                               f"{'ok' if '/seal/cmd' in monitor.first_seen else 'missing'}")
+                               f"{'ok' if topics.CMD in monitor.first_seen else 'missing'}, planner state "
+                               f"{'ok' if topics.PLANNER_STATE in monitor.first_seen else 'missing'}")
         _progress(f"graph up after {time.time() - wall0:.1f} s wall", quiet)
         # ---- fly the goals in order
         goal_idx = 0
