@@ -7,11 +7,12 @@ PKGS := seal_msgs_py seal_sim seal_observer seal_controller seal_planner
 STAMP := $(VENV)/.seal-setup-stamp
 PKG_META := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml $(p)/pyproject.toml)
 
-.PHONY: setup test lint pytest clean help
+.PHONY: setup test lint pytest demo clean help
 
 help:
 	@echo "make setup  - create .venv and install ROS 2 wheels, dependencies and the five packages"
 	@echo "make test   - setup + ruff + pytest (the CI command)"
+	@echo "make demo   - setup + fly the default scenario through the node graph (log + plot in runs/)"
 
 setup: $(STAMP)
 
@@ -34,6 +35,12 @@ pytest: setup
 	$(VENV)/bin/python -m pytest
 
 test: lint pytest
+
+# The node graph flying seal_sim's default scenario (wind zone + moving obstacle, paper Fig. 1).
+# Exits 0 only if the flight succeeded; prints where the MCAP log and the plot are.
+DEMO_ARGS ?=
+demo: setup
+	$(VENV)/bin/python scripts/seal_launch.py seal_sim/config/scenarios/default.yaml $(DEMO_ARGS)
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache
