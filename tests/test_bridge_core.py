@@ -54,13 +54,16 @@ class Rig:
         self.odom: State | None = None
         self.goal = None
         self.control = False
-        self.pause_endpoint = False
+        self.link_cut = False  # True: every frame in both directions is lost (both sides keep running)
 
     def run(self, seconds: float, until=None) -> bool:
         for _ in range(int(round(seconds / 0.01))):
             self.t = round(self.t + 0.01, 6)
-            if not self.pause_endpoint:
-                self.ep.update(self.t)
+            if self.link_cut:
+                self.ep.link.poll()
+            self.ep.update(self.t)
+            if self.link_cut:
+                self.br.link.poll()
             out = self.br.update(self.t)
             self.events += [(self.t, e) for e in out.events]
             if out.odometry:
@@ -219,6 +222,9 @@ def test_takeoff_sequence_streams_first_then_offboard_then_arm_and_hovers(rig_fa
     # the OFFBOARD request came after > 1 s of streaming (the endpoint saw >= 1.2 s * 50 Hz setpoints first)
     t_off = next(t for t, e in r.events if "OFFBOARD confirmed" in e)
     assert t_off >= 1.2
+    n0 = r.ep.setpoint_count
+    r.run(2.0)
+    assert 98 <= r.ep.setpoint_count - n0 <= 102  # 50 Hz setpoint stream
     st = r.br.status(r.t)
     json.dumps(st)
     assert st["link"] == "ok" and st["armed"] and st["mode"] == "OFFBOARD" and st["landed_state"] == "in_air"
@@ -254,7 +260,7 @@ def test_heartbeat_loss_link_lost_no_commands_then_recovery(rig_factory):
     r = rig_factory(br_over={"link_timeout": 1.5})
     r.fly_to_hover()
     n_cmd = r.br.counters["commands"]
-    r.pause_endpoint = True
+    r.link_cut = True
     assert r.run(2.5, lambda: r.br.status(r.t)["link"] == "lost")
     assert r.br.phase == "link_lost" and "link lost" in r.text()
     ok, msg = r.br.request_arm(r.t)
@@ -262,7 +268,7 @@ def test_heartbeat_loss_link_lost_no_commands_then_recovery(rig_factory):
     r.run(2.0)
     assert r.br.counters["commands"] == n_cmd  # no arm/mode commands while the link is down
     assert r.br.counters["setpoints"] > 0
-    r.pause_endpoint = False
+    r.link_cut = False
     assert r.run(3.0, lambda: r.br.link_ok)
     # the outage outlasted COM_OF_LOSS_T: PX4 (the endpoint) went to Hold; the bridge re-derives its phase
     # from the heartbeat instead of assuming it is still in control

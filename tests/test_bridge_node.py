@@ -111,6 +111,12 @@ def test_bridge_node_takes_off_through_mavlink_with_ros_topics(ros_env, rclpy_no
         assert spin_until(node, lambda: got["status"]["armed"] and got["status"]["phase"] == "offboard", 2.5), st
         assert got["status"]["mode"] == "OFFBOARD"
         assert abs(got["traj"].position(got["traj"].t_end)[2] - (z0 + 1.5)) < 0.05
+        # the stream is continuous in real time too (its exact 50 Hz is checked on the virtual clock in
+        # test_bridge_core; here, on a shared loaded machine, only that it keeps flowing)
+        n1, t1 = got["status"]["counters"]["setpoints"], time.time()
+        assert spin_until(node, lambda: (control() or True) and time.time() - t1 > 3.0, 5)
+        rate = (got["status"]["counters"]["setpoints"] - n1) / (time.time() - t1)
+        assert rate > 15.0, rate
         assert got["n_odom"] > 50 and np.all(np.isfinite(got["odom"].v))
     except AssertionError as e:
         _stop(br)

@@ -174,6 +174,7 @@ class Px4Endpoint:
                                         signing_key=key, allow_unsigned=cfg.allow_unsigned)
         self.dt = 1.0 / cfg.rate_hz
         self.t = 0.0
+        self._rx_t = 0.0
         self.params = {
             "MPC_THR_HOVER": cfg.hover_throttle if cfg.hover_throttle > 0 else vehicle.hover_throttle,
             "COM_OF_LOSS_T": cfg.offboard_loss_timeout,
@@ -275,6 +276,9 @@ class Px4Endpoint:
                 self.link.open()
             except OSError as e:
                 self.events.append(f"link open failed: {e}")
+        if now - self.t > 0.5:  # fell far behind (a starved or paused process): skip instead of spiralling
+            self.t = round(now - 0.5, 9)
+        self._rx_t = now  # messages read now arrived at some time <= now: stamp them with now
         for m in self.link.poll():
             try:
                 self._handle(m)
@@ -282,9 +286,6 @@ class Px4Endpoint:
                 self.counters["invalid"] += 1
                 self.events.append(f"ignored {m.get_type()}: {e}")
         steps = int(math.floor((now - self.t) / self.dt + 1e-9))
-        if steps > int(0.5 / self.dt):  # fell far behind (paused process): skip instead of spiralling
-            self.t = now - 0.5
-            steps = int(0.5 / self.dt)
         for _ in range(max(steps, 0)):
             self._rules()
             self._cmd = self._control()
@@ -389,7 +390,7 @@ class Px4Endpoint:
             q_flu_enu = np.array([0.0, 0.0, 0.0, 1.0])
         self.setpoint = dict(type_mask=int(m.type_mask), thrust=float(m.thrust), q_flu_enu=q_flu_enu,
                              rates_frd=np.array(vals[1:], float))
-        self.setpoint_t = self.t
+        self.setpoint_t = max(self._rx_t, self.t)
         self.setpoint_count += 1
         self.counters["setpoints"] += 1
 
