@@ -8,8 +8,12 @@ Search space
     expansion also tries the start acceleration (clipped to ``a_max``) so the path can continue
     the current motion. A primitive is kept if its end speed is ``<= v_max`` (the speed along a
     primitive is convex in time, so the end points bound it; from a start faster than ``v_max``
-    any slower end speed is accepted) and every sample along it (spacing ``<= check_step`` m)
-    lies in the map with ESDF distance ``>= clearance``.
+    any slower end speed is accepted) and it stays in the map with ESDF distance ``>= clearance``.
+    The collision check sphere-traces the primitive: from a sample with distance ``d`` it advances
+    by the path length ``max(check_step, (d - clearance) / sqrt(3))`` (``sqrt(3)`` bounds the slope
+    of the trilinear field), so the distance is guaranteed above the clearance between samples
+    far from obstacles, and near them the samples are at most ``check_step`` apart (the field may
+    dip by at most ``sqrt(3) check_step / 2`` between two such samples); end points are checked.
     Nodes are merged by position cell (``resolution`` m, a coarse hash of the state): a cell
     keeps the cheapest arrival; children in the parent's cell are dropped (as in Fast-Planner).
 
@@ -23,6 +27,15 @@ Cost and heuristic
     ``h = min J(T)`` over its positive roots not below ``T_min = |dp| / v_max`` (and ``T_min``
     itself). Nodes are ordered by ``f = g + lambda_heuristic * h`` (``lambda > 1`` trades
     optimality for speed, as Fast-Planner's ``lambda_heu``).
+
+Obstacle-aware guide (local minima, long walls, U-traps)
+    The straight-line heuristic makes A* flood the basin in front of a wall. If the search has
+    not finished after ``guide_after_expansions`` expansions it restarts with a guide: a 26-connected
+    Dijkstra distance-to-goal on a coarse grid (``guide_resolution``; a cell is free when the
+    ESDF at its centre is ``>= clearance - half its diagonal``, so no admissible point is cut off),
+    cached per map, goal cell and clearance. The guide's length (minus one cell diagonal) raises
+    the heuristic's time bound, ``T_min = max(|dp|, L_guide) / v_max``; unreachable cells get a
+    huge length. The expansion and time budgets count both phases.
 
 Analytic shot
     When a popped node lies within ``shot_distance`` of the goal, the minimum-energy cubic to
@@ -810,6 +823,20 @@ class KinodynamicAstar:
         else:
             res.message = f"time budget exhausted ({cfg.time_budget_ms} ms, {expanded} expansions)"
         return res
+
+    def warm_up(self):
+        """Compile (or load from the numba cache) every search kernel, the guide's included: ~ms once cached."""
+        saved = self.config
+        occ = np.zeros((30, 20, 10), bool)
+        occ[14:16, 0:16, :] = True
+        esdf = Esdf.from_occupancy(occ, [0.05, 0.05, 0.05], 0.1, ground_z=None)
+        try:
+            self.config = AstarConfig(**{**saved.__dict__, "guide_after_expansions": 0, "time_budget_ms": math.inf,
+                                         "max_expansions": 2000, "max_nodes": saved.max_nodes})
+            self.search([0.5, 0.5, 0.5], [0, 0, 0], [0, 0, 0], [2.5, 0.5, 0.5], esdf, 0.2)
+        finally:
+            self.config = saved
+            self._guide_cache = None
 
     def _start(self, p0, v0, goal, d_start, clearance, esdf, dims, guide):
         """Reset the storage and put the start node in the open set."""
