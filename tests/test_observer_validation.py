@@ -125,6 +125,32 @@ def test_wind_step_settles_as_theory_says():
     assert np.abs(err[before]).max() < 1e-6
 
 
+@pytest.mark.parametrize("ratio", [0.1, 5.0], ids=["below_bandwidth", "above_bandwidth"])
+def test_sinusoidal_gust_frequency_response_on_the_plant(ratio):
+    w = ratio * LAM
+    periods = 2 if ratio < 1 else 30
+    t_fit0 = 3.0
+    duration = t_fit0 + periods * 2 * np.pi / w
+    r = fly_plant(lambda t: np.array([2.0 + 1.0 * np.sin(w * t), 0.0, 0.0]), duration)
+    keep = r["t"] >= t_fit0
+    basis = np.column_stack([np.sin(w * r["t"][keep]), np.cos(w * r["t"][keep]), np.ones(keep.sum())])
+    ch, *_ = np.linalg.lstsq(basis, r["F_hat"][keep, 0], rcond=None)
+    ct, *_ = np.linalg.lstsq(basis, r["F_true"][keep, 0], rcond=None)
+    gain = complex(ch[0], ch[1]) / complex(ct[0], ct[1])  # fundamental of F_hat over that of the true force
+    H = force_transfer(w, LAM)
+    print(f"\ngust at {ratio} lambda = {w:.2f} rad/s: |F_hat|/|F| = {abs(gain):.3f} (theory {abs(H):.3f}), "
+          f"phase {np.angle(gain):.3f} rad (theory {np.angle(H):.3f})")
+    assert np.hypot(ct[0], ct[1]) > 0.2  # the gust is a real force oscillation
+    assert abs(gain) == pytest.approx(abs(H), rel=0.05)
+    # the simulator holds the wind over each 10 ms tick: the force the observer integrates lags the
+    # end-of-tick truth by half a tick, a phase of w dt / 2 (0.15 rad at 30 rad/s)
+    assert np.angle(gain) == pytest.approx(np.angle(H), abs=0.05 + w * 0.01 / 2)
+    if ratio < 1:
+        assert 0.97 < abs(gain) < 1.08
+    else:
+        assert abs(gain) < 0.15
+
+
 # --------------------------------------------------------------------------- turbulence
 @pytest.mark.slow
 def test_gauss_markov_turbulence_error_matches_the_error_transfer_and_bound_covers():
