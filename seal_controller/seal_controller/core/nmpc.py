@@ -252,9 +252,9 @@ class Nmpc:
 
     def _command(self, thrust, euler_dot, euler0, t) -> Command | None:
         rates = euler_rates_to_body_rates(euler0, euler_dot)
-        thrust = float(np.clip(thrust, self.vp.thrust_min, self.vp.thrust_max))
-        rates = np.clip(rates, -self._rate_max, self._rate_max)
-        if not (math.isfinite(thrust) and np.all(np.isfinite(rates))):
+        thrust = min(max(float(thrust), self.vp.thrust_min), self.vp.thrust_max)
+        np.minimum(np.maximum(rates, -self._rate_max, out=rates), self._rate_max, out=rates)
+        if not math.isfinite(thrust + float(rates.sum())):  # NaN survives min/max: caught here
             return None
         return Command(thrust=thrust, rates=rates, t=t)
 

@@ -32,14 +32,18 @@ from seal_msgs_py.types import Disturbance, Trajectory
 from seal_msgs_py.vehicle import NF, NU, NX, VehicleParams, flat_reference
 
 
-def predict_disturbance(dist: Disturbance | None, times: np.ndarray, force_max, rate_horizon: float):
-    """Force (K, 3) [N, world] and rate (K, 3) [N/s] at absolute ``times`` (K,) [s]."""
+def predict_disturbance(dist: Disturbance | None, times: np.ndarray, force_max, rate_horizon: float, with_rate: bool = True):
+    """Force (K, 3) [N, world] and, if ``with_rate``, its rate (K, 3) [N/s] at absolute ``times`` (K,) [s]
+    (else the rate is None)."""
     K = times.shape[0]
     if dist is None:
-        return np.zeros((K, NF)), np.zeros((K, NF))
-    tau = np.clip(times - dist.t, 0.0, rate_horizon)
+        return np.zeros((K, NF)), (np.zeros((K, NF)) if with_rate else None)
     fm = np.asarray(force_max, float)
-    F = np.clip(dist.force[None, :] + tau[:, None] * dist.force_rate[None, :], -fm, fm)
+    tau = np.minimum(np.maximum(times - dist.t, 0.0), rate_horizon)
+    F = dist.force[None, :] + tau[:, None] * dist.force_rate[None, :]
+    np.minimum(np.maximum(F, -fm, out=F), fm, out=F)
+    if not with_rate:
+        return F, None
     Fd = np.broadcast_to(dist.force_rate, (K, NF)).copy()
     Fd[(np.abs(F) >= fm) | (times[:, None] - dist.t >= rate_horizon)] = 0.0  # the prediction stops changing there
     return F, Fd
@@ -95,7 +99,7 @@ class HorizonReference:
         The returned arrays are this object's buffers (overwritten by the next call).
         """
         times = t + self.offsets
-        F, _ = predict_disturbance(dist, times[:self.N], self.force_max, self.rate_horizon)
+        F, _ = predict_disturbance(dist, times[:self.N], self.force_max, self.rate_horizon, with_rate=False)
         self.force[:] = F
         if self.refresh <= 0.0:
             P, V, euler, u = flat_at(traj, times, dist, self.vp, self.force_max, self.rate_horizon)
@@ -120,5 +124,6 @@ class HorizonReference:
         if shift != 0.0:
             self.xref[:, 8] += shift
         self.uref[:] = u[:self.N]
-        np.clip(self.uref[:, 0], self.vp.thrust_min, self.vp.thrust_max, out=self.uref[:, 0])
+        T = self.uref[:, 0]
+        np.minimum(np.maximum(T, self.vp.thrust_min, out=T), self.vp.thrust_max, out=T)
         return self.xref, self.uref, self.force
