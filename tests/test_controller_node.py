@@ -1,4 +1,5 @@
-"""controller_node in a subprocess under simulated time: hold, bad-trajectory rejection, tracking, stale odometry."""
+"""controller_node in a subprocess under simulated time: hold, bad-trajectory rejection (NaN, wrong frame),
+tracking, horizon Path, diagnostics, stale odometry, SIGINT exit 0."""
 from __future__ import annotations
 
 import signal
@@ -87,7 +88,11 @@ def test_controller_node_modes_under_sim_time(ros_env, tmp_path):
         bad = convert.trajectory_to_msg(good)
         bad.points[3].transforms[0].translation.x = float("nan")
         pub_traj.publish(bad)
-        advance(0.3, dist=True)
+        advance(0.15, dist=True)
+        wrong_frame = convert.trajectory_to_msg(good)
+        wrong_frame.header.frame_id = "map"
+        pub_traj.publish(wrong_frame)
+        advance(0.15, dist=True)
         # C: a good trajectory is tracked: the vehicle is commanded to pitch towards +x
         n1 = len(cmds)
         pub_traj.publish(convert.trajectory_to_msg(good))
@@ -105,7 +110,7 @@ def test_controller_node_modes_under_sim_time(ros_env, tmp_path):
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=15) == 0
         text = open(tmp_path / "node.log").read()
-        assert "rejected trajectory" in text and "NaN" in text
+        assert "rejected trajectory" in text and "NaN" in text and "'map'" in text
         assert "trajectory accepted" in text
         assert "level hover" in text
     finally:

@@ -1,0 +1,88 @@
+"""controller_node's per-tick logic without ROS (seal_controller.core.supervisor)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from seal_controller.core.config import load_controller_config
+from seal_controller.core.supervisor import Supervisor
+from seal_msgs_py.types import Disturbance, State, Trajectory
+from seal_msgs_py.vehicle import load_vehicle
+
+VP = load_vehicle()
+
+
+@pytest.fixture(scope="module")
+def shared_nmpc():
+    from seal_controller.core.nmpc import Nmpc
+
+    return Nmpc(load_controller_config().nmpc, VP)
+
+
+@pytest.fixture
+def sup(shared_nmpc):
+    shared_nmpc.reset()
+    return Supervisor(load_controller_config(), VP, nmpc=shared_nmpc)
+
+
+def state_at(t, p=(1.0, 2.0, 3.0), yaw=0.4):
+    return State.from_euler(p, [0, 0, 0], [0, 0, yaw], t=t)
+
+
+def test_no_odometry_publishes_nothing(sup):
+    r = sup.tick(0.0)
+    assert r.command is None and r.mode == "no_odometry"
+
+
+def test_hold_without_trajectory_then_track(sup):
+    sup.on_odometry(state_at(0.0), 0.0)
+    r = sup.tick(0.01)
+    assert r.mode == "hold" and r.command.thrust == pytest.approx(VP.hover_thrust, abs=1e-3)
+    assert np.allclose(sup.hold.position(5.0), [1.0, 2.0, 3.0]) and sup.hold.yaw == pytest.approx(0.4)
+    traj = Trajectory.hold([2.0, 2.0, 3.0], 0.0)
+    sup.on_trajectory(traj, "world")
+    r = sup.tick(0.02)
+    assert r.mode == "track" and sup.hold is None
+    assert r.command.rates[1] > 0.05  # pitches towards +x
+
+
+def test_wrong_frame_is_rejected_and_previous_kept(sup):
+    good = Trajectory.hold([0.0, 0.0, 1.0], 0.0)
+    sup.on_trajectory(good, "world")
+    with pytest.raises(ValueError, match="frame"):
+        sup.on_trajectory(Trajectory.hold([5.0, 0.0, 1.0], 0.0), "map")
+    assert sup.trajectory is good
+
+
+def test_stale_odometry_level_hover_and_recovery(sup):
+    sup.on_odometry(state_at(0.0), 0.0)
+    assert sup.tick(0.05).mode == "hold"
+    r = sup.tick(0.2)
+    assert r.mode == "stale_odometry" and any("level hover" in w for w in r.warnings)
+    assert r.command.thrust == pytest.approx(VP.hover_thrust) and np.all(r.command.rates == 0.0)
+    assert sup.tick(0.21).warnings == []  # warned once
+    sup.on_odometry(state_at(0.25), 0.25)
+    r = sup.tick(0.26)
+    assert r.mode == "hold" and any("fresh again" in w for w in r.warnings)
+
+
+def test_stale_disturbance_is_dropped(sup):
+    sup.on_odometry(state_at(0.0), 0.0)
+    sup.on_disturbance(Disturbance(force=[1.0, 0.0, 0.0], t=0.0), 0.0)
+    assert sup.tick(0.05).using_disturbance
+    sup.on_odometry(state_at(0.3), 0.3)
+    r = sup.tick(0.3)
+    assert not r.using_disturbance and sup.disturbance is None
+    assert any("dropped" in w for w in r.warnings)
+    assert not any("dropped" in w for w in sup.tick(0.31).warnings)
+
+
+def test_nan_inputs_rejected_at_the_boundary(sup):
+    bad = state_at(0.0)
+    bad.v[1] = np.nan
+    with pytest.raises(ValueError):
+        sup.on_odometry(bad, 0.0)
+    d = Disturbance(force=[1.0, 0.0, 0.0])
+    d.force_rate[0] = np.inf
+    with pytest.raises(ValueError):
+        sup.on_disturbance(d, 0.0)
+    assert sup.state is None and sup.disturbance is None
