@@ -175,6 +175,7 @@ class Px4Endpoint:
         self.dt = 1.0 / cfg.rate_hz
         self.t = 0.0
         self._rx_t = 0.0
+        self._state: State | None = None
         self.params = {
             "MPC_THR_HOVER": cfg.hover_throttle if cfg.hover_throttle > 0 else vehicle.hover_throttle,
             "COM_OF_LOSS_T": cfg.offboard_loss_timeout,
@@ -224,8 +225,15 @@ class Px4Endpoint:
         return now - self.setpoint_t <= self.params["COM_OF_LOSS_T"]
 
     @property
+    def state(self) -> State:
+        """The vehicle state (cached per control step: building a State costs more than a plant step)."""
+        if self._state is None:
+            self._state = self.plant.state
+        return self._state
+
+    @property
     def landed(self) -> bool:
-        s = self.plant.state
+        s = self.state
         return bool(self.plant.landed or (s.p[2] - self.home[2] < 0.05 and abs(s.v[2]) < 0.1 and not self.took_off))
 
     def landed_state(self) -> int:
@@ -278,6 +286,7 @@ class Px4Endpoint:
                 self.events.append(f"link open failed: {e}")
         if now - self.t > 0.5:  # fell far behind (a starved or paused process): skip instead of spiralling
             self.t = round(now - 0.5, 9)
+        self._state = None  # the plant may have been reset from outside
         self._rx_t = now  # messages read now arrived at some time <= now: stamp them with now
         for m in self.link.poll():
             try:
@@ -290,6 +299,7 @@ class Px4Endpoint:
             self._rules()
             self._cmd = self._control()
             self.plant.step(self._cmd, self._wind, self.dt)
+            self._state = None
             self.t = round(self.t + self.dt, 9)
             if self.armed:
                 self.battery = max(self.battery - self.cfg.battery_drain * self.dt, 0.0)
@@ -315,13 +325,13 @@ class Px4Endpoint:
         else:
             self.landed_since = None
         if self.mode == MODES["AUTO.TAKEOFF"] and self.armed:
-            if self.plant.state.p[2] >= self.takeoff_z - 0.1:
+            if self.state.p[2] >= self.takeoff_z - 0.1:
                 self.hold_p[2] = self.takeoff_z
                 self.mode = MODES["AUTO.LOITER"]
                 self.statustext(M.MAV_SEVERITY_INFO, "Takeoff complete, holding")
 
     def _control(self) -> Command:
-        vp, g, s = self.vp, self.cfg.gains, self.plant.state
+        vp, g, s = self.vp, self.cfg.gains, self.state
         idle = Command(thrust=vp.thrust_min, t=self.t)
         if not self.armed:
             return idle
@@ -527,23 +537,31 @@ class Px4Endpoint:
 
     # ------------------------------------------------------------------ outgoing
     def _streams(self) -> None:
+        snap = None
         for name, rate in self.rates.items():
             if rate <= 0 or self.t < self._next[name]:
                 continue
             self._next[name] = max(self._next[name] + 1.0 / rate, self.t)
-            self._send(name)
+            snap = snap or self._snapshot()
+            self._send(name, snap)
 
-    def _send(self, name: str) -> None:
-        mav, s = self.link.mav, self.plant.state
-        if mav is None:
-            return
-        ms, us = int(self.t * 1000) & 0xFFFFFFFF, int(self.t * 1e6)
+    def _snapshot(self) -> tuple:
+        """The state in PX4's frames: (R FRD->NED, q (w, x, y, z), rates FRD, p NED from home, v NED)."""
+        s = self.state
         R_nf = frames.rot_enu_flu_to_ned_frd(s.R)
         q_nf = frames.rot_to_quat(R_nf)  # (x, y, z, w)
         q_wxyz = [float(q_nf[3]), float(q_nf[0]), float(q_nf[1]), float(q_nf[2])]
-        w_frd = frames.flu_to_frd(s.w)
-        p_ned = frames.enu_to_ned(s.p - self.home)
-        v_ned = frames.enu_to_ned(s.v)
+        return R_nf, q_wxyz, frames.flu_to_frd(s.w), frames.enu_to_ned(s.p - self.home), frames.enu_to_ned(s.v)
+
+    def _send(self, name: str, snap: tuple | None = None) -> None:
+        mav = self.link.mav
+        if mav is None:
+            return
+        ms, us = int(self.t * 1000) & 0xFFFFFFFF, int(self.t * 1e6)
+        if snap is None:  # a one-off message (REQUEST_MESSAGE): from the current plant state
+            self._state = None
+            snap = self._snapshot()
+        R_nf, q_wxyz, w_frd, p_ned, v_ned = snap
         if name == "heartbeat":
             base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
             if self.mode[0] in (MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD):
