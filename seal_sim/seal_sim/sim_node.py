@@ -8,7 +8,22 @@ with ``publish_truth``, /seal/sim/odom_true, /seal/sim/wind, /seal/sim/disturban
 Subscribes /seal/cmd; a command older than ``cmd_timeout`` (simulated) means hover thrust and
 zero rates (warned once per episode). Service /seal/sim/reset (std_srvs/Trigger) restarts.
 """
+# ruff: noqa: E402 - the SIGINT guard must precede the slow imports
 from __future__ import annotations
+
+import signal
+
+_INTERRUPTED = []
+
+
+def _note_sigint(signum, frame):
+    _INTERRUPTED.append(signum)
+
+
+try:  # Ctrl-C while rclpy/numba/scipy load (seconds on a busy machine): a clean exit, not a traceback
+    _PREV_SIGINT = signal.signal(signal.SIGINT, _note_sigint)
+except ValueError:  # imported from a non-main thread
+    _PREV_SIGINT = None
 
 import json
 import time
@@ -34,6 +49,9 @@ from .core.command_hold import CommandHold
 from .core.node_config import SimNodeConfig
 from .core.scenario import load_scenario
 from .core.simulator import Simulator
+
+if _PREV_SIGINT is not None:
+    signal.signal(signal.SIGINT, _PREV_SIGINT)
 
 TRUE_ODOM, TRUE_WIND, TRUE_DIST = "/seal/sim/odom_true", "/seal/sim/wind", "/seal/sim/disturbance_true"
 
@@ -144,10 +162,12 @@ class SimNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    if _INTERRUPTED:  # Ctrl-C arrived while the module was loading
+        return 0
     node = None
     code = 0
     try:
+        rclpy.init(args=args)
         node = SimNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
