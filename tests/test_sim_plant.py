@@ -196,3 +196,32 @@ def test_load_plant_params_validates(tmp_path, params):
     pp = P.load_plant_params(ok, overrides={"noise.position": 0.01})
     assert pp.vehicle.mass == 2.0 and pp.quad_drag == 0.0 and pp.noise.position == 0.01
     assert pp.vehicle.drag == params.vehicle.drag
+
+
+def test_plant_agrees_with_the_nominal_model_up_to_the_disturbance_force(params):
+    """Frames/conventions check: plant accel = nominal accel (actual T, F = aero + R D R^T v) and
+    the quaternion kinematics match the Euler-rate kinematics of seal_msgs_py."""
+    from seal_msgs_py.vehicle import nominal_dynamics
+
+    rng = np.random.default_rng(7)
+    prm = params.vector()
+    vp = params.vehicle
+    for _ in range(30):
+        euler = rng.uniform([-0.6, -0.6, -3], [0.6, 0.6, 3])
+        q = frames.euler_to_quat(euler)
+        w_body = rng.normal(size=3)
+        x = np.r_[rng.normal(size=3), rng.normal(size=3) * 2, q, w_body, rng.uniform(5, 25)]
+        wind = rng.normal(size=3) * 3
+        xdot = np.zeros(14)
+        P._rhs(x, x[13], w_body, wind, prm, xdot)  # rates already at their command: w_dot = 0
+        f_aero = np.zeros(3)
+        P.aero_force(x, wind, prm, f_aero)
+        R = frames.quat_to_rot(q)
+        F = f_aero + R @ np.diag(vp.drag) @ R.T @ x[3:6]
+        euler_dot = frames.body_rates_to_euler_rates(euler, w_body)
+        nom = nominal_dynamics(np.r_[x[0:6], euler], np.r_[x[13], euler_dot], F, vp)
+        np.testing.assert_allclose(xdot[3:6], nom[3:6], atol=1e-12)
+        # quaternion rate -> Euler rate by a finite difference through the shared conversions
+        h = 1e-7
+        e2 = frames.quat_to_euler(frames.quat_normalize(q + h * xdot[6:10]))
+        np.testing.assert_allclose((e2 - euler) / h, euler_dot, atol=1e-5)
