@@ -353,3 +353,26 @@ def test_signing_right_key_works_wrong_key_and_unsigned_are_rejected(rig_factory
     unsigned = rig_factory(br_over={"signing_key_file": str(key_file)})
     assert not unsigned.run(2.0, lambda: unsigned.br.link_ok)
     assert unsigned.br.link.rx_bad_signature > 0
+
+
+def test_takeoff_reference_climbs_smoothly_and_holds():
+    from seal_controller.core.mavlink_bridge import takeoff_reference
+
+    s = State.from_euler([1.0, -2.0, 0.1], [0, 0, 0], [0.0, 0.0, 0.7])
+    goal, traj = takeoff_reference(s, 1.5, 100.0)
+    assert np.allclose(goal, [1.0, -2.0, 1.6])
+    ts = np.linspace(100.0, traj.t_end, 400)
+    v = traj.velocity(ts)
+    assert np.allclose(traj.position(100.0), s.p) and np.allclose(traj.position(traj.t_end), goal)
+    assert v[:, 2].max() <= 0.75 + 1e-6 and v[:, 2].min() >= -1e-9 and np.allclose(v[:, :2], 0.0)
+    assert np.allclose(traj.yaw_at(ts), 0.7)
+
+
+def test_diagnostic_summary_levels():
+    from seal_controller.core.mavlink_bridge import diagnostic_summary
+
+    br = MavlinkBridge(load_bridge_config(overrides={"url": f"udpin:127.0.0.1:{free_port()}"}), VP)
+    lvl, msg, fields = diagnostic_summary(br.status(0.0))
+    assert lvl == 2 and "link none" in msg and all(isinstance(v, str) for v in fields.values())
+    br.link_ok, br.prearm_ok = True, False
+    assert diagnostic_summary(br.status(0.0))[0] == 1

@@ -24,7 +24,6 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from seal_msgs_py.params import declare_node_config, package_config
-from seal_msgs_py.trajectory import Trajectory
 from seal_msgs_py.vehicle import load_vehicle
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
@@ -32,7 +31,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from seal_msgs_py import convert, topics
 
-from .core.mavlink_bridge import BridgeConfig, MavlinkBridge
+from .core.mavlink_bridge import BridgeConfig, MavlinkBridge, diagnostic_summary, takeoff_reference
 
 STATUS_TOPIC = "/seal/bridge/status"
 TAKEOFF_TOPIC = "/seal/bridge/takeoff"
@@ -127,15 +126,10 @@ class MavlinkBridgeNode(Node):
         if s is None:
             self.get_logger().error("take-off: no odometry from the vehicle yet, no reference published")
             return
-        h, yaw = self.takeoff_height, float(s.euler[2])
-        goal = s.p + np.array([0.0, 0.0, h])
+        goal, traj = takeoff_reference(s, self.takeoff_height, now)
         if self.cfg.takeoff_via == "goal":
-            self.pub_goal.publish(convert.pose_stamped(goal, now, yaw))
-        else:  # a minimum-jerk climb then a hold, straight to the NMPC (no planner in the graph)
-            T = max(2.0, 1.875 * h / 0.75)  # peak climb rate 0.75 m/s
-            z3 = np.zeros((3, 3))
-            traj = Trajectory.from_hermite([now, now + T, now + T + 5.0], [s.p, goal, goal], z3, z3,
-                                           yaw=[yaw] * 3, yaw_rate=[0.0] * 3)
+            self.pub_goal.publish(convert.pose_stamped(goal, now, float(s.euler[2])))
+        else:  # straight to the NMPC (no planner in the graph)
             self.pub_traj.publish(convert.trajectory_to_msg(traj))
         self.get_logger().info(f"take-off reference: {goal.round(2).tolist()} via {self.cfg.takeoff_via}")
 
@@ -143,14 +137,9 @@ class MavlinkBridgeNode(Node):
         with self.lock:
             st = self.core.status(self.now())
         self.pub_status.publish(String(data=json.dumps(st)))
-        level = DiagnosticStatus.OK if st["link"] == "ok" else DiagnosticStatus.ERROR
-        if level == DiagnosticStatus.OK and (st["last_error"] or st["prearm_ok"] is False):
-            level = DiagnosticStatus.WARN
-        ds = DiagnosticStatus(level=level, name="seal/mavlink_bridge", hardware_id=st["url"],
-                              message=f"link {st['link']}, {st['phase']}, {st['mode']}, "
-                                      f"{'armed' if st['armed'] else 'disarmed'}")
-        flat = {k: v for k, v in st.items() if k != "counters"} | st["counters"]
-        ds.values = [KeyValue(key=k, value=str(v)) for k, v in flat.items()]
+        level, message, fields = diagnostic_summary(st)
+        ds = DiagnosticStatus(level=bytes([level]), name="seal/mavlink_bridge", hardware_id=st["url"], message=message,
+                              values=[KeyValue(key=k, value=v) for k, v in fields.items()])
         diag = DiagnosticArray(status=[ds])
         diag.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(diag)

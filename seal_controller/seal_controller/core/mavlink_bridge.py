@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from seal_msgs_py.params import load_config, package_config, param
+from seal_msgs_py.trajectory import Trajectory
 from seal_msgs_py.types import Command, State
 from seal_msgs_py.vehicle import VehicleParams
 
@@ -88,6 +89,31 @@ def thrust_to_throttle(thrust: float, vp: VehicleParams, hover_throttle: float) 
 def throttle_to_thrust(u: float, vp: VehicleParams, hover_throttle: float) -> float:
     """Inverse of :func:`thrust_to_throttle` on its unclamped range: T = u m g / hover_throttle [N]."""
     return float(u) * vp.hover_thrust / hover_throttle
+
+
+def takeoff_reference(s: State, height: float, now: float, climb_rate: float = 0.75):
+    """Take-off reference ``height`` [m] above state s: (goal (3,) world ENU, Trajectory).
+
+    The trajectory is a minimum-jerk climb (peak rate ``climb_rate`` [m/s], at least 2 s) at the
+    current heading, then a 5 s hold at the goal, starting at ``now`` [s].
+    """
+    goal = s.p + np.array([0.0, 0.0, float(height)])
+    yaw = float(s.euler[2])
+    T = max(2.0, 1.875 * height / climb_rate)  # a quintic's peak rate is 1.875 h / T
+    z3 = np.zeros((3, 3))
+    traj = Trajectory.from_hermite([now, now + T, now + T + 5.0], [s.p, goal, goal], z3, z3,
+                                   yaw=[yaw] * 3, yaw_rate=[0.0] * 3)
+    return goal, traj
+
+
+def diagnostic_summary(st: dict) -> tuple[int, str, dict]:
+    """(level 0 OK / 1 WARN / 2 ERROR, message, flat str->str fields) of a :meth:`MavlinkBridge.status` dict."""
+    level = 0 if st["link"] == "ok" else 2
+    if level == 0 and (st["last_error"] or st["prearm_ok"] is False):
+        level = 1
+    msg = f"link {st['link']}, {st['phase']}, {st['mode']}, {'armed' if st['armed'] else 'disarmed'}"
+    flat = {k: v for k, v in st.items() if k != "counters"} | st["counters"]
+    return level, msg, {k: str(v) for k, v in flat.items()}
 
 
 @dataclass(kw_only=True)
