@@ -13,7 +13,9 @@ Every plan is timed end to end (``PlanResult.total_ms``: A* + FRS + optimisation
 the first ``warmup`` plans (different seeds) run before timing so the numba compilation and
 caches are excluded. Clearance is reported from the exact geometry (``signed_distance`` of
 the obstacle set, not the ESDF) on a 0.01 s sampling of every successful trajectory.
-Timings on a shared machine are noisy; the JSON says ``"measured_under": "shared 2-core machine"``.
+``plan_ms_*`` are wall-clock times; ``plan_cpu_ms_*`` the process CPU time of the same plans
+(less sensitive to other jobs on a shared machine). Timings on a shared machine are noisy;
+the JSON says so in ``measured_under``.
 """
 from __future__ import annotations
 
@@ -129,14 +131,16 @@ def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_
     rows, trajs = [], []
     for i, (a, b) in enumerate(pairs[warm:]):
         t0 = 10.0 * i
+        c0 = time.process_time()
         res = planner.plan(np.array([a, np.zeros(3), np.zeros(3)]), b, t0, esdf, [moving_obstacle(a, b, t0)], dist)
+        cpu_ms = 1e3 * (time.process_time() - c0)
         exact = math.nan
         if res.success:
             tr = res.trajectory
             pts = tr.position(tr.sample_times(0.01))
             exact = float(np.min(exact_clearance(arr, pts)))
             trajs.append((tr, res))
-        rows.append(dict(success=res.success, status=res.status, total_ms=res.total_ms, astar_ms=res.astar_ms,
+        rows.append(dict(success=res.success, status=res.status, total_ms=res.total_ms, cpu_ms=cpu_ms, astar_ms=res.astar_ms,
                          optimize_ms=res.optimize_ms, frs_ms=res.frs_ms, iterations=res.iterations,
                          evaluations=res.evaluations, exact_clearance=exact, reached_goal=res.reached_goal,
                          min_margin=res.min_margin))
@@ -159,6 +163,8 @@ def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_
         "lbfgs_iters_p50": float(np.percentile(col("iterations"), 50)),
         "objective_evals_p50": float(np.percentile(col("evaluations"), 50)),
         "min_clearance_m": float(np.min(col("exact_clearance", ok))) if ok else math.nan,
+        "plan_cpu_ms_p50": float(np.percentile(col("cpu_ms"), 50)),
+        "plan_cpu_ms_p99": float(np.percentile(col("cpu_ms"), 99)),
         "statuses": statuses,
         "frs": bool(frs),
         "map_size_m": [float(size[0]), float(size[1])],

@@ -42,7 +42,7 @@
       v_max: 2.5                # [m/s] the seed stays below the optimiser's limits
       a_max: 3.0                # [m/s^2]
       horizon: .inf             # [m] search the whole known map (replanner: no local-horizon deadlocks)
-      time_budget_ms: 50.0
+      time_budget_ms: 100.0      # [ms] wall clock; the expansion budget is the deterministic limit
     reachable_set:              # enabled and delta are taken from frs and delta above
       epsilon: 1.0e-4
       q0: 0.0

@@ -276,14 +276,15 @@ def _line_search(fun, x, f, g, step, d, xp, gp, step_min, step_max, prm: LbfgsPa
         xt = xp + step * d
         ft, gt = fun(xt)
         ft = float(ft)
+        gt = np.asarray(gt, dtype=float)
         count += 1
-        ok = math.isfinite(ft) and bool(np.all(np.isfinite(gt)))
-        if not ok or ft > finit + step * dgtest:
+        dg = float(gt @ d)  # NaN/Inf anywhere in the gradient makes dg non-finite
+        if not (math.isfinite(ft) and math.isfinite(dg)) or ft > finit + step * dgtest:
             nu = step
             brackt = True
         else:
-            x, f, g = xt, ft, np.asarray(gt, float)
-            if float(g @ d) < dstest:
+            x, f, g = xt, ft, gt
+            if dg < dstest:
                 mu = step
             else:
                 return 0, x, f, g, step

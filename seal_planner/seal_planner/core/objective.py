@@ -166,6 +166,7 @@ def _nb_objective(x, head, tail, tmode, tlo, thi, delta, dq, par, grid, origin, 
     nq = M - 1
     d_s, d_c, v_max, a_max, rho, w_e = par[0], par[1], par[2], par[3], par[4], par[5]
     lam_s, lam_d, lam_f, use_static = par[6], par[7], par[8], par[9] > 0.5
+    grad[:] = 0.0
     for i in range(nq):
         for d in range(3):
             q[i, d] = x[3 * i + d]
@@ -374,7 +375,7 @@ class Objective:
     def __call__(self, x):
         """(cost, gradient (n,)) at x (n,); cost is inf where the trajectory is undefined."""
         x = np.ascontiguousarray(x, dtype=float)
-        g = np.zeros_like(x)
+        g = np.empty(x.shape[0])
         pb = self.problem
         f = _nb_objective(x, pb.head, pb.tail, self._tmode, pb.t_lo, pb.t_hi, pb.delta, pb.dq, self._par,
                           self._grid, pb.origin, pb.resolution, pb.obstacles, pb.obstacle_tmax,

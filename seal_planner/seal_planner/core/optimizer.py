@@ -26,8 +26,9 @@
    horizon as the cost), ``|v| <= (1 + limit_tolerance) v_max``, same for ``a``; ``d_q(t)`` is
    interpolated between samples. A start that already violates a clearance relaxes that
    requirement to "never closer than at the start" (the vehicle centre never closer than
-   ``r_ego`` in any case). On failure the problem is re-optimised up to ``max_retries`` times
-   with the penalty weights multiplied by ``retry_weight_gain``; a trajectory that still fails
+   ``r_ego`` in any case). On failure the problem is re-optimised up to ``max_retries`` times,
+   warm-started, with the weight of the violated penalty (static, dynamic or feasibility)
+   multiplied by ``retry_weight_gain``; a trajectory that still fails
    is **not** returned as the plan (``trajectory = None``, ``candidate`` holds it for
    diagnostics) and ``status`` names the violated check.
 
@@ -286,9 +287,11 @@ class Planner:
             traj = self._trajectory(head, tail, q, T, t0, yaw)
             rep = self._check(traj, dq, esdf, obstacles, t0, timing)
             retries = 0
+            w = dict(weights)
             while not rep.ok and retries < cfg.max_retries and budget_left() > 0:
                 retries += 1
-                w = {k: v * cfg.retry_weight_gain ** retries for k, v in weights.items()}
+                key = {"clearance_violated": "lambda_s", "dynamic_clearance_violated": "lambda_d"}.get(rep.status, "lambda_f")
+                w[key] *= cfg.retry_weight_gain
                 pb, r = solve(r.x, dq, w)
                 q, T = pb.unpack(r.x)
                 traj = self._trajectory(head, tail, q, T, t0, yaw)
