@@ -18,6 +18,7 @@
       sqp_max_iter: 50             # SQP iterations of the converged 'sqp' solver
       rate_bounds: euler_box       # euler_box (Euler-rate box implied by body-rate limits) | body_exact
       reference_refresh: 0.1       # [s] largest age of the cached flatness reference (0: every call)
+      flatness_iterations: 2       # drag fixed-point iterations of flat_reference (2: within 1e-6 rad of converged)
       reference_force_tol: 0.3     # [N] recompute the reference when F_hat moved more than this
       force_max: [15.0, 15.0, 15.0]  # [N] clip of the predicted disturbance F_hat + tau F_hat_dot per axis
       force_rate_horizon: 0.5      # [s] the rate F_hat_dot is extrapolated over at most this long

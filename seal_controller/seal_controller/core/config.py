@@ -50,6 +50,8 @@ class NmpcConfig:
                              doc="euler_box: Euler-rate box implied by the body-rate limits; body_exact: W(x) euler_dot bounded")
     reference_refresh: float = param(0.1, unit="s", lo=0.0, hi=1.0,
                                      doc="largest age of the cached flatness reference (0 = recompute every call)")
+    flatness_iterations: int = param(2, lo=0, hi=10,
+                                     doc="fixed-point iterations of flat_reference's drag term (2: 1e-6 rad from converged)")
     reference_force_tol: float = param(0.3, unit="N", gt=0.0,
                                        doc="recompute the flatness reference when F_hat moved more than this")
     force_max: list[float] = param([15.0, 15.0, 15.0], unit="N", length=3, gt=0.0,

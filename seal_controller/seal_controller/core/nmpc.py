@@ -61,7 +61,8 @@ class Nmpc:
         self.N, self.dt = self.cfg.horizon_steps, self.cfg.dt
         self.solver = self.ocp.make_solver()
         self.reference = HorizonReference(self.N, self.dt, self.vp, self.cfg.force_max, self.cfg.force_rate_horizon,
-                                          self.cfg.reference_refresh, self.cfg.reference_force_tol)
+                                          self.cfg.reference_refresh, self.cfg.reference_force_tol,
+                                          self.cfg.flatness_iterations)
         o = self.ocp
         self._args = {
             "x0": np.zeros(o.nw), "p": np.zeros(o.np), "lbx": o.lbx.copy(), "ubx": o.ubx.copy(),

@@ -49,7 +49,8 @@ def predict_disturbance(dist: Disturbance | None, times: np.ndarray, force_max, 
     return F, Fd
 
 
-def flat_at(traj: Trajectory, times: np.ndarray, dist: Disturbance | None, vp: VehicleParams, force_max, rate_horizon: float):
+def flat_at(traj: Trajectory, times: np.ndarray, dist: Disturbance | None, vp: VehicleParams, force_max, rate_horizon: float,
+            iterations: int = 3):
     """Positions, velocities, Euler angles (K, 3 each) and inputs (K, 4) of the flatness map at ``times`` (K,) [s]."""
     V = traj.derivative(times, 1)
     A = traj.derivative(times, 2)
@@ -57,7 +58,7 @@ def flat_at(traj: Trajectory, times: np.ndarray, dist: Disturbance | None, vp: V
     yaw = np.asarray(traj.yaw_at(times), float)
     yaw_rate = np.asarray(traj.yaw_at(times, 1), float)
     F, Fd = predict_disturbance(dist, times, force_max, rate_horizon)
-    euler, u = flat_reference(V, A, Jk, yaw, yaw_rate, F, Fd, vp)
+    euler, u = flat_reference(V, A, Jk, yaw, yaw_rate, F, Fd, vp, iterations=iterations)
     return traj.derivative(times, 0), V, np.asarray(euler, float), np.asarray(u, float)
 
 
@@ -65,11 +66,12 @@ class HorizonReference:
     """Reference states (N+1, 9), inputs (N, 4) and model disturbance (N, 3) for the horizon."""
 
     def __init__(self, N: int, dt: float, vp: VehicleParams, force_max, rate_horizon: float,
-                 refresh: float = 0.05, force_tol: float = 0.3):
+                 refresh: float = 0.05, force_tol: float = 0.3, iterations: int = 3):
         self.N, self.dt, self.vp = N, dt, vp
         self.force_max = np.asarray(force_max, float)
         self.rate_horizon = float(rate_horizon)
         self.refresh, self.force_tol = float(refresh), float(force_tol)
+        self.iterations = int(iterations)
         self.h = dt / 5.0
         self.M = int(np.ceil((N * dt + refresh) / self.h)) + 2
         self.offsets = dt * np.arange(N + 1)
@@ -102,13 +104,13 @@ class HorizonReference:
         F, _ = predict_disturbance(dist, times[:self.N], self.force_max, self.rate_horizon, with_rate=False)
         self.force[:] = F
         if self.refresh <= 0.0:
-            P, V, euler, u = flat_at(traj, times, dist, self.vp, self.force_max, self.rate_horizon)
+            P, V, euler, u = flat_at(traj, times, dist, self.vp, self.force_max, self.rate_horizon, self.iterations)
             self.xref[:, 0:3] = P
             self.xref[:, 3:6] = V
         else:
             if self._stale(traj, t, times[-1], dist):
                 gt = t + self.h * np.arange(self.M + 1)
-                self._grid = np.concatenate(flat_at(traj, gt, dist, self.vp, self.force_max, self.rate_horizon), axis=1)
+                self._grid = np.concatenate(flat_at(traj, gt, dist, self.vp, self.force_max, self.rate_horizon, self.iterations), axis=1)
                 self._t_grid, self._traj = t, traj
                 self._f_grid = None if dist is None else dist.force.copy()
                 self.recomputed += 1
