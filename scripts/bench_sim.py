@@ -9,6 +9,7 @@ Last stdout line (``--json``): ``{"plant_hz", "real_time_factor", "steps_per_s",
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -93,14 +94,14 @@ def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, 
                     rates=[0.3 * np.sin(0.013 * i), 0.3 * np.cos(0.011 * i), 0.1]) for i in k]
     sim.step(cmds[0], dt)  # first call (compiled code loaded from cache or compiled)
     first_call = time.perf_counter() - t0
-    best = np.inf
+    best = best_cpu = np.inf
     for r in range(repeats):
         sim.reset()
-        t = time.perf_counter()
+        t, tc = time.perf_counter(), time.process_time()
         for c in cmds:
             sim.step(c, dt)
         el = time.perf_counter() - t
-        best = min(best, el)
+        best, best_cpu = min(best, el), min(best_cpu, time.process_time() - tc)
         print(f"repeat {r + 1}/{repeats}: {seconds / el:.0f}x real time", file=sys.stderr)
     # the compiled tick alone (plant + geometry, no wind/odometry/event bookkeeping)
     p, a = sim.plant, sim.arrays
@@ -120,10 +121,12 @@ def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, 
         "steps_per_s": round(n_steps / best, 1),
         "substeps_per_tick": p.substeps(dt),
         "us_per_tick": round(best / n_steps * 1e6, 2),
+        "cpu_real_time_factor": round(seconds / max(best_cpu, 1e-9), 1),  # per CPU second of this process
         "kernel_real_time_factor": round(seconds / kernel, 1),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
         "n_obstacles": int(n_obs),
         "first_call_s": round(first_call, 3),
         "simulated_s": seconds,
         "scenario": sc.name,
-        "note": "wall time on a shared 2-core machine (other jobs running); best of the repeats",
+        "note": "wall time on a shared 2-core machine (see load_avg_1min); best of the repeats",
     }

@@ -456,11 +456,10 @@ def fast_state(x: np.ndarray, t: float) -> State:
     quaternion is returned with w >= 0 like ``State`` does. About 1 us instead of ~10 us.
     """
     s = object.__new__(State)
-    s.p = x[0:3].copy()
-    s.v = x[3:6].copy()
-    s.q = x[6:10].copy() if x[9] >= 0.0 else -x[6:10]
-    s.w = x[10:13].copy()
-    s.t = float(t)
+    y = x[0:13].copy()  # one copy; the fields are disjoint views of it
+    if y[9] < 0.0:
+        y[6:10] *= -1.0
+    s.p, s.v, s.q, s.w, s.t = y[0:3], y[3:6], y[6:10], y[10:13], float(t)
     return s
 
 

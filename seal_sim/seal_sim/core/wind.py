@@ -148,6 +148,14 @@ def _mean_at(p, mean, zones, out):
             out[2] += w * zones[z, 8]
 
 
+@njit(cache=True)
+def _gm_advance(x, a, b, block, k, mean, base):
+    """One exact Gauss-Markov step in place with the normals block[k:k+3]; base = mean + x."""
+    for i in range(3):
+        x[i] = a[i] * x[i] + b[i] * block[k + i]
+        base[i] = mean[i] + x[i]
+
+
 class _Dryden:
     """Exactly discretised Dryden forming filters (5 states: u 1, v 2, w 2)."""
 
@@ -266,7 +274,15 @@ class WindField:
                 ab = (a, self._sigma * np.sqrt(1.0 - a * a))
                 if len(self._gm) < 64:
                     self._gm[dt] = ab
-            self._x = ab[0] * self._x + ab[1] * self._normals(3)
+            if self._k + 3 > self._block.size:
+                self._block = self.rng.standard_normal(min(4096, 16 << self._refills) * 3)
+                self._refills += 1
+                self._k = 0
+            # compiled: x = a x + b n; base = mean + x (one call instead of ~6 small numpy ops)
+            _gm_advance(self._x, ab[0], ab[1], self._block, self._k, self.mean, self._base)
+            self._k += 3
+            self._turb = self._x
+            return
         elif self.model == "dryden":
             Ad, Ld = self._dryden.discrete(float(dt))
             self._x = Ad @ self._x + Ld @ self._normals(5)
