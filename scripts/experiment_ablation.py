@@ -18,6 +18,9 @@ time (the ramp plus 1 s), pooled over the seeds of a condition: ``avg_m`` is its
 ``min_m`` / ``max_m`` its extremes; the box plot shows the pooled distribution.
 Reduction per condition = ``1 - avg_with / avg_without``; ``avg_reduction_pct`` is the mean
 over the conditions (the paper reports -22.9 %).
+
+Each finished run is cached in ``OUT/runs/`` (keyed by wind, method, seed, laps, speed,
+variance); a rerun after an interruption resumes from there (``--fresh`` ignores the cache).
 """
 from __future__ import annotations
 
@@ -221,16 +224,20 @@ def add_arguments(parser):
     parser.add_argument("--winds", type=float, nargs="+", default=list(WINDS), help="mean wind speeds [m/s] along +y")
     parser.add_argument("--sigma2", type=float, default=1.0, help="turbulence variance [m^2/s^2]")
     parser.add_argument("--vmax", type=float, default=2.5, help="top reference speed [m/s]")
-    parser.add_argument("--out", type=str, default="runs/ablation", help="output folder (JSON, PNG)")
+    parser.add_argument("--out", type=str, default="runs/ablation", help="output folder (JSON, PNG, per-run cache)")
+    parser.add_argument("--fresh", dest="resume", action="store_false",
+                        help="ignore finished runs cached in OUT/runs (default: resume an interrupted experiment)")
 
 
 def run(quick: bool = False, seeds: int = 3, laps: float = 2.0, winds=WINDS, sigma2: float = 1.0, vmax: float = 2.5,
-        out: str = "runs/ablation", plot: bool = True) -> dict:
+        out: str = "runs/ablation", plot: bool = True, resume: bool = True) -> dict:
     if quick:
         seeds, laps = 1, min(laps, 0.5)
     winds = [float(w) for w in winds]
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
+    rundir = outdir / "runs"
+    rundir.mkdir(exist_ok=True)
     ramp = 3.0
     traj = figure_eight(vmax=vmax, laps=laps, ramp=ramp)
     settle = ramp + 1.0
@@ -247,16 +254,26 @@ def run(quick: bool = False, seeds: int = 3, laps: float = 2.0, winds=WINDS, sig
             errs, fails = [], 0
             for seed in range(seeds):
                 i_run += 1
-                r = closed_loop(traj, wind=(0.0, wind, 0.0), sigma2=sigma2, seed=seed, with_observer=with_obs,
-                                nmpc=nmpc, settle=settle)
-                mask = r["t"] >= settle
-                errs.append(r["err"][mask])
-                fails += sum(v for k, v in r["status"].items() if k != "ok")
+                tag = f"w{wind:.2f}_{'obs' if with_obs else 'base'}_s{seed}_laps{laps:g}_v{vmax:g}_sig{sigma2:g}"
+                cache = rundir / f"{tag}.npz"
+                resumed = resume and cache.is_file()
+                if resumed:  # a finished run of an interrupted experiment with the same parameters
+                    z = np.load(cache)
+                    err, p_xy, pref_xy, nfail = z["err"], z["p_xy"], z["pref_xy"], int(z["fails"])
+                else:
+                    r = closed_loop(traj, wind=(0.0, wind, 0.0), sigma2=sigma2, seed=seed, with_observer=with_obs,
+                                    nmpc=nmpc, settle=settle)
+                    err = r["err"][r["t"] >= settle]
+                    p_xy, pref_xy = r["p"][:, :2], r["p_ref"][:, :2]
+                    nfail = sum(v for k, v in r["status"].items() if k != "ok")
+                    np.savez(cache, err=err, p_xy=p_xy, pref_xy=pref_xy, fails=nfail)
+                errs.append(err)
+                fails += nfail
                 if seed == 0:
-                    xy[(wind, with_obs)] = (r["p"][:, :2], r["p_ref"][:, :2])
+                    xy[(wind, with_obs)] = (p_xy, pref_xy)
                 print(f"[ablation {i_run}/{n_runs}] wind {wind:.1f} m/s {'with' if with_obs else 'without'} observer "
-                      f"seed {seed}: avg {r['stats']['avg_m']:.3f} m max {r['stats']['max_m']:.3f} m "
-                      f"({time.perf_counter() - tic:.0f} s)", file=sys.stderr, flush=True)
+                      f"seed {seed}: avg {np.mean(err):.3f} m max {np.max(err):.3f} m "
+                      f"({'resumed' if resumed else f'{time.perf_counter() - tic:.0f} s'})", file=sys.stderr, flush=True)
             e = np.concatenate(errs)
             key = "with_observer" if with_obs else "without_observer"
             cond[key] = {"avg_m": float(np.mean(e)), "min_m": float(np.min(e)), "max_m": float(np.max(e)),

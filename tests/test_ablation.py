@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.slow
-def test_quick_ablation_observer_lowers_error(tmp_path):
+def test_quick_ablation_observer_lowers_error(tmp_path, capsys):
     r = subprocess.run([sys.executable, str(ROOT / "scripts" / "seal_experiment.py"), "ablation", "--quick", "--json",
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
@@ -29,3 +29,10 @@ def test_quick_ablation_observer_lowers_error(tmp_path):
     assert "reduction" in r.stdout  # the table
     for name in ("fig4_xy.png", "fig5_box.png", "ablation.json"):
         assert (tmp_path / name).stat().st_size > 1000
+    # an interrupted experiment resumes from the cached runs (here: all of them) with the same result
+    assert len(list((tmp_path / "runs").glob("*.npz"))) == 6
+    from experiment_ablation import run
+
+    again = run(quick=True, out=str(tmp_path), plot=False)
+    assert "resumed" in capsys.readouterr().err
+    assert again["avg_reduction_pct"] == pytest.approx(res["avg_reduction_pct"])
