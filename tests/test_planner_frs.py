@@ -57,6 +57,19 @@ def test_channel_sets_solve_eq5_and_match_van_loan():
     assert np.all(Qe[1] == 0.0)
 
 
+@pytest.mark.parametrize("delta", [0.2, 0.5])
+def test_long_or_stiff_steps_stay_exact(delta):
+    """|Phi delta| up to 8 uses the quadrature; beyond, the Van Loan fallback: both match the reference."""
+    rs = ReachableSet(FrsConfig(delta=delta), VP)
+    d = Disturbance(force=[1.0, 0.0, 0.0], bound=[1.0, 0.5, 0.3])
+    Phi, D = rs.closed_loop(*flight(10), d)
+    Q, E = channel_shapes(Phi[3], D, d.bound, delta, 1e-4)
+    np.testing.assert_allclose(E, sl.expm(Phi[3] * delta), atol=1e-11)
+    for i in range(3):
+        X = van_loan_X(Phi[3], delta * d.bound[i] ** 2 * np.outer(D[:, i], D[:, i]), delta) + 1e-4 * delta**2 * np.eye(9)
+        assert np.abs(Q[i] - X).max() <= 1e-8 * np.abs(X).max()
+
+
 def test_matrix_exponential_kernel():
     rng = np.random.default_rng(0)
     for scale in (0.01, 1.0, 8.0):

@@ -28,9 +28,11 @@ Per-channel sets (eq. 5, as resolved in DESIGN.md §7)
     (the solution of ``Phi X + X Phi^T = N_i - e^{-Phi delta} N_i e^{-Phi^T delta}``), and
     ``Q_i = X_i + epsilon delta^2 I``. ``D_i = e_{3+i} / m``, so ``N_i`` has rank one and
     ``X_i = delta b_bar_i^2 / m^2 int y y^T ds`` with ``y(s) = e^{-Phi s} e_{3+i}``: the integral is
-    evaluated by 6-point Gauss-Legendre quadrature (relative error < 1e-9 for ``|Phi delta| <= 4``,
-    checked against a Van Loan block exponential in the tests), ``y`` and ``e^{Phi delta}`` by
-    Taylor series with scaling and squaring, all in one ``@njit`` kernel. A channel with
+    evaluated by 6-point Gauss-Legendre quadrature (relative error < 1e-9 for ``|Phi delta|_1 <= 8`` on the planner's closed loops,
+    checked against a Van Loan block exponential in the tests), ``y`` by its Taylor series in
+    ``s`` and ``e^{Phi delta}`` by a Taylor series with scaling and squaring, all in one ``@njit``
+    kernel. A stiffer step (``|Phi delta|_1 > 8``: a long ``delta`` or aggressive weights) falls back
+    to Van Loan's exact block exponential per channel (slower, 18 x 18). A channel with
     ``b_bar_i = 0`` has no disturbance and is left out (its ``epsilon`` term too), so a zero bound
     with ``q0 = 0`` gives exactly ``r_ego``.
 
@@ -181,8 +183,44 @@ def _channel_shapes_into(Phi, dcols, bound, delta, epsilon, nodes, weights, Q, E
             active = True
     if not active:
         return
-    # y(x delta) = e^{-Phi x delta} D = sum_k x^k U_k with U_k = (-M)^k D / k!  (Taylor in x on [0, 1])
     nn = nodes.shape[0]
+    mnorm = 0.0
+    for q in range(n):
+        col = 0.0
+        for r in range(n):
+            col += abs(M[r, q])
+        mnorm = max(mnorm, col)
+    if mnorm > 8.0:
+        # a stiff step (|Phi delta|_1 > 8): quadrature and series lose accuracy; use Van Loan's exact
+        # block exponential per channel, X = F22^T F12 of exp([[Phi, N], [0, -Phi^T]] delta)
+        C = np.zeros((2 * n, 2 * n))
+        F = np.zeros((2 * n, 2 * n))
+        W1 = np.zeros((2 * n, 2 * n))
+        W2 = np.zeros((2 * n, 2 * n))
+        for i in range(3):
+            if bound[i] <= 0.0:
+                continue
+            C[:, :] = 0.0
+            for r in range(n):
+                for q in range(n):
+                    C[r, q] = M[r, q]
+                    C[n + r, n + q] = -M[q, r]
+                    C[r, n + q] = delta * delta * bound[i] * bound[i] * dcols[r, i] * dcols[q, i]
+            _expm_into(C, F, W1, W2)
+            for r in range(n):
+                for q in range(n):
+                    acc = 0.0
+                    for t in range(n):
+                        acc += F[n + t, n + r] * F[t, n + q]
+                    Q[i, r, q] = acc
+            for r in range(n):  # symmetrise, add the epsilon term
+                for q in range(r + 1, n):
+                    v = 0.5 * (Q[i, r, q] + Q[i, q, r])
+                    Q[i, r, q] = v
+                    Q[i, q, r] = v
+                Q[i, r, r] += epsilon * delta * delta
+        return
+    # y(x delta) = e^{-Phi x delta} D = sum_k x^k U_k with U_k = (-M)^k D / k!  (Taylor in x on [0, 1])
     Y[:, :, :] = 0.0
     U[:, :] = dcols
     for j in range(nn):
@@ -304,6 +342,10 @@ def propagate_frs(Phi, dcols, bound, delta, epsilon, q0, nodes, weights, out_sha
 class ReachableSet:
     """FRS radii along a trajectory; see the module docstring for the model and its assumptions."""
 
+    #: fixed-point iterations of the drag term in flat_reference: 2 leave < 2e-5 rad attitude and
+    #: ~1e-3 input error at 3 m/s (plenty for a linearisation) at 2/3 of the default's cost
+    FLAT_ITERATIONS = 2
+
     def __init__(self, config: FrsConfig, vehicle: VehicleParams):
         self.config = config
         self.vehicle = vehicle
@@ -326,15 +368,17 @@ class ReachableSet:
         T[..., 6:9, 6:9] = np.eye(3)
         return self.gain @ np.swapaxes(T, -1, -2)
 
-    def closed_loop(self, vel, acc, jerk, yaw, disturbance: Disturbance):
+    def closed_loop(self, vel, acc, jerk, yaw, disturbance: Disturbance, _checked: bool = False):
         """Linearise along the samples: returns (Phi (K, 9, 9), D (9, 3)). Inputs as in :meth:`radii`."""
-        vel, acc, jerk, yaw = self._check(vel, acc, jerk, yaw, disturbance)
+        if not _checked:
+            vel, acc, jerk, yaw = self._check(vel, acc, jerk, yaw, disturbance)
         Kn = yaw.shape[0]
         delta = self.config.delta
         yaw_u = np.unwrap(yaw)
         yaw_rate = np.gradient(yaw_u, delta) if Kn > 1 else np.zeros(Kn)
         force = np.broadcast_to(disturbance.force, (Kn, 3))
-        euler, u = flat_reference(vel, acc, jerk, yaw_u, yaw_rate, force, np.zeros((Kn, 3)), self.vehicle)
+        euler, u = flat_reference(vel, acc, jerk, yaw_u, yaw_rate, force, np.zeros((Kn, 3)), self.vehicle,
+                                  iterations=self.FLAT_ITERATIONS)
         x = np.concatenate([np.zeros((Kn, 3)), vel, euler], axis=1)
         A, B, _ = nominal_jacobians(x, u, self.vehicle)
         Phi = A + B @ self.gains(euler[:, 2])
@@ -377,7 +421,7 @@ class ReachableSet:
             self.last_shapes = np.zeros((Kn, 3, 3))
             self.last_full = np.zeros((Kn, NX, NX))
             return np.full(Kn, r_ego)
-        Phi, dcols = self.closed_loop(vel, acc, jerk, yaw, disturbance)
+        Phi, dcols = self.closed_loop(vel, acc, jerk, yaw, disturbance, _checked=True)
         shapes = np.empty((Kn, 3, 3))
         full = np.empty((Kn, NX, NX))
         bound = np.ascontiguousarray(disturbance.bound, dtype=float)
