@@ -25,7 +25,7 @@ from seal_msgs_py.types import Command, State
 from seal_msgs_py.vehicle import load_vehicle
 from seal_sim.core.plant import Plant, load_plant_params
 from seal_sim.core.px4_control import HoldGains, hold_command, throttle_to_thrust
-from seal_sim.core.px4_endpoint import MODES, Px4Endpoint, custom_mode, load_endpoint_config
+from seal_sim.core.px4_endpoint import MODES, Px4Endpoint, custom_mode, load_endpoint_config, make_endpoint
 
 from seal_msgs_py import frames
 
@@ -41,11 +41,11 @@ def free_port() -> int:
 class Rig:
     """Endpoint + bridge on a fresh loopback port, stepped together every 10 ms of virtual time."""
 
-    def __init__(self, ep_over=None, br_over=None):
+    def __init__(self, ep_over=None, br_over=None, scenario=""):
         port = free_port()
         ep_cfg = load_endpoint_config(overrides={"url": f"udpout:127.0.0.1:{port}", "rate_hz": 100.0, **(ep_over or {})})
         pp = load_plant_params()
-        self.ep = Px4Endpoint(ep_cfg, Plant(pp), pp.vehicle)
+        self.ep = make_endpoint(ep_cfg, scenario) if scenario else Px4Endpoint(ep_cfg, Plant(pp), pp.vehicle)
         self.br = MavlinkBridge(load_bridge_config(overrides={"url": f"udpin:127.0.0.1:{port}", **(br_over or {})}), VP)
         self.br.open()
         self.ep.open()
@@ -376,3 +376,26 @@ def test_diagnostic_summary_levels():
     assert lvl == 2 and "link none" in msg and all(isinstance(v, str) for v in fields.values())
     br.link_ok, br.prearm_ok = True, False
     assert diagnostic_summary(br.status(0.0))[0] == 1
+
+
+def test_scenario_endpoint_reports_world_frame_and_world_offset_shifts_odometry(rig_factory):
+    """With a scenario the endpoint's local origin is the map origin (HOME_POSITION = the start); a PX4 booted
+    at the start instead needs the bridge's world_offset = start to land in the map frame."""
+    r = rig_factory(scenario="default")
+    assert r.run(2.0, lambda: r.br.link_ok and r.odom is not None)
+    assert np.allclose(r.odom.p, [1.5, 0.0, 0.0], atol=0.02)
+    r2 = rig_factory(br_over={"world_offset": [1.5, -2.0, 0.0]})  # bare endpoint: local origin at its start
+    assert r2.run(2.0, lambda: r2.br.link_ok and r2.odom is not None)
+    assert np.allclose(r2.odom.p, [1.5, -2.0, 0.0], atol=0.02)
+
+
+def test_auto_arm_once_commands_flow(rig_factory):
+    r = rig_factory(br_over={"auto_arm": True})
+    assert r.run(2.0, lambda: r.br.link_ok)
+    r.run(1.0)
+    assert r.br.phase == "idle"  # no commands yet: no arming
+    r.goal = r.odom.p + np.array([0.0, 0.0, 1.0])
+    r.control = True
+    assert r.run(6.0, lambda: r.br.phase == "offboard" and r.ep.armed), r.text()
+    assert "auto_arm" in r.text()
+    assert r.run(6.0, lambda: r.ep.plant.state.p[2] > 0.9)

@@ -29,5 +29,7 @@
     signing_link_id: 0
     allow_unsigned: false
     vehicle_config: ""               # vehicle YAML (empty: seal_msgs_py/config/vehicle.yaml)
+    world_offset: [0.0, 0.0, 0.0]    # [m] ENU position of PX4's local (EKF) origin in the world/map frame
+    auto_arm: false                  # arm in OFFBOARD by itself once the link is up and /seal/cmd flows (once)
     takeoff_altitude: 1.5            # [m] above the current position
     takeoff_via: "goal"              # goal (/goal_pose, planner) | trajectory (/seal/trajectory hold, NMPC only)

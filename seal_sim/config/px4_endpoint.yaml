@@ -32,6 +32,7 @@
     home_alt: 488.0                 # [m] AMSL
     start: [0.0, 0.0, 0.0]          # [m] world ENU, on the ground
     start_yaw: 0.0                  # [rad]
+    local_origin_at_start: true     # local NED origin at the start (as PX4 at boot); false: at the world origin
     wind: [0.0, 0.0, 0.0]           # [m/s] constant wind, world ENU
     battery_voltage: 16.2           # [V]
     battery_drain: 0.02             # [%/s] while armed

@@ -148,6 +148,9 @@ class BridgeConfig:
     signing_link_id: int = param(0, lo=0, hi=255, doc="MAVLink 2 signing link id")
     allow_unsigned: bool = param(False, doc="with signing on, still accept unsigned frames")
     vehicle_config: str = param("", doc="vehicle YAML (empty: seal_msgs_py/config/vehicle.yaml)")
+    world_offset: list[float] = param([0.0, 0.0, 0.0], unit="m", length=3,
+                                      doc="world ENU position of PX4's local origin (added to every odometry position)")
+    auto_arm: bool = param(False, doc="run the offboard + arm sequence once the link is up and /seal/cmd flows")
     takeoff_altitude: float = param(1.5, unit="m", gt=0.0, hi=100.0, doc="take-off height above the current position")
     takeoff_via: str = param("goal", choices=("goal", "trajectory"),
                              doc="take-off reference: a /goal_pose for the planner, or a /seal/trajectory hold for the NMPC")
@@ -242,6 +245,8 @@ class MavlinkBridge:
         self._last_odom_rx = -math.inf
         self._tm = TimeMapper()
         self._yaw = 0.0
+        self._offset = np.asarray(cfg.world_offset, float)
+        self._auto_armed = False
         self._out = BridgeOutput()
 
     # ------------------------------------------------------------------ vehicle state
@@ -358,6 +363,10 @@ class MavlinkBridge:
             if not self.link.is_open:
                 self._event(f"transport error, reconnecting: {self.link.last_error}")
         self._supervise(now)
+        if (self.cfg.auto_arm and not self._auto_armed and self.link_ok and self.phase == "idle"
+                and now - self.cmd_rx <= self.cfg.cmd_timeout and self.prearm_ok is not False):
+            self._auto_armed = True  # once: a refusal or a later disarm is not retried behind the user's back
+            self._event("auto_arm: link up and commands flowing: " + self.request_arm(now)[1])
         self._sequence(now)
         if self.link.is_open:
             if now >= self._next_hb:
@@ -440,7 +449,7 @@ class MavlinkBridge:
                 self.counters["invalid"] += 1
                 return
             t = self._tm.map(m.time_boot_ms * 1e-3, now)
-            self._out.odometry.append(State(p=frames.ned_to_enu(p), v=frames.ned_to_enu(v), q=self._att[1],
+            self._out.odometry.append(State(p=frames.ned_to_enu(p) + self._offset, v=frames.ned_to_enu(v), q=self._att[1],
                                             w=self._att[2], t=t))
         elif typ == "PARAM_VALUE":
             pid = m.param_id.decode(errors="ignore") if isinstance(m.param_id, bytes) else str(m.param_id)
@@ -478,7 +487,7 @@ class MavlinkBridge:
         self._last_odom_rx = now
         self._yaw = float(frames.quat_to_euler(q_enu)[2])
         t = self._tm.map(m.time_usec * 1e-6, now)
-        self._out.odometry.append(State(p=frames.ned_to_enu(p), v=v_enu, q=q_enu, w=frames.frd_to_flu(w), t=t))
+        self._out.odometry.append(State(p=frames.ned_to_enu(p) + self._offset, v=v_enu, q=q_enu, w=frames.frd_to_flu(w), t=t))
 
     def _recent_text(self, now: float, window: float) -> str:
         txt = [t for (ts, _sev, t) in self.statustexts if now - ts <= window]

@@ -133,6 +133,7 @@ class EndpointConfig:
     home_alt: float = param(488.0, unit="m", doc="home altitude AMSL")
     start: list[float] = param([0.0, 0.0, 0.0], unit="m", length=3, doc="start position, world ENU (on the ground)")
     start_yaw: float = param(0.0, unit="rad", doc="start heading (ENU yaw)")
+    local_origin_at_start: bool = param(True, doc="local NED origin at the start (PX4 at boot); false: at the world origin")
     wind: list[float] = param([0.0, 0.0, 0.0], unit="m/s", length=3, doc="constant wind, world ENU")
     battery_voltage: float = param(16.2, unit="V", gt=0.0, doc="reported battery voltage")
     battery_drain: float = param(0.02, unit="%/s", lo=0.0, doc="battery percentage used per second armed")
@@ -199,6 +200,8 @@ class Px4Endpoint:
         self.hold_yaw = cfg.start_yaw
         self.takeoff_z = 0.0
         self.home = np.asarray(cfg.start, float).copy()
+        #: world ENU position of the local (EKF) origin: PX4 puts it where it boots, unless told otherwise
+        self.local_origin = self.home.copy() if cfg.local_origin_at_start else np.zeros(3)
         self.battery = 100.0
         self.events: list[str] = []
         self.counters = {"commands": 0, "setpoints": 0, "unsupported": 0, "invalid": 0, "bad_data": 0}
@@ -551,7 +554,7 @@ class Px4Endpoint:
         R_nf = frames.rot_enu_flu_to_ned_frd(s.R)
         q_nf = frames.rot_to_quat(R_nf)  # (x, y, z, w)
         q_wxyz = [float(q_nf[3]), float(q_nf[0]), float(q_nf[1]), float(q_nf[2])]
-        return R_nf, q_wxyz, frames.flu_to_frd(s.w), frames.enu_to_ned(s.p - self.home), frames.enu_to_ned(s.v)
+        return R_nf, q_wxyz, frames.flu_to_frd(s.w), frames.enu_to_ned(s.p - self.local_origin), frames.enu_to_ned(s.v)
 
     def _send(self, name: str, snap: tuple | None = None) -> None:
         mav = self.link.mav
@@ -580,8 +583,9 @@ class Px4Endpoint:
         elif name == "extended_sys_state":
             self.link.send(mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, self.landed_state()))
         elif name == "home_position":
+            h = frames.enu_to_ned(self.home - self.local_origin)  # home in the local frame
             self.link.send(mav.home_position_encode(int(self.cfg.home_lat * 1e7), int(self.cfg.home_lon * 1e7),
-                                                    int(self.cfg.home_alt * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                                    int(self.cfg.home_alt * 1000), *map(float, h), [1.0, 0.0, 0.0, 0.0],
                                                     0.0, 0.0, 0.0, us))
         elif name == "attitude":
             e = frames.rot_to_euler(R_nf)
@@ -597,6 +601,7 @@ class Px4Endpoint:
                                                q_wxyz, *map(float, v_frd), *map(float, w_frd), nan21, nan21, 0,
                                                M.MAV_ESTIMATOR_TYPE_NAIVE, 100))
         elif name == "global_position_int":
+            p_ned = p_ned - frames.enu_to_ned(self.home - self.local_origin)  # from home
             lat0 = math.radians(self.cfg.home_lat)
             lat = self.cfg.home_lat + math.degrees(p_ned[0] / EARTH_RADIUS)
             lon = self.cfg.home_lon + math.degrees(p_ned[1] / (EARTH_RADIUS * math.cos(lat0)))
@@ -662,7 +667,8 @@ def make_endpoint(cfg: EndpointConfig, scenario: str = "", seed: int | None = No
     """An endpoint on a bare plant (``seal_sim/config/plant.yaml``) or on a scenario's simulator.
 
     With a scenario the vehicle starts on the ground below the scenario's start position, with
-    its heading, and the scenario's wind/obstacles/events apply.
+    its heading, the scenario's wind/obstacles/events apply, and the local (EKF) origin is the
+    scenario's world origin (HOME_POSITION x, y, z = the start), so telemetry is in the map's frame.
     """
     from .plant import Plant, load_plant_params
 
@@ -677,5 +683,5 @@ def make_endpoint(cfg: EndpointConfig, scenario: str = "", seed: int | None = No
     ground = sc.plant_params.ground_z
     start = [float(sc.start.position[0]), float(sc.start.position[1]), float(ground)]
     cfg = EndpointConfig(**{**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__}, "start": start,
-                            "start_yaw": float(sc.start.yaw)})
+                            "start_yaw": float(sc.start.yaw), "local_origin_at_start": False})
     return Px4Endpoint(cfg, SimulatorPlant(sim), sc.plant_params.vehicle)
