@@ -80,8 +80,8 @@ def test_sim_node_clock_odometry_commands_events(ros_env):
             rclpy.spin_once(node, timeout_sec=0.02)
         assert abs(got["odom"][-1].p[2] - z0) < 0.05
         # phase 2: full thrust commands (stamped with sim time) -> the vehicle climbs
-        t_end = time.monotonic() + 1.5
-        while time.monotonic() < t_end:
+        t_end = time.monotonic() + 15.0  # generous: discovery of the publisher is slow on a loaded machine
+        while time.monotonic() < t_end and got["odom"][-1].p[2] - z0 < 0.5:
             t_sim = got["clock"][-1] if got["clock"] else 0.0
             pub.publish(convert.command_to_msg(Command(thrust=25.0, t=t_sim)))
             rclpy.spin_once(node, timeout_sec=0.01)
@@ -98,6 +98,21 @@ def test_sim_node_clock_odometry_commands_events(ros_env):
         assert climb > 0.3, f"vehicle did not climb under 25 N (dz = {climb})"
         assert got["odom"][-1].v[2] > -0.5 and len(got["odom"]) > n
         assert got["map"] and len(got["map"][0]) > 100  # transient-local map received
+        # reset service: a new episode, and /clock keeps going forward
+        from std_srvs.srv import Trigger
+
+        cli = node.create_client(Trigger, "/seal/sim/reset")
+        assert cli.wait_for_service(timeout_sec=10.0)
+        fut = cli.call_async(Trigger.Request())
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+        assert fut.result() is not None and fut.result().success
+        n_clock = len(got["clock"])
+        t_end = time.monotonic() + 0.5
+        while time.monotonic() < t_end:
+            rclpy.spin_once(node, timeout_sec=0.02)
+        after = got["clock"][n_clock:]
+        assert after and all(b >= a for a, b in zip(got["clock"], got["clock"][1:]))
+        assert abs(got["odom"][-1].p[2] - 1.2) < 0.1  # back at the start height
         # real-time factor about 2 (wide tolerance on a loaded machine)
         assert clocks[-1] < 2.0 * 2.0 * (time.monotonic() - deadline + 40) + 1.0
     finally:
@@ -105,7 +120,7 @@ def test_sim_node_clock_odometry_commands_events(ros_env):
         rclpy.try_shutdown()
         code, out = _stop(proc)
     assert code == 0, out
-    assert out.count("command lost") == 1, out  # warned once per episode
+    assert out.count("command lost") == 2, out  # warned once per episode (two episodes: start, reset)
 
 
 @pytest.mark.ros
@@ -116,3 +131,22 @@ def test_sim_node_rejects_a_bad_scenario_cleanly(ros_env):
     finally:
         code, out = _stop(proc)
     assert code == 2 and "no scenario" in out
+
+
+def test_pacer_and_rate_gate():
+    from seal_sim.core.pacing import Pacer, RateGate
+
+    p = Pacer(real_time_factor=2.0, dt=0.01, max_steps=50)
+    p.restart(0.0, 100.0)
+    assert p.steps_due(0.0, 100.0) == 0
+    assert p.steps_due(0.0, 100.1) == 20  # 0.1 s wall x 2 = 0.2 s simulated
+    assert p.steps_due(0.2, 100.1) == 0
+    assert p.steps_due(0.2, 110.0) == 50  # far behind: capped, then re-anchored (no backlog)
+    assert p.steps_due(0.7, 110.0) == 0
+    g = RateGate(10.0)
+    ticks = [round(k * 0.01, 2) for k in range(101)]
+    assert sum(g.due(t) for t in ticks) == 11  # 0.0, 0.1, ..., 1.0
+    g.reset()
+    assert g.due(5.0) and not g.due(5.05) and g.due(5.1)
+    with pytest.raises(ValueError):
+        Pacer(0.0, 0.01)

@@ -6,7 +6,8 @@ Publishes /clock (every tick), /seal/odom (measured), /seal/obstacles, /seal/map
 (transient-local, once), /seal/viz/obstacles, /seal/viz/wind_zones, /seal/events (JSON) and,
 with ``publish_truth``, /seal/sim/odom_true, /seal/sim/wind, /seal/sim/disturbance_true.
 Subscribes /seal/cmd; a command older than ``cmd_timeout`` (simulated) means hover thrust and
-zero rates (warned once per episode). Service /seal/sim/reset (std_srvs/Trigger) restarts.
+zero rates (warned once per episode). Service /seal/sim/reset (std_srvs/Trigger) restarts the
+episode; /clock stays monotonic (ROS time = episode offset + episode time; events carry both).
 """
 # ruff: noqa: E402 - the SIGINT guard must precede the slow imports
 from __future__ import annotations
@@ -47,6 +48,7 @@ from . import markers
 from .core import obstacles as obs
 from .core.command_hold import CommandHold
 from .core.node_config import SimNodeConfig
+from .core.pacing import Pacer, RateGate
 from .core.scenario import load_scenario
 from .core.simulator import Simulator
 
@@ -84,6 +86,9 @@ class SimNode(Node):
         self.create_subscription(TwistStamped, topics.CMD, self._on_cmd, q(topics.COMMAND))
         self.create_service(Trigger, "/seal/sim/reset", self._on_reset)
         self._bad_cmd_logged = False
+        self.t_off = None
+        self.pacer = Pacer(c.real_time_factor, self.dt, c.max_steps_per_callback)
+        self.gates = {"odom": RateGate(c.odom_rate), "obst": RateGate(c.obstacles_rate), "viz": RateGate(c.markers_rate)}
         self._restart()
         pts = self.sim.occupied_points(c.map_resolution)
         self.p_map.publish(convert.points_to_cloud(pts, 0.0))
@@ -96,11 +101,13 @@ class SimNode(Node):
                                f"{len(pts)} occupied voxels, real_time_factor {c.real_time_factor}")
 
     def _restart(self):
+        self.t_off = 0.0 if self.t_off is None else self.t_off + self.sim.t + self.dt  # /clock never goes back
         self.odom = self.sim.reset()
         self.hold.reset()
         self.n_events = 0
-        self.wall0, self.sim_t0 = time.monotonic(), self.sim.t
-        self.next_pub = {"odom": 0.0, "obst": 0.0, "viz": 0.0}
+        self.pacer.restart(self.sim.t, time.monotonic())
+        for g in self.gates.values():
+            g.reset()
 
     def _on_cmd(self, msg):
         try:
@@ -115,17 +122,13 @@ class SimNode(Node):
         resp.success, resp.message = True, f"episode restarted at t = {self.sim.t:.3f} s"
         return resp
 
-    def _due(self, key, rate) -> bool:
-        if self.sim.t + 1e-9 >= self.next_pub[key]:
-            self.next_pub[key] = max(self.next_pub[key] + 1.0 / rate, self.sim.t)
-            return True
-        return False
+    def _odom_msg(self, state):
+        m = convert.state_to_odometry(state)
+        m.header.stamp = convert.time_to_msg(self.t_off + state.t)
+        return m
 
     def _on_timer(self):
-        target = self.sim_t0 + (time.monotonic() - self.wall0) * self.cfg.real_time_factor
-        for _ in range(self.cfg.max_steps_per_callback):
-            if self.sim.t + self.dt > target + 1e-9:
-                break
+        for _ in range(self.pacer.steps_due(self.sim.t, time.monotonic())):
             cmd, warn = self.hold.select(self.sim.t)
             if warn:
                 self.get_logger().warning(warn)
@@ -136,26 +139,28 @@ class SimNode(Node):
                 self._restart()
                 return
             self._publish()
-        else:  # too slow for the requested factor: do not accumulate an ever-growing backlog
-            self.wall0, self.sim_t0 = time.monotonic(), self.sim.t
 
     def _publish(self):
-        s, c, t = self.sim, self.cfg, self.sim.t
+        s, c, te = self.sim, self.cfg, self.sim.t
+        t = self.t_off + te  # ROS time
         self.p_clock.publish(convert.clock_to_msg(t))
-        if self._due("odom", c.odom_rate):
-            self.p_odom.publish(convert.state_to_odometry(self.odom))
+        if self.gates["odom"].due(te):
+            self.p_odom.publish(self._odom_msg(self.odom))
             if c.publish_truth:
-                self.p_true.publish(convert.state_to_odometry(s.true_state))
+                self.p_true.publish(self._odom_msg(s.true_state))
                 self.p_wind.publish(Vector3Stamped(header=convert.header(t), vector=_v3(s.wind_velocity)))
                 d = WrenchStamped(header=convert.header(t))
                 d.wrench.force = _v3(s.disturbance_force)
                 self.p_dist.publish(d)
-        if self._due("obst", c.obstacles_rate):
-            self.p_obst.publish(convert.obstacles_to_cloud(s.moving_obstacles(), t))
-        if c.publish_viz and self._due("viz", c.markers_rate):
-            self.p_viz_obs.publish(markers.obstacle_markers(s.arrays, obs.moving_state(s.arrays, t), t))
+        if self.gates["obst"].due(te):
+            moving = s.moving_obstacles()
+            for o in moving:
+                o.t += self.t_off
+            self.p_obst.publish(convert.obstacles_to_cloud(moving, t))
+        if c.publish_viz and self.gates["viz"].due(te):
+            self.p_viz_obs.publish(markers.obstacle_markers(s.arrays, obs.moving_state(s.arrays, te), t))
         for ev in s.events[self.n_events:]:
-            self.p_events.publish(String(data=json.dumps(ev)))
+            self.p_events.publish(String(data=json.dumps({**ev, "stamp": round(self.t_off + ev["t"], 9)})))
             log = self.get_logger().warning if ev["type"] in ("collision", "out_of_bounds") else self.get_logger().info
             log(f"event {ev['type']} at t = {ev['t']:.3f} s: {json.dumps(ev['details'])}")
         self.n_events = len(s.events)
