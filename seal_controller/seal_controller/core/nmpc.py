@@ -83,6 +83,7 @@ class Nmpc:
         self._X = np.zeros((self.N + 1, NX))
         self._U = np.zeros((self.N, NU))
         self._prev_buf = np.zeros(o.nw)
+        self._viol = np.zeros(o.nw)  # scratch for the bound check
         self._pred = None  # ("w", decision vector) or ("xu", X, U): what last_prediction shows
         self._pad = np.zeros((self.N + 1, NX + NU))  # previous solution, one row per node (u_N := u_{N-1})
         self._shift_cache = (None, None, None, None)
@@ -210,7 +211,8 @@ class Nmpc:
         w, a = self._res["x"], self._args
         if not math.isfinite(float(w.sum())):  # a sum is finite iff every term is (overflow would be inf too)
             return False
-        if float(np.max(a["lbx"] - w)) > 1e-6 or float(np.max(w - a["ubx"])) > 1e-6:
+        buf = self._viol
+        if float(np.subtract(a["lbx"], w, out=buf).max()) > 1e-6 or float(np.subtract(w, a["ubx"], out=buf).max()) > 1e-6:
             return False
         gaps = self._res["g"].reshape(self.N, self.ocp.ng_stage)[:, :NX]
         gmax = float(np.max(np.abs(gaps)))
