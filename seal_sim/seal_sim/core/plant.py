@@ -120,15 +120,17 @@ def load_plant_params(path=None, vehicle_path=None, overrides: dict | None = Non
     path: plant YAML (ROS layout, one section, e.g. ``/**: ros__parameters: {quad_drag: ...}``);
     default ``seal_sim/config/plant.yaml``. Its optional ``vehicle`` key is either a path to a
     vehicle YAML (relative to the plant file) or a mapping of vehicle fields overriding it.
-    vehicle_path: the vehicle YAML (default ``seal_msgs_py/config/vehicle.yaml``).
+    vehicle_path: the vehicle YAML (default: the plant file's ``vehicle`` path, else
+    ``seal_msgs_py/config/vehicle.yaml``).
     overrides: nested or dotted keys merged last (e.g. ``{"quad_drag": 0.0, "vehicle.mass": 2.0}``).
     Raises ValueError naming the file and field on any bad value.
     """
     path = Path(path) if path is not None else package_config("seal_sim", "plant.yaml")
     data = dict(ros_parameters_section(read_yaml(path), str(path)))
     veh = data.pop("vehicle", None)
-    if isinstance(veh, str):
-        vehicle_path = Path(veh) if Path(veh).is_absolute() else path.parent / veh
+    if isinstance(veh, str):  # the plant file names a vehicle file; an explicit vehicle_path wins
+        if vehicle_path is None:
+            vehicle_path = Path(veh) if Path(veh).is_absolute() else path.parent / veh
         veh = None
     vpath = vehicle_path or package_config("seal_msgs_py", "vehicle.yaml")
     vdict = _vehicle_dict(vpath)
