@@ -30,12 +30,15 @@ Cost and heuristic
 
 Obstacle-aware guide (local minima, long walls, U-traps)
     The straight-line heuristic makes A* flood the basin in front of a wall. If the search has
-    not finished after ``guide_after_expansions`` expansions it restarts with a guide: a 26-connected
-    Dijkstra distance-to-goal on a coarse grid (``guide_resolution``; a cell is free when the
-    ESDF at its centre is ``>= clearance - half its diagonal``, so no admissible point is cut off),
-    cached per map, goal cell and clearance. The guide's length (minus one cell diagonal) raises
-    the heuristic's time bound, ``T_min = max(|dp|, L_guide) / v_max``; unreachable cells get a
-    huge length. The expansion and time budgets count both phases.
+    not finished after ``guide_after_expansions`` expansions, the open set is re-ranked (and the
+    search goes on) with a guide: a 26-connected breadth-first distance-to-goal on a coarse grid
+    (``guide_resolution``; a cell is free when the ESDF at its centre is ``>= clearance - half its
+    diagonal``, so no admissible point is cut off), cached per map, goal cell and clearance.
+    Where the guide's length (minus one cell diagonal) exceeds the straight line, the heuristic is
+    evaluated as if the goal lay that far away in the same direction (``dp`` stretched to
+    ``L_guide``); unreachable cells get a huge length. The guide costs a few ms on a
+    40 x 20 x 4 m map at 0.5 m; it matters for walls and U-traps (a U-trap test: 1022 -> 413
+    expansions), hardly in open forests.
 
 Analytic shot
     When a popped node lies within ``shot_distance`` of the goal, the minimum-energy cubic to
@@ -102,9 +105,9 @@ class AstarConfig:
     max_nodes: int = param(100000, lo=16, doc="node storage (allocated once per instance)")
     min_start_distance: float = param(0.0, unit="m", doc="start closer than this to obstacles -> start_in_collision")
     output_dt: float = param(0.1, unit="s", gt=0.0, doc="time step of the sampled path in the result")
-    guide_after_expansions: int = param(150, lo=0, doc="restart with the obstacle-aware guide after this many "
+    guide_after_expansions: int = param(150, lo=0, doc="switch to the obstacle-aware guide after this many "
                                         "expansions (0: always guide; >= max_expansions: never)")
-    guide_resolution: float = param(0.5, unit="m", gt=0.0, doc="cell of the guide's coarse Dijkstra grid")
+    guide_resolution: float = param(0.5, unit="m", gt=0.0, doc="cell of the guide's coarse search grid")
 
 
 @dataclass
@@ -258,14 +261,22 @@ def quartic_real_roots(p: float, q: float, r: float) -> np.ndarray:
 def _heuristic(px, py, pz, vx, vy, vz, gx, gy, gz, rho, v_max, length=0.0):
     """(h, T*) of the module docstring: min over T of J(T) for the double integrator to rest at the goal.
 
-    length [m]: a lower bound on the remaining path length beyond the straight line (the guide's
-    obstacle-aware distance); the time is bounded below by ``max(|dp|, length) / v_max``.
+    length [m]: a lower bound on the remaining path length (the guide's obstacle-aware distance);
+    when it exceeds ``|dp|`` the goal offset is stretched to that length in its own direction
+    (``dp <- dp * length / |dp|``) in ``J`` and in ``T_min``.
     """
     dx, dy, dz = gx - px, gy - py, gz - pz
     dd = dx * dx + dy * dy + dz * dz
     vd = vx * dx + vy * dy + vz * dz
     vv = vx * vx + vy * vy + vz * vz
-    t_min = max(math.sqrt(dd), length) / v_max
+    dist = math.sqrt(dd)
+    if length > dist and dist > 0.0:
+        # the path must be longer than the straight line: stretch dp to that length (same direction)
+        sc = length / dist
+        dd *= sc * sc
+        vd *= sc
+        dist = length
+    t_min = dist / v_max
     if dd == 0.0 and vv == 0.0:
         return 0.0, 0.0
     n, r0, r1, r2, r3 = _quartic_real_roots(-4.0 * vv / rho, 24.0 * vd / rho, -36.0 * dd / rho)
@@ -295,52 +306,29 @@ def heuristic(p, v, goal, rho: float, v_max: float, length: float = 0.0):
 
 # --------------------------------------------------------------------------- obstacle-aware guide
 @njit(cache=True)
-def guide_dijkstra(free, goal_idx, cell):
-    """Shortest 26-connected path length [m] from every cell of ``free`` (bool 3-D) to ``goal_idx``.
+def guide_distance(free, goal_idx, cell):
+    """Breadth-first 26-connected distance [m] (steps x ``cell``) from every cell of ``free`` to ``goal_idx``.
 
-    Blocked or unreachable cells get ``inf``. Plain Dijkstra with a binary heap (lazy deletion).
+    Every move (face, edge or corner neighbour) costs one cell, so the value is a Chebyshev
+    geodesic: never more than the Euclidean length of the shortest free path, and longer than
+    the straight line where walls force a detour. Blocked or unreachable cells get ``inf``.
+    A FIFO queue, no heap: O(cells).
     """
     nx, ny, nz = free.shape
     dist = np.full((nx, ny, nz), np.inf)
-    cap = 14 * nx * ny * nz + 16
-    hf = np.empty(cap)
-    hi = np.empty(cap, dtype=np.int64)
-    size = 0
+    queue = np.empty(nx * ny * nz, dtype=np.int64)
     gi, gj, gk = goal_idx[0], goal_idx[1], goal_idx[2]
     dist[gi, gj, gk] = 0.0
-    hf[0] = 0.0
-    hi[0] = (gi * ny + gj) * nz + gk
-    size = 1
-    w = np.empty(27)
-    for a in range(-1, 2):
-        for b in range(-1, 2):
-            for c in range(-1, 2):
-                w[(a + 1) * 9 + (b + 1) * 3 + (c + 1)] = cell * math.sqrt(a * a + b * b + c * c)
-    while size > 0:
-        d0 = hf[0]
-        idx = hi[0]
-        size -= 1
-        if size > 0:  # sift down the last element from the root
-            hf[0] = hf[size]
-            hi[0] = hi[size]
-            k = 0
-            while True:
-                left = 2 * k + 1
-                if left >= size:
-                    break
-                ch = left
-                if left + 1 < size and hf[left + 1] < hf[left]:
-                    ch = left + 1
-                if hf[k] <= hf[ch]:
-                    break
-                hf[k], hf[ch] = hf[ch], hf[k]
-                hi[k], hi[ch] = hi[ch], hi[k]
-                k = ch
+    queue[0] = (gi * ny + gj) * nz + gk
+    head = 0
+    tail = 1
+    while head < tail:
+        idx = queue[head]
+        head += 1
         i = idx // (ny * nz)
         j = (idx // nz) % ny
         k0 = idx % nz
-        if d0 > dist[i, j, k0]:
-            continue
+        nd = dist[i, j, k0] + cell
         for a in range(-1, 2):
             ia = i + a
             if ia < 0 or ia >= nx:
@@ -353,23 +341,45 @@ def guide_dijkstra(free, goal_idx, cell):
                     kc = k0 + c
                     if kc < 0 or kc >= nz or not free[ia, jb, kc]:
                         continue
-                    nd = d0 + w[(a + 1) * 9 + (b + 1) * 3 + (c + 1)]
-                    if nd < dist[ia, jb, kc]:
+                    if dist[ia, jb, kc] == np.inf:
                         dist[ia, jb, kc] = nd
-                        if size >= cap:
-                            continue  # cannot happen (each cell improves at most 26 times); stay safe
-                        q = size
-                        hf[q] = nd
-                        hi[q] = (ia * ny + jb) * nz + kc
-                        size += 1
-                        while q > 0:
-                            par = (q - 1) >> 1
-                            if hf[par] <= hf[q]:
-                                break
-                            hf[par], hf[q] = hf[q], hf[par]
-                            hi[par], hi[q] = hi[q], hi[par]
-                            q = par
+                        queue[tail] = (ia * ny + jb) * nz + kc
+                        tail += 1
     return dist
+
+
+@njit(cache=True)
+def _rekey_open_set(nf, hf, hi, cnt, guide, gprm, goal, rho, v_max, lam):
+    """Recompute f = g + lambda h with the guide for every live open entry and rebuild the heap."""
+    size = cnt[_C_HEAP]
+    m = 0
+    for e in range(size):
+        n = hi[e]
+        if hf[e] != nf[n, _N_F]:
+            continue  # stale entry
+        glen = _guide_length(guide, gprm, nf[n, 0], nf[n, 1], nf[n, 2])
+        h, _ = _heuristic(nf[n, 0], nf[n, 1], nf[n, 2], nf[n, 3], nf[n, 4], nf[n, 5], goal[0], goal[1], goal[2],
+                          rho, v_max, glen)
+        f = nf[n, _N_G] + lam * h
+        nf[n, _N_F] = f
+        hf[m] = f
+        hi[m] = n
+        m += 1
+    cnt[_C_HEAP] = m
+    for start in range(m // 2 - 1, -1, -1):  # heapify
+        k = start
+        while True:
+            left = 2 * k + 1
+            if left >= m:
+                break
+            c = left
+            if left + 1 < m and hf[left + 1] < hf[left]:
+                c = left + 1
+            if hf[k] <= hf[c]:
+                break
+            hf[k], hf[c] = hf[c], hf[k]
+            hi[k], hi[c] = hi[c], hi[k]
+            k = c
 
 
 @njit(cache=True)
@@ -788,23 +798,22 @@ class KinodynamicAstar:
         shot_T = np.zeros(1)
         budget_s = cfg.time_budget_ms / 1e3
         no_guide = (np.zeros((1, 1, 1)), np.zeros(5))
-        total = 0
         guided = cfg.guide_after_expansions <= 0
         phase_limit = cfg.max_expansions if guided else min(cfg.max_expansions, cfg.guide_after_expansions)
         guide = self._guide(esdf, goal, clearance) if guided else no_guide
+        self._start(p0, v0, goal, d_start, clearance, esdf, dims, guide)
         while True:
-            self._start(p0, v0, goal, d_start, clearance, esdf, dims, guide)
-            code, done = self._run(esdf, prm, dims, a0c, shot_coef, shot_T, phase_limit - total, guide, t_start, budget_s)
-            total += done
+            code, total = self._run(esdf, prm, dims, a0c, shot_coef, shot_T, phase_limit, guide, t_start, budget_s)
             if (code != _CONTINUE or guided or total >= cfg.max_expansions
                     or time.perf_counter() - t_start > budget_s):
                 break
-            # the straight-line heuristic is stuck in front of an obstacle: restart with the guide
+            # the straight-line heuristic is stuck in front of an obstacle: re-rank the open set with the guide
             guided = True
             phase_limit = cfg.max_expansions
             guide = self._guide(esdf, goal, clearance)
+            _rekey_open_set(self._nf, self._hf, self._hi, self._cnt, guide[0], guide[1], goal, cfg.time_weight,
+                            cfg.v_max, cfg.lambda_heuristic)
         cnt = self._cnt
-        cnt[_C_EXP] = total
         expanded = int(cnt[_C_EXP])
         if code == _GOAL:
             return self._result(int(cnt[_C_RESULT]), shot_coef, float(shot_T[0]), True, expanded, t_start,
@@ -885,9 +894,9 @@ class KinodynamicAstar:
         """Obstacle-aware distance-to-goal field on a coarse grid (cached per map, goal cell and clearance).
 
         Cells of ``guide_resolution`` whose centre has ESDF distance ``>= clearance - c sqrt(3)/2``
-        (the half diagonal: a cell with any admissible point in it stays free) are free; 26-connected
-        Dijkstra from the goal's cell gives the remaining length, minus one cell diagonal when used
-        as a bound. Returns ``(field, params [cell, x0, y0, z0, slack])``.
+        (the half diagonal: a cell with any admissible point in it stays free) are free; a 26-connected
+        breadth-first search from the goal's cell gives the remaining length (:func:`guide_distance`),
+        minus one cell diagonal when used as a bound. Returns ``(field, params [cell, x0, y0, z0, slack])``.
         """
         cfg = self.config
         c = cfg.guide_resolution
@@ -902,7 +911,7 @@ class KinodynamicAstar:
         centres = np.minimum(bmin + (idx + 0.5) * c, esdf.bounds_max)
         free = (esdf.distance(centres) >= clearance - c * math.sqrt(3) / 2).reshape(tuple(shape))
         free[tuple(gidx)] = True
-        field_ = guide_dijkstra(free, gidx, c)
+        field_ = guide_distance(free, gidx, c)
         guide = (field_, np.array([c, bmin[0], bmin[1], bmin[2], c * math.sqrt(3)]))
         self._guide_cache = (esdf, key, guide)
         return guide
