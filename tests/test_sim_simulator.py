@@ -212,3 +212,23 @@ def test_views_occupancy_and_moving_obstacles():
     assert len(ob) == 1 and abs(np.linalg.norm(ob[0].velocity) - 0.8) < 1e-12
     assert sim.start.p.tolist() == sim.scenario.start.position
     assert sim.summary()["done"] is False
+
+
+def test_collision_freezes_the_vehicle_where_it_hit():
+    from seal_sim.core.obstacles import signed_distance
+
+    sim = _sim("figure8", **{"wind.mean": [0, 0, 0], "wind.sigma2": 0.0,
+                             "obstacles.boxes": [{"min": [3.0, -1.0, 0.0], "max": [4.0, 1.0, 4.0]}]})
+    target = np.array([6.0, 0.0, 2.0])
+    while not sim.done:
+        sim.step(_track(sim, target, np.zeros(3), np.zeros(3)))
+    ev = sim.events[-1]
+    assert ev["type"] == "collision" and ev["details"]["obstacle"]["kind"] == "box"
+    p = sim.true_state.p
+    np.testing.assert_array_equal(ev["position"], p)  # frozen at the hit substep
+    d = signed_distance(p, sim.arrays)[0]
+    speed = ev["details"]["speed"]
+    assert sim.radius - speed * 0.002 - 1e-9 <= d < sim.radius  # within one 2 ms substep of first contact
+    for _ in range(10):
+        sim.step(Command(thrust=30.0))
+    np.testing.assert_array_equal(sim.true_state.p, p)

@@ -60,7 +60,8 @@ R_HIT_KIND, R_HIT_INDEX, R_HIT_T, R_HIT_DIST = 3, 4, 5, 6
 R_GROUND_MIN, R_CRASH_T, R_CRASH_SPEED = 7, 8, 9
 R_OOB_T, R_GOAL_T, R_GOAL_DIST = 10, 11, 12
 R_NONFINITE = 13  # 1.0: the step produced NaN/Inf and was undone
-NRES = 14
+R_HIT_POS = 14  # 3 slots: the vehicle centre at the first collision
+NRES = 17
 KIND_NONE, KIND_BOX, KIND_CYLINDER, KIND_MOVING, KIND_GROUND = 0, 1, 2, 3, 4
 KIND_NAMES = {KIND_BOX: "box", KIND_CYLINDER: "cylinder", KIND_MOVING: "moving_cylinder", KIND_GROUND: "ground"}
 
@@ -299,7 +300,7 @@ def clearance(px, py, pz, t, boxes, cyls, mov, wp, tmp):
 
 
 @njit(cache=True)
-def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, goal, goal_tol, res, work):
+def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, goal, goal_tol, res, work, stop_on_hit):
     """Advance the plant by dt [s] in nsub RK4 substeps and check the geometry after each substep.
 
     x (14,) state (in place); flags (2,) [landed, crashed] as 0.0/1.0 (in place); cmd (4,) [T N, p q r rad/s FLU];
@@ -311,7 +312,8 @@ def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, g
     radius above the ground while not landed and descending or moving sideways faster than
     land_speed_max: kind 4 "ground"), the minimum ground clearance, the
     crash time/speed, the first out-of-bounds time and the first goal-reached time (NaN: none).
-    work (6, 14) scratch.
+    work (6, 14) scratch. stop_on_hit > 0: end the tick at the substep of the first collision
+    (the state stays where it hit).
     """
     Tc = min(max(cmd[0], prm[_P_TMIN]), prm[_P_TMAX])
     wc = work[5, 0:3]
@@ -324,6 +326,7 @@ def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, g
     res[R_HIT_KIND], res[R_HIT_INDEX], res[R_HIT_T], res[R_HIT_DIST] = 0.0, -1.0, np.nan, np.nan
     res[R_GROUND_MIN], res[R_CRASH_T], res[R_CRASH_SPEED] = np.inf, np.nan, np.nan
     res[R_OOB_T], res[R_GOAL_T], res[R_GOAL_DIST] = np.nan, np.nan, np.inf
+    res[R_HIT_POS], res[R_HIT_POS + 1], res[R_HIT_POS + 2] = np.nan, np.nan, np.nan
     tmp = work[5, 4:8]
     for s in range(nsub):
         _rk4(x, Tc, wc, wind, h, prm, work[0], work[1], work[2], work[3], work[4])
@@ -364,6 +367,10 @@ def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, g
                 res[R_GOAL_DIST] = gd
             if gd <= goal_tol and math.isnan(res[R_GOAL_T]):
                 res[R_GOAL_T] = t
+        if res[R_HIT_KIND] != 0.0 and math.isnan(res[R_HIT_POS]):
+            res[R_HIT_POS], res[R_HIT_POS + 1], res[R_HIT_POS + 2] = px, py, pz
+            if stop_on_hit > 0.0:
+                break
 
 
 # layout of the single float buffer a Plant hands to the kernel (numba's dispatch costs
@@ -375,7 +382,8 @@ B_BOUNDS = B_AERO + 3
 B_GOAL = B_BOUNDS + 6
 B_T0, B_DT, B_NSUB, B_GOALTOL, B_HASBOUNDS = B_GOAL + 3, B_GOAL + 4, B_GOAL + 5, B_GOAL + 6, B_GOAL + 7
 B_FLAGS = B_GOAL + 8
-B_WORK = B_FLAGS + 2
+B_STOPHIT = B_FLAGS + 2
+B_WORK = B_STOPHIT + 1
 NBUF = B_WORK + 7 * NX
 
 
@@ -413,7 +421,7 @@ def tick_packed(buf, geo):
     res = buf[B_RES:B_RES + NRES]
     tick(x, flags, buf[B_CMD:B_CMD + 4], wind, buf[B_T0], buf[B_DT], int(buf[B_NSUB]), prm,
          boxes, cyls, mov, wp, buf[B_BOUNDS:B_BOUNDS + nbounds], buf[B_GOAL:B_GOAL + 3], buf[B_GOALTOL],
-         res, work[0:6])
+         res, work[0:6], buf[B_STOPHIT])
     total = 0.0
     for i in range(NX):
         total += x[i]
@@ -571,15 +579,16 @@ class Plant:
         self.step_checked(cmd, wind, dt)
 
     def step_checked(self, cmd: Command, wind, dt: float, geometry: np.ndarray = EMPTY_GEOMETRY,
-                     bounds=None, goal=None, goal_tol: float = -1.0) -> np.ndarray:
+                     bounds=None, goal=None, goal_tol: float = -1.0, stop_on_hit: bool = False) -> np.ndarray:
         """:meth:`step` plus the geometric checks of :func:`tick` after every substep.
 
         geometry: :func:`pack_geometry` of the obstacles; bounds (6,) [min xyz, max xyz] or None;
-        goal (3,) and goal_tol [m] or None. Returns the result vector
+        goal (3,) and goal_tol [m] or None; stop_on_hit: stay at the substep of the first
+        collision (the step still counts as dt). Returns the result vector
         (R_* slots; a view the next step overwrites)."""
         self._load(cmd, wind, dt)
         b = self._buf
-        b[B_T0], b[B_DT], b[B_NSUB] = self._t, dt, self.substeps(dt)
+        b[B_T0], b[B_DT], b[B_NSUB], b[B_STOPHIT] = self._t, dt, self.substeps(dt), 1.0 if stop_on_hit else 0.0
         if bounds is None:
             b[B_HASBOUNDS] = 0.0
         else:

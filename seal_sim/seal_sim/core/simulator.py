@@ -45,6 +45,7 @@ from .plant import (
     R_HIT_DIST,
     R_HIT_INDEX,
     R_HIT_KIND,
+    R_HIT_POS,
     R_HIT_T,
     R_MIN_DIST,
     R_OOB_T,
@@ -127,7 +128,8 @@ class Simulator:
             res = None
         else:
             goal = self._goals[self.goal_index] if self.goal_index < len(self._goals) else None
-            res = p.step_checked(cmd, self._wind_now, dt, self._geometry, self._bounds, goal, self.scenario.goal_tolerance)
+            res = p.step_checked(cmd, self._wind_now, dt, self._geometry, self._bounds, goal, self.scenario.goal_tolerance,
+                                 stop_on_hit=self.scenario.stop_on_collision)
         self.wind.step(dt)
         self.wind.velocity_into(p._x, self._wind_now)
         if res is not None:
@@ -149,32 +151,38 @@ class Simulator:
             self.min_distance = float(res[R_MIN_DIST])
         if res[R_GROUND_MIN] < self.min_ground_clearance:
             self.min_ground_clearance = float(res[R_GROUND_MIN])
-        hit = None
+        cands = []  # (t, type, details, position): applied in time order, nothing after the episode ends
         if res[R_HIT_KIND] > 0:
             kind, idx = int(res[R_HIT_KIND]), int(res[R_HIT_INDEX])
             o = {"kind": KIND_NAMES[kind], "index": idx}
             if kind == KIND_MOVING:
                 o["id"] = self.arrays.moving_ids[idx]
-            hit = (float(res[R_HIT_T]), {"obstacle": o, "distance": float(res[R_HIT_DIST]),
-                                         "speed": float(np.linalg.norm(x[3:6]))})
-        if not math.isnan(res[R_CRASH_T]) and (hit is None or res[R_CRASH_T] < hit[0]):
-            hit = (float(res[R_CRASH_T]), {"obstacle": {"kind": KIND_NAMES[KIND_GROUND], "index": -1},
-                                           "distance": 0.0, "impact_speed": float(res[R_CRASH_SPEED])})
-        if hit is not None and not self.done:
-            self._event("collision", hit[0], hit[1])
-            if sc.stop_on_collision:
-                self.done = True
-                self.frozen = True
-        if not math.isnan(res[R_GOAL_T]) and not self.done:
+            cands.append((float(res[R_HIT_T]), "collision", {"obstacle": o, "distance": float(res[R_HIT_DIST]),
+                                                             "speed": float(np.linalg.norm(x[3:6]))},
+                          res[R_HIT_POS:R_HIT_POS + 3].copy()))
+        if not math.isnan(res[R_CRASH_T]) and (not cands or res[R_CRASH_T] < cands[0][0]):
+            cands = [(float(res[R_CRASH_T]), "collision", {"obstacle": {"kind": KIND_NAMES[KIND_GROUND], "index": -1},
+                                                           "distance": 0.0, "impact_speed": float(res[R_CRASH_SPEED])}, None)]
+        if not math.isnan(res[R_GOAL_T]):
             i = self.goal_index
-            self._event("goal_reached", res[R_GOAL_T], {"index": i, "goal": self._goals[i].tolist(),
-                                                        "distance": float(res[R_GOAL_DIST])})
-            self.goal_index += 1
-            if self.goal_index >= len(self._goals) and sc.stop_at_goal:
+            cands.append((float(res[R_GOAL_T]), "goal_reached", {"index": i, "goal": self._goals[i].tolist(),
+                                                                "distance": float(res[R_GOAL_DIST])}, None))
+        if not math.isnan(res[R_OOB_T]):
+            cands.append((float(res[R_OOB_T]), "out_of_bounds",
+                          {"min": self._bounds[:3].tolist(), "max": self._bounds[3:].tolist()}, None))
+        for t, kind, details, pos in sorted(cands, key=lambda c: c[0]):
+            if self.done:
+                break
+            self._event(kind, t, details, pos)
+            if kind == "collision":
+                if sc.stop_on_collision:
+                    self.done = self.frozen = True
+            elif kind == "goal_reached":
+                self.goal_index += 1
+                if self.goal_index >= len(self._goals) and sc.stop_at_goal:
+                    self.done = True
+            else:
                 self.done = True
-        if not math.isnan(res[R_OOB_T]) and not self.done:
-            self._event("out_of_bounds", res[R_OOB_T], {"min": self._bounds[:3].tolist(), "max": self._bounds[3:].tolist()})
-            self.done = True
 
     # ------------------------------------------------------------------ views
     @property
