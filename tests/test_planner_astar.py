@@ -11,6 +11,7 @@ from seal_planner.core.kinodynamic_astar import (
     AstarConfig,
     KinodynamicAstar,
     acceleration_grid,
+    guide_distance,
     heuristic,
     quartic_real_roots,
     shot_coefficients,
@@ -272,3 +273,24 @@ def test_bad_input_raises_value_error(forests):
         astar.search([1, 1, 1], [0, 0, 0], [0, 0, 0], [2, 2, 2], forests[0], -1.0)
     with pytest.raises(ValueError, match="esdf"):
         astar.search([1, 1, 1], [0, 0, 0], [0, 0, 0], [2, 2, 2], None, CLEAR)
+
+
+def test_guide_distance_and_its_effect_on_a_u_trap():
+    free = np.ones((12, 8, 3), bool)
+    free[6, 0:7, :] = False  # a wall with a gap at j = 7
+    d = guide_distance(free, np.array([9, 2, 1]), 0.5)
+    assert d[9, 2, 1] == 0.0 and np.isinf(d[6, 3, 1])
+    # Chebyshev steps: around the wall end (j = 7) from (3, 2): 5 steps up-and-over, then 5 down
+    assert d[3, 2, 1] == pytest.approx(0.5 * 10)
+    assert d[3, 2, 1] > 0.5 * 6  # longer than the straight line (6 cells) through the wall
+    # the same U-trap query with and without the guide: the guide cuts the flooding of the U
+    esdf = wall_map(True)
+    start, goal = np.array([8.0, 6.0, 1.5]), np.array([14.0, 6.0, 1.5])
+    runs = {}
+    for after in (0, 10**9):
+        cfg = AstarConfig(time_budget_ms=math.inf, max_expansions=200000, guide_after_expansions=after)
+        res = KinodynamicAstar(cfg).search(start, [0, 0, 0], [0, 0, 0], goal, esdf, CLEAR)
+        assert res.reached_goal
+        assert_valid_path(res, esdf, start, [0, 0, 0], cfg)
+        runs[after] = res.expanded
+    assert runs[0] < 0.7 * runs[10**9], runs
