@@ -249,7 +249,8 @@ def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end
         "dropped_cmd_ticks": fr.dropped_ticks(monitor.cmd_times),
         "solve_ms_p99": fr.percentile(solve, 99),
         "events": monitor.events,
-        "nodes": {k: {"cpu_s": round(p.cpu_s, 3), "exit_code": p.exit_code, "died": k in died} for k, p in procs.items()},
+        "nodes": {k: {"cpu_s": round(p.cpu_s, 3), "exit_code": p.exit_code, "died": k in died, "pid": p.pid}
+                  for k, p in procs.items()},
         "messages": {k: v for k, v in (monitor.log.counts.items() if monitor.log else [])},
         "bad_messages": monitor.bad_messages,
     }

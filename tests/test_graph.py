@@ -1,0 +1,64 @@
+"""The real multi-process node graph (issue 8): a flight of the default scenario, and fault cases."""
+import os
+
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def _gone(pid) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.fixture
+def launch(ros_env, tmp_path):
+    import seal_launch
+
+    def go(**kw):
+        return seal_launch.run(scenario="default", out=str(tmp_path), quiet=True, **kw)
+
+    return go
+
+
+def test_default_scenario_flies_and_records(launch):
+    from mcap_log import read_log
+
+    s = launch(real_time_factor=1.0)
+    assert s["success"], s
+    assert s["reached_goal"] and not s["collision"]
+    for key in ("success", "reached_goal", "collision", "time_s", "min_clearance_m", "tracking_err_avg_m", "replans",
+                "dropped_cmd_ticks", "nodes", "solve_ms_p99"):
+        assert key in s
+    assert s["tracking_err_avg_m"] < 0.3
+    for name, n in s["nodes"].items():
+        assert n["exit_code"] == 0, (name, n)
+        assert _gone(n["pid"]), f"{name} survived the launcher"
+    topics = {}
+    for topic, _msg, _t in read_log(os.path.join(s["run_dir"], "flight.mcap")):
+        topics[topic] = topics.get(topic, 0) + 1
+    for t in ("/seal/odom", "/seal/cmd", "/seal/trajectory", "/seal/disturbance"):
+        assert topics.get(t, 0) > 0, (t, topics)
+    assert os.path.getsize(os.path.join(s["run_dir"], "flight.png")) > 10_000
+
+
+def test_planner_killed_mid_flight(launch):
+    s = launch(real_time_factor=1.0, kill_after={"planner": 3.0})
+    assert not s["success"] and "planner" in s["reason"]
+    assert s["nodes"]["planner"]["died"]
+    # the controller kept publishing after the planner died
+    assert s["nodes"]["controller"]["exit_code"] == 0
+    assert all(_gone(n["pid"]) for n in s["nodes"].values())
+
+
+def test_controller_killed_sim_hovers_and_run_fails(launch):
+    s = launch(real_time_factor=1.0, kill_after={"controller": 2.0})
+    assert not s["success"] and "controller" in s["reason"]
+    assert s["nodes"]["controller"]["died"]
+    assert s["nodes"]["sim"]["exit_code"] == 0
+    with open(os.path.join(s["run_dir"], "logs", "sim.log")) as f:
+        assert "command lost" in f.read()
+    assert all(_gone(n["pid"]) for n in s["nodes"].values())
