@@ -11,3 +11,4 @@
     publish_map: true        # false when a mapping stack publishes /seal/map/cloud
     publish_moving: true     # false when a tracker publishes /seal/obstacles
     publish_viz: true
+    publish_events: true     # goal_reached / collision / out_of_bounds / time_limit from /seal/odom on /seal/events

@@ -2,22 +2,28 @@
 
 Publishes ``/seal/map/cloud`` (transient-local, once), ``/seal/obstacles`` at ``obstacles_rate`` with
 the moving cylinders advanced on the node clock, and ``/seal/viz/obstacles`` markers; the same topics
-and QoS as sim_node, so the planner works unchanged. Time origin and switching parts off:
+and QoS as sim_node, so the planner works unchanged. With ``publish_events`` it also judges
+``/seal/odom`` against the known map (:class:`~seal_sim.core.px4_known_map.Referee`) and publishes
+the scenario events on ``/seal/events`` as sim_node does, so a launcher sees goals and collisions. Time origin and switching parts off:
 :mod:`seal_sim.core.px4_known_map`. Timers run on the node clock (``use_sim_time`` works).
 """
 from __future__ import annotations
 
+import json
+
 import rclpy
+from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from seal_msgs_py.params import declare_node_config, package_config
 from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from seal_msgs_py import convert, topics
 
 from . import markers
-from .core.px4_known_map import KnownMap, KnownMapConfig
+from .core.px4_known_map import KnownMap, KnownMapConfig, Referee
 
 
 class MapPublisherNode(Node):
@@ -29,6 +35,10 @@ class MapPublisherNode(Node):
         self.p_map = self.create_publisher(PointCloud2, topics.MAP_CLOUD, q(topics.LATCHED))
         self.p_obst = self.create_publisher(PointCloud2, topics.OBSTACLES, q(topics.SENSOR))
         self.p_viz = self.create_publisher(MarkerArray, topics.viz("obstacles"), q(topics.RELIABLE))
+        if c.publish_events:
+            self.referee = Referee(self.map, self.map.scenario.plant_params.vehicle.radius)
+            self.p_events = self.create_publisher(String, topics.EVENTS, q(topics.RELIABLE))
+            self.create_subscription(Odometry, topics.ODOM, self.on_odom, q(topics.SENSOR))
         self.t_origin = c.time_origin or None  # set from the first tick when 0 (node start)
         self.map_sent = False
         self.create_timer(1.0 / c.obstacles_rate, self.tick)
@@ -51,6 +61,17 @@ class MapPublisherNode(Node):
             self.map_sent = True
         if self.cfg.publish_moving:
             self.p_obst.publish(convert.obstacles_to_cloud(self.map.moving_at(t, self.t_origin), t))
+
+    def on_odom(self, msg: Odometry):
+        if self.t_origin is None:
+            return
+        try:
+            s = convert.odometry_to_state(msg)
+        except ValueError:
+            return
+        for ev in self.referee.update(s.p, s.t, self.t_origin):
+            self.p_events.publish(String(data=json.dumps(ev)))
+            self.get_logger().info(f"event {ev['type']} at t = {ev['t']:.2f} s: {json.dumps(ev['details'])}")
 
     def viz(self):
         if self.t_origin is None:

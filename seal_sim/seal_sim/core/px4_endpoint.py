@@ -174,6 +174,9 @@ class Px4Endpoint:
         self.link = link or MavlinkLink(cfg.url, cfg.system_id, cfg.component_id, allow_remote=cfg.allow_remote,
                                         signing_key=key, allow_unsigned=cfg.allow_unsigned)
         self.dt = 1.0 / cfg.rate_hz
+        #: [s] a starved process integrates everything it missed up to this much (keeps scenario time and the
+        #: moving obstacles in step with the wall clock); beyond it the time is skipped
+        self.max_catch_up = 5.0
         self.t = 0.0
         self._rx_t = 0.0
         self._state: State | None = None
@@ -287,8 +290,9 @@ class Px4Endpoint:
                 self.link.open()
             except OSError as e:
                 self.events.append(f"link open failed: {e}")
-        if now - self.t > 0.5:  # fell far behind (a starved or paused process): skip instead of spiralling
-            self.t = round(now - 0.5, 9)
+        if now - self.t > self.max_catch_up:  # paused (e.g. SIGSTOP): skip rather than replay it
+            self.events.append(f"fell {now - self.t:.1f} s behind real time: skipped")
+            self.t = round(now - self.max_catch_up, 9)
         self._state = None  # the plant may have been reset from outside
         self._rx_t = now  # messages read now arrived at some time <= now: stamp them with now
         for m in self.link.poll():
@@ -669,6 +673,7 @@ def make_endpoint(cfg: EndpointConfig, scenario: str = "", seed: int | None = No
     With a scenario the vehicle starts on the ground below the scenario's start position, with
     its heading, the scenario's wind/obstacles/events apply, and the local (EKF) origin is the
     scenario's world origin (HOME_POSITION x, y, z = the start), so telemetry is in the map's frame.
+    The scenario's ``time_limit`` is not applied (start-up and take-off are on the vehicle's clock).
     """
     from .plant import Plant, load_plant_params
 
@@ -678,7 +683,8 @@ def make_endpoint(cfg: EndpointConfig, scenario: str = "", seed: int | None = No
     from .scenario import load_scenario, scenario_path
     from .simulator import Simulator
 
-    sc = load_scenario(scenario_path(scenario))
+    # no time limit: a PX4 flight spends its start-up, arming and take-off on the clock (a launcher limits runs)
+    sc = load_scenario(scenario_path(scenario), overrides={"time_limit": 1e9})
     sim = Simulator(sc, seed=seed)
     ground = sc.plant_params.ground_z
     start = [float(sc.start.position[0]), float(sc.start.position[1]), float(ground)]

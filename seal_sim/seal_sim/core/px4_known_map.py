@@ -37,6 +37,7 @@ class KnownMapConfig:
     publish_map: bool = param(True, doc="publish the static map (off: a mapping stack provides it)")
     publish_moving: bool = param(True, doc="publish the moving obstacles (off: a tracker provides them)")
     publish_viz: bool = param(True, doc="obstacle markers on /seal/viz/obstacles")
+    publish_events: bool = param(True, doc="judge /seal/odom against the known map: events on /seal/events")
 
 
 class KnownMap:
@@ -60,3 +61,58 @@ class KnownMap:
     def moving_state(self, t: float, t_origin: float) -> np.ndarray:
         """(nm, 4) [x, y, vx, vy] of the moving cylinders at node time t (for markers)."""
         return obs.moving_state(self.arrays, t - t_origin)
+
+
+class Referee:
+    """Scenario events in bridge mode, judged from odometry against the known map (no simulator).
+
+    Same event dicts as :class:`seal_sim.core.simulator.Simulator` (``type``, ``t``, ``position``,
+    ``details``): ``goal_reached`` (goals in order, within ``goal_tolerance``), ``collision`` (centre
+    closer than the vehicle radius to a static or moving obstacle of the scenario; the ground is not
+    an obstacle here: PX4 takes off and lands on it), ``out_of_bounds``, ``time_limit`` (scenario time
+    ``t - t_origin``). Checked at each odometry sample (not between samples, unlike the simulator's
+    per-substep check): at 50 Hz and 2 m/s that is one check per 4 cm of flight.
+    """
+
+    def __init__(self, known: KnownMap, radius: float):
+        self.known, self.radius = known, float(radius)
+        self.goals = [np.asarray(g, float) for g in known.scenario.goals]
+        self.goal_index = 0
+        self.done = False
+        self.collided = False
+        self.min_clearance = np.inf
+
+    def update(self, p, t: float, t_origin: float) -> list[dict]:
+        """Events (possibly none) for the vehicle at p (3,) [m, world] at node time t [s]."""
+        if self.done:
+            return []
+        p = np.asarray(p, float)
+        sc, out = self.known.scenario, []
+
+        def ev(kind, details):
+            out.append({"type": kind, "t": round(float(t), 6), "position": [float(v) for v in p], "details": details})
+
+        d, kind, idx = obs.signed_distance(p, self.known.arrays, t - t_origin)
+        self.min_clearance = min(self.min_clearance, d - self.radius)
+        if d < self.radius and not self.collided:
+            o = {"kind": kind, "index": idx}
+            if kind == "moving_cylinder":
+                o["id"] = self.known.arrays.moving_ids[idx]
+            ev("collision", {"obstacle": o, "distance": float(d)})
+            self.collided = True
+            self.done = self.done or sc.stop_on_collision
+        if self.goal_index < len(self.goals):
+            g = self.goals[self.goal_index]
+            dist = float(np.linalg.norm(p - g))
+            if dist <= sc.goal_tolerance:
+                ev("goal_reached", {"index": self.goal_index, "goal": g.tolist(), "distance": dist})
+                self.goal_index += 1
+                self.done = self.done or (self.goal_index >= len(self.goals) and sc.stop_at_goal)
+        lo, hi = sc.bounds
+        if np.any(p < lo) or np.any(p > hi):
+            ev("out_of_bounds", {"min": lo.tolist(), "max": hi.tolist()})
+            self.done = True
+        if t - t_origin >= sc.time_limit and not self.done:
+            ev("time_limit", {"time_limit": sc.time_limit})
+            self.done = True
+        return out
