@@ -5,8 +5,10 @@ vehicle's position, runs the compiled plant tick (RK4 substeps at ``rate_hz``) w
 the geometry exactly after every substep, advances the turbulence, records events and
 returns the *measured* odometry (noise and latency from the plant parameters).
 
-Events (dicts with ``type``, ``t`` [s], ``position`` [m] and ``details``), each at the plant
-substep where it happened:
+Events (dicts with ``type``, ``t`` [s], ``position`` [m] and ``details``), each stamped with the
+plant substep where it happened (``position``: the centre at that substep for a collision, at
+the end of the tick otherwise); events of one tick are applied in time order and nothing is
+recorded after the episode ended:
 
 * ``collision``: distance from the vehicle centre to an obstacle surface below the vehicle
   radius (``details.obstacle = {"kind": "box"|"cylinder"|"moving_cylinder", "index", "id"}``,
