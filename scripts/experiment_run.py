@@ -1,0 +1,53 @@
+"""Fly one scenario headless (the node graph's cores in one process, faster than real time).
+
+``seal_experiment.py run SCENARIO [--planner seal|baseline] [--no-observer] [--seed N]
+[--plot FILE] [--json]`` — prints the outcome; with ``--json`` the last stdout line is
+``{"success", "collision", "reached_goal", "time_s", "min_clearance_m",
+"tracking_err_avg_m", "tracking_err_max_m", "frs_coverage", "replans", ...}``.
+The baseline planner is the same planner with the FRS off (fixed clearance), standing in
+for EGO-Planner-v2. See ``closed_loop.py`` for the loop, the latency model and the metric
+definitions.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+KEYS = ("success", "collision", "reached_goal", "time_s", "min_clearance_m", "tracking_err_avg_m", "tracking_err_max_m",
+        "frs_coverage", "replans", "planner", "observer", "plan_ms_p50", "plan_ms_p99", "real_time_factor", "wall_s",
+        "planner_message")
+
+
+def run(scenario: str = "default", planner: str = "seal", no_observer: bool = False, seed: int | None = None,
+        overrides: str | dict | None = None, plot: str | None = None) -> dict:
+    """Fly ``scenario``; ``overrides`` is a dict or a JSON string of scenario overrides."""
+    import closed_loop
+
+    if isinstance(overrides, str):
+        overrides = json.loads(overrides) if overrides else None
+    progress = lambda t, T: print(f"\r[run] t = {t:5.1f} / {T:.0f} s", end="", file=sys.stderr, flush=True)  # noqa: E731
+    r = closed_loop.fly(scenario, planner=planner, use_observer=not no_observer, seed=seed, overrides=overrides,
+                        keep_trace=bool(plot), progress=progress)
+    print(file=sys.stderr)
+    out = {k: r[k] for k in KEYS}
+    out["events"] = [{k: e[k] for k in ("type", "t") if k in e} for e in r["events"]]
+    if plot:
+        import flight_report
+
+        flight_report.plot_flight(plot, r["scenario"], list(zip(r["trace"]["t"], r["trace"]["p"])), r["trajectories"], {},
+                                  r["events"], title=f"{Path(str(scenario)).stem}: {planner}"
+                                  f"{' (no observer)' if no_observer else ''}: {'success' if r['success'] else 'FAILED'}")
+        out["plot"] = plot
+    return out
+
+
+def add_arguments(p):
+    p.add_argument("scenario", nargs="?", default="default", help="scenario file or shipped name")
+    p.add_argument("--planner", choices=("seal", "baseline"), default="seal")
+    p.add_argument("--no-observer", action="store_true", help="no disturbance estimate for planner and controller")
+    p.add_argument("--seed", type=int, default=None, help="run seed (default: the scenario's)")
+    p.add_argument("--overrides", default=None, help='JSON scenario overrides, e.g. \'{"wind.mean": [0, 5, 0]}\'')
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="save a plot of the flight")
