@@ -70,6 +70,30 @@ def plot_scene(scenario: str, path: str) -> str:
     return path
 
 
+def _numpy_reference_rtf(params, arrays, seconds: float, dt: float) -> float:
+    """Simulated s per wall s of the same tick written in numpy: RK4 with ``plant_rhs_numpy`` and
+    the reference distance to every obstacle after each substep (the path the kernel replaces)."""
+    from seal_sim.core.obstacles import signed_distance
+    from seal_sim.core.plant import plant_rhs_numpy
+
+    x = np.r_[0.0, 0.0, 1.5, 0.5, 0.2, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, params.vehicle.hover_thrust]
+    cmd, wind = np.array([params.vehicle.hover_thrust, 0.1, -0.1, 0.0]), np.array([0.0, 3.0, 0.0])
+    n_sub = max(1, int(np.ceil(dt * params.rate_hz - 1e-9)))
+    h = dt / n_sub
+    n = max(1, int(round(seconds / dt)))
+    t0 = time.perf_counter()
+    for k in range(n):
+        for s in range(n_sub):
+            k1 = plant_rhs_numpy(x, cmd, wind, params)
+            k2 = plant_rhs_numpy(x + 0.5 * h * k1, cmd, wind, params)
+            k3 = plant_rhs_numpy(x + 0.5 * h * k2, cmd, wind, params)
+            k4 = plant_rhs_numpy(x + h * k3, cmd, wind, params)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            x[6:10] /= np.linalg.norm(x[6:10])
+            signed_distance(x[0:3], arrays, k * dt + s * h)
+    return n * dt / (time.perf_counter() - t0)
+
+
 def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, cylinders: int = 60,
         dt: float = 0.01, plot: str = "", **_) -> dict:
     from seal_msgs_py.types import Command
@@ -113,6 +137,7 @@ def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, 
     for c in cmds:
         p.step_checked(c, wind, dt, geo, bounds)
     kernel = time.perf_counter() - t
+    numpy_rtf = _numpy_reference_rtf(sc.plant_params, a, min(seconds, 2.0), dt)
     n_obs = a.boxes.shape[0] + a.cylinders.shape[0] + a.moving.shape[0]
     extra = {"plot": plot_scene(scenario, plot)} if plot else {}
     return {**extra,
@@ -123,6 +148,8 @@ def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, 
         "us_per_tick": round(best / n_steps * 1e6, 2),
         "cpu_real_time_factor": round(seconds / max(best_cpu, 1e-9), 1),  # per CPU second of this process
         "kernel_real_time_factor": round(seconds / kernel, 1),
+        # the same tick with the plain numpy/Python reference implementations (why the compiled kernel)
+        "numpy_reference_real_time_factor": round(numpy_rtf, 2),
         "load_avg_1min": round(os.getloadavg()[0], 2),
         "n_obstacles": int(n_obs),
         "first_call_s": round(first_call, 3),
