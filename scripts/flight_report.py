@@ -49,6 +49,19 @@ def dropped_ticks(cmd_times) -> int:
     return int(np.sum(np.maximum(np.round(gaps / CMD_PERIOD_S) - 1, 0)))
 
 
+def odom_to_cmd_ms(odom_wall, cmd_wall) -> np.ndarray:
+    """For every command, wall time [ms] since the latest odometry message arrived (both seen by
+    the same third process): the odometry -> controller -> command pipeline latency, including
+    the wait for the controller's next timer tick."""
+    o = np.asarray(odom_wall, dtype=np.int64)
+    c = np.asarray(cmd_wall, dtype=np.int64)
+    if o.size == 0 or c.size == 0:
+        return np.zeros(0)
+    i = np.searchsorted(o, c, side="right") - 1
+    ok = i >= 0
+    return (c[ok] - o[i[ok]]) * 1e-6
+
+
 def event_of(events, kind):
     return [e for e in events if e.get("type") == kind]
 

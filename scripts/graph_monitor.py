@@ -38,6 +38,8 @@ class GraphMonitor(Node):
         self.odom: list[tuple[float, np.ndarray]] = []  # (t, p)
         self.trajectories: list = []  # seal_msgs_py Trajectory, in arrival order
         self.cmd_times: list[float] = []
+        self.odom_wall: list[int] = []  # receive times [ns, wall] of odometry and commands: pipeline latency
+        self.cmd_wall: list[int] = []
         self.planner_states: list[dict] = []
         self.diagnostics: list[dict] = []
         self.first_seen: dict[str, float] = {}
@@ -100,10 +102,12 @@ class GraphMonitor(Node):
         elif name == topics.ODOM:
             s = convert.odometry_to_state(msg)
             self.odom.append((s.t, s.p))
+            self.odom_wall.append(time.perf_counter_ns())
         elif name == topics.TRAJECTORY:
             self.trajectories.append(convert.msg_to_trajectory(msg))
         elif name == topics.CMD:
             self.cmd_times.append(convert.time_from_msg(msg.header.stamp))
+            self.cmd_wall.append(time.perf_counter_ns())
         elif name == topics.PLANNER_STATE:
             st = json.loads(msg.data)
             st.setdefault("t", t_sim)

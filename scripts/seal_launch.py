@@ -74,11 +74,14 @@ def _progress(msg: str, quiet: bool):
 
 def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool = False, record: bool = True,
         out: str = "runs", bridge: str | None = None, domain_id: int | None = None, respawn: bool = False,
-        startup_timeout: float = 90.0, quiet: bool = False, plot: bool = True, kill_after: dict | None = None) -> dict:
+        startup_timeout: float = 90.0, quiet: bool = False, plot: bool = True, kill_after: dict | None = None,
+        max_sim_time: float | None = None) -> dict:
     """Fly ``scenario`` through the node graph; returns the summary dict (also written to summary.json).
 
     kill_after: ``{"planner": 6.0}`` kills that node (SIGKILL) after so many simulated seconds
-    of flight — the fault-injection hook the graph tests use.
+    of flight — the fault-injection hook the graph tests use. max_sim_time: end the run after
+    so many simulated seconds of flight (the graph benchmark; the run then counts as failed
+    unless the goal was reached before).
     """
     import flight_report as fr
     from node_process import NodeProcess
@@ -116,6 +119,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     outcome, reason, died = "failed", "", []
     t_goal_sent = None
     wall0 = time.time()
+    wall_goal = None
     try:
         for p in procs.values():
             p.start()
@@ -141,6 +145,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         # ---- fly the goals in order
         goal_idx = 0
         t_goal_sent = monitor.sim_time()
+        wall_goal = time.time()
         last_send = 0.0
         reached = 0
         n_traj_at_goal = len(monitor.trajectories)
@@ -195,6 +200,9 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             if now > wall_limit:
                 reason = "wall-clock guard (simulation too slow)"
                 break
+            if max_sim_time is not None and monitor.sim_time() - t_goal_sent >= max_sim_time:
+                reason = f"max_sim_time {max_sim_time} s reached"
+                break
             if kill_after and died and now - wall0 > 0 and monitor.sim_time() - t_goal_sent > max(kill_after.values()) + 8.0:
                 reason = f"node(s) {died} died"
                 break
@@ -217,6 +225,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         reason += f"; node(s) {died} died"
     summary = summarize(monitor, sc, procs, outcome == "success", reason, t_goal_sent, t_end, died)
     summary["run_dir"] = str(run_dir)
+    if wall_goal is not None and summary["time_s"]:
+        summary["real_time_factor"] = summary["time_s"] / max(time.time() - wall_goal, 1e-9)
     summary["domain_id"] = domain_id
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if plot:
@@ -235,6 +245,8 @@ def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end
     import numpy as np
 
     errs = fr.tracking_errors(monitor.odom, monitor.trajectories)
+    lat = fr.odom_to_cmd_ms(monitor.odom_wall, monitor.cmd_wall)
+    plan_ms = [st["plan_ms"] for st in monitor.planner_states if st.get("plan_ms") is not None]
     solve = [float(d["solve_ms"]) for d in monitor.diagnostics if "solve_ms" in d]
     return {
         "success": bool(success),
@@ -248,6 +260,10 @@ def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end
         "replans": max(len(monitor.trajectories) - 1, 0),
         "dropped_cmd_ticks": fr.dropped_ticks(monitor.cmd_times),
         "solve_ms_p99": fr.percentile(solve, 99),
+        "odom_to_cmd_ms_p50": fr.percentile(lat, 50),
+        "odom_to_cmd_ms_p99": fr.percentile(lat, 99),
+        "cmd_count": len(monitor.cmd_times),
+        "planner_replan_ms_p50": fr.percentile(sorted(set(plan_ms)), 50),
         "events": monitor.events,
         "nodes": {k: {"cpu_s": round(p.cpu_s, 3), "exit_code": p.exit_code, "died": k in died, "pid": p.pid}
                   for k, p in procs.items()},

@@ -1,0 +1,49 @@
+"""Graph benchmark: the real multi-process node graph on the default scenario.
+
+Runs ``seal_launch.run`` (sim, observer, controller, planner as separate processes, the
+launcher's monitor recording nothing) for up to ``--duration`` simulated seconds of flight
+(it ends earlier when the goal is reached) and reports, as the last stdout line with
+``--json``: ``odom_to_cmd_ms_p50/p99`` (wall time from an odometry message's arrival to the
+next command's arrival, both seen by the monitor process), ``cmd_rate_hz`` (commands per
+simulated second), ``dropped_cmd_ticks`` (missing 10 ms ticks), ``planner_replan_ms_p50``
+(the planner's own plan time), ``real_time_factor`` (simulated / wall seconds of flight).
+Targets: 100 Hz with no dropped ticks at real-time factor 1, odom-to-command p99 <= 5 ms.
+"""
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def run(scenario: str = "default", duration: float = 20.0, real_time_factor: float = 1.0, quick: bool = False) -> dict:
+    import seal_launch
+
+    if quick:
+        duration = min(duration, 6.0)
+    with tempfile.TemporaryDirectory() as d:
+        s = seal_launch.run(scenario=scenario, real_time_factor=real_time_factor, headless=True, record=False, out=d,
+                            quiet=True, plot=False, max_sim_time=duration)
+    sim_s = s["time_s"] or 0.0
+    return {
+        "odom_to_cmd_ms_p50": s["odom_to_cmd_ms_p50"],
+        "odom_to_cmd_ms_p99": s["odom_to_cmd_ms_p99"],
+        "cmd_rate_hz": (s["cmd_count"] / sim_s) if sim_s > 0 else None,
+        "dropped_cmd_ticks": s["dropped_cmd_ticks"],
+        "planner_replan_ms_p50": s["planner_replan_ms_p50"],
+        "real_time_factor": s.get("real_time_factor"),
+        "sim_time_s": sim_s,
+        "flight_success": s["success"],
+        "reason": s["reason"],
+        "solve_ms_p99": s["solve_ms_p99"],
+        "nodes_cpu_s": {k: v["cpu_s"] for k, v in s["nodes"].items()},
+    }
+
+
+def add_arguments(p):
+    p.add_argument("--scenario", default="default")
+    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds of flight at most")
+    p.add_argument("--real-time-factor", type=float, default=1.0)
+    p.add_argument("--quick", action="store_true", help="6 s of flight")
