@@ -234,6 +234,7 @@ def _channel_shapes_into(Phi, dcols, bound, delta, epsilon, nodes, weights, Q, E
     for r in range(n):
         for c in range(3):
             unorm0 = max(unorm0, abs(U[r, c]))
+    xpow = np.ones(nn)
     k = 0
     while k < 80:
         k += 1
@@ -249,7 +250,8 @@ def _channel_shapes_into(Phi, dcols, bound, delta, epsilon, nodes, weights, Q, E
                 U[r, c] = work1[r, c]
                 unorm = max(unorm, abs(U[r, c]))
         for j in range(nn):
-            xk = nodes[j] ** k
+            xpow[j] *= nodes[j]  # nodes[j] ** k
+            xk = xpow[j]
             for r in range(n):
                 for c in range(3):
                     Y[j, r, c] += xk * U[r, c]
