@@ -15,8 +15,8 @@ Linearisation (DESIGN.md §7)
 
 Closed-loop surrogate of the NMPC: ``Phi^k = A^k + B^k K^k``
     ``K`` is the continuous-time LQR gain (``scipy.linalg.solve_continuous_are``) of the hover
-    linearisation with NMPC-like diagonal weights on position, velocity, Euler angles and the
-    input ``u = [T, phi_dot, theta_dot, psi_dot]`` (:class:`FrsConfig`). It is computed once;
+    linearisation with the NMPC's diagonal stage weights on position, velocity, Euler angles and
+    the input ``u = [T, phi_dot, theta_dot, psi_dot]`` (:class:`FrsConfig`). It is computed once;
     at a sample with yaw ``psi`` it is rotated, ``K^k = K_0 diag(Rz(psi), Rz(psi), I)^T``, which is
     the exact LQR gain of hover at that yaw (the hover model and the weights are invariant under
     a yaw rotation, hence equal x and y weights). ``A^k, B^k`` are the full linearisation at the
@@ -28,8 +28,8 @@ Per-channel sets (eq. 5, as resolved in DESIGN.md §7)
     (the solution of ``Phi X + X Phi^T = N_i - e^{-Phi delta} N_i e^{-Phi^T delta}``), and
     ``Q_i = X_i + epsilon delta^2 I``. ``D_i = e_{3+i} / m``, so ``N_i`` has rank one and
     ``X_i = delta b_bar_i^2 / m^2 int y y^T ds`` with ``y(s) = e^{-Phi s} e_{3+i}``: the integral is
-    evaluated by 6-point Gauss-Legendre quadrature (relative error < 1e-9 for ``|Phi delta|_1 <= 8`` on the planner's closed loops,
-    checked against a Van Loan block exponential in the tests), ``y`` by its Taylor series in
+    evaluated by 6-point Gauss-Legendre quadrature (relative error < 1e-8 for ``|Phi delta|_1 <= 8``
+    on the planner's closed loops, checked against a Van Loan block exponential in the tests), ``y`` by its Taylor series in
     ``s`` and ``e^{Phi delta}`` by a Taylor series with scaling and squaring, all in one ``@njit``
     kernel. A stiffer step (``|Phi delta|_1 > 8``: a long ``delta`` or aggressive weights) falls back
     to Van Loan's exact block exponential per channel (slower, 18 x 18). A channel with
@@ -43,6 +43,12 @@ Combination and propagation
     ``a = sqrt(tr Q1)``, ``b = sqrt(tr Q2)`` (eq. 7; an empty operand drops out).
     ``Q(0) = q0^2 I`` is the initial error (a ball of radius ``q0`` in the mixed units above).
     Sample ``k`` is at time ``k delta``, so ``radii[0]`` is the initial error only.
+
+What the wind does
+    The margin grows with the wind mainly through ``b_bar`` (the observer scales it with
+    ``|F_hat|``). At a fixed bound, ``F_hat`` still changes the set through the linearisation:
+    an updraft unloads the rotors (less thrust, slower position correction: a larger set), a
+    downdraft or a horizontal wind raises the thrust and shrinks it slightly (tested).
 
 Radius
     ``d_q^k = sqrt(lambda_max(Q_pp^k)) + r_ego`` [m] with ``Q_pp`` the position block (eq. 17 for a
