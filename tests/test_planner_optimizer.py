@@ -190,3 +190,21 @@ def test_benchmark_runs_headless(tmp_path):
                 "lbfgs_iters_p50", "objective_evals_p50", "min_clearance_m"):
         assert key in out and np.isfinite(out[key]), key
     assert out["plans"] == 3 and (tmp_path / "p.png").stat().st_size > 0
+
+
+def test_start_beyond_the_limits_is_accepted_but_never_exceeded():
+    """A start faster than v_max (a gust, a measured state) keeps its own speed as the limit."""
+    esdf = _pillar_map()
+    planner = Planner(load_planner_config(overrides={"time_budget": 2.0}), VEHICLE)
+    cfg = planner.config
+    start = _head([1.5, 0.0, 1.5], [3.6, 0.0, 0.0], [0.0, 4.5, 0.0])
+    res = planner.plan(start, [10.5, 0.0, 1.5], 0.0, esdf)
+    assert res.success, (res.status, res.message)
+    t = res.trajectory.sample_times(0.01)
+    v = np.linalg.norm(res.trajectory.velocity(t), axis=1)
+    a = np.linalg.norm(res.trajectory.acceleration(t), axis=1)
+    assert np.max(v) <= 3.6 * (1 + 1e-6) and np.max(a) <= 4.5 * (1 + 1e-6)
+    # away from the start the limits hold (with the check's tolerance)
+    late = t - t[0] > 1.5
+    assert np.max(v[late]) <= cfg.v_max * (1 + cfg.limit_tolerance)
+    assert np.max(a[late]) <= cfg.a_max * (1 + cfg.limit_tolerance)

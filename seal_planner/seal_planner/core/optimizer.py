@@ -23,8 +23,8 @@
    The radii reported (``PlanResult.frs_radii``) and checked are those of the last round.
 6. **Check** on a fine time grid (``check_dt``): ESDF distance ``>= d_q(t) + d_s - tol``,
    moving-obstacle clearance ``>= d_q(t) + d_c - tol`` (same capsule geometry and prediction
-   horizon as the cost), ``|v| <= (1 + limit_tolerance) v_max``, same for ``a``; ``d_q(t)`` is
-   interpolated between samples. A start that already violates a clearance relaxes that
+   horizon as the cost), ``|v| <= (1 + limit_tolerance) v_max``, same for ``a`` (or the start's
+   own speed/acceleration if that is larger); ``d_q(t)`` is interpolated between samples. A start that already violates a clearance relaxes that
    requirement to "never closer than at the start" (the vehicle centre never closer than
    ``r_ego`` in any case). On failure the problem is re-optimised up to ``max_retries`` times,
    warm-started, with the weight of the violated penalty (static, dynamic or feasibility)
@@ -180,9 +180,13 @@ class Planner:
             tf = time.perf_counter()
             clearance = self._hover_radius(dist, yaw_val) + cfg.d_s
             frs_ms += 1e3 * (time.perf_counter() - tf)
-        ar = self.astar.search(head[0], head[1], head[2], goal, esdf, clearance)
-        if not ar.success and ar.status in ("no_path", "budget_exhausted") and clearance > r_ego + cfg.d_s + 1e-9:
-            ar = self.astar.search(head[0], head[1], head[2], goal, esdf, r_ego + cfg.d_s)
+        try:
+            ar = self.astar.search(head[0], head[1], head[2], goal, esdf, clearance)
+            if not ar.success and ar.status in ("no_path", "budget_exhausted") and clearance > r_ego + cfg.d_s + 1e-9:
+                ar = self.astar.search(head[0], head[1], head[2], goal, esdf, r_ego + cfg.d_s)
+        except ValueError as e:  # the front end rejects malformed input up front
+            return PlanResult(None, "invalid_input", False, message=f"front end: {e}",
+                              total_ms=1e3 * (time.perf_counter() - t_start))
         astar_ms = 1e3 * (time.perf_counter() - t)
         if not ar.success or ar.positions.shape[0] < 1:
             return PlanResult(None, ar.status, False, message=f"front end: {ar.message}", astar_ms=astar_ms,
@@ -428,12 +432,16 @@ class Planner:
                 status = "dynamic_clearance_violated"
                 msg = (f"moving obstacle {mu}: clearance {dist[i]:.3f} m < required {req[i]:.3f} m "
                        f"at t0 + {rel[inside][i]:.2f} s")
-        vmax = float(np.max(np.linalg.norm(v, axis=1)))
-        amax = float(np.max(np.linalg.norm(a, axis=1)))
+        vn = np.linalg.norm(v, axis=1)
+        an = np.linalg.norm(a, axis=1)
+        vmax, amax = float(vn.max()), float(an.max())
+        # a start beyond a limit (a gust, a measured state) may keep its own value, never more
+        v_lim = max(cfg.v_max * (1 + cfg.limit_tolerance), vn[0] * (1 + 1e-6))
+        a_lim = max(cfg.a_max * (1 + cfg.limit_tolerance), an[0] * (1 + 1e-6))
         if status == "success":
-            if vmax > cfg.v_max * (1 + cfg.limit_tolerance):
-                status, msg = "limits_violated", f"speed {vmax:.2f} m/s > {cfg.v_max} m/s"
-            elif amax > cfg.a_max * (1 + cfg.limit_tolerance):
-                status, msg = "limits_violated", f"acceleration {amax:.2f} m/s^2 > {cfg.a_max} m/s^2"
+            if vmax > v_lim:
+                status, msg = "limits_violated", f"speed {vmax:.2f} m/s > {v_lim:.2f} m/s"
+            elif amax > a_lim:
+                status, msg = "limits_violated", f"acceleration {amax:.2f} m/s^2 > {a_lim:.2f} m/s^2"
         timing["check"] = timing.get("check", 0.0) + time.perf_counter() - tc
         return CheckReport(status == "success", status, msg, min_clear, min_margin, min_dyn, vmax, amax)
