@@ -1,0 +1,133 @@
+"""The full graph in bridge mode: planner + controller + observer + MAVLink bridge + map publisher fly the default
+scenario's goal through MAVLink to the PX4-like endpoint (which runs the scenario: wind zone, obstacles, moving
+column, collision checks). Take-off: the bridge's ~/takeoff (a climb trajectory straight to the NMPC: the planner
+does not plan from the ground), then the goal on /goal_pose. Pass: the endpoint's simulator reports success (goal
+reached, no collision) and the tracking error against the planned trajectories stays within the stated bound.
+"""
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+#: stated bounds on the position tracking error |odom - planned reference| while following the planner [m]
+MEAN_TRACKING_BOUND = 0.30
+MAX_TRACKING_BOUND = 1.00
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_graph_flies_the_default_scenario_through_mavlink(ros_env, tmp_path):
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
+    from seal_sim.core.scenario import load_scenario, scenario_path
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    from seal_msgs_py import convert, topics
+
+    sc = load_scenario(scenario_path("default"))
+    lo, hi = sc.bounds
+    py, port = sys.executable, free_port()
+    origin = time.time() + 3.0  # scenario time 0 for both the endpoint and the map publisher (moving column)
+    argv = {
+        "endpoint": [py, "-m", "seal_sim.px4_endpoint", "--scenario", "default", "--url", f"udpout:127.0.0.1:{port}",
+                     "--duration", "240", "--time-origin", str(origin)],
+        "bridge": [py, "-m", "seal_controller.mavlink_bridge_node", "--ros-args", "-p", f"url:=udpin:127.0.0.1:{port}",
+                   "-p", "takeoff_via:=trajectory", "-p", f"takeoff_altitude:={sc.start.position[2]}"],
+        "map": [py, "-m", "seal_sim.map_publisher_node", "--ros-args", "-p", f"time_origin:={origin}"],
+        "observer": [py, "-m", "seal_observer.observer_node"],
+        "controller": [py, "-m", "seal_controller.controller_node"],
+        "planner": [py, "-m", "seal_planner.planner_node", "--ros-args", "-p", f"map_min:={list(map(float, lo))}",
+                    "-p", f"map_max:={list(map(float, hi))}", "-p", "publish_viz:=false"],
+    }
+    logs = {k: open(tmp_path / f"{k}.log", "w+") for k in argv}
+    procs = {k: subprocess.Popen(a, env=ros_env, stdout=logs[k] if k != "endpoint" else subprocess.PIPE,
+                                 stderr=logs[k], text=True, start_new_session=True) for k, a in argv.items()}
+    rclpy.init()
+    node = rclpy.create_node("test_bridge_graph")
+    got = {"odom": [], "traj": [], "status": None, "planner": None}
+    q = convert.qos_profile
+    node.create_subscription(Odometry, topics.ODOM, lambda m: got["odom"].append(convert.odometry_to_state(m)),
+                             q(topics.SENSOR))
+    node.create_subscription(MultiDOFJointTrajectory, topics.TRAJECTORY,
+                             lambda m: got["traj"].append(convert.msg_to_trajectory(m)), q(topics.RELIABLE))
+    node.create_subscription(String, "/seal/bridge/status", lambda m: got.update(status=json.loads(m.data)),
+                             q(topics.RELIABLE))
+    node.create_subscription(String, topics.PLANNER_STATE, lambda m: got.update(planner=m.data), q(topics.RELIABLE))
+    goal_pub = node.create_publisher(PoseStamped, topics.GOAL, q(topics.RELIABLE))
+    cli = node.create_client(Trigger, "/mavlink_bridge/takeoff")
+
+    def spin_until(cond, timeout):
+        end = time.time() + timeout
+        while time.time() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            dead = [k for k, p in procs.items() if p.poll() is not None]
+            assert not dead, f"{dead} exited"
+            if cond():
+                return True
+        return False
+
+    ep_out = ""
+    try:
+        up = spin_until(lambda: got["status"] is not None and got["status"]["link"] == "ok" and got["planner"]
+                        and cli.service_is_ready() and got["odom"], 150)
+        assert up, f"graph not up: status {got['status']}, planner {got['planner']}"
+        fut = cli.call_async(Trigger.Request())
+        assert spin_until(fut.done, 10) and fut.result().success, fut.result()
+        assert spin_until(lambda: got["odom"][-1].p[2] > sc.start.position[2] - 0.2, 30), got["status"]
+        n_traj_before_goal = len(got["traj"])
+        t_goal = node.get_clock().now().nanoseconds * 1e-9
+        goal_pub.publish(convert.pose_stamped(sc.goals[0], t_goal))
+        g = np.asarray(sc.goals[0])
+        assert spin_until(lambda: np.linalg.norm(got["odom"][-1].p - g) < sc.goal_tolerance, sc.time_limit), \
+            (got["odom"][-1].p, got["planner"])
+        spin_until(lambda: False, 1.0)
+    finally:
+        for p in procs.values():
+            try:
+                os.killpg(p.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+        deadline = time.time() + 15
+        for p in procs.values():
+            try:
+                p.wait(max(0.1, deadline - time.time()))
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+        ep_out = procs["endpoint"].stdout.read()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        for f in logs.values():
+            f.close()
+    final = json.loads(ep_out.strip().splitlines()[-1])
+    scen = final["scenario"]
+    assert scen["success"] and not [e for e in scen["events"] if e["type"] == "collision"], scen
+    # tracking error against the planner's trajectories (each valid from its stamp until the next one)
+    plans = got["traj"][n_traj_before_goal:]
+    assert plans, "the planner published no trajectory for the goal"
+    starts = np.array([tr.t0 for tr in plans])
+    errs = []
+    for s in got["odom"]:
+        k = np.searchsorted(starts, s.t, side="right") - 1
+        if k >= 0 and s.t <= plans[k].t_end and s.t >= t_goal:
+            errs.append(np.linalg.norm(s.p - plans[k].position(s.t)))
+    errs = np.asarray(errs)
+    print(f"bridge graph: goal in {scen['events'][-1]['t']:.1f} s scenario time, min clearance "
+          f"{scen['min_clearance']:.2f} m, tracking error mean {errs.mean():.3f} m, max {errs.max():.3f} m, n {errs.size}")
+    assert errs.size > 100
+    assert errs.mean() < MEAN_TRACKING_BOUND and errs.max() < MAX_TRACKING_BOUND, (errs.mean(), errs.max())
