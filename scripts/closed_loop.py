@@ -39,7 +39,6 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     from seal_controller.core.nmpc import Nmpc, load_nmpc_config
     from seal_msgs_py.params import config_from_dict, to_dict
     from seal_msgs_py.types import Trajectory
-    from seal_msgs_py.vehicle import load_vehicle
     from seal_observer.core.config import load_observer_config
     from seal_observer.core.gpio import Gpio
     from seal_planner.core.config import load_planner_config
@@ -53,7 +52,7 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
         raise ValueError(f"planner must be 'seal' or 'baseline', got {planner!r}")
     sc = load_scenario(scenario, overrides=overrides)
     sim = Simulator(sc, seed=seed)
-    vehicle = load_vehicle(sc.vehicle or None) if getattr(sc, "vehicle", "") else load_vehicle()
+    vehicle = sc.plant_params.vehicle  # the scenario's vehicle file (nominal parameters of the flight stack)
     pcfg = load_planner_config()
     if planner == "baseline":
         pcfg = config_from_dict(type(pcfg), {**to_dict(pcfg), "frs": False})

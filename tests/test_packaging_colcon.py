@@ -54,7 +54,7 @@ def test_colcon_build_and_every_executable_starts(workspace, ros_env):
                                                      stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert procs, "no executables declared"
     try:
-        deadline = time.time() + 8.0
+        deadline = time.time() + 25.0  # imports alone take seconds on a loaded 2-core machine
         while time.time() < deadline and any(p.poll() is None for p in procs.values()):
             time.sleep(0.2)
         for p in procs.values():

@@ -54,6 +54,11 @@ EVENTS = "/seal/events"
 PLANNER_STATE = "/seal/planner/state"
 DIAGNOSTICS = "/diagnostics"
 VIZ_PREFIX = "/seal/viz/"
+# simulator ground truth (for logs and tests; a real vehicle has none of these)
+SIM_ODOM_TRUE = "/seal/sim/odom_true"
+SIM_WIND = "/seal/sim/wind"
+SIM_DISTURBANCE_TRUE = "/seal/sim/disturbance_true"
+SIM_RESET = "/seal/sim/reset"  # std_srvs/Trigger service
 
 
 def viz(name: str) -> str:
