@@ -139,6 +139,10 @@ def test_state_input_yaw_and_failures():
     assert planner.plan(_head([np.nan, 0, 1.5]), [10.5, 0, 1.5], 0.0, esdf).status == "invalid_input"
     assert planner.plan(_head([1.5, 0, 1.5]), [10.5, 0], 0.0, esdf).status == "invalid_input"
     assert planner.plan(_head([1.5, 0, 1.5]), [10.5, 0, 1.5], 0.0, None).status == "invalid_input"
+    nan_ob = Obstacle(position=[5.0, 1.0, np.nan], velocity=[0, 0, 0])
+    assert planner.plan(_head([1.5, 0, 1.5]), [10.5, 0, 1.5], 0.0, esdf, [nan_ob]).status == "invalid_input"
+    assert planner.plan(_head([1.5, 0, 1.5]), [10.5, 0, 1.5], 0.0, esdf, [], "wind").status == "invalid_input"
+    assert planner.plan(_head([1.5, 0, 1.5]), [10.5, 0, 1.5], math.inf, esdf).status == "invalid_input"
     # front-end failures come back with A*'s status, no trajectory
     r = planner.plan(_head([6.0, 0.25, 1.5]), [10.5, 0, 1.5], 0.0, esdf)
     assert r.status == "start_in_collision" and not r.success and r.trajectory is None
