@@ -118,6 +118,13 @@ def test_bridge_node_takes_off_through_mavlink_with_ros_topics(ros_env, rclpy_no
         rate = (got["status"]["counters"]["setpoints"] - n1) / (time.time() - t1)
         assert rate > 15.0, rate
         assert got["n_odom"] > 50 and np.all(np.isfinite(got["odom"].v))
+        land = node.create_client(Trigger, "/mavlink_bridge/land")
+        assert land.wait_for_service(timeout_sec=5)
+        fut = land.call_async(Trigger.Request())
+        assert spin_until(node, fut.done, 10) and fut.result().success, fut.result()
+        assert spin_until(node, lambda: got["status"]["mode"] == "AUTO.LAND", 5), got["status"]
+        assert spin_until(node, lambda: not got["status"]["armed"], 25), got["status"]  # landed, auto-disarmed
+        assert got["odom"].p[2] < z0 + 0.1 and got["status"]["landed_state"] == "on_ground"
     except AssertionError as e:
         _stop(br)
         _stop(ep, signal.SIGTERM)

@@ -262,3 +262,28 @@ def test_mavsdk_connects_sees_healthy_arms_offboard_rates_and_climbs(tmp_path):
     assert out["z0"] > -0.1 and out["z1"] < out["z0"] - 1.0 and out["in_air"], out  # NED: climbing = more negative
     final = json.loads(ep_out.strip().splitlines()[-1])
     assert final["counters"]["setpoints"] > 20 and "Armed by external command" in ep_err
+
+
+# --------------------------------------------------------------------------- bridge-mode known map
+def test_known_map_referee_reports_goal_collision_and_bounds_like_the_simulator():
+    from seal_sim.core.px4_known_map import KnownMap, KnownMapConfig, Referee
+
+    km = KnownMap(KnownMapConfig())
+    sc = km.scenario
+    r = Referee(km, 0.25)
+    origin = 1000.0
+    assert r.update(sc.start.position, origin + 1.0, origin) == []
+    col = km.moving_at(origin + 5.0, origin)[0]  # fly into the moving column where it is at scenario t = 5 s
+    evs = r.update(col.position, origin + 5.0, origin)
+    assert [e["type"] for e in evs] == ["collision"] and evs[0]["details"]["obstacle"]["id"] == col.id
+    assert r.done == sc.stop_on_collision
+    r2 = Referee(km, 0.25)
+    g = np.asarray(sc.goals[0])
+    evs = r2.update(g + [0.3, 0.0, 0.0], origin + 12.0, origin)
+    assert [e["type"] for e in evs] == ["goal_reached"] and evs[0]["details"]["index"] == 0
+    assert set(evs[0]) == {"type", "t", "position", "details"} and r2.done
+    r3 = Referee(km, 0.25)
+    lo, _ = sc.bounds
+    assert [e["type"] for e in r3.update(lo - 1.0, origin + 2.0, origin)] == ["out_of_bounds"]
+    r4 = Referee(km, 0.25)
+    assert [e["type"] for e in r4.update(sc.start.position, origin + sc.time_limit + 0.1, origin)] == ["time_limit"]
