@@ -399,3 +399,22 @@ def test_auto_arm_once_commands_flow(rig_factory):
     assert r.run(6.0, lambda: r.br.phase == "offboard" and r.ep.armed), r.text()
     assert "auto_arm" in r.text()
     assert r.run(6.0, lambda: r.ep.plant.state.p[2] > 0.9)
+
+
+def test_transport_error_closes_the_link_and_it_is_reopened(rig_factory):
+    r = rig_factory(br_over={"reconnect_period": 0.5})
+    assert r.run(2.0, lambda: r.br.link_ok)
+
+    class Broken:  # a transport whose reads fail, like an unplugged USB serial port
+        def recv(self, n):
+            raise OSError(5, "Input/output error")
+
+        def close(self):
+            pass
+
+    r.br.link.conn.close()
+    r.br.link.conn = Broken()
+    r.run(0.05)
+    assert not r.br.link.is_open and "transport error" in r.text()
+    assert r.run(2.0, lambda: r.br.link.is_open) and "link open" in r.text().split("transport error")[-1]
+    assert r.run(3.0, lambda: r.br.link_ok and r.br.status(r.t)["heartbeat_age"] < 1.5)

@@ -361,7 +361,8 @@ class MavlinkBridge:
                     self.counters["invalid"] += 1
                     self.last_error = f"{m.get_type()}: {e}"
             if not self.link.is_open:
-                self._event(f"transport error, reconnecting: {self.link.last_error}")
+                self._next_open = now + self.cfg.reconnect_period
+                self._event(f"transport error, reconnecting in {self.cfg.reconnect_period:.1f} s: {self.link.last_error}")
         self._supervise(now)
         if (self.cfg.auto_arm and not self._auto_armed and self.link_ok and self.phase == "idle"
                 and now - self.cmd_rx <= self.cfg.cmd_timeout and self.prearm_ok is not False):
