@@ -16,6 +16,8 @@ Search space
     dip by at most ``sqrt(3) check_step / 2`` between two such samples); end points are checked.
     Nodes are merged by position cell (``resolution`` m, a coarse hash of the state): a cell
     keeps the cheapest arrival; children in the parent's cell are dropped (as in Fast-Planner).
+    Merging makes the search incomplete in tight gaps, so when the open set runs dry it is
+    repeated once with cells of half the size (within the same budgets) before ``no_path``.
 
 Cost and heuristic
     ``g = sum (|a|^2 + rho) tau`` (control energy plus ``rho`` times duration, ``rho = time_weight``).
@@ -92,7 +94,7 @@ class AstarConfig:
     a_max: float = param(6.0, unit="m/s^2", gt=0.0, doc="acceleration limit |a| (inputs and shot)")
     primitive_durations: list[float] = param([1.0, 0.5], unit="s", gt=0.0, doc="durations of the motion primitives")
     acceleration_samples: int = param(5, lo=2, hi=11, doc="acceleration levels per axis in [-a_max, a_max]")
-    resolution: float = param(0.25, unit="m", gt=0.0, doc="position cell of the node hash")
+    resolution: float = param(0.35, unit="m", gt=0.0, doc="position cell of the node hash")
     time_weight: float = param(10.0, unit="m^2/s^4", gt=0.0, doc="rho: weight of time against |a|^2 in g and h")
     lambda_heuristic: float = param(5.0, unit="", gt=0.0, doc="heuristic weight (> 1: greedier, faster)")
     shot_distance: float = param(8.0, unit="m", lo=0.0, allow_inf=True,
@@ -792,27 +794,40 @@ class KinodynamicAstar:
         prm[_P_START:_P_START + 3] = p0
         prm[_P_BMIN:_P_BMIN + 3] = esdf.bounds_min
         prm[_P_BMAX:_P_BMAX + 3] = esdf.bounds_max
-        dims = (np.ceil((esdf.bounds_max - esdf.bounds_min) / cfg.resolution).astype(np.int64) + 1)
 
         shot_coef = np.zeros((4, 3))
         shot_T = np.zeros(1)
         budget_s = cfg.time_budget_ms / 1e3
         no_guide = (np.zeros((1, 1, 1)), np.zeros(5))
-        guided = cfg.guide_after_expansions <= 0
-        phase_limit = cfg.max_expansions if guided else min(cfg.max_expansions, cfg.guide_after_expansions)
-        guide = self._guide(esdf, goal, clearance) if guided else no_guide
-        self._start(p0, v0, goal, d_start, clearance, esdf, dims, guide)
-        while True:
-            code, total = self._run(esdf, prm, dims, a0c, shot_coef, shot_T, phase_limit, guide, t_start, budget_s)
-            if (code != _CONTINUE or guided or total >= cfg.max_expansions
+        resolution = cfg.resolution
+        done_before = 0
+        for attempt in range(2):
+            prm[_P_RES] = resolution
+            dims = (np.ceil((esdf.bounds_max - esdf.bounds_min) / resolution).astype(np.int64) + 1)
+            guided = cfg.guide_after_expansions <= 0
+            phase_limit = cfg.max_expansions - done_before
+            phase_limit = phase_limit if guided else min(phase_limit, cfg.guide_after_expansions)
+            guide = self._guide(esdf, goal, clearance) if guided else no_guide
+            self._start(p0, v0, goal, d_start, clearance, esdf, dims, guide, resolution)
+            while True:
+                code, total = self._run(esdf, prm, dims, a0c, shot_coef, shot_T, phase_limit, guide, t_start, budget_s)
+                if (code != _CONTINUE or guided or total + done_before >= cfg.max_expansions
+                        or time.perf_counter() - t_start > budget_s):
+                    break
+                # the straight-line heuristic is stuck in front of an obstacle: re-rank the open set with the guide
+                guided = True
+                phase_limit = cfg.max_expansions - done_before
+                guide = self._guide(esdf, goal, clearance)
+                _rekey_open_set(self._nf, self._hf, self._hi, self._cnt, guide[0], guide[1], goal, cfg.time_weight,
+                                cfg.v_max, cfg.lambda_heuristic)
+            done_before += int(self._cnt[_C_EXP])
+            # the open set ran dry: the position hash may have merged away the way through a tight
+            # gap; search once more with cells of half the size while the budgets last
+            if (code != _EMPTY or attempt == 1 or done_before >= cfg.max_expansions
                     or time.perf_counter() - t_start > budget_s):
                 break
-            # the straight-line heuristic is stuck in front of an obstacle: re-rank the open set with the guide
-            guided = True
-            phase_limit = cfg.max_expansions
-            guide = self._guide(esdf, goal, clearance)
-            _rekey_open_set(self._nf, self._hf, self._hi, self._cnt, guide[0], guide[1], goal, cfg.time_weight,
-                            cfg.v_max, cfg.lambda_heuristic)
+            resolution *= 0.5
+        self._cnt[_C_EXP] = done_before
         cnt = self._cnt
         expanded = int(cnt[_C_EXP])
         if code == _GOAL:
@@ -847,7 +862,7 @@ class KinodynamicAstar:
             self.config = saved
             self._guide_cache = None
 
-    def _start(self, p0, v0, goal, d_start, clearance, esdf, dims, guide):
+    def _start(self, p0, v0, goal, d_start, clearance, esdf, dims, guide, resolution):
         """Reset the storage and put the start node in the open set."""
         cfg = self.config
         self._stamp += 1
@@ -863,7 +878,7 @@ class KinodynamicAstar:
         nf[0, _N_F] = cfg.lambda_heuristic * h0
         nf[0, _N_FLOOR] = min(clearance, d_start)
         prm = np.zeros(_P_N)
-        prm[_P_RES] = cfg.resolution
+        prm[_P_RES] = resolution
         prm[_P_BMIN:_P_BMIN + 3] = esdf.bounds_min
         key0 = _cell_key(p0[0], p0[1], p0[2], prm, dims)
         ni[0] = (-1, 0, key0)
