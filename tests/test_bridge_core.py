@@ -418,3 +418,16 @@ def test_transport_error_closes_the_link_and_it_is_reopened(rig_factory):
     assert not r.br.link.is_open and "transport error" in r.text()
     assert r.run(2.0, lambda: r.br.link.is_open) and "link open" in r.text().split("transport error")[-1]
     assert r.run(3.0, lambda: r.br.link_ok and r.br.status(r.t)["heartbeat_age"] < 1.5)
+
+
+def test_takeoff_check_never_disarms_without_a_landed_state(rig_factory):
+    """A vehicle that sends no EXTENDED_SYS_STATE: the bridge cannot tell ground from air, so it must not disarm."""
+    r = rig_factory(br_over={"takeoff_timeout": 1.0})
+    send = r.ep._send
+    r.ep._send = lambda name, snap=None: None if name == "extended_sys_state" else send(name, snap)
+    assert r.run(2.0, lambda: r.br.link_ok)
+    assert r.br.landed_state == 0
+    r.br.request_takeoff(r.t)
+    assert r.run(8.0, lambda: r.br.phase == "offboard")
+    r.run(3.0)
+    assert r.ep.armed and "take-off check skipped" in r.text() and "disarming" not in r.text()

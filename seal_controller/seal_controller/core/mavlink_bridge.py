@@ -588,13 +588,16 @@ class MavlinkBridge:
             elif self.phase == "safe_mode" and not self.armed:
                 self.phase = "idle"
         if self.takeoff_t is not None:
-            if self.landed_state not in (0, 1):
+            if self.landed_state not in (M.MAV_LANDED_STATE_UNDEFINED, M.MAV_LANDED_STATE_ON_GROUND):
+                self.takeoff_t = None  # airborne
+            elif now - self.takeoff_t > self.cfg.takeoff_timeout:
                 self.takeoff_t = None
-            elif now - self.takeoff_t > self.cfg.takeoff_timeout and self.armed:
-                self.takeoff_t = None
-                self._event(f"take-off did not start within {self.cfg.takeoff_timeout:.1f} s "
-                            "(is the controller publishing /seal/cmd?): disarming")
-                self.request_disarm(now)
+                if self.landed_state == M.MAV_LANDED_STATE_UNDEFINED:  # never disarm on a guess
+                    self._event("take-off check skipped: the vehicle reports no landed state (EXTENDED_SYS_STATE)")
+                elif self.armed:
+                    self._event(f"take-off did not start within {self.cfg.takeoff_timeout:.1f} s "
+                                "(is the controller publishing /seal/cmd?): disarming")
+                    self.request_disarm(now)
 
     def _on_done(self, p: _Pending, now: float) -> None:
         if p.name in ("offboard switch", "offboard"):
