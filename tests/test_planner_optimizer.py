@@ -212,3 +212,27 @@ def test_start_beyond_the_limits_is_accepted_but_never_exceeded():
     late = t - t[0] > 1.5
     assert np.max(v[late]) <= cfg.v_max * (1 + cfg.limit_tolerance)
     assert np.max(a[late]) <= cfg.a_max * (1 + cfg.limit_tolerance)
+
+
+def test_frs_rounds_and_budget():
+    """Radii recomputed on the optimised trajectory trigger a second round only if they moved
+    by more than frs_tolerance; the wall-clock budget stops L-BFGS."""
+    esdf = _pillar_map()
+    big = Disturbance(force=[0.0, 2.5, 0.0], bound=[1.5, 2.5, 0.5])
+    start, goal = _head([1.5, 0.0, 1.5]), np.array([10.5, 0.0, 1.5])
+    rounds = {}
+    for tol in (1e-9, 10.0):
+        p = Planner(load_planner_config(overrides={"time_budget": 2.0, "frs_tolerance": tol}), VEHICLE)
+        r = p.plan(start, goal, 0.0, esdf, [], big)
+        assert r.success, (r.status, r.message)
+        rounds[tol] = r.rounds
+        # the reported radii are the FRS of the trajectory they were computed on: recompute them
+        # on the result and compare (within the tolerance when no second round ran)
+        tr = r.trajectory
+        tk = tr.t0 + 0.1 * np.arange(r.frs_radii.size)
+        again = p.frs.radii(tr.derivative(tk, 1), tr.derivative(tk, 2), tr.derivative(tk, 3), np.zeros(tk.size), big)
+        assert np.all(np.abs(again - r.frs_radii) < 0.1)
+    assert rounds[1e-9] == 2 and rounds[10.0] == 1
+    fast = Planner(load_planner_config(overrides={"time_budget": 1e-5, "max_retries": 0}), VEHICLE)
+    r = fast.plan(start, goal, 0.0, esdf, [], big)
+    assert r.lbfgs_status == "LBFGS_TIMEOUT" and r.iterations <= 2
