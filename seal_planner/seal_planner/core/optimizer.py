@@ -126,6 +126,7 @@ class Planner:
         self.vehicle = vehicle or load_vehicle()
         self.astar = KinodynamicAstar(self.config.astar)
         self.frs = ReachableSet(self.config.frs_config(), self.vehicle)
+        self._hover_cache: dict = {}
         self._warm_up()
 
     def _warm_up(self):
@@ -201,8 +202,8 @@ class Planner:
                            check_ms=res.check_ms, total_ms=res.total_ms)
         return res
 
-    def optimize_path(self, head, path, path_times, t0: float, esdf: Esdf | None, obstacles, disturbance: Disturbance,
-                      yaw: float = 0.0) -> PlanResult:
+    def optimize_path(self, head, path, path_times, t0: float, esdf: Esdf | None, obstacles=(),
+                      disturbance: Disturbance | None = None, yaw: float = 0.0) -> PlanResult:
         """The back end alone: seed from a path (N, 3) [m] with times (N,) [s from the start].
 
         head (3, 3) start p, v, a; obstacles: list of ``Obstacle`` or the packed arrays of
@@ -211,6 +212,7 @@ class Planner:
         t_start = time.perf_counter()
         cfg = self.config
         head = np.asarray(head, float).reshape(3, 3)
+        disturbance = self._parse_disturbance(disturbance)
         if not isinstance(obstacles, tuple) or len(obstacles) != 2 or not isinstance(obstacles[0], np.ndarray):
             obstacles = self._obstacle_arrays(obstacles, t0)
         q0, T0 = self._seed(head, np.asarray(path, float).reshape(-1, 3), np.asarray(path_times, float).reshape(-1))
@@ -316,7 +318,7 @@ class Planner:
         """
         key = (tuple(np.round(dist.force / 0.02).astype(int)), tuple(np.round(dist.bound / 0.02).astype(int)),
                int(round(yaw / 0.05)))
-        cache = self.__dict__.setdefault("_hover_cache", {})
+        cache = self._hover_cache
         if key not in cache:
             if len(cache) > 256:
                 cache.clear()
