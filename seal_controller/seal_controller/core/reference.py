@@ -114,11 +114,13 @@ class HorizonReference:
                 self._t_grid, self._traj = t, traj
                 self._f_grid = None if dist is None else dist.force.copy()
                 self.recomputed += 1
-            s = (times - self._t_grid) / self.h
-            i0 = np.minimum(s.astype(np.int64), self.M - 1)
-            fr = (s - i0)[:, None]
+            # nodes are 5 grid steps apart, so every node has the same fractional grid offset: slices, no gather
+            s0 = (t - self._t_grid) / self.h
+            i0 = min(int(s0), self.M - 1 - 5 * self.N)
+            fr = s0 - i0
             G = self._grid
-            val = G[i0] * (1.0 - fr) + G[i0 + 1] * fr
+            stop = i0 + 5 * self.N + 1
+            val = G[i0:stop:5] * (1.0 - fr) + G[i0 + 1:stop + 1:5] * fr
             self.xref[:, 0:6] = val[:, 0:6]
             euler, u = val[:, 6:9], val[:, 9:13]
         self.xref[:, 6:9] = euler
