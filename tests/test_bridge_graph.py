@@ -57,8 +57,13 @@ def test_graph_flies_the_default_scenario_through_mavlink(ros_env, tmp_path):
     logs = {k: open(tmp_path / f"{k}.log", "w+") for k in argv}
     procs = {k: subprocess.Popen(a, env=ros_env, stdout=logs[k] if k != "endpoint" else subprocess.PIPE,
                                  stderr=logs[k], text=True, start_new_session=True) for k, a in argv.items()}
-    rclpy.init()
-    node = rclpy.create_node("test_bridge_graph")
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx = rclpy.Context()  # a private context: the test's ROS_DOMAIN_ID, whatever other tests did
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("test_bridge_graph", context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
     got = {"odom": [], "traj": [], "status": None, "planner": None}
     q = convert.qos_profile
     node.create_subscription(Odometry, topics.ODOM, lambda m: got["odom"].append(convert.odometry_to_state(m)),
@@ -74,7 +79,7 @@ def test_graph_flies_the_default_scenario_through_mavlink(ros_env, tmp_path):
     def spin_until(cond, timeout):
         end = time.time() + timeout
         while time.time() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
             dead = [k for k, p in procs.items() if p.poll() is not None]
             assert not dead, f"{dead} exited"
             if cond():
@@ -110,8 +115,9 @@ def test_graph_flies_the_default_scenario_through_mavlink(ros_env, tmp_path):
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
         ep_out = procs["endpoint"].stdout.read()
+        executor.shutdown()
         node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy.try_shutdown(context=ctx)
         for f in logs.values():
             f.close()
     final = json.loads(ep_out.strip().splitlines()[-1])

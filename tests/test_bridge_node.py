@@ -36,20 +36,23 @@ def _stop(p: subprocess.Popen, sig=signal.SIGINT, timeout=15.0):
 @pytest.fixture
 def rclpy_node(ros_env):
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
 
-    rclpy.init()
-    node = rclpy.create_node("test_bridge_client")
+    ctx = rclpy.Context()  # a private context: the test's ROS_DOMAIN_ID, whatever other tests did
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("test_bridge_client", context=ctx)
+    node.executor_for_test = SingleThreadedExecutor(context=ctx)
+    node.executor_for_test.add_node(node)
     yield node
+    node.executor_for_test.shutdown()
     node.destroy_node()
-    rclpy.try_shutdown()
+    rclpy.try_shutdown(context=ctx)
 
 
 def spin_until(node, cond, timeout):
-    import rclpy
-
     end = time.time() + timeout
     while time.time() < end:
-        rclpy.spin_once(node, timeout_sec=0.02)
+        node.executor_for_test.spin_once(timeout_sec=0.02)
         if cond():
             return True
     return False
