@@ -224,7 +224,7 @@ def test_takeoff_sequence_streams_first_then_offboard_then_arm_and_hovers(rig_fa
     assert t_off >= 1.2
     n0 = r.ep.setpoint_count
     r.run(2.0)
-    assert 98 <= r.ep.setpoint_count - n0 <= 102  # 50 Hz setpoint stream
+    assert 195 <= r.ep.setpoint_count - n0 <= 205  # every 100 Hz command forwarded at once (forward_immediately)
     st = r.br.status(r.t)
     json.dumps(st)
     assert st["link"] == "ok" and st["armed"] and st["mode"] == "OFFBOARD" and st["landed_state"] == "in_air"
@@ -236,7 +236,11 @@ def test_stale_commands_hover_level_then_request_hold(rig_factory):
     r.fly_to_hover()
     z0 = r.ep.plant.state.p[2]
     r.control = False  # the controller dies
+    n0 = r.ep.setpoint_count
     assert r.run(0.6, lambda: r.ep.setpoint["type_mask"] != ATTITUDE_IGNORE)
+    n1 = r.ep.setpoint_count
+    r.run(0.4)
+    assert 19 <= r.ep.setpoint_count - n1 <= 21 and r.ep.setpoint_count - n0 >= 25  # the 50 Hz stream goes on
     sp = r.ep.setpoint
     assert sp["thrust"] == pytest.approx(VP.hover_throttle) and r.ep.mode == MODES["OFFBOARD"]
     assert np.allclose(frames.quat_to_euler(sp["q_flu_enu"])[:2], 0.0, atol=1e-9)  # level
@@ -286,8 +290,9 @@ def test_arm_refused_by_prearm_check_is_a_clear_error(rig_factory):
     assert r.br.prearm_ok is False
     ok, _ = r.br.request_arm(r.t)
     assert ok
-    assert r.run(6.0, lambda: "refused" in r.text()), r.text()
-    line = next(e for _, e in r.events if "refused" in e)
+    assert r.run(6.0, lambda: "arm refused" in r.text()), r.text()
+    assert "warning: PX4 reports failing pre-arm checks" in r.text()  # said before trying
+    line = next(e for _, e in r.events if "arm refused" in e)
     assert "arm refused: TEMPORARILY_REJECTED" in line and "Preflight Fail: Accel #0 uncalibrated" in line
     assert not r.ep.armed and not r.br.armed and r.br.phase == "idle" and r.br.pending is None
     assert "Accel #0" in r.br.status(r.t)["last_error"]
@@ -378,15 +383,15 @@ def test_diagnostic_summary_levels():
     assert diagnostic_summary(br.status(0.0))[0] == 1
 
 
-def test_scenario_endpoint_reports_world_frame_and_world_offset_shifts_odometry(rig_factory):
-    """With a scenario the endpoint's local origin is the map origin (HOME_POSITION = the start); a PX4 booted
-    at the start instead needs the bridge's world_offset = start to land in the map frame."""
-    r = rig_factory(scenario="default")
+def test_world_offset_puts_px4_local_positions_into_the_map_frame(rig_factory):
+    """PX4 (and the endpoint) put the local origin where the vehicle boots; world_offset = that point in the map."""
+    r = rig_factory(scenario="default", br_over={"world_offset": [1.5, 0.0, 0.0]})  # the default scenario's start
     assert r.run(2.0, lambda: r.br.link_ok and r.odom is not None)
     assert np.allclose(r.odom.p, [1.5, 0.0, 0.0], atol=0.02)
-    r2 = rig_factory(br_over={"world_offset": [1.5, -2.0, 0.0]})  # bare endpoint: local origin at its start
+    assert np.allclose(r.ep.plant.state.p, [1.5, 0.0, 0.0], atol=0.02)  # the simulator's world position
+    r2 = rig_factory(ep_over={"local_origin_at_start": False, "start": [2.0, 1.0, 0.0]})
     assert r2.run(2.0, lambda: r2.br.link_ok and r2.odom is not None)
-    assert np.allclose(r2.odom.p, [1.5, -2.0, 0.0], atol=0.02)
+    assert np.allclose(r2.odom.p, [2.0, 1.0, 0.0], atol=0.02)  # local origin at the world origin: no offset
 
 
 def test_auto_arm_once_commands_flow(rig_factory):
@@ -431,3 +436,14 @@ def test_takeoff_check_never_disarms_without_a_landed_state(rig_factory):
     assert r.run(8.0, lambda: r.br.phase == "offboard")
     r.run(3.0)
     assert r.ep.armed and "take-off check skipped" in r.text() and "disarming" not in r.text()
+
+
+def test_takeoff_request_while_already_armed_in_offboard_signals_takeoff(rig_factory):
+    """Requests come from ROS callbacks between updates: their events and the take-off signal must not be lost."""
+    r = rig_factory()
+    r.fly_to_hover()
+    r.goal = None
+    ok, msg = r.br.request_takeoff(r.t)
+    assert ok and "already armed" in msg
+    r.run(0.02)
+    assert r.goal is not None  # the take-off signal reached the node side

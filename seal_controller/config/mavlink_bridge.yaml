@@ -9,7 +9,8 @@
     target_system: 0                 # 0 = first PX4 heartbeat heard
     target_component: 1
     heartbeat_type: "gcs"            # gcs | onboard_controller
-    setpoint_rate_hz: 50.0           # [Hz] SET_ATTITUDE_TARGET stream (>= 50)
+    setpoint_rate_hz: 50.0           # [Hz] SET_ATTITUDE_TARGET stream (>= 50), the floor
+    forward_immediately: true        # also send each new /seal/cmd at once (a 100 Hz NMPC -> 100 Hz setpoints)
     heartbeat_rate_hz: 1.0           # [Hz]
     telemetry_rate_hz: 50.0          # [Hz] requested ODOMETRY / ATTITUDE_QUATERNION / LOCAL_POSITION_NED rate
     link_timeout: 3.0                # [s] no PX4 heartbeat -> link lost

@@ -127,7 +127,8 @@ class BridgeConfig:
     target_system: int = param(0, lo=0, hi=255, doc="vehicle system id; 0 = the first PX4 heartbeat heard")
     target_component: int = param(1, lo=0, hi=255, doc="vehicle component id (1 = autopilot)")
     heartbeat_type: str = param("gcs", choices=("gcs", "onboard_controller"), doc="MAV_TYPE of our heartbeat")
-    setpoint_rate_hz: float = param(50.0, unit="Hz", lo=50.0, hi=500.0, doc="SET_ATTITUDE_TARGET stream rate")
+    setpoint_rate_hz: float = param(50.0, unit="Hz", lo=50.0, hi=500.0, doc="SET_ATTITUDE_TARGET stream rate (floor)")
+    forward_immediately: bool = param(True, doc="also send each new /seal/cmd at once (no extra hold of up to 1/rate)")
     heartbeat_rate_hz: float = param(1.0, unit="Hz", gt=0.0, hi=10.0, doc="our heartbeat rate")
     telemetry_rate_hz: float = param(50.0, unit="Hz", lo=0.0, hi=250.0,
                                      doc="rate requested for ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED (0: leave PX4's)")
@@ -245,6 +246,8 @@ class MavlinkBridge:
         self._last_odom_rx = -math.inf
         self._tm = TimeMapper()
         self._yaw = 0.0
+        self._events: list[str] = []  # collected between updates (requests come from other callbacks)
+        self._takeoff_signal = False
         self._offset = np.asarray(cfg.world_offset, float)
         self._auto_armed = False
         self._out = BridgeOutput()
@@ -281,6 +284,9 @@ class MavlinkBridge:
         if self.stale_since is not None:
             self._event(f"commands resumed after {now - self.stale_since:.2f} s")
         self.stale_since = None
+        if self.link.is_open and self.cfg.forward_immediately:  # no extra hold: the stream fills the gaps
+            self._send_setpoint(now)
+            self._next_sp = now + 1.0 / self.cfg.setpoint_rate_hz
 
     def request_arm(self, now: float, takeoff: bool = False) -> tuple[bool, str]:
         """Start the offboard sequence (stream -> OFFBOARD -> arm). Returns (accepted, message)."""
@@ -343,7 +349,6 @@ class MavlinkBridge:
 
     def update(self, now: float) -> BridgeOutput:
         """Poll the link, run the state machine, stream setpoints/heartbeat. Never raises on link trouble."""
-        self._out = BridgeOutput()
         if not self.link.is_open and now >= self._next_open:
             self._next_open = now + self.cfg.reconnect_period
             try:
@@ -377,11 +382,14 @@ class MavlinkBridge:
             if now >= self._next_sp:
                 self._next_sp = max(self._next_sp + 1.0 / self.cfg.setpoint_rate_hz, now)
                 self._send_setpoint(now)
-        return self._out
+        out, self._out = self._out, BridgeOutput()
+        out.events, self._events = self._events, []
+        out.takeoff, self._takeoff_signal = self._takeoff_signal, False
+        return out
 
     # ------------------------------------------------------------------ incoming
     def _event(self, text: str) -> None:
-        self._out.events.append(text)
+        self._events.append(text)
 
     def _handle(self, m, now: float) -> None:
         typ = m.get_type()
@@ -551,7 +559,7 @@ class MavlinkBridge:
 
     def _start_takeoff(self, now: float) -> None:
         self.takeoff_t = now
-        self._out.takeoff = True
+        self._takeoff_signal = True
         self._event("take-off: reference above the current position handed to the controller")
 
     def _sequence(self, now: float) -> None:

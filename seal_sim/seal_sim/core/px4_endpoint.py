@@ -671,8 +671,9 @@ def make_endpoint(cfg: EndpointConfig, scenario: str = "", seed: int | None = No
     """An endpoint on a bare plant (``seal_sim/config/plant.yaml``) or on a scenario's simulator.
 
     With a scenario the vehicle starts on the ground below the scenario's start position, with
-    its heading, the scenario's wind/obstacles/events apply, and the local (EKF) origin is the
-    scenario's world origin (HOME_POSITION x, y, z = the start), so telemetry is in the map's frame.
+    its heading, and the scenario's wind/obstacles/events apply. As on PX4 the local (EKF) origin is
+    where the vehicle boots (unless ``local_origin_at_start`` is false): the bridge's ``world_offset``
+    (= the start on the ground) puts the telemetry into the map's frame, as it must for PX4 SITL.
     The scenario's ``time_limit`` is not applied (start-up and take-off are on the vehicle's clock).
     """
     from .plant import Plant, load_plant_params
@@ -689,5 +690,5 @@ def make_endpoint(cfg: EndpointConfig, scenario: str = "", seed: int | None = No
     ground = sc.plant_params.ground_z
     start = [float(sc.start.position[0]), float(sc.start.position[1]), float(ground)]
     cfg = EndpointConfig(**{**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__}, "start": start,
-                            "start_yaw": float(sc.start.yaw), "local_origin_at_start": False})
+                            "start_yaw": float(sc.start.yaw)})
     return Px4Endpoint(cfg, SimulatorPlant(sim), sc.plant_params.vehicle)
