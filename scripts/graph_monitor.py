@@ -2,8 +2,8 @@
 
 * Subscribes to every topic of ``seal_msgs_py.topics.TOPICS`` and, as they appear, every
   ``/seal/viz/*`` topic, as *raw* subscriptions: the serialized CDR bytes go to the MCAP log
-  unchanged (log time = receive time on the wall clock, publish time = the message's
-  ``header.stamp`` when it has one, else the simulated time).
+  unchanged (log time = receive time on the wall clock, publish time = the simulated time at
+  receipt; only the topics below are deserialized, to keep the recorder cheap).
 * Decodes what the launcher needs: run events, odometry (flown path), trajectories (planned
   path, replan count), commands (command rate and gaps), planner state and diagnostics
   (solve times).
@@ -78,11 +78,9 @@ class GraphMonitor(Node):
         self.first_seen.setdefault(name, time.time())
         stamp_ns = int(t_sim * 1e9)
         msg = None
-        if name in DECODED or self.log is not None:
+        if name in DECODED:
             try:
                 msg = deserialize_message(data, self.msg_classes[name])
-                if hasattr(msg, "header"):
-                    stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             except Exception:  # noqa: BLE001 - a bad message is counted, never fatal
                 self.bad_messages += 1
                 return

@@ -220,9 +220,10 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         rclpy.try_shutdown()
         if log is not None:
             log.close()
-    if died and outcome == "success":
+    if died:
         outcome = "failed"
-        reason += f"; node(s) {died} died"
+        if "died" not in reason:
+            reason += f"; node(s) {died} died"
     summary = summarize(monitor, sc, procs, outcome == "success", reason, t_goal_sent, t_end, died)
     summary["run_dir"] = str(run_dir)
     if wall_goal is not None and summary["time_s"]:

@@ -6,6 +6,11 @@ Subscribes ``/seal/odom`` (nav_msgs/Odometry), ``/seal/trajectory``
 ``/seal/cmd`` (TwistStamped: thrust [N] in linear.z, body rates FLU) on a ``rate_hz`` timer
 of the node clock (``use_sim_time`` works), the predicted horizon as nav_msgs/Path on
 ``/seal/viz/nmpc_horizon`` and solve time / status / mode on ``/diagnostics`` (10 Hz).
+Ticks are driven by odometry: each odometry message triggers a tick (if the last one was at
+least half a period ago), so a command leaves within the solve time of the measurement it uses
+(odometry -> command latency ~1 ms instead of up to one timer period). The ``rate_hz`` timer
+is the watchdog: when odometry is late by more than half a period it ticks on its own, so
+commands keep flowing (hover on stale odometry) whatever the odometry does.
 Modes and staleness rules: :mod:`seal_controller.core.supervisor`. Parameters:
 ``config/controller.yaml`` (every key is a ROS parameter, e.g. ``-p nmpc.dt:=0.04``).
 """
@@ -45,6 +50,8 @@ class ControllerNode(Node):
         self.create_subscription(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, self.on_rate_bound, q(topics.SENSOR))
         self.rate_bound = None
         self.ticks = 0
+        self.last_tick = -1.0  # node-clock time of the last tick [s]
+        self.period = 1.0 / self.cfg.rate_hz
         self.bad_input_logged: set[str] = set()
         self.timer = self.create_timer(1.0 / self.cfg.rate_hz, self.on_timer)
         self.get_logger().info(f"NMPC ready: N={self.cfg.nmpc.horizon_steps}, dt={self.cfg.nmpc.dt} s, "
@@ -64,6 +71,9 @@ class ControllerNode(Node):
             self.bad_input_logged.discard("odometry")
         except ValueError as e:
             self._bad("odometry", e)
+            return
+        if self.now() - self.last_tick >= 0.5 * self.period:
+            self.tick()
 
     def on_traj(self, msg: MultiDOFJointTrajectory):
         try:
@@ -84,7 +94,12 @@ class ControllerNode(Node):
             self._bad("disturbance", e)
 
     def on_timer(self):
+        if self.now() - self.last_tick >= 1.5 * self.period:
+            self.tick()  # odometry is late: the watchdog keeps the command stream going
+
+    def tick(self):
         now = self.now()
+        self.last_tick = now
         res = self.sup.tick(now)
         for w in res.warnings:
             self.get_logger().warning(w)
