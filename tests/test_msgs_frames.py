@@ -119,3 +119,16 @@ def test_positive_roll_tilts_thrust_toward_minus_y():
     # FLU roll right-wing-down (phi > 0) rotates body z toward -y in ENU
     zb = frames.euler_to_rot([0.2, 0.0, 0.0])[:, 2]
     assert zb[1] < 0 and zb[2] > 0
+
+
+def test_quat_to_euler_scalar_fast_path_matches_batched():
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(200, 4))
+    batched = frames.quat_to_euler(q)
+    for k in range(200):
+        assert np.allclose(frames.quat_to_euler(q[k]), batched[k], atol=1e-12)
+        assert np.allclose(frames.quat_to_euler(list(q[k])), batched[k], atol=1e-12)
+    lock = frames.euler_to_quat([0.0, np.pi / 2, 0.3])
+    assert np.allclose(frames.euler_to_rot(frames.quat_to_euler(lock)), frames.quat_to_rot(lock), atol=1e-6)
+    with pytest.raises(ValueError):
+        frames.quat_to_euler([0.0, 0.0, 0.0, 0.0])

@@ -21,6 +21,8 @@ trailing axes are the ones named in the docstring (``(..., 3)``, ``(..., 4)``,
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: Permutation that maps ENU vectors to NED vectors (and back: it is its own inverse).
@@ -234,7 +236,23 @@ def euler_to_quat(euler) -> np.ndarray:
 
 
 def quat_to_euler(q) -> np.ndarray:
-    """Euler ZYX angles (..., 3) ``[phi, theta, psi]`` from a quaternion (..., 4) (x, y, z, w)."""
+    """Euler ZYX angles (..., 3) ``[phi, theta, psi]`` from a quaternion (..., 4) (x, y, z, w).
+
+    A single quaternion takes a scalar fast path (the controller calls this every tick).
+    """
+    if type(q) is np.ndarray and q.shape == (4,) or isinstance(q, (list, tuple)) and len(q) == 4:
+        x, y, z, w = (float(c) for c in q)
+        n = math.sqrt(x * x + y * y + z * z + w * w)
+        if not math.isfinite(n) or n < 1e-12:
+            raise ValueError("quaternion is zero or not finite")
+        x, y, z, w = x / n, y / n, z / n, w / n
+        r20 = 2 * (x * z - y * w)
+        sp = min(1.0, max(-1.0, -r20))
+        if abs(sp) > 1.0 - 1e-12:  # gimbal lock: same convention as rot_to_euler
+            return rot_to_euler(quat_to_rot(np.array([x, y, z, w])))
+        phi = math.atan2(2 * (y * z + x * w), 1 - 2 * (x * x + y * y))
+        psi = math.atan2(2 * (x * y + z * w), 1 - 2 * (y * y + z * z))
+        return np.array([phi, math.asin(sp), psi])
     return rot_to_euler(quat_to_rot(q))
 
 
