@@ -99,9 +99,14 @@ class MavlinkBridgeNode(Node):
         period = 0.5 / self.cfg.setpoint_rate_hz
         while not self.stop.is_set():
             t_wall = time.monotonic()
-            with self.lock:
-                out = self.core.update(self.now())
-            self.dispatch(out)
+            try:
+                with self.lock:
+                    out = self.core.update(self.now())
+                self.dispatch(out)
+            except Exception as e:  # noqa: BLE001 - the stream must outlive any bug or shutdown race
+                if self.stop.is_set() or not rclpy.ok():
+                    break
+                self._warn_once(f"io:{type(e).__name__}", f"MAVLink I/O error (continuing): {e!r}")
             self.stop.wait(max(0.0, period - (time.monotonic() - t_wall)))
 
     def housekeeping(self):
