@@ -2,7 +2,7 @@
 """Start the SEAL-py node graph, fly a scenario, record it, and report.
 
 ``seal_launch.py [SCENARIO] [--real-time-factor R] [--headless] [--no-record] [--out DIR]
-[--bridge URL] [--domain-id N] [--respawn]``
+[--bridge URL|endpoint] [--domain-id N] [--respawn]``
 
 Starts one OS process per node — the same executables as ``ros2 run`` — with
 ``use_sim_time`` and each node's YAML: ``sim_node`` (or, with ``--bridge``, the MAVLink
@@ -48,23 +48,74 @@ def _ros_list(v) -> str:
     return "[" + ", ".join(f"{float(x)!r}" for x in v) + "]"
 
 
-def node_commands(scenario_path: str, bounds, rtf: float, headless: bool, bridge: str | None) -> dict[str, list[str]]:
-    """name -> argv of every node of the graph (each node's own YAML plus these overrides)."""
+def free_udp_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: str | None,
+                  time_origin: float = 0.0) -> dict[str, list[str]]:
+    """name -> argv of every node of the graph (each node's own YAML plus these overrides).
+
+    Simulator mode: ``sim_node`` owns ``/clock`` and every other node runs with ``use_sim_time``.
+    Bridge mode: the nodes run on the wall clock (PX4 has no /clock); ``mavlink_bridge_node``
+    talks to PX4 (or, with ``bridge == "endpoint"``, to seal_sim's PX4-like endpoint started
+    here on a free loopback port), ``map_publisher_node`` publishes the scenario's map and
+    moving obstacles (and judges the flight on ``/seal/events``) from ``time_origin`` on, the
+    bridge maps PX4's local origin to the scenario's start (``world_offset``) and takes off to
+    the start height through the NMPC.
+    """
     viz = str(not headless).lower()
-    sim_args = ["-p", f"scenario:={scenario_path}", "-p", f"real_time_factor:={rtf}", "-p", f"publish_viz:={viz}"]
-    timed = ["-p", "use_sim_time:=true"]
-    lo, hi = bounds
+    lo, hi = sc.bounds
     cmds: dict[str, list[str]] = {}
     if bridge:
-        cmds["bridge"] = [_executable("mavlink_bridge_node"), "--ros-args", "-p", f"url:={bridge}"]
-        cmds["map_publisher"] = [_executable("map_publisher_node"), "--ros-args", "-p", f"scenario:={scenario_path}"]
+        timed: list[str] = []
+        url = bridge
+        if bridge == "endpoint":
+            port = free_udp_port()
+            url = f"udpin:127.0.0.1:{port}"
+            cmds["endpoint"] = [_executable("px4_endpoint"), "--scenario", scenario_path, "--url", f"udpout:127.0.0.1:{port}",
+                                "--time-origin", repr(time_origin), "--quiet"]
+        sx, sy, sz = (float(v) for v in sc.start.position)
+        cmds["bridge"] = [_executable("mavlink_bridge_node"), "--ros-args", "-p", f"url:={url}", "-p", "takeoff_via:=trajectory",
+                          "-p", f"takeoff_altitude:={sz!r}", "-p", f"world_offset:={_ros_list([sx, sy, 0.0])}"]
+        cmds["map_publisher"] = [_executable("map_publisher_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
+                                 "-p", f"time_origin:={time_origin!r}", "-p", f"publish_viz:={viz}"]
     else:
-        cmds["sim"] = [_executable("sim_node"), "--ros-args", *sim_args]
+        timed = ["-p", "use_sim_time:=true"]
+        cmds["sim"] = [_executable("sim_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
+                       "-p", f"real_time_factor:={rtf}", "-p", f"publish_viz:={viz}"]
     cmds["observer"] = [_executable("observer_node"), "--ros-args", *timed]
     cmds["controller"] = [_executable("controller_node"), "--ros-args", *timed]
     cmds["planner"] = [_executable("planner_node"), "--ros-args", *timed, "-p", f"publish_viz:={viz}",
-                        "-p", f"map_min:={_ros_list(lo)}", "-p", f"map_max:={_ros_list(hi)}"]
+                       "-p", f"map_min:={_ros_list(lo)}", "-p", f"map_max:={_ros_list(hi)}"]
     return cmds
+
+
+def take_off(monitor, sc, timeout: float = 40.0):
+    """Bridge mode: ask the bridge to take off (NMPC climb) and wait until near the start height."""
+    from std_srvs.srv import Trigger
+
+    cli = monitor.create_client(Trigger, "/mavlink_bridge/takeoff")
+    end = time.time() + timeout
+    while not cli.service_is_ready() and time.time() < end:
+        monitor.spin_for(0.2)
+    if not cli.service_is_ready():
+        raise RuntimeError("the bridge's ~/takeoff service did not appear")
+    fut = cli.call_async(Trigger.Request())
+    while not fut.done() and time.time() < end:
+        monitor.spin_for(0.1)
+    if not fut.done() or not fut.result().success:
+        raise RuntimeError(f"take-off refused: {fut.result().message if fut.done() else 'no answer'}")
+    z_need = float(sc.start.position[2]) - 0.2
+    while time.time() < end:
+        monitor.spin_for(0.1)
+        if monitor.odom and monitor.odom[-1][1][2] > z_need:
+            return
+    raise RuntimeError(f"take-off: not above {z_need:.2f} m after {timeout:.0f} s")
 
 
 def _progress(msg: str, quiet: bool):
@@ -113,9 +164,10 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
 
     rclpy.init()
     log = McapLog(run_dir / "flight.mcap", metadata={"scenario": path, "domain_id": domain_id}) if record else None
-    monitor = GraphMonitor(log=log)
+    monitor = GraphMonitor(log=log, use_sim_time=not bridge)
+    time_origin = time.time() + 20.0 if bridge else 0.0  # scenario time 0 of the map publisher / endpoint
     procs = {name: NodeProcess(name, argv, run_dir / "logs", env)
-             for name, argv in node_commands(path, sc.bounds, real_time_factor, headless, bridge).items()}
+             for name, argv in node_commands(path, sc, real_time_factor, headless, bridge, time_origin).items()}
     outcome, reason, died = "failed", "", []
     t_goal_sent = None
     wall0 = time.time()
@@ -125,7 +177,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             p.start()
         _progress(f"started {', '.join(f'{k} (pid {p.pid})' for k, p in procs.items())}", quiet)
         # ---- wait until every node is up and odometry and the clock flow
-        expected = {"sim_node" if not bridge else "mavlink_bridge_node", "observer_node", "controller_node", "planner_node"}
+        expected = ({"mavlink_bridge", "map_publisher"} if bridge else {"sim_node"}) | {"observer_node", "controller_node",
+                                                                                      "planner_node"}
         deadline = time.time() + startup_timeout
         while time.time() < deadline:
             monitor.spin_for(0.2)
@@ -142,6 +195,9 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                                f"{'ok' if topics.CMD in monitor.first_seen else 'missing'}, planner state "
                                f"{'ok' if topics.PLANNER_STATE in monitor.first_seen else 'missing'}")
         _progress(f"graph up after {time.time() - wall0:.1f} s wall", quiet)
+        if bridge:
+            take_off(monitor, sc)
+            _progress("took off through the bridge", quiet)
         # ---- fly the goals in order
         goal_idx = 0
         t_goal_sent = monitor.sim_time()
@@ -291,7 +347,9 @@ def main(argv=None) -> int:
     ap.add_argument("--headless", action="store_true", help="no visualisation topics")
     ap.add_argument("--no-record", dest="record", action="store_false", help="do not write flight.mcap")
     ap.add_argument("--out", default="runs", help="parent folder of the run folder")
-    ap.add_argument("--bridge", metavar="URL", default=None, help="MAVLink URL: fly PX4 through the bridge instead of the simulator")
+    ap.add_argument("--bridge", metavar="URL", default=None,
+                    help="fly through the MAVLink bridge instead of sim_node: a PX4 URL (udpin:127.0.0.1:14540 for SITL, "
+                         "serial:/dev/ttyACM0:921600), or 'endpoint' for seal_sim's PX4-like endpoint")
     ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for this run")
     ap.add_argument("--respawn", action="store_true", help="restart a node that dies instead of failing the run")
     ap.add_argument("--quiet", action="store_true")
