@@ -20,7 +20,7 @@ from seal_controller.core.mavlink_bridge import (
     thrust_to_throttle,
 )
 from seal_controller.core.mavlink_bridge import throttle_to_thrust as bridge_inverse
-from seal_controller.core.mavlink_link import load_signing_key, mavlink2, parse_url
+from seal_msgs_py.mavlink_link import load_signing_key, mavlink2, parse_url
 from seal_msgs_py.types import Command, State
 from seal_msgs_py.vehicle import load_vehicle
 from seal_sim.core.plant import Plant, load_plant_params

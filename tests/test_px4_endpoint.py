@@ -9,6 +9,8 @@ import time
 
 import numpy as np
 import pytest
+from seal_msgs_py.mavlink_link import MavlinkLink
+from seal_msgs_py.mavlink_link import mavlink2 as M
 from seal_sim.core.plant import Plant, load_plant_params
 from seal_sim.core.px4_endpoint import (
     MAIN_OFFBOARD,
@@ -17,8 +19,6 @@ from seal_sim.core.px4_endpoint import (
     decode_custom_mode,
     load_endpoint_config,
 )
-from seal_sim.core.px4_link import MavlinkLink
-from seal_sim.core.px4_link import mavlink2 as M
 
 
 def free_port() -> int:

@@ -47,15 +47,14 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+from seal_msgs_py.mavlink_link import MavlinkLink, load_signing_key
+from seal_msgs_py.mavlink_link import mavlink2 as M
 from seal_msgs_py.params import load_config, package_config, param
 from seal_msgs_py.trajectory import Trajectory
 from seal_msgs_py.types import Command, State
 from seal_msgs_py.vehicle import VehicleParams
 
 from seal_msgs_py import frames
-
-from .mavlink_link import MavlinkLink, load_signing_key
-from .mavlink_link import mavlink2 as M
 
 MAIN_AUTO, MAIN_OFFBOARD = 4, 6
 SUB_LOITER, SUB_LAND = 3, 6

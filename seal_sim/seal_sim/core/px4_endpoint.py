@@ -51,6 +51,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from seal_msgs_py.mavlink_link import MavlinkLink, load_signing_key
+from seal_msgs_py.mavlink_link import mavlink2 as M
 from seal_msgs_py.params import load_config, package_config, param
 from seal_msgs_py.types import Command, State
 from seal_msgs_py.vehicle import VehicleParams
@@ -58,8 +60,6 @@ from seal_msgs_py.vehicle import VehicleParams
 from seal_msgs_py import frames
 
 from .px4_control import HoldGains, attitude_command, hold_command, throttle_to_thrust
-from .px4_link import MavlinkLink, load_signing_key
-from .px4_link import mavlink2 as M
 
 # PX4 custom modes: custom_mode = main << 16 | sub << 24
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD = 1, 2, 3, 4, 5, 6

@@ -1,5 +1,5 @@
-"""MAVLink 2 transport of the PX4-like endpoint (a copy of seal_controller's bridge transport, kept
-separate because packages never import each other's internals): connection URLs, byte I/O, parsing, signing (no ROS).
+"""MAVLink 2 transport shared by the bridge (seal_controller) and the PX4-like endpoint (seal_sim):
+connection URLs, byte I/O, parsing, signing (no ROS; needs pymavlink).
 
 URLs
 ----
