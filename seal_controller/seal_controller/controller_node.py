@@ -136,6 +136,10 @@ def main(args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001
+        if rclpy.ok():
+            raise
+        # Ctrl-C while a callback was publishing: its context is gone; a clean shutdown, not an error
     finally:
         if node is not None:
             node.destroy_node()

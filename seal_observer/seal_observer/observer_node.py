@@ -134,6 +134,10 @@ def main(args=None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001
+        if rclpy.ok():
+            raise
+        # Ctrl-C while a callback was publishing: its context is gone; a clean shutdown, not an error
     except ValueError as e:  # configuration errors name the file and field
         print(f"observer_node: {e}", file=sys.stderr)
         return 1

@@ -198,6 +198,10 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001
+        if rclpy.ok():
+            raise
+        # Ctrl-C while a callback was publishing: its context is gone; a clean shutdown, not an error
     finally:
         if node is not None:
             node.destroy_node()
