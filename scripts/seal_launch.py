@@ -242,7 +242,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                 reached = n_reached
                 goal_idx = min(reached, len(sc.goals))
                 n_traj_at_goal = len(monitor.trajectories)
-                _progress(f"goal {reached}/{len(sc.goals)} reached at t = {monitor.sim_time():.1f} s", quiet)
+                _progress(f"goal {reached}/{len(sc.goals)} reached {monitor.sim_time() - t_goal_sent:.1f} s after the first goal",
+                          quiet)
                 if reached >= len(sc.goals):
                     outcome = "success" if not fr.event_of(evs, "collision") else "failed"
                     reason = reason or "last goal reached"

@@ -160,7 +160,8 @@ class SimNode(Node):
         if c.publish_viz and self.gates["viz"].due(te):
             self.p_viz_obs.publish(markers.obstacle_markers(s.arrays, obs.moving_state(s.arrays, te), t))
         for ev in s.events[self.n_events:]:
-            self.p_events.publish(String(data=json.dumps({**ev, "stamp": round(self.t_off + ev["t"], 9)})))
+            self.p_events.publish(String(data=json.dumps({**ev, "stamp": round(self.t_off + ev["t"], 9),
+                                                          "min_clearance": s.min_clearance})))
             log = self.get_logger().warning if ev["type"] in ("collision", "out_of_bounds") else self.get_logger().info
             log(f"event {ev['type']} at t = {ev['t']:.3f} s: {json.dumps(ev['details'])}")
         self.n_events = len(s.events)
