@@ -47,8 +47,13 @@ class GraphMonitor(Node):
         self.goal_pub = self.create_publisher(convert.message_class("geometry_msgs/msg/PoseStamped"), topics.GOAL,
                                               convert.qos_profile(topics.RELIABLE))
         for name, (typ, spec, _flow) in topics.TOPICS.items():
-            self._subscribe(name, typ, spec)
-        self.create_timer(1.0, self._discover, clock=self._wall_clock())
+            if log is not None or name in DECODED:  # without a log only what the launcher reads
+                self._subscribe(name, typ, spec)
+        if log is not None:  # the simulator's ground truth too (absent in bridge mode)
+            for name, typ in ((topics.SIM_ODOM_TRUE, "nav_msgs/msg/Odometry"), (topics.SIM_WIND, "geometry_msgs/msg/Vector3Stamped"),
+                              (topics.SIM_DISTURBANCE_TRUE, "geometry_msgs/msg/WrenchStamped")):
+                self._subscribe(name, typ, topics.SENSOR)
+            self.create_timer(1.0, self._discover, clock=self._wall_clock())
 
     def _wall_clock(self):
         from rclpy.clock import Clock, ClockType

@@ -87,7 +87,7 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
     else:
         timed = ["-p", "use_sim_time:=true"]
         cmds["sim"] = [_executable("sim_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
-                       "-p", f"real_time_factor:={rtf}", "-p", f"publish_viz:={viz}"]
+                       "-p", f"real_time_factor:={rtf}", "-p", f"publish_viz:={viz}", "-p", f"publish_truth:={viz}"]
     cmds["observer"] = [_executable("observer_node"), "--ros-args", *timed]
     cmds["controller"] = [_executable("controller_node"), "--ros-args", *timed]
     cmds["planner"] = [_executable("planner_node"), "--ros-args", *timed, "-p", f"publish_viz:={viz}",
