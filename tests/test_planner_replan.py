@@ -149,3 +149,13 @@ def test_goal_reached():
     tr = rp.update(0.0, State(p=[1, 5, 1.5]), esdf, [], None)
     assert rp.update(tr.t_end + 0.1, State(p=[3.0, 5.05, 1.5]), esdf, [], None) is None
     assert rp.mode == Mode.GOAL_REACHED
+
+
+def test_stale_obstacles_are_frozen_and_grown():
+    from seal_planner.core.replan import conservative_obstacles
+
+    fresh = Obstacle(id=1, position=[0, 0, 1], velocity=[1, 0, 0], radius=0.3, height=2.0, t=9.5)
+    stale = Obstacle(id=2, position=[0, 0, 1], velocity=[0, 2, 0], radius=0.3, height=2.0, t=7.0)
+    a, b = conservative_obstacles([fresh, stale], 10.0, 1.0)
+    assert a is fresh
+    assert np.allclose(b.position, [0, 2, 1]) and np.allclose(b.velocity, 0) and b.radius == pytest.approx(0.3 + 2 * 2.0)

@@ -36,7 +36,7 @@ from seal_msgs_py import convert, topics
 from seal_planner.core.config import PlannerConfig
 from seal_planner.core.esdf import Esdf
 from seal_planner.core.optimizer import Planner
-from seal_planner.core.replan import Replanner
+from seal_planner.core.replan import Replanner, conservative_obstacles
 from seal_planner.markers import planner_markers
 
 
@@ -141,18 +141,6 @@ class PlannerNode(Node):
         self.publish_state()
 
     # ------------------------------------------------------------------ the state machine
-    def current_obstacles(self, t: float) -> list[Obstacle]:
-        out = []
-        for o in self.obstacles:
-            age = t - o.t
-            if age <= self.cfg.obstacle_timeout:
-                out.append(o)
-            else:  # stale: frozen at the last trusted prediction, grown by what it could have moved since
-                grow = float(np.linalg.norm(o.velocity)) * (age - self.cfg.obstacle_timeout)
-                out.append(Obstacle(id=o.id, position=o.predict(o.t + self.cfg.obstacle_timeout), velocity=np.zeros(3),
-                                    radius=o.radius + grow, height=o.height, t=t))
-        return out
-
     def current_disturbance(self, t: float):
         if self.dist is None:
             return None
@@ -169,7 +157,7 @@ class PlannerNode(Node):
         if t - self.state.t > self.cfg.odom_timeout:
             self.warn_once("stale odom", f"odometry is {t - self.state.t:.2f} s old: not planning")
             return
-        obstacles = self.current_obstacles(t)
+        obstacles = conservative_obstacles(self.obstacles, t, self.cfg.obstacle_timeout)
         traj = self.rp.update(t, self.state, self.esdf, obstacles, self.current_disturbance(t))
         if traj is None:
             return

@@ -321,3 +321,22 @@ class Replanner:
                 "replans": self.replans, "failures": self.failures, "braking": self.braking,
                 "check_margin": None if self.last_check is None or not np.isfinite(self.last_check.margin)
                 else round(self.last_check.margin, 3)}
+
+
+def conservative_obstacles(obstacles: list[Obstacle], t: float, timeout: float) -> list[Obstacle]:
+    """Moving obstacles to plan against at time ``t`` [s], given their last measurements.
+
+    An obstacle measured at most ``timeout`` [s] ago is kept as measured (the planner predicts
+    it with constant velocity). An older one is frozen at its prediction for ``o.t + timeout``
+    and its radius grows by ``speed * (age - timeout)``: wherever it went since, it is inside.
+    """
+    out = []
+    for o in obstacles:
+        age = t - o.t
+        if age <= timeout:
+            out.append(o)
+            continue
+        grow = float(np.linalg.norm(o.velocity)) * (age - timeout)
+        out.append(Obstacle(id=o.id, position=o.predict(o.t + timeout), velocity=np.zeros(3), radius=o.radius + grow,
+                            height=o.height, t=t))
+    return out
