@@ -62,6 +62,25 @@ def odom_to_cmd_ms(odom_wall, cmd_wall) -> np.ndarray:
     return (c[ok] - o[i[ok]]) * 1e-6
 
 
+def frs_in_force(trajectories, frs_plans):
+    """FRS spheres along the flown route: of each plan, the spheres it drew up to the start of the
+    next plan. ``frs_plans`` is aligned with the *last* ``len(frs_plans)`` trajectories (a plan
+    without FRS draws none). Returns ``(centres (K, 3), radii (K,))`` or None."""
+    if not frs_plans or not trajectories:
+        return None
+    plans = trajectories[-len(frs_plans):]
+    pts, rad = [], []
+    for i, (tr, (P, R)) in enumerate(zip(plans, frs_plans)):
+        t_next = plans[i + 1].t0 if i + 1 < len(plans) else np.inf
+        ts = np.linspace(tr.t0, tr.t_end, 400)
+        S = tr.position(ts)
+        t_of = ts[np.argmin(np.linalg.norm(P[:, None, :] - S[None, :, :], axis=2), axis=1)]
+        keep = t_of < t_next
+        pts.append(P[keep])
+        rad.append(R[keep])
+    return np.concatenate(pts), np.concatenate(rad)
+
+
 def event_of(events, kind):
     return [e for e in events if e.get("type") == kind]
 
@@ -122,8 +141,9 @@ def plot_flight(path, scenario, odom, trajectories, obstacle_tracks, events, frs
         ax_xz.plot(P[:, 0], P[:, 2], "-", color="tab:blue", lw=1.8 if last else 0.6, alpha=1.0 if last else 0.35)
     if frs is not None:
         pts, radii = frs
-        for p, r in zip(np.asarray(pts), np.asarray(radii)):
-            ax_xy.add_patch(Circle(p[:2], r, fill=False, color="tab:orange", lw=0.5, alpha=0.6))
+        for i, (p, r) in enumerate(zip(np.asarray(pts), np.asarray(radii))):
+            ax_xy.add_patch(Circle(p[:2], r, fill=False, color="tab:orange", lw=0.6, alpha=0.7,
+                                   label="FRS radius d_q (plan in force)" if i == 0 else None))
     if odom:
         P = np.array([p for _, p in odom])
         ax_xy.plot(P[:, 0], P[:, 1], "-", color="tab:green", lw=1.5, label="flown")

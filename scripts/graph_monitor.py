@@ -24,7 +24,9 @@ from rclpy.serialization import deserialize_message
 
 from seal_msgs_py import convert, topics
 
-DECODED = {topics.EVENTS, topics.ODOM, topics.TRAJECTORY, topics.CMD, topics.PLANNER_STATE, topics.DIAGNOSTICS}
+PLANNER_MARKERS = topics.viz("planner")
+DECODED = {topics.EVENTS, topics.ODOM, topics.TRAJECTORY, topics.CMD, topics.PLANNER_STATE, topics.DIAGNOSTICS,
+           topics.OBSTACLES, PLANNER_MARKERS}
 
 
 class GraphMonitor(Node):
@@ -41,6 +43,8 @@ class GraphMonitor(Node):
         self.odom_wall: list[int] = []  # receive times [ns, wall] of odometry and commands: pipeline latency
         self.cmd_wall: list[int] = []
         self.planner_states: list[dict] = []
+        self.obstacle_tracks: dict[int, list] = {}  # id -> [position (3,)] as seen on /seal/obstacles
+        self.frs_plans: list[tuple] = []  # per plan, in arrival order: (centres (K, 3), radii (K,)) of its FRS spheres
         self.diagnostics: list[dict] = []
         self.first_seen: dict[str, float] = {}
         self.bad_messages = 0
@@ -111,6 +115,14 @@ class GraphMonitor(Node):
         elif name == topics.CMD:
             self.cmd_times.append(convert.time_from_msg(msg.header.stamp))
             self.cmd_wall.append(time.perf_counter_ns())
+        elif name == topics.OBSTACLES:
+            for o in convert.cloud_to_obstacles(msg):
+                self.obstacle_tracks.setdefault(o.id, []).append(o.position)
+        elif name == PLANNER_MARKERS:
+            spheres = [m for m in msg.markers if m.ns == "frs"]
+            if spheres:
+                self.frs_plans.append((np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in spheres]),
+                                       np.array([m.scale.x / 2.0 for m in spheres])))
         elif name == topics.PLANNER_STATE:
             st = json.loads(msg.data)
             st.setdefault("t", t_sim)

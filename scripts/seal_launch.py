@@ -289,7 +289,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if plot:
         try:
-            fr.plot_flight(run_dir / "flight.png", sc, monitor.odom, monitor.trajectories, {}, monitor.events,
+            fr.plot_flight(run_dir / "flight.png", sc, monitor.odom, monitor.trajectories, monitor.obstacle_tracks, monitor.events,
+                           frs=fr.frs_in_force(monitor.trajectories, monitor.frs_plans),
                            title=f"{Path(path).stem}: {'SUCCESS' if summary['success'] else 'FAILED'} ({reason})")
         except Exception as e:  # noqa: BLE001 - a plot problem must not hide the result
             print(f"[seal_launch] plot failed: {e}", file=sys.stderr)
