@@ -95,6 +95,30 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
     return cmds
 
 
+def restart_episode(monitor, timeout: float = 20.0):
+    """Simulator mode: restart the scenario (``/seal/sim/reset``) once the graph is up, so start-up
+    time (first-run numba compilation can take a minute) is not charged to the scenario's time
+    limit and the moving obstacles start where the scenario says. /clock stays monotonic."""
+    from std_srvs.srv import Trigger
+
+    from seal_msgs_py import topics
+
+    cli = monitor.create_client(Trigger, topics.SIM_RESET)
+    end = time.time() + timeout
+    while not cli.service_is_ready() and time.time() < end:
+        monitor.spin_for(0.1)
+    if not cli.service_is_ready():
+        raise RuntimeError(f"the simulator's {topics.SIM_RESET} service did not appear")
+    fut = cli.call_async(Trigger.Request())
+    while not fut.done() and time.time() < end:
+        monitor.spin_for(0.05)
+    if not fut.done() or not fut.result().success:
+        raise RuntimeError("the simulator did not restart the episode")
+    monitor.spin_for(0.3)  # odometry of the new episode
+    monitor.events.clear()  # events of the start-up phase (e.g. a time limit) are not the flight's
+    monitor.odom.clear()
+
+
 def take_off(monitor, sc, timeout: float = 40.0):
     """Bridge mode: ask the bridge to take off (NMPC climb) and wait until near the start height."""
     from std_srvs.srv import Trigger
@@ -198,6 +222,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         if bridge:
             take_off(monitor, sc)
             _progress("took off through the bridge", quiet)
+        else:
+            restart_episode(monitor)
         # ---- fly the goals in order
         goal_idx = 0
         t_goal_sent = monitor.sim_time()
