@@ -152,8 +152,8 @@ def plant_params_from(vehicle: VehicleParams, **extra) -> PlantParams:
 
 # --------------------------------------------------------------------------- compiled model
 @njit(cache=True)
-def _rhs(x, Tc, wc, wind, prm, out):
-    """Plant derivative into out (14,); x (14,), Tc [N] and wc (3,) already saturated, wind (3,)."""
+def _aero_xyz(x, wind, prm):
+    """Aerodynamic force components (fx, fy, fz) [N, world]: -R D R^T v_a - c_q |v_a| v_a, v_a = v - wind."""
     qx, qy, qz, qw = x[6], x[7], x[8], x[9]
     # rotation matrix body -> world
     r00 = 1 - 2 * (qy * qy + qz * qz)
@@ -170,9 +170,20 @@ def _rhs(x, Tc, wc, wind, prm, out):
     by = prm[3] * (r01 * ax + r11 * ay + r21 * az)
     bz = prm[4] * (r02 * ax + r12 * ay + r22 * az)
     sp = math.sqrt(ax * ax + ay * ay + az * az) * prm[5]
-    fx = -(r00 * bx + r01 * by + r02 * bz) - sp * ax
-    fy = -(r10 * bx + r11 * by + r12 * bz) - sp * ay
-    fz = -(r20 * bx + r21 * by + r22 * bz) - sp * az
+    return (-(r00 * bx + r01 * by + r02 * bz) - sp * ax,
+            -(r10 * bx + r11 * by + r12 * bz) - sp * ay,
+            -(r20 * bx + r21 * by + r22 * bz) - sp * az)
+
+
+@njit(cache=True)
+def _rhs(x, Tc, wc, wind, prm, out):
+    """Plant derivative into out (14,); x (14,), Tc [N] and wc (3,) already saturated, wind (3,)."""
+    qx, qy, qz, qw = x[6], x[7], x[8], x[9]
+    # thrust direction: the body z axis, third column of R (body -> world)
+    r02 = 2 * (qx * qz + qy * qw)
+    r12 = 2 * (qy * qz - qx * qw)
+    r22 = 1 - 2 * (qx * qx + qy * qy)
+    fx, fy, fz = _aero_xyz(x, wind, prm)
     T = x[13]
     m = prm[0]
     out[0], out[1], out[2] = x[3], x[4], x[5]
@@ -193,24 +204,7 @@ def _rhs(x, Tc, wc, wind, prm, out):
 @njit(cache=True)
 def aero_force(x, wind, prm, out):
     """Aerodynamic force (3,) [N, world] on the body at state x with air velocity wind (3,)."""
-    qx, qy, qz, qw = x[6], x[7], x[8], x[9]
-    r00 = 1 - 2 * (qy * qy + qz * qz)
-    r01 = 2 * (qx * qy - qz * qw)
-    r02 = 2 * (qx * qz + qy * qw)
-    r10 = 2 * (qx * qy + qz * qw)
-    r11 = 1 - 2 * (qx * qx + qz * qz)
-    r12 = 2 * (qy * qz - qx * qw)
-    r20 = 2 * (qx * qz - qy * qw)
-    r21 = 2 * (qy * qz + qx * qw)
-    r22 = 1 - 2 * (qx * qx + qy * qy)
-    ax, ay, az = x[3] - wind[0], x[4] - wind[1], x[5] - wind[2]
-    bx = prm[2] * (r00 * ax + r10 * ay + r20 * az)
-    by = prm[3] * (r01 * ax + r11 * ay + r21 * az)
-    bz = prm[4] * (r02 * ax + r12 * ay + r22 * az)
-    sp = math.sqrt(ax * ax + ay * ay + az * az) * prm[5]
-    out[0] = -(r00 * bx + r01 * by + r02 * bz) - sp * ax
-    out[1] = -(r10 * bx + r11 * by + r12 * bz) - sp * ay
-    out[2] = -(r20 * bx + r21 * by + r22 * bz) - sp * az
+    out[0], out[1], out[2] = _aero_xyz(x, wind, prm)
 
 
 @njit(cache=True)
