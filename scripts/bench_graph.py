@@ -27,10 +27,12 @@ def run(scenario: str = "default", duration: float = 20.0, real_time_factor: flo
         s = seal_launch.run(scenario=scenario, real_time_factor=real_time_factor, headless=True, record=False, out=d,
                             quiet=True, plot=False, max_sim_time=duration)
     sim_s = s["time_s"] or 0.0
+    rtf = s.get("real_time_factor")
+    wall = sim_s / rtf if rtf else None  # wall seconds of flight
     return {
         "odom_to_cmd_ms_p50": s["odom_to_cmd_ms_p50"],
         "odom_to_cmd_ms_p99": s["odom_to_cmd_ms_p99"],
-        "cmd_rate_hz": (s["cmd_count"] / sim_s) if sim_s > 0 else None,
+        "cmd_rate_hz": s["cmd_rate_hz"],
         "dropped_cmd_ticks": s["dropped_cmd_ticks"],
         "planner_replan_ms_p50": s["planner_replan_ms_p50"],
         "real_time_factor": s.get("real_time_factor"),
@@ -39,6 +41,8 @@ def run(scenario: str = "default", duration: float = 20.0, real_time_factor: flo
         "reason": s["reason"],
         "solve_ms_p99": s["solve_ms_p99"],
         "nodes_cpu_s": {k: v["cpu_s"] for k, v in s["nodes"].items()},
+        "nodes_cpu_load": {k: round(v["cpu_flight_s"] / wall, 3) for k, v in s["nodes"].items() if v["cpu_flight_s"] is not None}
+        if wall else {},
     }
 
 

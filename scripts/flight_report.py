@@ -12,8 +12,15 @@ Metric definitions (``summary.json``):
   and the reference position of the trajectory in force at that time (the newest
   trajectory received whose start is not after the odometry stamp).
 * ``replans``: trajectories received after the first one.
-* ``dropped_cmd_ticks``: 100 Hz command ticks missing from ``/seal/cmd`` (simulated-time
-  gaps between consecutive commands, rounded to whole 10 ms ticks, after the first command).
+* ``dropped_cmd_ticks``: 100 Hz command ticks missing from ``/seal/cmd`` during the flight
+  (simulated-time gaps between consecutive command stamps, rounded to whole 10 ms ticks, for
+  commands stamped from the first goal to the end of the run; start-up, while processes are
+  still loading and the controller holds on the ground, is not counted);
+  ``dropped_cmd_ticks_run`` counts the whole run after the first command.
+* ``cmd_rate_hz``: commands stamped in the flight window per simulated second of it.
+* ``odom_to_cmd_ms_p50/p99``: for every command of the flight window, wall time from the
+  arrival of the latest odometry message before it to its own arrival, both seen by the
+  launcher's monitor (a third process: transport both ways + the controller's work).
 """
 from __future__ import annotations
 
@@ -42,22 +49,37 @@ def tracking_errors(odom, trajectories) -> np.ndarray:
     return np.asarray(errs)
 
 
-def dropped_ticks(cmd_times) -> int:
-    if len(cmd_times) < 2:
+def in_window(cmd_times, window=None) -> np.ndarray:
+    """Mask (K,) of command stamps inside ``window = (t0, t1)`` [s, simulated] (all if None)."""
+    t = np.asarray(cmd_times, dtype=float)
+    if window is None:
+        return np.ones(t.shape, dtype=bool)
+    return (t >= window[0]) & (t <= window[1])
+
+
+def dropped_ticks(cmd_times, window=None) -> int:
+    """Missing 10 ms ticks between consecutive command stamps (those inside ``window``)."""
+    t = np.sort(np.asarray(cmd_times, dtype=float)[in_window(cmd_times, window)])
+    if t.size < 2:
         return 0
-    gaps = np.diff(np.sort(np.asarray(cmd_times)))
-    return int(np.sum(np.maximum(np.round(gaps / CMD_PERIOD_S) - 1, 0)))
+    return int(np.sum(np.maximum(np.round(np.diff(t) / CMD_PERIOD_S) - 1, 0)))
 
 
-def odom_to_cmd_ms(odom_wall, cmd_wall) -> np.ndarray:
-    """For every command, wall time [ms] since the latest odometry message arrived (both seen by
-    the same third process): the odometry -> controller -> command pipeline latency, including
-    the wait for the controller's next timer tick."""
+def odom_to_cmd_ms(odom_wall, cmd_wall, cmd_times=None, window=None, cmd_src=None) -> np.ndarray:
+    """Odometry -> command pipeline latency [ms] per command (those stamped inside ``window``
+    if given; ``cmd_times``, ``cmd_src`` aligned with ``cmd_wall``): ``cmd_wall`` (command
+    received) minus ``odom_wall`` (publication of the latest odometry published before the
+    command was, ``cmd_src``; before it arrived if ``cmd_src`` is None). All [ns], one clock."""
     o = np.asarray(odom_wall, dtype=np.int64)
     c = np.asarray(cmd_wall, dtype=np.int64)
+    src = c if cmd_src is None else np.asarray(cmd_src, dtype=np.int64)
+    if window is not None and cmd_times is not None:
+        keep = in_window(cmd_times, window)[: c.size]
+        c, src = c[keep], src[keep]
     if o.size == 0 or c.size == 0:
         return np.zeros(0)
-    i = np.searchsorted(o, c, side="right") - 1
+    o = np.sort(o)
+    i = np.searchsorted(o, src, side="right") - 1
     ok = i >= 0
     return (c[ok] - o[i[ok]]) * 1e-6
 

@@ -21,6 +21,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
+from seal_msgs_py.node_runner import make_executor
 
 from seal_msgs_py import convert, topics
 
@@ -29,10 +30,18 @@ DECODED = {topics.EVENTS, topics.ODOM, topics.TRAJECTORY, topics.CMD, topics.PLA
            topics.OBSTACLES, PLANNER_MARKERS}
 
 
+def _recorder_qos(spec: topics.QosSpec) -> topics.QosSpec:
+    """The publisher's QoS with a deep queue (latched topics keep their depth: only the last matters)."""
+    if spec.durability == "transient_local":
+        return spec
+    return topics.QosSpec(spec.reliability, spec.durability, max(spec.depth, topics.RECORDER_DEPTH))
+
+
 class GraphMonitor(Node):
     def __init__(self, log=None, use_sim_time: bool = True):
         super().__init__("seal_launcher", parameter_overrides=[Parameter("use_sim_time", value=use_sim_time)])
         self.log = log
+        self._executor = None
         self.subs = {}
         self.types = {}
         self.msg_classes = {}
@@ -40,7 +49,10 @@ class GraphMonitor(Node):
         self.odom: list[tuple[float, np.ndarray]] = []  # (t, p)
         self.trajectories: list = []  # seal_msgs_py Trajectory, in arrival order
         self.cmd_times: list[float] = []
-        self.odom_wall: list[int] = []  # receive times [ns, wall] of odometry and commands: pipeline latency
+        # receive times [ns, monotonic] of odometry and commands: pipeline latency. (DDS sample timestamps
+        # would exclude the monitor's own scheduling, but rclpy 7.1.6 fails on callbacks that take the
+        # MessageInfo: "SystemError: null argument to internal routine", with either executor.)
+        self.odom_wall: list[int] = []
         self.cmd_wall: list[int] = []
         self.planner_states: list[dict] = []
         self.obstacle_tracks: dict[int, list] = {}  # id -> [position (3,)] as seen on /seal/obstacles
@@ -74,7 +86,7 @@ class GraphMonitor(Node):
         self.msg_classes[name] = cls
         self.types[name] = typ
         self.subs[name] = self.create_subscription(cls, name, lambda data, n=name: self._on_raw(n, data),
-                                                   convert.qos_profile(spec), raw=True)
+                                                   convert.qos_profile(_recorder_qos(spec)), raw=True)
 
     def _discover(self):
         for name, types in self.get_topic_names_and_types():
@@ -137,6 +149,18 @@ class GraphMonitor(Node):
         self.goal_pub.publish(convert.pose_stamped(p, max(self.sim_time(), 0.0), yaw))
 
     def spin_for(self, seconds: float):
+        """Process callbacks for ``seconds`` of wall time (on the nodes' executor, see node_runner)."""
+        if self._executor is None:
+            self._executor = make_executor()
+            self._executor.add_node(self)
         end = time.time() + seconds
         while time.time() < end and rclpy.ok():
-            rclpy.spin_once(self, timeout_sec=min(0.05, max(end - time.time(), 0.0)))
+            self._executor.spin_once(timeout_sec=min(0.05, max(end - time.time(), 0.0)))
+
+    def close(self):
+        """Detach from the executor and destroy the node."""
+        if self._executor is not None:
+            self._executor.remove_node(self)
+            self._executor.shutdown(timeout_sec=1.0)
+            self._executor = None
+        self.destroy_node()

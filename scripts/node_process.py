@@ -5,12 +5,17 @@ appended to ``<log_dir>/<name>.log``. :meth:`NodeProcess.stop` sends SIGINT (wha
 sends; rclpy nodes shut down cleanly), then SIGTERM after a grace period, then SIGKILL, to
 the whole group, so nothing a node started survives. CPU time is read from
 ``/proc/<pid>/stat`` while the process is alive (Linux) and kept for the summary.
+
+Profiling: with ``SEAL_PROFILE_DIR`` set in the environment, every child runs under
+``python -m cProfile -o $SEAL_PROFILE_DIR/<name>.prof`` (the stats are written when the node
+exits cleanly; read them with ``python -m pstats``).
 """
 from __future__ import annotations
 
 import os
 import signal
 import subprocess
+import sys
 import time
 from collections import deque
 from pathlib import Path
@@ -22,10 +27,15 @@ class NodeProcess:
     def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict[str, str]):
         self.name = name
         self.argv = list(argv)
+        prof = os.environ.get("SEAL_PROFILE_DIR")
+        if prof:
+            self.argv = [sys.executable, "-m", "cProfile", "-o", str(Path(prof) / f"{name}.prof"), *self.argv]
         self.log_path = Path(log_dir) / f"{name}.log"
         self.env = env
         self.proc: subprocess.Popen | None = None
         self.cpu_s = 0.0
+        self.cpu_at_goal: float | None = None  # cpu_s when the first goal was sent / the run ended (launcher)
+        self.cpu_at_end = 0.0
         self.starts = 0
         self.stopped_by_us = False
 

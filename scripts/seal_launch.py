@@ -228,6 +228,9 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         goal_idx = 0
         t_goal_sent = monitor.sim_time()
         wall_goal = time.time()
+        for p in procs.values():
+            p.sample_cpu()
+            p.cpu_at_goal = p.cpu_s
         last_send = 0.0
         reached = 0
         n_traj_at_goal = len(monitor.trajectories)
@@ -296,10 +299,14 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         print(f"[seal_launch] {e}", file=sys.stderr)
     finally:
         t_end = monitor.sim_time()
+        wall_end = time.time()
+        for p in procs.values():
+            p.sample_cpu()
+            p.cpu_at_end = p.cpu_s
         for name in reversed(list(procs)):
             procs[name].stop(EXIT_GRACE_S)
         monitor.spin_for(0.2)
-        monitor.destroy_node()
+        monitor.close()
         rclpy.try_shutdown()
         if log is not None:
             log.close()
@@ -309,8 +316,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             reason += f"; node(s) {died} died"
     summary = summarize(monitor, sc, procs, outcome == "success", reason, t_goal_sent, t_end, died)
     summary["run_dir"] = str(run_dir)
-    if wall_goal is not None and summary["time_s"]:
-        summary["real_time_factor"] = summary["time_s"] / max(time.time() - wall_goal, 1e-9)
+    if wall_goal is not None and summary["time_s"]:  # simulated / wall seconds from the first goal to the end
+        summary["real_time_factor"] = summary["time_s"] / max(wall_end - wall_goal, 1e-9)
     summary["domain_id"] = domain_id
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if plot:
@@ -330,7 +337,9 @@ def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end
     import numpy as np
 
     errs = fr.tracking_errors(monitor.odom, monitor.trajectories)
-    lat = fr.odom_to_cmd_ms(monitor.odom_wall, monitor.cmd_wall)
+    window = (t_goal_sent, t_end) if t_goal_sent is not None else None
+    lat = fr.odom_to_cmd_ms(monitor.odom_wall, monitor.cmd_wall, monitor.cmd_times, window)
+    n_cmd = int(np.sum(fr.in_window(monitor.cmd_times, window)))
     plan_ms = [st["plan_ms"] for st in monitor.planner_states if st.get("plan_ms") is not None]
     solve = [float(d["solve_ms"]) for d in monitor.diagnostics if "solve_ms" in d]
     return {
@@ -343,14 +352,17 @@ def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end
         "tracking_err_avg_m": float(np.mean(errs)) if errs.size else None,
         "tracking_err_max_m": float(np.max(errs)) if errs.size else None,
         "replans": max(len(monitor.trajectories) - 1, 0),
-        "dropped_cmd_ticks": fr.dropped_ticks(monitor.cmd_times),
+        "dropped_cmd_ticks": fr.dropped_ticks(monitor.cmd_times, window),
+        "dropped_cmd_ticks_run": fr.dropped_ticks(monitor.cmd_times),
+        "cmd_rate_hz": n_cmd / (t_end - t_goal_sent) if window is not None and t_end > t_goal_sent else None,
         "solve_ms_p99": fr.percentile(solve, 99),
         "odom_to_cmd_ms_p50": fr.percentile(lat, 50),
         "odom_to_cmd_ms_p99": fr.percentile(lat, 99),
-        "cmd_count": len(monitor.cmd_times),
+        "cmd_count": n_cmd,
         "planner_replan_ms_p50": fr.percentile(sorted(set(plan_ms)), 50),
         "events": monitor.events,
-        "nodes": {k: {"cpu_s": round(p.cpu_s, 3), "exit_code": p.exit_code, "died": k in died, "pid": p.pid}
+        "nodes": {k: {"cpu_s": round(p.cpu_s, 3), "exit_code": p.exit_code, "died": k in died, "pid": p.pid,
+                      "cpu_flight_s": round(p.cpu_at_end - p.cpu_at_goal, 3) if p.cpu_at_goal is not None else None}
                   for k, p in procs.items()},
         "messages": {k: v for k, v in (monitor.log.counts.items() if monitor.log else [])},
         "bad_messages": monitor.bad_messages,

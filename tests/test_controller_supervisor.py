@@ -86,3 +86,11 @@ def test_nan_inputs_rejected_at_the_boundary(sup):
     with pytest.raises(ValueError):
         sup.on_disturbance(d, 0.0)
     assert sup.state is None and sup.disturbance is None
+
+
+def test_measurement_time_uses_the_odometry_stamp_only_when_it_agrees_with_the_clock(sup):
+    tol = sup.cfg.odom_timeout
+    assert sup.measurement_time(10.0, 10.0 + 0.5 * tol) == 10.0  # /clock ahead of the odometry: its stamp
+    assert sup.measurement_time(10.0, 10.0 - 0.5 * tol) == 10.0  # /clock not yet there: still the stamp
+    assert sup.measurement_time(10.0, 10.0 + 2.0 * tol) == 10.0 + 2.0 * tol  # foreign time base: node clock
+    assert sup.measurement_time(10.0, 0.0) == 0.0

@@ -6,9 +6,10 @@ Subscribes ``/seal/odom`` (nav_msgs/Odometry), ``/seal/trajectory``
 ``/seal/cmd`` (TwistStamped: thrust [N] in linear.z, body rates FLU) on a ``rate_hz`` timer
 of the node clock (``use_sim_time`` works), the predicted horizon as nav_msgs/Path on
 ``/seal/viz/nmpc_horizon`` and solve time / status / mode on ``/diagnostics`` (10 Hz).
-Ticks are driven by odometry: each odometry message triggers a tick (if the last one was at
-least half a period ago), so a command leaves within the solve time of the measurement it uses
-(odometry -> command latency ~1 ms instead of up to one timer period). The ``rate_hz`` timer
+Ticks are driven by odometry: each odometry message triggers a tick at its stamp (if the last
+one was at least half a period earlier; ``Supervisor.measurement_time``), so a command leaves
+within the solve time of the measurement it uses (odometry -> command latency ~1 ms instead of
+up to one timer period) and command stamps follow the odometry's 10 ms grid. The ``rate_hz`` timer
 is the watchdog: when odometry is late by more than half a period it ticks on its own, so
 commands keep flowing (hover on stale odometry) whatever the odometry does.
 Modes and staleness rules: :mod:`seal_controller.core.supervisor`. Parameters:
@@ -18,12 +19,11 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from seal_msgs_py.node_runner import run_node
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from seal_msgs_py import convert, params, topics, vehicle
@@ -66,14 +66,17 @@ class ControllerNode(Node):
             self.get_logger().warning(f"rejected {what}: {err}")
 
     def on_odom(self, msg: Odometry):
+        now = self.now()
         try:
-            self.sup.on_odometry(convert.odometry_to_state(msg), self.now())
+            state = convert.odometry_to_state(msg)
+            self.sup.on_odometry(state, now)
             self.bad_input_logged.discard("odometry")
         except ValueError as e:
             self._bad("odometry", e)
             return
-        if self.now() - self.last_tick >= 0.5 * self.period:
-            self.tick()
+        t = self.sup.measurement_time(state.t, now)
+        if t - self.last_tick >= 0.5 * self.period:
+            self.tick(t)
 
     def on_traj(self, msg: MultiDOFJointTrajectory):
         try:
@@ -97,8 +100,8 @@ class ControllerNode(Node):
         if self.now() - self.last_tick >= 1.5 * self.period:
             self.tick()  # odometry is late: the watchdog keeps the command stream going
 
-    def tick(self):
-        now = self.now()
+    def tick(self, now: float | None = None):
+        now = self.now() if now is None else now
         self.last_tick = now
         res = self.sup.tick(now)
         for w in res.warnings:
@@ -129,22 +132,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args if args is not None else sys.argv)
-    node = None
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # noqa: BLE001
-        if rclpy.ok():
-            raise
-        # Ctrl-C while a callback was publishing: its context is gone; a clean shutdown, not an error
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(ControllerNode, "controller_node", args if args is not None else sys.argv)
 
 
 if __name__ == "__main__":

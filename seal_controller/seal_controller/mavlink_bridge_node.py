@@ -21,8 +21,8 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from seal_msgs_py.node_runner import run_node
 from seal_msgs_py.params import declare_node_config, package_config
 from seal_msgs_py.vehicle import load_vehicle
 from std_msgs.msg import Float64, String
@@ -150,29 +150,14 @@ class MavlinkBridgeNode(Node):
         self.pub_diag.publish(diag)
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = MavlinkBridgeNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():  # a real failure; after SIGINT rclpy may raise this while taking a pending message
-            raise
-    except ValueError as e:  # bad parameters: a clear message, no traceback
-        print(f"mavlink_bridge_node: {e}", flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.stop.set()
-            node.io.join(timeout=2.0)
-            node.core.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+def _close(node):
+    node.stop.set()
+    node.io.join(timeout=2.0)
+    node.core.close()
+
+
+def main(args=None) -> int:
+    return run_node(MavlinkBridgeNode, "mavlink_bridge_node", args, on_exit=_close)
 
 
 if __name__ == "__main__":

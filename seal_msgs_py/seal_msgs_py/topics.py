@@ -34,9 +34,10 @@ class QosSpec:
 
 SENSOR = QosSpec("best_effort", "volatile", 5)
 RELIABLE = QosSpec("reliable", "volatile", 10)
-COMMAND = QosSpec("reliable", "volatile", 1)
+COMMAND = QosSpec("reliable", "volatile", 10)  # a reliable keep-last-1 writer overwrites what a busy reader has not acked
 LATCHED = QosSpec("reliable", "transient_local", 1)
 CLOCK = QosSpec("best_effort", "volatile", 1)  # like ROS 2's own /clock subscription
+RECORDER_DEPTH = 200  # keep-last depth of a recorder's subscriptions: a busy moment loses nothing
 
 FRAME_WORLD = "world"
 FRAME_BODY = "base_link"

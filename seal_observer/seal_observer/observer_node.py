@@ -18,14 +18,11 @@ is a ROS parameter).
 """
 from __future__ import annotations
 
-import sys
-
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from seal_msgs_py.node_runner import run_node
 
 from seal_msgs_py import convert, params, topics, vehicle
 
@@ -84,6 +81,8 @@ class ObserverNode(Node):
             self._say_once("bad_odom", f"dropping bad odometry: {e}")
             return
         self.odom_rx = now
+        if self.cmd_rx == 0.0 < now:  # the command came before the first /clock: count it as received now
+            self.cmd_rx = now
         if self.cmd is None:
             self._say_once("wait_cmd", f"waiting for the first command on {topics.CMD} (the applied thrust)", warn=False)
             return
@@ -127,25 +126,7 @@ class ObserverNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ObserverNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:  # noqa: BLE001
-        if rclpy.ok():
-            raise
-        # Ctrl-C while a callback was publishing: its context is gone; a clean shutdown, not an error
-    except ValueError as e:  # configuration errors name the file and field
-        print(f"observer_node: {e}", file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(ObserverNode, "observer_node", args)
 
 
 if __name__ == "__main__":

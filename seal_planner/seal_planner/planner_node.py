@@ -20,10 +20,10 @@ import json
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
+from seal_msgs_py.node_runner import run_node
 from seal_msgs_py.params import declare_node_config, package_config
 from seal_msgs_py.types import Obstacle
 from seal_msgs_py.vehicle import load_vehicle
@@ -178,22 +178,8 @@ class PlannerNode(Node):
         self.pub_state.publish(String(data=json.dumps(st)))
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlannerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except Exception:  # noqa: BLE001
-        if rclpy.ok():
-            raise
-        # Ctrl-C while a callback was publishing: its context is gone; a clean shutdown, not an error
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    return run_node(PlannerNode, "planner_node", args)
 
 
 if __name__ == "__main__":

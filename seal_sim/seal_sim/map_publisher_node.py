@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import json
 
-import rclpy
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from seal_msgs_py.node_runner import run_node
 from seal_msgs_py.params import declare_node_config, package_config
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
@@ -80,26 +79,8 @@ class MapPublisherNode(Node):
         self.p_viz.publish(markers.obstacle_markers(self.map.arrays, self.map.moving_state(t, self.t_origin), t))
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = MapPublisherNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():  # a real failure; after SIGINT rclpy may raise this while taking a pending message
-            raise
-    except ValueError as e:
-        print(f"map_publisher_node: {e}", flush=True)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+def main(args=None) -> int:
+    return run_node(MapPublisherNode, "map_publisher_node", args)
 
 
 if __name__ == "__main__":

@@ -29,13 +29,12 @@ except ValueError:  # imported from a non-main thread
 import json
 import time
 
-import rclpy
 from geometry_msgs.msg import TwistStamped, Vector3, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
+from seal_msgs_py.node_runner import run_node
 from seal_msgs_py.params import declare_node_config, package_config
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
@@ -167,28 +166,10 @@ class SimNode(Node):
         self.n_events = len(s.events)
 
 
-def main(args=None):
+def main(args=None) -> int:
     if _INTERRUPTED:  # Ctrl-C arrived while the module was loading
         return 0
-    node = None
-    code = 0
-    try:
-        rclpy.init(args=args)
-        node = SimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as e:  # bad scenario / parameters: a clear message, no traceback
-        print(f"sim_node: {e}", flush=True)
-        code = 2
-    except Exception:  # noqa: BLE001 - Ctrl-C while starting up (e.g. compiling) shuts the context first
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(SimNode, "sim_node", args)
 
 
 if __name__ == "__main__":

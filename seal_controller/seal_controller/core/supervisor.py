@@ -55,6 +55,14 @@ class Supervisor:
         state.check_finite()
         self.state, self.state_rx = state, now
 
+    def measurement_time(self, stamp: float, now: float) -> float:
+        """Time [s] of a tick triggered by odometry stamped ``stamp``: the stamp itself when it
+        agrees with the node clock ``now`` to within ``odom_timeout`` (the command is computed
+        for the state at the instant it was measured; ticks then sit on the odometry's grid
+        whatever the order in which /clock and odometry arrive), else ``now`` (a source with
+        a foreign time base is judged on the node clock alone)."""
+        return float(stamp) if abs(now - stamp) <= self.cfg.odom_timeout else float(now)
+
     def on_trajectory(self, traj: Trajectory, frame_id: str):
         """Accept a trajectory in the configured frame (raises ValueError otherwise)."""
         if frame_id not in (self.cfg.trajectory_frame, ""):
