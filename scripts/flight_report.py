@@ -18,9 +18,14 @@ Metric definitions (``summary.json``):
   still loading and the controller holds on the ground, is not counted);
   ``dropped_cmd_ticks_run`` counts the whole run after the first command.
 * ``cmd_rate_hz``: commands stamped in the flight window per simulated second of it.
-* ``odom_to_cmd_ms_p50/p99``: for every command of the flight window, wall time from the
-  arrival of the latest odometry message before it to its own arrival, both seen by the
-  launcher's monitor (a third process: transport both ways + the controller's work).
+* ``odom_to_cmd_ms_p50/p99``: the control loop's latency where it closes: for every command
+  that answers an odometry message (same stamp), the wall time from the simulator publishing
+  that odometry to the simulator taking the command (transport both ways, the controller's
+  queueing and solve), measured in the simulator (``loop_latency_ms``);
+  ``odom_to_cmd_source`` = ``"plant"``. Without the simulator (bridge mode) the launcher's
+  monitor times it instead (``"monitor"``: arrival of the latest odometry before a command to
+  the command's arrival, both seen by a third process, so its own scheduling adds noise);
+  ``odom_to_cmd_ms_p99_monitor`` is always that second figure.
 """
 from __future__ import annotations
 
@@ -82,6 +87,23 @@ def odom_to_cmd_ms(odom_wall, cmd_wall, cmd_times=None, window=None, cmd_src=Non
     i = np.searchsorted(o, src, side="right") - 1
     ok = i >= 0
     return (c[ok] - o[i[ok]]) * 1e-6
+
+
+LOOP_DIAGNOSTIC = "seal_sim: command loop"
+
+
+def loop_latency_ms(diagnostics, window=None) -> np.ndarray:
+    """The simulator's own odometry -> command latencies [ms] (``seal_sim.core.loop_latency``: a
+    command is paired with the odometry whose stamp it carries, both timed in the simulator),
+    from its 1 Hz ``/diagnostics`` batches that overlap ``window = (t0, t1)`` [s, simulated]."""
+    out = []
+    for d in diagnostics:
+        if d.get("name") != LOOP_DIAGNOSTIC or not d.get("latency_us"):
+            continue
+        if window is not None and d.get("t_first") and (float(d["t_last"]) < window[0] or float(d["t_first"]) > window[1]):
+            continue
+        out.extend(int(x) * 1e-3 for x in d["latency_us"].split(","))
+    return np.asarray(out, dtype=float)
 
 
 def frs_in_force(trajectories, frs_plans):

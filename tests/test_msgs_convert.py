@@ -175,3 +175,30 @@ def test_message_class_lookup():
         convert.message_class("nav_msgs/msg/Nope")
     with pytest.raises(ValueError):
         convert.message_class("Odometry")
+
+
+def test_disturbance_joiner_pairs_by_stamp_in_either_order():
+    from seal_msgs_py.convert import DisturbanceJoiner, disturbance_to_msgs
+    from seal_msgs_py.types import Disturbance
+
+    def pair(t, f):
+        return disturbance_to_msgs(Disturbance(force=[f, 0.0, 0.0], force_rate=[0.5 * f, 0.0, 0.0], bound=[f, f, f], t=t))
+
+    j = DisturbanceJoiner()
+    assert j.latest() is None
+    f1, rb1 = pair(1.0, 1.0)
+    d = j.force(f1)  # the companion is not in yet: force only
+    assert d.force[0] == 1.0 and d.force_rate[0] == 0.0 and d.bound[0] == 0.0
+    d = j.rate_bound(rb1)  # the pair is complete
+    assert d.force_rate[0] == 0.5 and d.bound[0] == 1.0 and j.latest().force_rate[0] == 0.5
+    f2, rb2 = pair(1.01, 2.0)
+    assert j.rate_bound(rb2) is None  # companion first: no force of that stamp yet
+    d = j.force(f2)
+    assert d.force[0] == 2.0 and d.force_rate[0] == 1.0 and d.t == pytest.approx(1.01)
+    f3, _ = pair(1.02, 3.0)
+    assert j.force(f3).force_rate[0] == 0.0  # the held companion has another stamp: not mixed in
+    bad, _ = pair(1.03, 4.0)
+    bad.wrench.force.x = float("nan")
+    with pytest.raises(ValueError):
+        j.force(bad)
+    assert j.latest().force[0] == 3.0  # a bad message changes nothing

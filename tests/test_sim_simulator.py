@@ -232,3 +232,19 @@ def test_collision_freezes_the_vehicle_where_it_hit():
     for _ in range(10):
         sim.step(Command(thrust=30.0))
     np.testing.assert_array_equal(sim.true_state.p, p)
+
+
+def test_loop_latency_pairs_commands_with_the_odometry_they_answer():
+    from seal_sim.core.loop_latency import LoopLatency
+
+    ll = LoopLatency(keep=3)
+    for k in range(5):
+        ll.published(100.0 + 0.01 * k, wall=10.0 + 0.01 * k)
+    assert ll.received(100.01, wall=10.02) is None  # forgotten (only the last 3 kept): counted, not timed
+    assert ll.received(100.04, wall=10.0415) == pytest.approx(0.0015)
+    assert ll.received(100.04, wall=10.05) is None  # each odometry answers once
+    assert ll.received(100.02 + 1e-10, wall=10.023) == pytest.approx(0.003)  # float round trip of the stamp
+    lat, rng = ll.take_batch()
+    assert lat == pytest.approx([0.0015, 0.003]) and rng == pytest.approx((100.02, 100.04))
+    assert (ll.answered, ll.unmatched) == (2, 2)
+    assert ll.take_batch() == ([], None)

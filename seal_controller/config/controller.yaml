@@ -7,7 +7,7 @@
     odom_timeout: 0.1              # [s] older odometry -> level hover command + warning
     disturbance_timeout: 0.2       # [s] older disturbance estimate -> dropped (baseline NMPC)
     trajectory_frame: world        # trajectories in another frame are rejected
-    horizon_viz_every: 5           # publish the predicted horizon every n-th tick
+    horizon_viz_every: 5           # publish the predicted horizon every n-th tick while subscribed (0: never)
     nmpc:
       horizon_steps: 20            # N shooting intervals
       dt: 0.05                     # [s] shooting interval (horizon N*dt = 1 s)

@@ -18,6 +18,7 @@ Modes and staleness rules: :mod:`seal_controller.core.supervisor`. Parameters:
 from __future__ import annotations
 
 import sys
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, WrenchStamped
@@ -48,7 +49,7 @@ class ControllerNode(Node):
         self.create_subscription(MultiDOFJointTrajectory, topics.TRAJECTORY, self.on_traj, q(topics.RELIABLE))
         self.create_subscription(WrenchStamped, topics.DISTURBANCE, self.on_dist, q(topics.SENSOR))
         self.create_subscription(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, self.on_rate_bound, q(topics.SENSOR))
-        self.rate_bound = None
+        self.joiner = convert.DisturbanceJoiner()  # force + rate/bound pairs, either arrival order
         self.ticks = 0
         self.last_tick = -1.0  # node-clock time of the last tick [s]
         self.period = 1.0 / self.cfg.rate_hz
@@ -79,19 +80,25 @@ class ControllerNode(Node):
             self.tick(t)
 
     def on_traj(self, msg: MultiDOFJointTrajectory):
+        tic = time.perf_counter()
         try:
             self.sup.on_trajectory(convert.msg_to_trajectory(msg), msg.header.frame_id)
             self.bad_input_logged.discard("trajectory")
-            self.get_logger().info(f"trajectory accepted: {len(msg.points)} points")
+            self.get_logger().info(f"trajectory accepted: {len(msg.points)} points ({(time.perf_counter() - tic) * 1e3:.1f} ms)")
         except ValueError as e:
             self.get_logger().warning(f"rejected trajectory: {e}")
 
     def on_rate_bound(self, msg: WrenchStamped):
-        self.rate_bound = msg
+        self._dist(self.joiner.rate_bound, msg)
 
     def on_dist(self, msg: WrenchStamped):
+        self._dist(self.joiner.force, msg)
+
+    def _dist(self, join, msg: WrenchStamped):
         try:
-            self.sup.on_disturbance(convert.msgs_to_disturbance(msg, self.rate_bound), self.now())
+            d = join(msg)
+            if d is not None:
+                self.sup.on_disturbance(d, self.now())
             self.bad_input_logged.discard("disturbance")
         except ValueError as e:
             self._bad("disturbance", e)
@@ -109,7 +116,9 @@ class ControllerNode(Node):
         if res.command is not None and res.command.is_finite():
             self.pub_cmd.publish(convert.command_to_msg(res.command))
         self.ticks += 1
-        pred = self.sup.nmpc.last_prediction if self.ticks % self.cfg.horizon_viz_every == 0 else None
+        every = self.cfg.horizon_viz_every  # 0 = never; only while someone listens (RViz, Foxglove, a recorder)
+        pred = (self.sup.nmpc.last_prediction if every and self.ticks % every == 0 and self.pub_path.get_subscription_count()
+                else None)
         if res.mode in ("track", "hold") and pred is not None:
             path = Path(header=convert.header(now, topics.FRAME_WORLD))
             dt = self.cfg.nmpc.dt

@@ -210,6 +210,37 @@ def msgs_to_disturbance(w: WrenchStamped, rate_bound: WrenchStamped | None = Non
     return Disturbance(force=f, force_rate=rate, bound=bound, t=t)
 
 
+class DisturbanceJoiner:
+    """Joins ``/seal/disturbance`` and ``/seal/disturbance/rate_bound`` by stamp, in either order.
+
+    The observer publishes the force first and its companion right after, so a subscriber sees
+    the force while it still holds the *previous* companion: pairing on arrival of the force
+    alone drops the rate and bound every time (it did in ``controller_node`` before this).
+    Feed every message to :meth:`force` / :meth:`rate_bound`; each returns the newest
+    :class:`Disturbance` it can build (with rate and bound once both halves of a stamp are
+    in; force only, rate and bound zero, until then) or None. Raises ValueError on bad input.
+    """
+
+    def __init__(self):
+        self._f: WrenchStamped | None = None
+        self._rb: WrenchStamped | None = None
+
+    def force(self, msg: WrenchStamped) -> Disturbance:
+        d = msgs_to_disturbance(msg, self._rb)
+        self._f = msg
+        return d
+
+    def rate_bound(self, msg: WrenchStamped) -> Disturbance | None:
+        self._rb = msg
+        if self._f is not None and self._f.header.stamp == msg.header.stamp:
+            return msgs_to_disturbance(self._f, msg)
+        return None
+
+    def latest(self) -> Disturbance | None:
+        """The newest force with its companion if that has arrived (None before any force)."""
+        return None if self._f is None else msgs_to_disturbance(self._f, self._rb)
+
+
 # --------------------------------------------------------------------------- point clouds
 _F32, _U32 = PointField.FLOAT32, PointField.UINT32
 
@@ -332,23 +363,30 @@ def msg_to_trajectory(m: MultiDOFJointTrajectory) -> Trajectory:
     if K < 2:
         raise ValueError(f"trajectory needs >= 2 points, got {K}")
     t0 = time_from_msg(m.header.stamp)
-    ts = np.empty(K)
-    P, V, A = np.zeros((K, 3)), np.zeros((K, 3)), np.zeros((K, 3))
-    Y, YR = np.zeros(K), np.zeros(K)
+    # one pass of plain attribute reads, then array maths: the controller converts every replan
+    # (~100 points) between two 10 ms ticks (per-point numpy calls took ~8 ms, now ~1 ms)
+    rows = []
     for k, pt in enumerate(m.points):
         if not pt.transforms:
             raise ValueError(f"trajectory point {k} has no transform")
-        ts[k] = t0 + time_from_msg(pt.time_from_start)
-        P[k] = _from_vec3(pt.transforms[0].translation)
-        rot = pt.transforms[0].rotation
-        if not (rot.x == rot.y == rot.z == rot.w == 0.0):
-            Y[k] = frames.quat_to_euler(_quat_from_msg(rot, f"trajectory point {k} rotation"))[2]
-        if pt.velocities:
-            V[k] = _from_vec3(pt.velocities[0].linear)
-            YR[k] = pt.velocities[0].angular.z
-        if pt.accelerations:
-            A[k] = _from_vec3(pt.accelerations[0].linear)
-    _finite("trajectory", ts, P, V, A, Y, YR)
+        tr, rot, d = pt.time_from_start, pt.transforms[0].rotation, pt.transforms[0].translation
+        vel = pt.velocities[0] if pt.velocities else None
+        acc = pt.accelerations[0].linear if pt.accelerations else None
+        rows.append((tr.sec + tr.nanosec * 1e-9, d.x, d.y, d.z, rot.x, rot.y, rot.z, rot.w,
+                     *((vel.linear.x, vel.linear.y, vel.linear.z, vel.angular.z) if vel is not None else (0.0,) * 4),
+                     *((acc.x, acc.y, acc.z) if acc is not None else (0.0,) * 3)))
+    R = np.array(rows, dtype=float)
+    ts, P, Q, V, YR, A = t0 + R[:, 0], R[:, 1:4], R[:, 4:8], R[:, 8:11], R[:, 11], R[:, 12:15]
+    _finite("trajectory", R)
+    Y = np.zeros(K)
+    given = np.any(Q != 0.0, axis=1)  # an all-zero rotation means "no yaw given"
+    if np.any(given):
+        n = np.linalg.norm(Q[given], axis=1)
+        bad = np.nonzero(np.abs(n - 1.0) > 1e-2)[0]
+        if bad.size:
+            k = int(np.nonzero(given)[0][bad[0]])
+            raise ValueError(f"trajectory point {k} rotation is not a unit quaternion (norm {n[bad[0]]:.4g})")
+        Y[given] = frames.quat_to_euler(Q[given] / n[:, None])[:, 2]
     if np.any(np.diff(ts) <= 0):
         raise ValueError("trajectory time_from_start must be strictly increasing")
     return Trajectory.from_hermite(ts, P, V, A, yaw=Y, yaw_rate=YR)

@@ -53,8 +53,7 @@ class PlannerNode(Node):
         self.esdf = None
         self.state = None
         self.obstacles: list[Obstacle] = []
-        self.dist = None
-        self.dist_rb = None
+        self.joiner = convert.DisturbanceJoiner()  # force + rate/bound pairs, either arrival order
         self.pending_goal = None
         self.warned = set()
         q = convert.qos_profile
@@ -115,11 +114,10 @@ class PlannerNode(Node):
             self.obstacles = obs
 
     def on_dist(self, msg):
-        self.dist = msg
-        self.dist_rb = self.dist_rb if self.dist_rb is not None and self.dist_rb.header.stamp == msg.header.stamp else None
+        self._convert(self.joiner.force, msg, "disturbance")
 
     def on_dist_rb(self, msg):
-        self.dist_rb = msg
+        self._convert(self.joiner.rate_bound, msg, "disturbance rate/bound")
 
     def on_goal(self, msg):
         g = self._convert(convert.pose_stamped_to_goal, msg, "goal")
@@ -142,10 +140,10 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ the state machine
     def current_disturbance(self, t: float):
-        if self.dist is None:
+        d = self.joiner.latest()
+        if d is None:
             return None
-        d = self._convert(lambda m: convert.msgs_to_disturbance(m, self.dist_rb), self.dist, "disturbance")
-        if d is None or t - d.t > self.cfg.disturbance_timeout:
+        if t - d.t > self.cfg.disturbance_timeout:
             self.warn_once("stale disturbance", "disturbance estimate is stale: planning without it")
             return None
         return d

@@ -3,8 +3,9 @@
 Pacing: a wall (steady-clock) timer steps the simulator until simulated time catches up with
 ``real_time_factor`` x the elapsed wall time, so the node never depends on ``use_sim_time``.
 Publishes /clock (every tick), /seal/odom (measured), /seal/obstacles, /seal/map/cloud
-(transient-local, once), /seal/viz/obstacles, /seal/viz/wind_zones, /seal/events (JSON) and,
-with ``publish_truth``, /seal/sim/odom_true, /seal/sim/wind, /seal/sim/disturbance_true.
+(transient-local, once), /seal/viz/obstacles, /seal/viz/wind_zones, /seal/events (JSON),
+/diagnostics (1 Hz: odometry -> command latency of the loop, ``core.loop_latency``) and, with
+``publish_truth``, /seal/sim/odom_true, /seal/sim/wind, /seal/sim/disturbance_true.
 Subscribes /seal/cmd; a command older than ``cmd_timeout`` (simulated) means hover thrust and
 zero rates (warned once per episode). Service /seal/sim/reset (std_srvs/Trigger) restarts the
 episode; /clock stays monotonic (ROS time = episode offset + episode time; events carry both).
@@ -29,6 +30,7 @@ except ValueError:  # imported from a non-main thread
 import json
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, Vector3, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
@@ -46,6 +48,7 @@ from seal_msgs_py import convert, topics
 from . import markers
 from .core import obstacles as obs
 from .core.command_hold import CommandHold
+from .core.loop_latency import LoopLatency
 from .core.node_config import SimNodeConfig
 from .core.pacing import Pacer, RateGate
 from .core.scenario import load_scenario
@@ -76,6 +79,7 @@ class SimNode(Node):
         self.p_obst = pub(PointCloud2, topics.OBSTACLES, q(topics.SENSOR))
         self.p_map = pub(PointCloud2, topics.MAP_CLOUD, q(topics.LATCHED))
         self.p_events = pub(String, topics.EVENTS, q(topics.RELIABLE))
+        self.p_diag = pub(DiagnosticArray, topics.DIAGNOSTICS, q(topics.RELIABLE))
         self.p_viz_obs = pub(MarkerArray, topics.viz("obstacles"), q(topics.RELIABLE))
         self.p_viz_wind = pub(MarkerArray, topics.viz("wind_zones"), q(topics.LATCHED))
         if c.publish_truth:
@@ -85,6 +89,7 @@ class SimNode(Node):
         self.create_subscription(TwistStamped, topics.CMD, self._on_cmd, q(topics.COMMAND))
         self.create_service(Trigger, "/seal/sim/reset", self._on_reset)
         self._bad_cmd_logged = False
+        self.loop = LoopLatency()
         self.t_off = None
         self.pacer = Pacer(c.real_time_factor, self.dt, c.max_steps_per_callback)
         self.gates = {"odom": RateGate(c.odom_rate), "obst": RateGate(c.obstacles_rate), "viz": RateGate(c.markers_rate)}
@@ -95,7 +100,9 @@ class SimNode(Node):
         if c.publish_viz:
             self.p_viz_wind.publish(markers.wind_zone_markers(self.sim.wind.zones, self.sim.wind.mean, lo, hi, 0.0))
         period = min(max(self.dt / c.real_time_factor, 0.001), 0.02)
-        self.create_timer(period, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(period, self._on_timer, clock=steady)
+        self.create_timer(1.0, self._report_loop, clock=steady)
         self.get_logger().info(f"scenario '{self.sim.scenario.name}' ({self.sim.scenario.source}), seed {self.sim.seed}, "
                                f"{len(pts)} occupied voxels, real_time_factor {c.real_time_factor}")
 
@@ -103,18 +110,29 @@ class SimNode(Node):
         self.t_off = 0.0 if self.t_off is None else self.t_off + self.sim.t + self.dt  # /clock never goes back
         self.odom = self.sim.reset()
         self.hold.reset()
+        self.loop.reset()
         self.n_events = 0
         self.pacer.restart(self.sim.t, time.monotonic())
         for g in self.gates.values():
             g.reset()
 
     def _on_cmd(self, msg):
+        self.loop.received(convert.time_from_msg(msg.header.stamp), time.perf_counter())
         try:
             self.hold.update(convert.msg_to_command(msg), self.sim.t)
         except ValueError as e:
             if not self._bad_cmd_logged:
                 self.get_logger().warning(f"dropping bad command on {topics.CMD}: {e} (logged once)")
                 self._bad_cmd_logged = True
+
+    def _report_loop(self):
+        """1 Hz on /diagnostics: odometry -> command latencies [us] of the commands received since the last report."""
+        lat, rng = self.loop.take_batch()
+        vals = {"latency_us": ",".join(str(int(x * 1e6)) for x in lat), "t_first": rng[0] if rng else "", "t_last": rng[1] if rng else "",
+                "answered": self.loop.answered, "unmatched": self.loop.unmatched}
+        self.p_diag.publish(DiagnosticArray(header=convert.header(self.t_off + self.sim.t, ""), status=[DiagnosticStatus(
+            name="seal_sim: command loop", hardware_id="seal_sim", message=f"{len(lat)} commands answered odometry",
+            values=[KeyValue(key=k, value=str(v)) for k, v in vals.items()])]))
 
     def _on_reset(self, _req, resp):
         self._restart()
@@ -142,15 +160,16 @@ class SimNode(Node):
     def _publish(self):
         s, c, te = self.sim, self.cfg, self.sim.t
         t = self.t_off + te  # ROS time
-        self.p_clock.publish(convert.clock_to_msg(t))
-        if self.gates["odom"].due(te):
+        if self.gates["odom"].due(te):  # odometry first: it starts the control loop; /clock follows at once
             self.p_odom.publish(self._odom_msg(self.odom))
+            self.loop.published(t, time.perf_counter())
             if c.publish_truth:
                 self.p_true.publish(self._odom_msg(s.true_state))
                 self.p_wind.publish(Vector3Stamped(header=convert.header(t), vector=_v3(s.wind_velocity)))
                 d = WrenchStamped(header=convert.header(t))
                 d.wrench.force = _v3(s.disturbance_force)
                 self.p_dist.publish(d)
+        self.p_clock.publish(convert.clock_to_msg(t))
         if self.gates["obst"].due(te):
             moving = s.moving_obstacles()
             for o in moving:

@@ -77,7 +77,7 @@ class ControllerConfig:
     odom_timeout: float = param(0.1, unit="s", gt=0.0, doc="odometry older than this -> level hover")
     disturbance_timeout: float = param(0.2, unit="s", gt=0.0, doc="disturbance older than this is dropped")
     trajectory_frame: str = param("world", doc="frame id trajectories must be expressed in")
-    horizon_viz_every: int = param(5, lo=1, doc="publish the predicted horizon every n-th tick")
+    horizon_viz_every: int = param(5, lo=0, doc="publish the predicted horizon every n-th tick while it has subscribers (0: never)")
     nmpc: NmpcConfig = field(default_factory=NmpcConfig)
 
 
