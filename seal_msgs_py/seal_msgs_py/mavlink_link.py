@@ -14,6 +14,26 @@ URLs
 Security: a UDP/TCP host that is not a loopback address is refused unless ``allow_remote`` is
 set (binding ``0.0.0.0`` exposes the vehicle link to the network).
 
+Stream links (TCP, serial)
+--------------------------
+* :meth:`MavlinkLink.open` on ``tcp`` makes one connection attempt that waits at most
+  :data:`TCP_CONNECT_TIMEOUT_S` seconds (refused or timed out: OSError); on ``serial`` a missing or
+  inaccessible device raises OSError (pyserial's ``SerialException``).
+* The peer closing the TCP connection (EOF or reset) or the serial device going away (USB unplugged)
+  is a transport error: the next :meth:`MavlinkLink.poll` returns what arrived before it, closes the
+  link and sets ``last_error`` (e.g. ``receive failed: connection closed by peer``). The link does not
+  reconnect by itself; the owner calls :meth:`MavlinkLink.open` again (the bridge every
+  ``reconnect_period``). A :meth:`MavlinkLink.send` just before that may still return True (the
+  bytes went into the OS buffer) or False (``send failed: ...``).
+* Writes never block (on POSIX; elsewhere serial writes are pyserial's blocking ones) and a frame is
+  written whole or not at all. When the OS buffer is full (the peer stopped reading)
+  :meth:`MavlinkLink.send` returns False and counts ``tx_errors``; the tail of a short write is sent
+  before the next frame, so the byte stream never carries a truncated frame.
+* Garbage bytes and corrupted frames come back as ``BAD_DATA`` and parsing resynchronises on the next
+  frame start; a bogus header in the garbage may swallow up to one maximum frame (280 bytes) after it,
+  and one with a message id the dialect lacks comes back as ``UNKNOWN_<id>`` (its CRC cannot be checked;
+  counted in ``rx_messages``, ignored by the bridge and the endpoint).
+
 Parsing uses a private ``pymavlink.dialects.v20.common.MAVLink`` object per link (MAVLink 2
 only, robust parsing): a datagram holding several messages yields them all; bytes that are not
 MAVLink, frames with a wrong CRC and frames with a bad or missing signature (when signing is on)
@@ -27,9 +47,11 @@ the MAVProxy ``signing setup`` convention). The key is never logged or put in st
 """
 from __future__ import annotations
 
+import errno
 import hashlib
 import ipaddress
 import os
+import socket
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,7 +59,7 @@ from pathlib import Path
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["LinkUrl", "parse_url", "load_signing_key", "MavlinkLink", "mavlink2"]
+__all__ = ["LinkUrl", "parse_url", "load_signing_key", "MavlinkLink", "mavlink2", "TCP_CONNECT_TIMEOUT_S"]
 
 
 @dataclass(frozen=True)
@@ -126,6 +148,81 @@ def load_signing_key(key_file: str = "", key_env: str = "") -> bytes | None:
 
 _EPOCH_2015 = 1420070400
 
+TCP_CONNECT_TIMEOUT_S = 1.0
+"""Longest wait [s] of one TCP connect in :meth:`MavlinkLink.open` (the caller's loop waits with it)."""
+
+
+def _tx_full() -> BlockingIOError:
+    return BlockingIOError(errno.EAGAIN, "transmit buffer full (peer not reading): frame dropped")
+
+
+class _StreamWrite:
+    """Non-blocking, frame-preserving writes for the byte-stream transports (serial, TCP).
+
+    pymavlink's own writes block forever in pyserial when the peer stops reading (a stalled USB port
+    hangs the node), and on TCP ignore short writes and EAGAIN (a truncated frame then corrupts the
+    next one). Here a frame goes out whole or not at all: :meth:`write` raises BlockingIOError when the
+    OS buffer is full; the tail of a short write (of one frame) is kept and sent before anything else.
+    """
+
+    _tx_tail = b""
+
+    def _write_some(self, data: bytes) -> int:  # bytes written (>= 1); BlockingIOError when none fit
+        raise NotImplementedError
+
+    def flush_tx(self) -> bool:
+        """Send the kept tail of a short write; True when nothing is left to send."""
+        if self._tx_tail:
+            try:
+                n = self._write_some(self._tx_tail)
+            except BlockingIOError:
+                return False
+            self._tx_tail = self._tx_tail[n:]
+        return not self._tx_tail
+
+    def write(self, buf) -> int:
+        if not self.flush_tx():
+            raise _tx_full()
+        data = bytes(buf)
+        try:
+            n = self._write_some(data)
+        except BlockingIOError:
+            raise _tx_full() from None
+        self._tx_tail = data[n:]
+        return len(data)
+
+
+class _SerialPort(_StreamWrite, mavutil.mavserial):
+    """pymavlink's serial port with non-blocking writes that raise on errors (pymavlink prints and hides them)."""
+
+    def _write_some(self, data: bytes) -> int:
+        if self.fd is None:  # no file descriptor (not POSIX): pyserial's own write
+            return self.port.write(data)
+        return os.write(self.fd, data)  # pyserial opened the device with O_NONBLOCK
+
+
+class _TcpClient(_StreamWrite, mavutil.mavtcp):
+    """pymavlink's TCP client: bounded connect, peer close/reset raised (pymavlink prints and ignores them)."""
+
+    def do_connect(self) -> None:
+        sock = socket.create_connection(self.destination_addr, timeout=TCP_CONNECT_TIMEOUT_S)
+        sock.setblocking(False)
+        mavutil.set_close_on_exec(sock.fileno())
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.port = sock
+
+    def handle_eof(self) -> None:  # recv() read 0 bytes: the peer closed the connection
+        raise ConnectionError("connection closed by peer")
+
+    def handle_disconnect(self) -> None:  # recv() re-raises the ECONNRESET itself
+        pass
+
+    def reconnect(self) -> None:  # reconnecting is MavlinkLink.open()'s job
+        pass
+
+    def _write_some(self, data: bytes) -> int:
+        return self.port.send(data, getattr(socket, "MSG_NOSIGNAL", 0))
+
 
 class MavlinkLink:
     """One MAVLink 2 connection: open/close, non-blocking :meth:`poll`, :meth:`send`.
@@ -160,7 +257,10 @@ class MavlinkLink:
         return self.conn is not None
 
     def open(self) -> None:
-        """Open the transport (idempotent). Raises OSError/ValueError with the reason."""
+        """Open the transport (idempotent). Raises OSError/ValueError with the reason.
+
+        TCP: one connect attempt of at most :data:`TCP_CONNECT_TIMEOUT_S` s. Serial: needs ``pyserial``.
+        """
         if self.conn is not None:
             return
         u = self.url
@@ -169,11 +269,11 @@ class MavlinkLink:
                 import serial  # noqa: F401 - pymavlink needs it for serial ports
             except ImportError:
                 raise ValueError("serial links need the 'pyserial' package (pip install pyserial)") from None
-            conn = mavutil.mavserial(u.device, baud=u.baud, source_system=self.source_system,
-                                     source_component=self.source_component)
+            conn = _SerialPort(u.device, baud=u.baud, source_system=self.source_system,
+                               source_component=self.source_component)
         elif u.kind == "tcp":
-            conn = mavutil.mavtcp(f"{u.host}:{u.port}", source_system=self.source_system,
-                                  source_component=self.source_component, retries=0)
+            conn = _TcpClient(f"{u.host}:{u.port}", source_system=self.source_system,
+                              source_component=self.source_component, retries=0)
         else:
             conn = mavutil.mavudp(f"{u.host}:{u.port}", input=(u.kind == "udpin"),
                                   source_system=self.source_system, source_component=self.source_component)
@@ -199,11 +299,16 @@ class MavlinkLink:
     def poll(self, max_reads: int = 400) -> list:
         """All messages that arrived since the last call (BAD_DATA entries included; never blocks).
 
-        A transport error closes the link (``last_error`` says why) and returns what was parsed;
-        call :meth:`open` again to reconnect.
+        A transport error (TCP peer closed or reset the connection, serial device gone) closes the
+        link (``last_error`` says why) and returns what was parsed; call :meth:`open` again to reconnect.
         """
         if self.conn is None:
             return []
+        if isinstance(self.conn, _StreamWrite):
+            try:
+                self.conn.flush_tx()  # the tail of a short write, if any
+            except OSError:
+                pass  # a broken connection is reported by the receive below
         out = []
         for _ in range(max_reads):
             try:
@@ -243,7 +348,12 @@ class MavlinkLink:
             self.rx_messages += 1
 
     def send(self, msg) -> bool:
-        """Send one pymavlink message object (e.g. ``link.mav.heartbeat_encode(...)``); False if not sent."""
+        """Send one pymavlink message object (e.g. ``link.mav.heartbeat_encode(...)``); False if not sent.
+
+        False when the link is closed, or (``tx_errors`` counted, ``last_error`` set) when the transport
+        failed or, on TCP/serial, the OS transmit buffer is full (it never blocks there). Does not
+        close the link: a broken connection is detected and closed by :meth:`poll`.
+        """
         if self.conn is None:
             return False
         try:
@@ -256,6 +366,6 @@ class MavlinkLink:
             return False
 
     def send_raw(self, data: bytes) -> None:
-        """Write raw bytes on the transport (tests inject garbage and corrupted frames with it)."""
+        """Write raw bytes on the transport (tests inject garbage and corrupted frames with it); may raise OSError."""
         if self.conn is not None:
             self.conn.write(bytes(data))
