@@ -15,13 +15,21 @@ The same expression serves numpy (:func:`nominal_dynamics`, batched over leading
 CasADi symbols (:func:`nominal_dynamics_casadi`) and the analytic Jacobians of the
 reachable-set linearisation (:func:`nominal_jacobians`). :func:`flat_reference` is the
 differential-flatness map from a trajectory (p, v, a, jerk, yaw) and the disturbance to
-the nominal state and input, shared by the controller and the planner.
+the nominal state and input, shared by the controller and the planner. It runs as a numba
+``@njit(cache=True)`` kernel (:func:`_nb_flat_reference`, one loop over the samples: the
+vectorised numpy version spent ~0.3-1 ms per call on temporaries); the numpy version stays
+as :func:`_flat_reference_numpy` (``backend="numpy"``), the reference the tests compare the
+kernel with. Its elementwise formulas (:func:`_yaw_frame`, :func:`_roll_pitch`,
+:func:`_roll_pitch_rates`) are written once and compiled for the kernel; the rotation and
+drag products have scalar twins (:func:`_nb_rotation`, :func:`_nb_drag`) next to them.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .frames import euler_to_rot, hat, zyx_rotation_entries
 from .params import load_config, package_config, param
@@ -148,11 +156,13 @@ def nominal_jacobians(x, u, vp: VehicleParams):
 
 
 # --------------------------------------------------------------------------- differential flatness
-def flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: VehicleParams, iterations: int = 6):
+def flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: VehicleParams, iterations: int = 6,
+                   backend: str = "numba"):
     """Nominal state and input that fly a trajectory under a disturbance (batched).
 
     vel, acc, jerk: (..., 3) world [m/s, m/s^2, m/s^3]; yaw, yaw_rate: (...) [rad, rad/s];
-    force, force_rate: (..., 3) the disturbance estimate and its rate [N, N/s].
+    force, force_rate: (..., 3) the disturbance estimate and its rate [N, N/s]. Leading axes
+    broadcast against each other (e.g. one ``force`` (3,) for a batch of samples).
 
     The thrust vector is ``t = m (a + g e3) + R D R^T v - F`` (implicit in R through the drag
     term: solved by ``iterations`` fixed-point steps from the drag-free attitude; each step
@@ -161,8 +171,60 @@ def flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: Vehicle
     Euler rates come from ``t_dot = m j + R D R^T a - F_dot`` (the drag term's attitude
     rate is neglected). Returns ``(euler (..., 3), u (..., 4))`` with
     ``u = [T, phi_dot, theta_dot, psi_dot]``; the position part of the state is the
-    trajectory's own.
+    trajectory's own. Free fall (``t = 0``) gives zero roll and pitch (the norm is clamped at 1e-9 N).
+
+    ``backend="numba"`` (default) runs the compiled per-sample kernel :func:`_nb_flat_reference`
+    (measured ~10 us per call for one sample, ~30 us for the NMPC's 113-sample grid; the numpy
+    version costs 0.3-0.9 ms, mostly temporaries); ``backend="numpy"`` is the vectorised
+    reference :func:`_flat_reference_numpy` the tests compare it with (equal to ~1e-12 relative).
     """
+    if backend == "numpy":
+        return _flat_reference_numpy(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp, iterations)
+    if backend != "numba":
+        raise ValueError(f"flat_reference: backend must be 'numba' or 'numpy', got {backend!r}")
+    vel, acc, jerk = np.asarray(vel, float), np.asarray(acc, float), np.asarray(jerk, float)
+    force, force_rate = np.asarray(force, float), np.asarray(force_rate, float)
+    yaw, yaw_rate = np.asarray(yaw, float), np.asarray(yaw_rate, float)
+    v3, s1 = (3,), ()
+    if vel.shape[-1:] != v3 or acc.shape[-1:] != v3 or jerk.shape[-1:] != v3 or force.shape[-1:] != v3 or force_rate.shape[-1:] != v3:
+        # odd shapes: the reference broadcasts (or rejects) them
+        return _flat_reference_numpy(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp, iterations)
+    leads = (vel.shape[:-1], acc.shape[:-1], yaw.shape, force.shape[:-1], jerk.shape[:-1], yaw_rate.shape, force_rate.shape[:-1])
+    batch = leads[0]
+    if any(lead != batch and lead for lead in leads):  # beyond "the batch or one item" (np.broadcast_shapes is slow)
+        batch = np.broadcast_shapes(*leads[:4])
+        if np.broadcast_shapes(batch, *leads[4:]) != batch:
+            # the reference's euler covers the first four inputs' batch only: leave that corner to it
+            return _flat_reference_numpy(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp, iterations)
+    n = math.prod(batch)
+    euler = np.empty(batch + (3,))
+    u = np.empty(batch + (NU,))
+    d = vp.drag
+    _nb_flat_reference(_rows(vel, leads[0], batch, n, v3), _rows(acc, leads[1], batch, n, v3), _rows(jerk, leads[4], batch, n, v3),
+                       _rows(yaw, leads[2], batch, n, s1), _rows(yaw_rate, leads[5], batch, n, s1),
+                       _rows(force, leads[3], batch, n, v3), _rows(force_rate, leads[6], batch, n, v3),
+                       float(vp.mass), float(vp.gravity), float(d[0]), float(d[1]), float(d[2]), int(iterations),
+                       euler.reshape(n, 3), u.reshape(n, NU))
+    return euler, u
+
+
+def _rows(a: np.ndarray, lead: tuple, batch: tuple, n: int, trail: tuple) -> np.ndarray:
+    """``a`` (lead + trail), ``lead`` broadcastable to ``batch``, as C-contiguous rows ``(n or 1,) + trail`` for the kernel.
+
+    One item for the whole batch stays one row (the kernel reuses row 0); a partial broadcast
+    is expanded (a copy). ``trail`` is ``(3,)`` for vectors, ``()`` for yaw and yaw rate.
+    """
+    if lead == batch:
+        r = a if len(lead) == 1 else a.reshape((n,) + trail)
+    elif math.prod(lead) == 1:
+        r = a.reshape((1,) + trail)
+    else:
+        r = np.broadcast_to(a, batch + trail).reshape((n,) + trail)
+    return r if r.flags.c_contiguous else np.ascontiguousarray(r)
+
+
+def _flat_reference_numpy(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: VehicleParams, iterations: int = 6):
+    """Vectorised numpy reference of :func:`flat_reference` (same arguments and results; 0.3-0.9 ms per call)."""
     vel, acc, jerk = (np.asarray(a, float) for a in (vel, acc, jerk))
     force, force_rate = np.asarray(force, float), np.asarray(force_rate, float)
     yaw, yaw_rate = np.asarray(yaw, float), np.asarray(yaw_rate, float)
@@ -184,19 +246,11 @@ def flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: Vehicle
     zb = t / np.maximum(tn, 1e-9)[..., None]
     t_dot = vp.mass * jerk + np.einsum("...ij,...j->...i", R @ D @ np.swapaxes(R, -1, -2), acc) - force_rate
     zb_dot = (t_dot - zb * np.sum(zb * t_dot, axis=-1, keepdims=True)) / np.maximum(tn, 1e-9)[..., None]
-    # z' = Rz(-psi) zb = [s_theta c_phi, -s_phi, c_theta c_phi]
     c, s = np.cos(yaw), np.sin(yaw)
-    zx = c * zb[..., 0] + s * zb[..., 1]
-    zy = -s * zb[..., 0] + c * zb[..., 1]
+    zx, zy = _yaw_frame(c, s, zb[..., 0], zb[..., 1])
     zz = zb[..., 2]
-    dzx = c * zb_dot[..., 0] + s * zb_dot[..., 1] + yaw_rate * zy
-    dzy = -s * zb_dot[..., 0] + c * zb_dot[..., 1] - yaw_rate * zx
-    dzz = zb_dot[..., 2]
-    rho2 = np.maximum(zx * zx + zz * zz, 1e-12)
-    rho = np.sqrt(rho2)
-    theta_dot = (zz * dzx - zx * dzz) / rho2
-    rho_dot = (zx * dzx + zz * dzz) / rho
-    phi_dot = (-rho * dzy + zy * rho_dot) / np.maximum(zy * zy + rho2, 1e-12)
+    dzx, dzy = _yaw_frame(c, s, zb_dot[..., 0], zb_dot[..., 1])
+    phi_dot, theta_dot = _roll_pitch_rates(zx, zy, zz, dzx + yaw_rate * zy, dzy - yaw_rate * zx, zb_dot[..., 2])
     u = np.stack(np.broadcast_arrays(tn, phi_dot, theta_dot, yaw_rate), axis=-1)
     return euler, u
 
@@ -204,9 +258,126 @@ def flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: Vehicle
 def _euler_from_zb_yaw(zb, yaw):
     """Roll and pitch (with the given yaw) whose body z axis is ``zb`` (..., 3); returns (..., 3)."""
     c, s = np.cos(yaw), np.sin(yaw)
-    zx = c * zb[..., 0] + s * zb[..., 1]
-    zy = -s * zb[..., 0] + c * zb[..., 1]
-    zz = zb[..., 2]
-    phi = np.arctan2(-zy, np.sqrt(zx * zx + zz * zz))
-    theta = np.arctan2(zx, zz)
+    zx, zy = _yaw_frame(c, s, zb[..., 0], zb[..., 1])
+    phi, theta = _roll_pitch(zx, zy, zb[..., 2])
     return np.stack(np.broadcast_arrays(phi, theta, yaw), axis=-1)
+
+
+# Elementwise formulas of the flatness map, written once: numpy calls them on arrays (the
+# reference above), the kernel below on floats through their compiled twins ``_nb_*``.
+def _yaw_frame(c, s, x, y):
+    """World x, y components rotated into the yaw frame, ``Rz(-psi) [x, y]``; ``c, s = cos, sin(psi)``."""
+    return c * x + s * y, -s * x + c * y
+
+
+def _roll_pitch(zx, zy, zz):
+    """Roll and pitch [rad] whose body z axis, in the yaw frame, is ``z' = Rz(-psi) zb = [s_theta c_phi, -s_phi, c_theta c_phi]``
+    (any positive scale)."""
+    return np.arctan2(-zy, np.sqrt(zx * zx + zz * zz)), np.arctan2(zx, zz)
+
+
+def _roll_pitch_rates(zx, zy, zz, dzx, dzy, dzz):
+    """Roll and pitch rates [rad/s] from the yaw-frame body z axis ``z'`` (unit) and its rate ``dz'`` [1/s]."""
+    rho2 = np.maximum(zx * zx + zz * zz, 1e-12)
+    rho = np.sqrt(rho2)
+    theta_dot = (zz * dzx - zx * dzz) / rho2
+    rho_dot = (zx * dzx + zz * dzz) / rho
+    phi_dot = (-rho * dzy + zy * rho_dot) / np.maximum(zy * zy + rho2, 1e-12)
+    return phi_dot, theta_dot
+
+
+_nb_yaw_frame = njit(cache=True, error_model="numpy")(_yaw_frame)
+_nb_roll_pitch = njit(cache=True, error_model="numpy")(_roll_pitch)
+_nb_roll_pitch_rates = njit(cache=True, error_model="numpy")(_roll_pitch_rates)
+
+
+@njit(cache=True, error_model="numpy")
+def _nb_tilt_cos_sin(zx, zy, zz):
+    """``cos, sin`` of the roll and of the pitch of :func:`_roll_pitch` (same arguments), without the
+    inverse and forward trigonometry where the angles are defined by the axis:
+    ``cos, sin(theta) = (zz, zx) / |(zx, zz)|`` and ``cos, sin(phi) = (|(zx, zz)|, -zy) / |z'|``."""
+    rho = np.sqrt(zx * zx + zz * zz)
+    if rho > 0.0:
+        cp, sp = zz / rho, zx / rho
+    else:  # pitch undefined by the axis: the reference's atan2 convention
+        theta = np.arctan2(zx, zz)
+        cp, sp = np.cos(theta), np.sin(theta)
+    nz = np.sqrt(rho * rho + zy * zy)
+    if nz > 0.0:
+        cr, sr = rho / nz, -zy / nz
+    else:
+        phi = np.arctan2(-zy, rho)
+        cr, sr = np.cos(phi), np.sin(phi)
+    return cr, sr, cp, sp
+
+
+@njit(cache=True, error_model="numpy")
+def _nb_rotation(cr, sr, cp, sp, cy, sy):
+    """Entries ``(r00, r01, r02, r10, ..., r22)`` of ``R = Rz(psi) Ry(theta) Rx(phi)`` (body -> world) from the
+    cosines and sines of roll, pitch and yaw: the scalar compiled twin of
+    :func:`seal_msgs_py.frames.zyx_rotation_entries` (a test checks they agree)."""
+    return (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr)
+
+
+@njit(cache=True, error_model="numpy")
+def _nb_drag(R, d0, d1, d2, x, y, z):
+    """``R D R^T w`` (3 floats, world) for ``R`` from :func:`_nb_rotation`, ``D = diag(d0, d1, d2)``, ``w = (x, y, z)``
+    (the drag term of :func:`_acceleration` up to the sign and ``1/m``, evaluated the same way: ``R (D (R^T w))``)."""
+    b0 = d0 * (R[0] * x + R[3] * y + R[6] * z)
+    b1 = d1 * (R[1] * x + R[4] * y + R[7] * z)
+    b2 = d2 * (R[2] * x + R[5] * y + R[8] * z)
+    return R[0] * b0 + R[1] * b1 + R[2] * b2, R[3] * b0 + R[4] * b1 + R[5] * b2, R[6] * b0 + R[7] * b1 + R[8] * b2
+
+
+@njit(cache=True, error_model="numpy")
+def _nb_flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, mass, gravity, d0, d1, d2, iterations, euler, u):
+    """Compiled :func:`flat_reference` over ``n`` samples into ``euler`` (n, 3) [rad] and ``u`` (n, 4).
+
+    vel, acc, jerk, force, force_rate: (n or 1, 3); yaw, yaw_rate: (n or 1,) (one row: the same for
+    every sample); mass [kg], gravity [m/s^2], drag diagonal d0..d2 [N s/m]. The steps of
+    :func:`_flat_reference_numpy` per sample; only the rotation inside the fixed point is built from
+    the body axis (:func:`_nb_tilt_cos_sin`) instead of through the angles, and ``R D R^T v`` is
+    associated differently, so the two agree to rounding.
+    """
+    n = euler.shape[0]
+    sv, sa, sj = vel.shape[0] > 1, acc.shape[0] > 1, jerk.shape[0] > 1
+    sy, syr, sf, sfr = yaw.shape[0] > 1, yaw_rate.shape[0] > 1, force.shape[0] > 1, force_rate.shape[0] > 1
+    for i in range(n):
+        iv, ia, ij, iy, iyr, i_f, ifr = i * sv, i * sa, i * sj, i * sy, i * syr, i * sf, i * sfr
+        vx, vy, vz = vel[iv, 0], vel[iv, 1], vel[iv, 2]
+        ax, ay, az = acc[ia, 0], acc[ia, 1], acc[ia, 2]
+        bx = mass * (ax + 0.0) - force[i_f, 0]  # m (a + g e3) - F as the reference adds it
+        by = mass * (ay + 0.0) - force[i_f, 1]
+        bz = mass * (az + gravity) - force[i_f, 2]
+        psi = yaw[iy]
+        c, s = np.cos(psi), np.sin(psi)
+        tx, ty, tz = bx, by, bz
+        for _ in range(iterations):  # fixed point t = base + R(t) D R(t)^T v; the attitude does not depend on |t|
+            zx, zy = _nb_yaw_frame(c, s, tx, ty)
+            R = _nb_rotation(*_nb_tilt_cos_sin(zx, zy, tz), c, s)
+            wx, wy, wz = _nb_drag(R, d0, d1, d2, vx, vy, vz)
+            tx, ty, tz = bx + wx, by + wy, bz + wz
+        tn = np.sqrt(tx * tx + ty * ty + tz * tz)
+        nt = np.maximum(tn, 1e-9)
+        zbx, zby, zbz = tx / nt, ty / nt, tz / nt
+        zx, zy = _nb_yaw_frame(c, s, zbx, zby)
+        if iterations >= 0:
+            phi, theta = _nb_roll_pitch(zx, zy, zbz)
+            psi_e = psi
+            R = _nb_rotation(*_nb_tilt_cos_sin(zx, zy, zbz), c, s)
+        else:  # no step at all: the reference leaves the attitude at zero
+            phi, theta, psi_e = 0.0, 0.0, 0.0
+            R = _nb_rotation(1.0, 0.0, 1.0, 0.0, 1.0, 0.0)
+        wx, wy, wz = _nb_drag(R, d0, d1, d2, ax, ay, az)
+        tdx = mass * jerk[ij, 0] + wx - force_rate[ifr, 0]
+        tdy = mass * jerk[ij, 1] + wy - force_rate[ifr, 1]
+        tdz = mass * jerk[ij, 2] + wz - force_rate[ifr, 2]
+        proj = zbx * tdx + zby * tdy + zbz * tdz
+        zdx, zdy, zdz = (tdx - zbx * proj) / nt, (tdy - zby * proj) / nt, (tdz - zbz * proj) / nt
+        dzx, dzy = _nb_yaw_frame(c, s, zdx, zdy)
+        wr = yaw_rate[iyr]
+        phi_dot, theta_dot = _nb_roll_pitch_rates(zx, zy, zbz, dzx + wr * zy, dzy - wr * zx, zdz)
+        euler[i, 0], euler[i, 1], euler[i, 2] = phi, theta, psi_e
+        u[i, 0], u[i, 1], u[i, 2], u[i, 3] = tn, phi_dot, theta_dot, wr

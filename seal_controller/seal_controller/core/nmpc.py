@@ -21,6 +21,8 @@ Non-finite *inputs* (state, disturbance, time) raise ``ValueError`` and change n
 
 Per-call cost: everything CasADi is built in ``__init__``; the RTI solver is called
 through a preallocated ``Function.buffer()`` (no numpy -> DM conversion per call).
+``__init__`` also calls the compiled flatness map once, so its numba start-up (~0.3 s loading
+the on-disk cache, ~1.5 s compiling on a cold one) is not paid by the first solve.
 """
 from __future__ import annotations
 
@@ -30,7 +32,7 @@ import time
 import numpy as np
 from seal_msgs_py.frames import euler_rates_to_body_rates
 from seal_msgs_py.types import Command, Disturbance, State, Trajectory
-from seal_msgs_py.vehicle import NU, NX, VehicleParams, load_vehicle
+from seal_msgs_py.vehicle import NU, NX, VehicleParams, flat_reference, load_vehicle
 
 from .config import NmpcConfig, NmpcWeights, load_nmpc_config
 from .ocp import Ocp
@@ -88,6 +90,8 @@ class Nmpc:
         self._pad = np.zeros((self.N + 1, NX + NU))  # previous solution, one row per node (u_N := u_{N-1})
         self._shift_cache = (None, None, None, None)
         self.last_stats: dict = {}
+        z = np.zeros(3)
+        flat_reference(z, z, z, 0.0, 0.0, z, z, self.vp, iterations=self.cfg.flatness_iterations)  # numba warm-up
 
     # ------------------------------------------------------------------ public
     @property
