@@ -10,7 +10,7 @@
   <buildtool_depend>ament_python</buildtool_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- pymavlink (pip): only mavlink_link, the bridge/endpoint transport -->
+  <!-- pymavlink (pip): only mavlink_link, the bridge/endpoint transport; numba (pip): the compiled flatness map in vehicle -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -20,7 +20,7 @@ setup(
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
         ("share/" + PACKAGE + "/config/scenarios", glob("config/scenarios/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "pyyaml", "pymavlink"],
+    install_requires=["setuptools", "numpy", "pyyaml", "pymavlink", "numba"],
     zip_safe=True,
     maintainer="SEAL-py developers",
     maintainer_email="dev@seal-py.invalid",

@@ -13,8 +13,8 @@ the estimate's rate is extrapolated from the estimate's own stamp, for at most
 ``force_rate_horizon`` seconds, because a rate extrapolated over a whole second of gusts
 overshoots more often than it helps. ``None`` (the baseline NMPC) is ``F = 0``.
 
-Cost of the flatness map: ``flat_reference`` is vectorised numpy, about 1.5 ms per call
-whatever the number of samples (call overhead). :class:`HorizonReference` therefore
+Cost: ``flat_reference`` is a compiled kernel now (~15-30 us per call; it was ~0.7-1.5 ms as
+numpy), but sampling the trajectory's derivatives costs ~0.6 ms per call. :class:`HorizonReference` therefore
 evaluates it on a fine grid (step ``dt / 5``) covering the horizon plus
 ``reference_refresh`` seconds and linearly interpolates the Euler angles and inputs at the
 node times (positions and velocities too: the interpolation error is below
