@@ -64,9 +64,17 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
     Bridge mode: the nodes run on the wall clock (PX4 has no /clock); ``mavlink_bridge_node``
     talks to PX4 (or, with ``bridge == "endpoint"``, to seal_sim's PX4-like endpoint started
     here on a free loopback port), ``map_publisher_node`` publishes the scenario's map and
-    moving obstacles (and judges the flight on ``/seal/events``) from ``time_origin`` on, the
-    bridge maps PX4's local origin to the scenario's start (``world_offset``) and takes off to
-    the start height through the NMPC.
+    moving obstacles (and judges the flight on ``/seal/events``), the bridge maps PX4's local
+    origin to the scenario's start on the ground (``world_offset``) and takes off to the start
+    height through the NMPC.
+
+    Scenario clock in bridge mode: the take-off handshake (``clock_start: takeoff`` of the map
+    publisher and the endpoint, see ``seal_sim.core.px4_known_map``): both start scenario time on
+    the same odometry message, the first 0.3 m above the ground, so the graph's start-up time (a
+    cold numba cache: ~40 s) is never charged to the scenario (what ``restart_episode`` does in
+    simulator mode) and PX4 SITL/hardware need no start signal. ``time_origin`` is ignored: a fixed
+    origin (the old ``launch + 20 s``) raced the start-up; ``px4_endpoint --time-origin`` and the
+    map publisher's ``time_origin`` still offer it for scripted use.
     """
     viz = str(not headless).lower()
     lo, hi = sc.bounds
@@ -78,12 +86,13 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
             port = free_udp_port()
             url = f"udpin:127.0.0.1:{port}"
             cmds["endpoint"] = [_executable("px4_endpoint"), "--scenario", scenario_path, "--url", f"udpout:127.0.0.1:{port}",
-                                "--time-origin", repr(time_origin), "--quiet"]
+                                "--quiet"]
         sx, sy, sz = (float(v) for v in sc.start.position)
+        gz = float(sc.plant_params.ground_z)  # PX4 boots on the ground: its local origin is the start on the ground
         cmds["bridge"] = [_executable("mavlink_bridge_node"), "--ros-args", "-p", f"url:={url}", "-p", "takeoff_via:=trajectory",
-                          "-p", f"takeoff_altitude:={sz!r}", "-p", f"world_offset:={_ros_list([sx, sy, 0.0])}"]
+                          "-p", f"takeoff_altitude:={sz - gz!r}", "-p", f"world_offset:={_ros_list([sx, sy, gz])}"]
         cmds["map_publisher"] = [_executable("map_publisher_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
-                                 "-p", f"time_origin:={time_origin!r}", "-p", f"publish_viz:={viz}"]
+                                 "-p", f"publish_viz:={viz}", "-p", "clock_start:=takeoff", "-p", "time_origin:=0.0"]
     else:
         timed = ["-p", "use_sim_time:=true"]
         cmds["sim"] = [_executable("sim_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
@@ -219,9 +228,9 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                                f"{'ok' if topics.CMD in monitor.first_seen else 'missing'}, planner state "
                                f"{'ok' if topics.PLANNER_STATE in monitor.first_seen else 'missing'}")
         _progress(f"graph up after {time.time() - wall0:.1f} s wall", quiet)
-        if bridge:
+        if bridge:  # the scenario clock (endpoint, map publisher/referee) starts at the take-off: nothing to restart
             take_off(monitor, sc)
-            _progress("took off through the bridge", quiet)
+            _progress("took off through the bridge; the scenario clock started at the take-off", quiet)
         else:
             restart_episode(monitor)
         # ---- fly the goals in order

@@ -2,10 +2,13 @@
 scenario's goal through MAVLink to the PX4-like endpoint (which runs the scenario: wind zone, obstacles, moving
 column, collision checks). Take-off: the bridge's ~/takeoff (a climb trajectory straight to the NMPC: the planner
 does not plan from the ground), then the goal on /goal_pose. Pass: the endpoint's simulator reports success (goal
-reached, no collision) and the tracking error against the planned trajectories stays within the stated bound.
+reached, no collision), the tracking error against the planned trajectories stays within the stated bound, and the
+scenario clocks of the endpoint and the map publisher started on the same take-off sample (no time origin is given:
+the take-off handshake, however long the graph took to start).
 """
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -42,14 +45,13 @@ def test_graph_flies_the_default_scenario_through_mavlink(ros_env, tmp_path):
     sc = load_scenario(scenario_path("default"))
     lo, hi = sc.bounds
     py, port = sys.executable, free_port()
-    origin = time.time() + 3.0  # scenario time 0 for both the endpoint and the map publisher (moving column)
     argv = {
         "endpoint": [py, "-m", "seal_sim.px4_endpoint", "--scenario", "default", "--url", f"udpout:127.0.0.1:{port}",
-                     "--duration", "240", "--time-origin", str(origin)],
+                     "--duration", "240"],  # scenario time 0: the take-off (handshake with the map publisher)
         "bridge": [py, "-m", "seal_controller.mavlink_bridge_node", "--ros-args", "-p", f"url:=udpin:127.0.0.1:{port}",
                    "-p", "takeoff_via:=trajectory", "-p", f"takeoff_altitude:={sc.start.position[2]}",
                    "-p", f"world_offset:={[float(sc.start.position[0]), float(sc.start.position[1]), 0.0]}"],
-        "map": [py, "-m", "seal_sim.map_publisher_node", "--ros-args", "-p", f"time_origin:={origin}"],
+        "map": [py, "-m", "seal_sim.map_publisher_node"],
         "observer": [py, "-m", "seal_observer.observer_node"],
         "controller": [py, "-m", "seal_controller.controller_node"],
         "planner": [py, "-m", "seal_planner.planner_node", "--ros-args", "-p", f"map_min:={list(map(float, lo))}",
@@ -123,6 +125,12 @@ def test_graph_flies_the_default_scenario_through_mavlink(ros_env, tmp_path):
             f.close()
     final = json.loads(ep_out.strip().splitlines()[-1])
     scen = final["scenario"]
+    # one scenario origin: the endpoint's take-off message (its wall time) = the map publisher's take-off stamp
+    map_log = (tmp_path / "map.log").read_text()
+    m = re.search(r"scenario clock started: take-off at ([0-9.]+) s", map_log)
+    assert m and final["clock_origin_unix"], (map_log[-2000:], final)
+    origin_gap = float(m.group(1)) - final["clock_origin_unix"]
+    assert abs(origin_gap) < 0.02, origin_gap  # the bridge's PX4-to-node time mapping (plus the endpoint's own jitter)
     assert scen["success"] and not [e for e in scen["events"] if e["type"] == "collision"], scen
     # tracking error against the planner's trajectories (each valid from its stamp until the next one)
     plans = got["traj"][n_traj_before_goal:]
@@ -134,7 +142,8 @@ def test_graph_flies_the_default_scenario_through_mavlink(ros_env, tmp_path):
         if k >= 0 and s.t <= plans[k].t_end and s.t >= t_goal:
             errs.append(np.linalg.norm(s.p - plans[k].position(s.t)))
     errs = np.asarray(errs)
-    print(f"bridge graph: goal in {scen['events'][-1]['t']:.1f} s scenario time, min clearance "
+    print(f"bridge graph: scenario origin gap endpoint/map publisher {origin_gap * 1e3:+.1f} ms; "
+          f"goal in {scen['events'][-1]['t']:.1f} s scenario time, min clearance "
           f"{scen['min_clearance']:.2f} m, tracking error mean {errs.mean():.3f} m, max {errs.max():.3f} m, n {errs.size}")
     assert errs.size > 100
     assert errs.mean() < MEAN_TRACKING_BOUND and errs.max() < MAX_TRACKING_BOUND, (errs.mean(), errs.max())

@@ -170,3 +170,65 @@ def test_map_publisher_publishes_the_scenario_map_and_moving_obstacles(ros_env, 
     expect = km.moving_at(o.t, origin)[0]  # where the scenario puts it at the message's stamp
     assert o.id == expect.id and np.allclose(o.position, expect.position, atol=1e-4)
     assert np.allclose(o.velocity, expect.velocity, atol=1e-4) and o.radius == pytest.approx(expect.radius)
+
+
+def test_map_publisher_holds_the_scenario_clock_until_the_takeoff(ros_env, rclpy_node):
+    """The take-off handshake on the ROS side: however long the vehicle sits on the ground, the moving obstacles stay
+    parked (velocity 0) and no time limit runs; the first /seal/odom sample 0.3 m above the ground is scenario time 0."""
+    from nav_msgs.msg import Odometry
+    from seal_msgs_py.types import State
+    from seal_sim.core.px4_known_map import KnownMap, KnownMapConfig
+    from sensor_msgs.msg import PointCloud2
+    from std_msgs.msg import String
+
+    from seal_msgs_py import convert, topics
+
+    mp = subprocess.Popen([sys.executable, "-m", "seal_sim.map_publisher_node", "--ros-args", "-p", "publish_viz:=false",
+                           "-p", "overrides:='{\"time_limit\": 2.0}'"], env=ros_env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True)
+    node = rclpy_node
+    got = {"obs": [], "events": []}
+    node.create_subscription(PointCloud2, topics.OBSTACLES, lambda m: got["obs"].append(convert.cloud_to_obstacles(m)[0]),
+                             convert.qos_profile(topics.SENSOR))
+    node.create_subscription(String, topics.EVENTS, lambda m: got["events"].append(json.loads(m.data)),
+                             convert.qos_profile(topics.RELIABLE))
+    pub = node.create_publisher(Odometry, topics.ODOM, convert.qos_profile(topics.SENSOR))
+    km = KnownMap(KnownMapConfig())
+    x0, y0 = km.scenario.start.position[:2]
+    last = {"t": 0.0}
+
+    def fly(z):  # 50 Hz odometry at height z, stamped now
+        t = time.time()
+        if t - last["t"] >= 0.02:
+            pub.publish(convert.state_to_odometry(State(p=[x0, y0, z], t=t)))
+            last["t"] = t
+        return False
+
+    try:
+        assert spin_until(node, lambda: len(got["obs"]) > 3 and pub.get_subscription_count() > 0, 30)
+        n0 = len(got["obs"])
+        spin_until(node, lambda: fly(0.0), 3.0)  # on the ground for longer than the time limit
+        parked = got["obs"][n0:]
+        assert len(parked) > 20 and not got["events"]
+        expect0 = km.moving_at(0.0, 0.0)[0]
+        assert all(np.allclose(o.position, expect0.position, atol=1e-4) and np.allclose(o.velocity, 0.0) for o in parked)
+        t_takeoff = time.time()
+        pub.publish(convert.state_to_odometry(State(p=[x0, y0, 0.5], t=t_takeoff)))  # the take-off sample
+        last["t"] = t_takeoff
+        n1 = len(got["obs"])
+        assert spin_until(node, lambda: fly(0.5) or bool(got["events"]), 10), "no time_limit 2 s after the take-off"
+        assert spin_until(node, lambda: len(got["obs"]) > n1 + 5, 5)
+    finally:
+        rc = _stop(mp)
+        out = mp.stdout.read()
+    assert rc == 0, out[-2000:]
+    assert "scenario clock started: take-off" in out, out[-2000:]
+    ev = got["events"][0]
+    assert ev["type"] == "time_limit" and ev["t"] == pytest.approx(2.0, abs=0.05), ev  # scenario time, from the take-off
+    assert ev["stamp"] - t_takeoff == pytest.approx(ev["t"], abs=1e-3) and "min_clearance" in ev
+    moving = [o for o in got["obs"][n1:] if o.t > t_takeoff + 0.1]
+    assert moving
+    for o in moving:
+        e = km.moving_at(o.t, t_takeoff)[0]
+        assert np.allclose(o.position, e.position, atol=1e-4) and np.allclose(o.velocity, e.velocity, atol=1e-4)
+    assert max(np.linalg.norm(o.velocity) for o in moving) > 0.5

@@ -18,6 +18,7 @@ from seal_sim.core.px4_endpoint import (
     Px4Endpoint,
     decode_custom_mode,
     load_endpoint_config,
+    make_endpoint,
 )
 
 
@@ -30,11 +31,14 @@ def free_port() -> int:
 class Client:
     """A minimal GCS on the other end of the endpoint's link, stepped with it on a virtual clock."""
 
-    def __init__(self, **over):
+    def __init__(self, scenario: str = "", **over):
         port = free_port()
         cfg = load_endpoint_config(overrides={"url": f"udpout:127.0.0.1:{port}", "rate_hz": 100.0, **over})
-        pp = load_plant_params()
-        self.ep = Px4Endpoint(cfg, Plant(pp), pp.vehicle)
+        if scenario:
+            self.ep = make_endpoint(cfg, scenario)
+        else:
+            pp = load_plant_params()
+            self.ep = Px4Endpoint(cfg, Plant(pp), pp.vehicle)
         self.link = MavlinkLink(f"udpin:127.0.0.1:{port}", 255, 190)
         self.link.open()
         self.ep.open()
@@ -287,3 +291,70 @@ def test_known_map_referee_reports_goal_collision_and_bounds_like_the_simulator(
     assert [e["type"] for e in r3.update(lo - 1.0, origin + 2.0, origin)] == ["out_of_bounds"]
     r4 = Referee(km, 0.25)
     assert [e["type"] for e in r4.update(sc.start.position, origin + sc.time_limit + 0.1, origin)] == ["time_limit"]
+
+
+# --------------------------------------------------------------------------- scenario clock: the take-off handshake
+def test_scenario_clock_waits_for_the_takeoff_and_shares_its_origin_with_the_map_publisher(client):
+    """The endpoint holds scenario time at 0 (moving column parked) while the vehicle sits armed on the ground
+    however long that takes, and starts it on the first ODOMETRY message 0.3 m above home; the map publisher's
+    ScenarioClock, fed the same messages as the bridge converts them, picks exactly that message."""
+    from seal_sim.core.px4_known_map import KnownMap, KnownMapConfig, ScenarioClock
+
+    c = client(scenario="default")
+    sim = c.ep.plant.sim
+    parked = sim.moving_obstacles(0.0)[0].position
+    c.run(1.0)
+    assert c.command(*ARM) == M.MAV_RESULT_ACCEPTED
+    c.run(4.0)  # a slow start-up: 5 s of boot time on the ground
+    assert c.ep.clock_origin is None and c.ep.scenario_time == 0.0 and sim.t == 0.0
+    assert np.allclose(sim.moving_obstacles()[0].position, parked)  # the column has not moved
+    assert c.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == M.MAV_RESULT_ACCEPTED
+    assert c.run(10.0, lambda: c.ep.mode == MODES["AUTO.LOITER"])
+    origin = c.ep.clock_origin
+    assert origin is not None and origin > 5.0
+    assert c.ep.scenario_time == pytest.approx(c.ep.t - origin) and sim.t == c.ep.scenario_time
+    assert any(e.startswith("scenario clock started: take-off") for e in c.ep.events)
+    assert not np.allclose(sim.moving_obstacles()[0].position, parked)  # it moves now
+    # the map publisher's side: world z = -z_ned (world_offset z = ground = 0), stamps = PX4 sample times
+    km = KnownMap(KnownMapConfig())
+    clock = ScenarioClock(KnownMapConfig(), km.scenario.plant_params.ground_z)
+    odo = [m for m in c.msgs if m.get_type() == "ODOMETRY"]
+    started = [m for m in odo if clock.on_odometry(-float(m.z), m.time_usec * 1e-6)]
+    assert len(started) == 1 and started[0].time_usec == int(origin * 1e6) and clock.origin == pytest.approx(origin, abs=1e-6)
+    assert all(-m.z < 0.3 for m in odo if m.time_usec < started[0].time_usec)
+    assert c.ep.status()["scenario_time"] == c.ep.scenario_time
+
+
+def test_scenario_clock_boot_mode_and_the_bare_plant():
+    cfg = load_endpoint_config(overrides={"url": f"udpout:127.0.0.1:{free_port()}", "clock_start": "boot"})
+    ep = make_endpoint(cfg, "default")
+    ep.update(1.0)
+    assert ep.clock_origin == 0.0 and ep.scenario_time == pytest.approx(1.0) and ep.plant.sim.t == pytest.approx(1.0, abs=0.005)
+    ep.close()
+
+
+def test_known_map_clock_holds_obstacles_and_time_limit_until_the_takeoff():
+    from seal_sim.core.px4_known_map import KnownMap, KnownMapConfig, Referee, ScenarioClock
+
+    km = KnownMap(KnownMapConfig())
+    sc = km.scenario
+    clock = ScenarioClock(KnownMapConfig(), 0.0)
+    assert clock.mode == "takeoff" and not clock.started and clock.tau(1e9) == 0.0
+    held = km.moving_at(500.0, clock.origin)[0]
+    at0 = km.moving_at(0.0, 0.0)[0]
+    assert np.allclose(held.position, at0.position) and np.allclose(held.velocity, 0.0) and held.t == 500.0
+    assert np.allclose(km.moving_state(500.0, None)[:, 2:], 0.0)
+    r = Referee(km, 0.25)
+    assert r.update(sc.start.position, 500.0 + 10 * sc.time_limit, clock.origin) == []  # no time limit before take-off
+    assert not clock.on_tick(600.0) and not clock.on_odometry(0.29, 600.0)  # the ground, node ticks: nothing
+    assert clock.on_odometry(0.31, 601.0) and clock.origin == 601.0
+    assert not clock.on_odometry(2.0, 605.0) and clock.origin == 601.0  # once
+    assert clock.tau(603.5) == pytest.approx(2.5) and clock.tau(600.0) == 0.0
+    moving = km.moving_at(603.5, clock.origin)[0]
+    assert np.allclose(moving.position, km.moving_at(2.5, 0.0)[0].position) and np.linalg.norm(moving.velocity) > 0.1
+    evs = r.update(sc.start.position, 601.0 + sc.time_limit + 0.1, clock.origin)
+    assert [e["type"] for e in evs] == ["time_limit"] and evs[0]["t"] == pytest.approx(sc.time_limit + 0.1)  # scenario time
+    ns = ScenarioClock(KnownMapConfig(clock_start="node_start"), 0.0)
+    assert ns.on_tick(42.0) and ns.origin == 42.0 and not ns.on_odometry(1.0, 50.0)
+    fixed = ScenarioClock(KnownMapConfig(time_origin=1234.0), 0.0)
+    assert fixed.mode == "fixed" and fixed.origin == 1234.0 and not fixed.on_odometry(1.0, 50.0)

@@ -7,7 +7,11 @@
     map_resolution: 0.1      # [m] voxel size of /seal/map/cloud (as sim_node)
     obstacles_rate: 20.0     # [Hz] /seal/obstacles (node clock)
     markers_rate: 5.0        # [Hz]
-    time_origin: 0.0         # [s] node-clock time of scenario time 0 (0: node start); share it with px4_endpoint --time-origin
+    # scenario clock (moving obstacles, time limit): held at 0 until the take-off = the first /seal/odom sample
+    # clock_start_height above the scenario's ground; px4_endpoint starts its clock on the same ODOMETRY message
+    clock_start: takeoff     # takeoff | node_start
+    clock_start_height: 0.3  # [m] must equal px4_endpoint's clock_start_height
+    time_origin: 0.0         # [s] > 0: fixed node-clock time of scenario time 0 instead (px4_endpoint --time-origin)
     publish_map: true        # false when a mapping stack publishes /seal/map/cloud
     publish_moving: true     # false when a tracker publishes /seal/obstacles
     publish_viz: true

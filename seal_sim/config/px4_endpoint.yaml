@@ -39,6 +39,9 @@
     signing_key_file: ""            # MAVLink 2 signing key (file); never logged
     signing_key_env: ""             # or: name of an environment variable holding it
     allow_unsigned: false
+    clock_start: takeoff            # scenario time 0 (--scenario): takeoff (first ODOMETRY clock_start_height above home;
+                                    # map_publisher_node starts on the same message) | boot
+    clock_start_height: 0.3         # [m] must equal map_publisher_node's clock_start_height
     gains:                          # the endpoint's stand-in for PX4's hold/takeoff/land controller
       kp: 2.5
       kv: 3.0

@@ -6,8 +6,15 @@
 
 Events (mode changes, failsafes, refusals, scenario collisions/goals) go to stderr; on exit one
 JSON line with the final status goes to stdout. Behaviour: ``seal_sim.core.px4_endpoint``.
-``--time-origin T`` (unix seconds) makes scenario time 0 = wall time T, so a map publisher given
-the same origin shows the moving obstacles where the simulated ones are.
+
+Scenario clock: by default scenario time 0 (the moving obstacles start moving) is the take-off, the
+first ODOMETRY message at least ``clock_start_height`` (0.3 m) above home; ``map_publisher_node``
+starts its clock on the same message as it arrives on ``/seal/odom``, so no start time has to be
+agreed and a slow ROS start-up costs the scenario nothing. Standalone (``--duration 30``, no
+launcher) the same holds: the scenario begins when a client flies the vehicle. ``--set
+clock_start=boot``: scenario time = time since start. ``--time-origin T`` (unix seconds, the old fixed
+handshake): wait until wall time T, then boot with scenario time = boot time (give the map
+publisher ``time_origin:=T``).
 """
 from __future__ import annotations
 
@@ -38,6 +45,8 @@ def run(config: str = "", url: str = "", scenario: str = "", seed: int | None = 
     over = _overrides(set_values)
     if url:
         over["url"] = url
+    if time_origin > 0:
+        over["clock_start"] = "boot"  # a fixed origin: scenario time 0 = boot = wall time time_origin
     cfg = load_endpoint_config(config or None, overrides=over)
     ep = make_endpoint(cfg, scenario, seed)
     stop = {"flag": False}
@@ -48,7 +57,7 @@ def run(config: str = "", url: str = "", scenario: str = "", seed: int | None = 
     ep.open()
     say = (lambda s: None) if quiet else (lambda s: print(f"[px4_endpoint {ep.t:8.2f}] {s}", file=sys.stderr, flush=True))
     say(f"vehicle on {ep.link.url} (system {cfg.system_id}, signing {'on' if ep.link.signing else 'off'})")
-    t0 = time.monotonic()
+    t0, wall0 = time.monotonic(), time.time()  # boot time 0 on the wall clock (for the scenario clock's origin)
     try:
         while not stop["flag"]:
             now = time.monotonic() - t0
@@ -68,6 +77,7 @@ def run(config: str = "", url: str = "", scenario: str = "", seed: int | None = 
     finally:
         ep.close()
     st = ep.status()
+    st["clock_origin_unix"] = None if ep.clock_origin is None else wall0 + ep.clock_origin
     if hasattr(ep.plant, "sim"):
         st["scenario"] = ep.plant.sim.summary()
     return st
@@ -80,7 +90,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="", help="scenario name or file (default: bare plant, no obstacles)")
     ap.add_argument("--seed", type=int, default=None)
     ap.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0: run until Ctrl-C)")
-    ap.add_argument("--time-origin", type=float, default=0.0, help="unix time that is scenario time 0 (waits for it)")
+    ap.add_argument("--time-origin", type=float, default=0.0,
+                    help="fixed unix time of scenario time 0 (waits for it; default: the take-off starts the scenario clock)")
     ap.add_argument("--set", dest="set_values", action="append", metavar="KEY=VALUE", help="override a config field")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)

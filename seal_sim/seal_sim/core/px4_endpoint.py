@@ -42,6 +42,18 @@ Time: :meth:`Px4Endpoint.update(now)` advances the plant in fixed steps to ``now
 boot]; ``time_boot_ms``/``time_usec`` are that clock. The CLI drives it in real time; tests drive
 it in lock-step with a virtual clock.
 
+Scenario clock (with ``--scenario``: the moving obstacles and the scenario events' ``t``): it is not
+the boot clock. With ``clock_start: takeoff`` (default) scenario time is held at 0 (moving obstacles
+parked at their start positions) until the take-off, then runs with the boot clock:
+:attr:`Px4Endpoint.scenario_time`. Take-off is the first ODOMETRY message sent (LOCAL_POSITION_NED
+when the ODOMETRY stream is off) whose height above home, as the float32 on the wire, is at least
+``clock_start_height``; that message's ``time_usec`` is scenario time 0. ``map_publisher_node`` (the
+planner's obstacles and the bridge-mode referee) applies the same rule to the same message on
+``/seal/odom`` (:class:`seal_sim.core.px4_known_map.ScenarioClock`), so both clocks share one origin
+without any extra message or signal, however long the ROS graph takes to start, and a standalone
+endpoint needs nothing: its scenario begins when someone flies it. ``clock_start: boot``: scenario
+time = boot time (``px4_endpoint --time-origin T`` boots at unix time T for a fixed shared origin).
+
 Not modelled: RC, GPS loss, geofence, missions, RTL, estimator resets, battery failsafe. MANUAL and
 POSCTL act like a position hold (no sticks are simulated).
 """
@@ -141,6 +153,10 @@ class EndpointConfig:
     signing_key_env: str = param("", doc="environment variable holding the signing key")
     allow_unsigned: bool = param(False, doc="with signing on, still accept unsigned frames")
     gains: HoldGains = field(default_factory=HoldGains, metadata=dict(doc="hold controller gains"))
+    clock_start: str = param("takeoff", choices=("takeoff", "boot"),
+                             doc="scenario time 0: the take-off (handshake with map_publisher_node) or boot")
+    clock_start_height: float = param(0.3, unit="m", gt=0.0, hi=10.0,
+                                      doc="take-off: height above home (= map_publisher_node's clock_start_height)")
 
 
 def load_endpoint_config(path=None, overrides: dict | None = None) -> EndpointConfig:
@@ -210,6 +226,9 @@ class Px4Endpoint:
         self.counters = {"commands": 0, "setpoints": 0, "unsupported": 0, "invalid": 0, "bad_data": 0}
         self._wind = np.asarray(cfg.wind, float)
         self._cmd = Command(thrust=vehicle.thrust_min)
+        #: boot time [s] of scenario time 0 (None: held at 0 until the take-off); see the module docstring
+        self.clock_origin: float | None = 0.0 if cfg.clock_start == "boot" else None
+        self._set_clock = getattr(plant, "set_clock", None)  # a scenario plant follows the scenario clock
         self.plant.reset(State.from_euler(self.home, [0, 0, 0], [0.0, 0.0, cfg.start_yaw]), thrust=vehicle.thrust_min)
 
     # ------------------------------------------------------------------ helpers
@@ -224,6 +243,19 @@ class Px4Endpoint:
     @property
     def hover_throttle(self) -> float:
         return float(self.params["MPC_THR_HOVER"])
+
+    @property
+    def scenario_time(self) -> float:
+        """Scenario time [s]: 0 until the clock started, then boot time since the origin."""
+        return 0.0 if self.clock_origin is None else max(0.0, round(self.t - self.clock_origin, 9))
+
+    def _check_clock_start(self, p_ned) -> None:
+        """Take-off rule on a position message about to be sent (its float32 z, as the bridge reads it)."""
+        h = -float(np.float32(p_ned[2])) + float(self.local_origin[2] - self.home[2])
+        if h >= self.cfg.clock_start_height:
+            self.clock_origin = self.t
+            if self._set_clock is not None:
+                self.events.append(f"scenario clock started: take-off, {h:.3f} m above home at boot time {self.t:.3f} s")
 
     def offboard_alive(self, now: float | None = None) -> bool:
         """True when an offboard setpoint arrived within COM_OF_LOSS_T."""
@@ -302,12 +334,15 @@ class Px4Endpoint:
                 self.counters["invalid"] += 1
                 self.events.append(f"ignored {m.get_type()}: {e}")
         steps = int(math.floor((now - self.t) / self.dt + 1e-9))
+        sync = self._set_clock or (lambda _t: None)
+        sync(self.scenario_time)  # the simulator's time is scenario time: held at 0 before the take-off, follows skips
         for _ in range(max(steps, 0)):
             self._rules()
             self._cmd = self._control()
             self.plant.step(self._cmd, self._wind, self.dt)
             self._state = None
             self.t = round(self.t + self.dt, 9)
+            sync(self.scenario_time)
             if self.armed:
                 self.battery = max(self.battery - self.cfg.battery_drain * self.dt, 0.0)
         self._streams()
@@ -569,6 +604,9 @@ class Px4Endpoint:
             self._state = None
             snap = self._snapshot()
         R_nf, q_wxyz, w_frd, p_ned, v_ned = snap
+        if self.clock_origin is None and (name == "odometry" or name == "local_position_ned"
+                                          and self.rates["odometry"] <= 0):
+            self._check_clock_start(p_ned)
         if name == "heartbeat":
             base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
             if self.mode[0] in (MAIN_POSCTL, MAIN_AUTO, MAIN_OFFBOARD):
@@ -623,7 +661,8 @@ class Px4Endpoint:
     def status(self) -> dict:
         """A snapshot for logs and tests."""
         s = self.plant.state
-        return dict(t=self.t, mode=self.mode_name, armed=self.armed, landed=self.landed, position=s.p.tolist(),
+        return dict(t=self.t, scenario_time=self.scenario_time, clock_origin=self.clock_origin, mode=self.mode_name,
+                    armed=self.armed, landed=self.landed, position=s.p.tolist(),
                     offboard_alive=self.offboard_alive(), setpoints=self.setpoint_count, counters=dict(self.counters),
                     link=dict(rx=self.link.rx_messages, bad_data=self.link.rx_bad_data,
                               bad_signature=self.link.rx_bad_signature))
@@ -635,6 +674,8 @@ class SimulatorPlant:
     The scenario's wind, obstacles and events apply (the endpoint's own ``wind`` is ignored); the
     state PX4 would report is the simulator's *measured* odometry (noise/latency as configured).
     New simulator events (collision, goal_reached, ...) are collected in :attr:`new_events`.
+    :meth:`set_clock` sets the simulator's scenario time before a step (the endpoint holds it at 0
+    until the take-off: the simulator's time is its scenario time, which drives the moving obstacles).
     """
 
     def __init__(self, sim):
@@ -647,6 +688,10 @@ class SimulatorPlant:
         self.sim.plant.reset(state, thrust)
         self.sim._measured = self.sim.plant.state  # the measured state starts where the plant now is
         self._n = len(self.sim.events)
+
+    def set_clock(self, t: float) -> None:
+        """Scenario time [s] of the next step (the simulator's clock; its plant state is untouched)."""
+        self.sim.plant._t = round(float(t), 9)
 
     def step(self, cmd: Command, wind, dt: float) -> None:
         self.sim.step(cmd, dt)
@@ -674,7 +719,8 @@ def make_endpoint(cfg: EndpointConfig, scenario: str = "", seed: int | None = No
     its heading, and the scenario's wind/obstacles/events apply. As on PX4 the local (EKF) origin is
     where the vehicle boots (unless ``local_origin_at_start`` is false): the bridge's ``world_offset``
     (= the start on the ground) puts the telemetry into the map's frame, as it must for PX4 SITL.
-    The scenario's ``time_limit`` is not applied (start-up and take-off are on the vehicle's clock).
+    The scenario's ``time_limit`` is not applied (a launcher or ``map_publisher_node``'s referee
+    limits runs); the scenario clock starts at the take-off (``clock_start``, module docstring).
     """
     from .plant import Plant, load_plant_params
 
@@ -684,7 +730,7 @@ def make_endpoint(cfg: EndpointConfig, scenario: str = "", seed: int | None = No
     from .scenario import load_scenario, scenario_path
     from .simulator import Simulator
 
-    # no time limit: a PX4 flight spends its start-up, arming and take-off on the clock (a launcher limits runs)
+    # no time limit: the referee/launcher limits runs (with clock_start: boot the start-up would count too)
     sc = load_scenario(scenario_path(scenario), overrides={"time_limit": 1e9})
     sim = Simulator(sc, seed=seed)
     ground = sc.plant_params.ground_z

@@ -5,10 +5,25 @@ scenario's map as prior knowledge on the topics the simulator would use (``/seal
 voxel centres; ``/seal/obstacles``: the moving cylinders, advanced on the node clock). A user with a real
 mapping/tracking stack switches this off and publishes those two topics from it instead.
 
-Moving-obstacle time: scenario time ``tau = t_node - t_origin`` where ``t_origin`` is ``time_origin``
-(seconds on the node clock, e.g. unix time under the wall clock) or, when 0, the node's start time.
-Give the PX4-like endpoint the same origin (``px4_endpoint --time-origin``) and the published
-obstacles coincide with the simulated ones.
+Scenario time (the moving obstacles, the time limit) is ``tau = t_node - t_origin``, held at 0
+(obstacles parked where the scenario starts them, velocity 0; no time limit running) until the origin
+is known. :class:`ScenarioClock` decides the origin:
+
+* ``clock_start: takeoff`` (default, the bridge-mode handshake): the stamp of the first ``/seal/odom``
+  sample at least ``clock_start_height`` (0.3 m) above the scenario's ground, i.e. the take-off. A
+  flight's scenario starts when the vehicle leaves the ground, however long the graph took to come up
+  (a cold numba cache: ~40 s). ``px4_endpoint`` starts its simulated scenario on the same rule, judged
+  on the very ODOMETRY message it sends (its float32 height above home), and the bridge stamps that
+  message with PX4's sample time: the published obstacles, the referee and the endpoint's physics share
+  one origin, up to the bridge's PX4-to-node time mapping (ms; one odometry period, 20 ms, if that
+  message is lost), with no extra message, launcher signal or clock agreement. The same rule serves
+  PX4 SITL and hardware (where only the published obstacles exist). It needs the odometry's height
+  above the ground, i.e. the bridge's ``world_offset`` z = the ground under the start (``seal_launch.py``
+  sets that), the node running before the take-off (started in the air, it starts its clock at its
+  first sample), and ``clock_start_height`` equal on both sides.
+* ``clock_start: node_start``: the node's first tick (the old default; no vehicle needed).
+* ``time_origin > 0``: that fixed node-clock time (e.g. unix time; obstacles parked before it), to be
+  shared with ``px4_endpoint --time-origin``. It races the start-up and is kept for scripted tests.
 """
 from __future__ import annotations
 
@@ -33,7 +48,11 @@ class KnownMapConfig:
     map_resolution: float = param(0.1, unit="m", gt=0.0, hi=2.0, doc="voxel size of /seal/map/cloud")
     obstacles_rate: float = param(20.0, unit="Hz", gt=0.0, hi=200.0, doc="/seal/obstacles rate (node clock)")
     markers_rate: float = param(5.0, unit="Hz", gt=0.0, hi=50.0, doc="marker rate")
-    time_origin: float = param(0.0, unit="s", lo=0.0, doc="node-clock time of scenario time 0 (0: node start)")
+    time_origin: float = param(0.0, unit="s", lo=0.0, doc="fixed node-clock time of scenario time 0 (0: clock_start decides)")
+    clock_start: str = param("takeoff", choices=("takeoff", "node_start"),
+                             doc="scenario time 0 when time_origin is 0: take-off seen on /seal/odom, or the node's start")
+    clock_start_height: float = param(0.3, unit="m", gt=0.0, hi=10.0,
+                                      doc="take-off: height above the scenario ground (= px4_endpoint's clock_start_height)")
     publish_map: bool = param(True, doc="publish the static map (off: a mapping stack provides it)")
     publish_moving: bool = param(True, doc="publish the moving obstacles (off: a tracker provides them)")
     publish_viz: bool = param(True, doc="obstacle markers on /seal/viz/obstacles")
@@ -54,24 +73,71 @@ class KnownMap:
         occ, origin = obs.occupancy(self.arrays, lo, hi, self.cfg.map_resolution)
         return obs.voxel_centres(occ, origin, self.cfg.map_resolution)
 
-    def moving_at(self, t: float, t_origin: float) -> list[Obstacle]:
-        """Moving obstacles at node time t [s], scenario time ``t - t_origin``; stamped with t."""
+    def moving_at(self, t: float, t_origin: float | None) -> list[Obstacle]:
+        """Moving obstacles at node time t [s], scenario time ``t - t_origin``; stamped with t.
+
+        Before the origin (or with ``t_origin`` None: not known yet) they are parked at their scenario
+        time 0 positions with zero velocity (they do not move before the scenario starts)."""
+        if t_origin is None or t < t_origin:
+            return [dataclasses.replace(o, t=float(t), velocity=np.zeros(3)) for o in obs.moving_obstacles(self.arrays, 0.0)]
         return [dataclasses.replace(o, t=float(t)) for o in obs.moving_obstacles(self.arrays, t - t_origin)]
 
-    def moving_state(self, t: float, t_origin: float) -> np.ndarray:
-        """(nm, 4) [x, y, vx, vy] of the moving cylinders at node time t (for markers)."""
+    def moving_state(self, t: float, t_origin: float | None) -> np.ndarray:
+        """(nm, 4) [x, y, vx, vy] of the moving cylinders at node time t (for markers); parked as moving_at."""
+        if t_origin is None or t < t_origin:
+            st = obs.moving_state(self.arrays, 0.0)
+            st[:, 2:] = 0.0
+            return st
         return obs.moving_state(self.arrays, t - t_origin)
+
+
+class ScenarioClock:
+    """Scenario time 0 of bridge mode (module docstring): fixed, the node's start, or the take-off.
+
+    ``origin`` (node-clock seconds) is None until known; :meth:`tau` is 0 until then and never negative.
+    Feed it :meth:`on_tick` (node clock) and :meth:`on_odometry` (each /seal/odom sample); each returns
+    True once, when it set the origin.
+    """
+
+    def __init__(self, cfg: KnownMapConfig, ground_z: float):
+        self.mode = "fixed" if cfg.time_origin > 0 else cfg.clock_start
+        self.origin: float | None = float(cfg.time_origin) if cfg.time_origin > 0 else None
+        self.height = float(cfg.clock_start_height)
+        self.ground_z = float(ground_z)
+
+    @property
+    def started(self) -> bool:
+        return self.origin is not None
+
+    def on_tick(self, t: float) -> bool:
+        if self.origin is None and self.mode == "node_start" and t > 0.0:
+            self.origin = float(t)
+            return True
+        return False
+
+    def on_odometry(self, z: float, t: float) -> bool:
+        """Take-off: the first sample with height ``z - ground_z >= clock_start_height`` is scenario time 0."""
+        if self.origin is None and self.mode == "takeoff" and z - self.ground_z >= self.height:
+            self.origin = float(t)
+            return True
+        return False
+
+    def tau(self, t: float) -> float:
+        """Scenario time [s] at node time t."""
+        return 0.0 if self.origin is None else max(0.0, float(t) - self.origin)
 
 
 class Referee:
     """Scenario events in bridge mode, judged from odometry against the known map (no simulator).
 
     Same event dicts as :class:`seal_sim.core.simulator.Simulator` (``type``, ``t``, ``position``,
-    ``details``): ``goal_reached`` (goals in order, within ``goal_tolerance``), ``collision`` (centre
-    closer than the vehicle radius to a static or moving obstacle of the scenario; the ground is not
-    an obstacle here: PX4 takes off and lands on it), ``out_of_bounds``, ``time_limit`` (scenario time
-    ``t - t_origin``). Checked at each odometry sample (not between samples, unlike the simulator's
-    per-substep check): at 50 Hz and 2 m/s that is one check per 4 cm of flight.
+    ``details``; ``t`` is scenario time, as the simulator's): ``goal_reached`` (goals in order, within
+    ``goal_tolerance``), ``collision`` (centre closer than the vehicle radius to a static or moving
+    obstacle of the scenario; the ground is not an obstacle here: PX4 takes off and lands on it),
+    ``out_of_bounds``, ``time_limit`` (scenario time ``t - t_origin`` >= the scenario's limit; with
+    ``t_origin`` None the scenario clock has not started: time 0, obstacles parked, no limit).
+    Checked at each odometry sample (not between samples, unlike the simulator's per-substep
+    check): at 50 Hz and 2 m/s that is one check per 4 cm of flight.
     """
 
     def __init__(self, known: KnownMap, radius: float):
@@ -82,17 +148,18 @@ class Referee:
         self.collided = False
         self.min_clearance = np.inf
 
-    def update(self, p, t: float, t_origin: float) -> list[dict]:
+    def update(self, p, t: float, t_origin: float | None) -> list[dict]:
         """Events (possibly none) for the vehicle at p (3,) [m, world] at node time t [s]."""
         if self.done:
             return []
         p = np.asarray(p, float)
         sc, out = self.known.scenario, []
+        tau = 0.0 if t_origin is None else max(0.0, float(t) - t_origin)
 
         def ev(kind, details):
-            out.append({"type": kind, "t": round(float(t), 6), "position": [float(v) for v in p], "details": details})
+            out.append({"type": kind, "t": round(tau, 6), "position": [float(v) for v in p], "details": details})
 
-        d, kind, idx = obs.signed_distance(p, self.known.arrays, t - t_origin)
+        d, kind, idx = obs.signed_distance(p, self.known.arrays, tau)
         self.min_clearance = min(self.min_clearance, d - self.radius)
         if d < self.radius and not self.collided:
             o = {"kind": kind, "index": idx}
@@ -112,7 +179,7 @@ class Referee:
         if np.any(p < lo) or np.any(p > hi):
             ev("out_of_bounds", {"min": lo.tolist(), "max": hi.tolist()})
             self.done = True
-        if t - t_origin >= sc.time_limit and not self.done:
+        if t_origin is not None and tau >= sc.time_limit and not self.done:
             ev("time_limit", {"time_limit": sc.time_limit})
             self.done = True
         return out
