@@ -3,10 +3,13 @@
 Runs ``seal_launch.run`` (sim, observer, controller, planner as separate processes, the
 launcher's monitor recording nothing) for up to ``--duration`` simulated seconds of flight
 (it ends earlier when the goal is reached) and reports, as the last stdout line with
-``--json``: ``odom_to_cmd_ms_p50/p99`` (wall time from an odometry message's arrival to the
-next command's arrival, both seen by the monitor process), ``cmd_rate_hz`` (commands per
-simulated second), ``dropped_cmd_ticks`` (missing 10 ms ticks), ``planner_replan_ms_p50``
-(the planner's own plan time), ``real_time_factor`` (simulated / wall seconds of flight).
+``--json``: ``odom_to_cmd_ms_p50/p99`` (the loop latency measured where it closes, in the
+simulator: odometry published -> the command carrying its stamp taken; the monitor's third-party
+figure is ``odom_to_cmd_ms_p99_monitor``), ``cmd_rate_hz`` (commands stamped in the flight per
+simulated second), ``dropped_cmd_ticks`` (missing 10 ms ticks in the flight), ``planner_replan_ms_p50``
+(the planner's own plan time), ``real_time_factor`` (simulated / wall seconds of flight), and the
+nodes' CPU load in flight (``nodes_cpu_load``, CPU-seconds per wall second). Metric definitions:
+``scripts/flight_report.py``. Flight window = from the first goal to the end of the run.
 Targets: 100 Hz with no dropped ticks at real-time factor 1, odom-to-command p99 <= 5 ms.
 """
 from __future__ import annotations
@@ -32,6 +35,8 @@ def run(scenario: str = "default", duration: float = 20.0, real_time_factor: flo
     return {
         "odom_to_cmd_ms_p50": s["odom_to_cmd_ms_p50"],
         "odom_to_cmd_ms_p99": s["odom_to_cmd_ms_p99"],
+        "odom_to_cmd_source": s["odom_to_cmd_source"],
+        "odom_to_cmd_ms_p99_monitor": s["odom_to_cmd_ms_p99_monitor"],
         "cmd_rate_hz": s["cmd_rate_hz"],
         "dropped_cmd_ticks": s["dropped_cmd_ticks"],
         "planner_replan_ms_p50": s["planner_replan_ms_p50"],
@@ -41,7 +46,8 @@ def run(scenario: str = "default", duration: float = 20.0, real_time_factor: flo
         "reason": s["reason"],
         "solve_ms_p99": s["solve_ms_p99"],
         "nodes_cpu_s": {k: v["cpu_s"] for k, v in s["nodes"].items()},
-        "nodes_cpu_load": {k: round(v["cpu_flight_s"] / wall, 3) for k, v in s["nodes"].items() if v["cpu_flight_s"] is not None}
+        "nodes_cpu_load": {**{k: round(v["cpu_flight_s"] / wall, 3) for k, v in s["nodes"].items() if v["cpu_flight_s"] is not None},
+                           **({"launcher": round(s["launcher_cpu_flight_s"] / wall, 3)} if s.get("launcher_cpu_flight_s") is not None else {})}
         if wall else {},
     }
 

@@ -118,15 +118,18 @@ class GraphMonitor(Node):
             ev = json.loads(msg.data)
             ev.setdefault("t", t_sim)
             self.events.append(ev)
-        elif name == topics.ODOM:
-            s = convert.odometry_to_state(msg)
-            self.odom.append((s.t, s.p))
+        elif name == topics.ODOM:  # only stamp and position (100 Hz: the full conversion is not needed here)
             self.odom_wall.append(time.perf_counter_ns())
+            q = msg.pose.pose.position
+            p = np.array((q.x, q.y, q.z))
+            if not np.all(np.isfinite(p)):
+                raise ValueError("odometry position holds NaN or Inf")
+            self.odom.append((convert.time_from_msg(msg.header.stamp), p))
         elif name == topics.TRAJECTORY:
             self.trajectories.append(convert.msg_to_trajectory(msg))
         elif name == topics.CMD:
-            self.cmd_times.append(convert.time_from_msg(msg.header.stamp))
             self.cmd_wall.append(time.perf_counter_ns())
+            self.cmd_times.append(convert.time_from_msg(msg.header.stamp))
         elif name == topics.OBSTACLES:
             for o in convert.cloud_to_obstacles(msg):
                 self.obstacle_tracks.setdefault(o.id, []).append(o.position)

@@ -24,8 +24,9 @@ from pathlib import Path
 class NodeProcess:
     """One node as a child process. ``argv[0]`` is an executable (a console script on PATH)."""
 
-    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict[str, str]):
+    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict[str, str], cpus: set[int] | None = None):
         self.name = name
+        self.cpus = set(cpus) if cpus else None
         self.argv = list(argv)
         prof = os.environ.get("SEAL_PROFILE_DIR")
         if prof:
@@ -43,8 +44,16 @@ class NodeProcess:
         log = open(self.log_path, "ab")
         log.write(f"\n=== start {time.strftime('%H:%M:%S')}: {' '.join(self.argv)}\n".encode())
         log.flush()
+        cpus = self.cpus
+
+        def pin():  # in the child before exec: every thread it starts inherits the CPU set
+            try:
+                os.sched_setaffinity(0, cpus)
+            except OSError:  # a CPU that is not there / not allowed: run anywhere
+                pass
+
         self.proc = subprocess.Popen(self.argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     env=self.env, start_new_session=True)
+                                     env=self.env, start_new_session=True, preexec_fn=pin if cpus else None)
         log.close()
         self.starts += 1
         self.stopped_by_us = False

@@ -47,9 +47,12 @@ def test_cores_never_import_ros():
     assert not offenders, "core modules import ROS:\n" + "\n".join(offenders)
 
 
-def test_seal_msgs_py_is_ros_free_except_convert():
+ROS_ADAPTERS = ("convert.py", "node_runner.py")  # seal_msgs_py's two ROS-facing modules: messages, node main()
+
+
+def test_seal_msgs_py_is_ros_free_except_its_ros_adapters():
     for f in py_files(ROOT / "seal_msgs_py" / "seal_msgs_py"):
-        if f.name == "convert.py":
+        if f.name in ROS_ADAPTERS:
             continue
         bad = sorted(m for m in imported_modules(f) if is_ros(m) and not m.startswith("ament_index_python"))
         assert not bad, f"{f.name} imports {bad}"

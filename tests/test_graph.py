@@ -34,6 +34,9 @@ def test_default_scenario_flies_and_records(launch):
                 "dropped_cmd_ticks", "nodes", "solve_ms_p99"):
         assert key in s
     assert s["tracking_err_avg_m"] < 0.3
+    # the command stream: one command per 10 ms odometry tick (loose bounds: a test, not the benchmark)
+    assert s["cmd_rate_hz"] >= 90.0 and s["dropped_cmd_ticks"] <= 0.05 * 100 * s["time_s"], s
+    assert s["odom_to_cmd_source"] == "plant" and s["odom_to_cmd_ms_p50"] < 20.0, s  # the simulator timed the loop
     for name, n in s["nodes"].items():
         assert n["exit_code"] == 0, (name, n)
         assert _gone(n["pid"]), f"{name} survived the launcher"
@@ -63,3 +66,18 @@ def test_controller_killed_sim_hovers_and_run_fails(launch):
     with open(os.path.join(s["run_dir"], "logs", "sim.log")) as f:
         assert "command lost" in f.read()
     assert all(_gone(n["pid"]) for n in s["nodes"].values())
+
+
+def test_cpu_layout_gives_the_control_loop_its_own_cpu(monkeypatch):
+    import seal_launch
+
+    monkeypatch.setattr(seal_launch.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
+    lay = seal_launch.cpu_layout(["sim", "observer", "controller", "planner"])
+    assert lay["sim"] == lay["controller"] == {3}
+    assert lay["observer"] == lay["planner"] == lay["launcher"] == {0, 1, 2}
+    assert seal_launch.cpu_layout(["bridge", "controller", "map_publisher", "endpoint"])["bridge"] == {3}
+    assert seal_launch.cpu_layout(["sim"], "none") == {}
+    monkeypatch.setattr(seal_launch.os, "sched_getaffinity", lambda pid: {5})
+    assert seal_launch.cpu_layout(["sim", "controller"]) == {}  # one CPU: nothing to separate
+    with pytest.raises(ValueError, match="cpu layout"):
+        seal_launch.cpu_layout(["sim"], "fastest")

@@ -52,6 +52,7 @@ class PlannerNode(Node):
         self.warm_up()
         self.esdf = None
         self.state = None
+        self.odom_msg = None
         self.obstacles: list[Obstacle] = []
         self.joiner = convert.DisturbanceJoiner()  # force + rate/bound pairs, either arrival order
         self.pending_goal = None
@@ -95,9 +96,16 @@ class PlannerNode(Node):
             return None
 
     def on_odom(self, msg):
-        s = self._convert(convert.odometry_to_state, msg, "odometry")
-        if s is not None:
-            self.state = s
+        self.odom_msg = msg  # converted when a tick needs it (100 Hz in, update_rate used)
+
+    def latest_state(self):
+        """The newest odometry as a State (the last good one if the newest is bad)."""
+        if self.odom_msg is not None:
+            s = self._convert(convert.odometry_to_state, self.odom_msg, "odometry")
+            self.odom_msg = None
+            if s is not None:
+                self.state = s
+        return self.state
 
     def on_map(self, msg):
         pts = self._convert(convert.cloud_to_points, msg, "map cloud")
@@ -149,7 +157,7 @@ class PlannerNode(Node):
         return d
 
     def tick(self):
-        if self.esdf is None or self.state is None or self.rp.goal is None:
+        if self.esdf is None or self.latest_state() is None or self.rp.goal is None:
             return
         t = self.now()
         if t - self.state.t > self.cfg.odom_timeout:

@@ -320,7 +320,7 @@ class Px4Endpoint:
         if not self.link.is_open:
             try:
                 self.link.open()
-            except OSError as e:
+            except (OSError, ValueError) as e:  # ValueError: e.g. a serial URL without pyserial installed
                 self.events.append(f"link open failed: {e}")
         if now - self.t > self.max_catch_up:  # paused (e.g. SIGSTOP): skip rather than replay it
             self.events.append(f"fell {now - self.t:.1f} s behind real time: skipped")
