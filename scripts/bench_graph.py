@@ -1,8 +1,8 @@
 """Graph benchmark: the real multi-process node graph on the default scenario.
 
 Runs ``seal_launch.run`` (sim, observer, controller, planner as separate processes, the
-launcher's monitor recording nothing) for up to ``--duration`` simulated seconds of flight
-(it ends earlier when the goal is reached) and reports, as the last stdout line with
+launcher's monitor recording nothing) for ``--duration`` simulated seconds from the goal on
+(the flight, ~8 s, then holding at the goal: the graph keeps running) and reports, as the last stdout line with
 ``--json``: ``odom_to_cmd_ms_p50/p99`` (the loop latency measured where it closes, in the
 simulator: odometry published -> the command carrying its stamp taken; the monitor's third-party
 figure is ``odom_to_cmd_ms_p99_monitor``), ``cmd_rate_hz`` (commands stamped in the flight per
@@ -28,10 +28,10 @@ def run(scenario: str = "default", duration: float = 20.0, real_time_factor: flo
         duration = min(duration, 6.0)
     with tempfile.TemporaryDirectory() as d:
         s = seal_launch.run(scenario=scenario, real_time_factor=real_time_factor, headless=True, record=False, out=d,
-                            quiet=True, plot=False, max_sim_time=duration)
-    sim_s = s["time_s"] or 0.0
+                            quiet=True, plot=False, max_sim_time=duration, hold_after_goal=True)
+    sim_s = s["window_s"] or 0.0
     rtf = s.get("real_time_factor")
-    wall = sim_s / rtf if rtf else None  # wall seconds of flight
+    wall = sim_s / rtf if rtf else None  # wall seconds of the window
     return {
         "odom_to_cmd_ms_p50": s["odom_to_cmd_ms_p50"],
         "odom_to_cmd_ms_p99": s["odom_to_cmd_ms_p99"],
@@ -42,6 +42,7 @@ def run(scenario: str = "default", duration: float = 20.0, real_time_factor: flo
         "planner_replan_ms_p50": s["planner_replan_ms_p50"],
         "real_time_factor": s.get("real_time_factor"),
         "sim_time_s": sim_s,
+        "flight_time_s": s["time_s"],
         "flight_success": s["success"],
         "reason": s["reason"],
         "solve_ms_p99": s["solve_ms_p99"],
@@ -54,6 +55,6 @@ def run(scenario: str = "default", duration: float = 20.0, real_time_factor: flo
 
 def add_arguments(p):
     p.add_argument("--scenario", default="default")
-    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds of flight at most")
+    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds from the goal on (flight, then holding at the goal)")
     p.add_argument("--real-time-factor", type=float, default=1.0)
     p.add_argument("--quick", action="store_true", help="6 s of flight")

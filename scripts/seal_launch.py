@@ -194,13 +194,14 @@ def _progress(msg: str, quiet: bool):
 def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool = False, record: bool = True,
         out: str = "runs", bridge: str | None = None, domain_id: int | None = None, respawn: bool = False,
         startup_timeout: float = 180.0, cpu_layout_mode: str = "auto", quiet: bool = False, plot: bool = True, kill_after: dict | None = None,
-        max_sim_time: float | None = None) -> dict:
+        max_sim_time: float | None = None, hold_after_goal: bool = False) -> dict:
     """Fly ``scenario`` through the node graph; returns the summary dict (also written to summary.json).
 
     kill_after: ``{"planner": 6.0}`` kills that node (SIGKILL) after so many simulated seconds
     of flight — the fault-injection hook the graph tests use. max_sim_time: end the run after
     so many simulated seconds of flight (the graph benchmark; the run then counts as failed
-    unless the goal was reached before).
+    unless the goal was reached before). hold_after_goal (with max_sim_time): after the last goal
+    keep the graph running, holding there, until max_sim_time (the benchmark's fixed duration).
     """
     import flight_report as fr
     from node_process import NodeProcess
@@ -240,7 +241,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         os.sched_setaffinity(0, layout["launcher"])  # restored when the run ends
     procs = {name: NodeProcess(name, argv, run_dir / "logs", env, layout.get(name)) for name, argv in commands.items()}
     outcome, reason, died = "failed", "", []
-    t_goal_sent = None
+    t_goal_sent = t_goal_done = None
     wall0 = time.time()
     wall_goal = cpu_goal = None
     try:
@@ -324,9 +325,14 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                 if reached >= len(sc.goals):
                     outcome = "success" if not fr.event_of(evs, "collision") else "failed"
                     reason = reason or "last goal reached"
-                    break
+                    if not hold_after_goal or max_sim_time is None:
+                        break
+                    t_goal_done = monitor.sim_time()  # keep the graph running (holding at the goal) until max_sim_time
+            if t_goal_done is not None and fr.event_of(evs, "collision"):
+                outcome = "failed"
             if fr.event_of(evs, "time_limit"):
-                reason = "time limit"
+                if t_goal_done is None:
+                    reason = "time limit"
                 break
             if fr.event_of(evs, "out_of_bounds"):
                 reason = "left the map"
@@ -335,7 +341,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                 reason = "wall-clock guard (simulation too slow)"
                 break
             if max_sim_time is not None and monitor.sim_time() - t_goal_sent >= max_sim_time:
-                reason = f"max_sim_time {max_sim_time} s reached"
+                if t_goal_done is None:
+                    reason = f"max_sim_time {max_sim_time} s reached"
                 break
             if kill_after and died and now - wall0 > 0 and monitor.sim_time() - t_goal_sent > max(kill_after.values()) + 8.0:
                 reason = f"node(s) {died} died"
@@ -365,10 +372,10 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         outcome = "failed"
         if "died" not in reason:
             reason += f"; node(s) {died} died"
-    summary = summarize(monitor, sc, procs, outcome == "success", reason, t_goal_sent, t_end, died)
+    summary = summarize(monitor, sc, procs, outcome == "success", reason, t_goal_sent, t_end, died, t_goal_done)
     summary["run_dir"] = str(run_dir)
-    if wall_goal is not None and summary["time_s"]:  # simulated / wall seconds from the first goal to the end
-        summary["real_time_factor"] = summary["time_s"] / max(wall_end - wall_goal, 1e-9)
+    if wall_goal is not None and summary["window_s"]:  # simulated / wall seconds from the first goal to the end
+        summary["real_time_factor"] = summary["window_s"] / max(wall_end - wall_goal, 1e-9)
     summary["domain_id"] = domain_id
     summary["cpu_layout"] = {k: sorted(v) for k, v in layout.items()}
     summary["launcher_cpu_flight_s"] = round(cpu_end - cpu_goal, 3) if cpu_goal is not None else None
@@ -385,7 +392,9 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     return summary
 
 
-def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end, died) -> dict:
+def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end, died, t_goal_done=None) -> dict:
+    """The run's metrics (flight_report's definitions); the metric window is first goal -> end of the run,
+    ``time_s`` the flight (-> the last goal if the run went on holding there, ``hold_after_goal``)."""
     import flight_report as fr
     import numpy as np
 
@@ -401,7 +410,8 @@ def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end
         "reason": reason,
         "reached_goal": bool(len(fr.event_of(monitor.events, "goal_reached")) >= len(sc.goals)),
         "collision": bool(fr.event_of(monitor.events, "collision")),
-        "time_s": float(t_end - t_goal_sent) if t_goal_sent is not None else None,
+        "time_s": float((t_goal_done or t_end) - t_goal_sent) if t_goal_sent is not None else None,
+        "window_s": float(t_end - t_goal_sent) if t_goal_sent is not None else None,
         "min_clearance_m": fr.min_clearance(monitor.events),
         "tracking_err_avg_m": float(np.mean(errs)) if errs.size else None,
         "tracking_err_max_m": float(np.max(errs)) if errs.size else None,

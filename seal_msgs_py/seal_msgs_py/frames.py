@@ -140,7 +140,18 @@ def body_rates_to_euler_rates(euler, body_rates) -> np.ndarray:
 
 # --------------------------------------------------------------------------- quaternions
 def quat_normalize(q) -> np.ndarray:
-    """Unit quaternion (..., 4) (x, y, z, w) with w >= 0. Raises ValueError on a zero or non-finite q."""
+    """Unit quaternion (..., 4) (x, y, z, w) with w >= 0. Raises ValueError on a zero or non-finite q.
+
+    A single quaternion takes a scalar fast path (every odometry message goes through here).
+    """
+    if type(q) is np.ndarray and q.shape == (4,):
+        x, y, z, w = q.tolist()
+        n = math.sqrt(x * x + y * y + z * z + w * w)
+        if not math.isfinite(n) or n < 1e-12:
+            raise ValueError("quaternion is zero or not finite")
+        if w < 0.0:
+            n = -n
+        return np.array((x / n, y / n, z / n, w / n))
     q = _as4(q)
     n = np.linalg.norm(q, axis=-1, keepdims=True)
     if not np.all(np.isfinite(q)) or np.any(n < 1e-12):

@@ -8,6 +8,7 @@ constructors convert and check shapes, :meth:`check_finite` rejects NaN/Inf with
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -30,9 +31,14 @@ class _Checked:
         """Raise ValueError naming the first field that holds NaN or Inf; returns self."""
         for f in fields(self):
             val = getattr(self, f.name)
-            if isinstance(val, (float, int, np.ndarray)) and not isinstance(val, bool):
-                if not np.all(np.isfinite(val)):
-                    raise ValueError(f"{type(self).__name__}.{f.name} is not finite: {val}")
+            if isinstance(val, np.ndarray):
+                ok = bool(np.isfinite(val).all())
+            elif isinstance(val, (float, int)) and not isinstance(val, bool):
+                ok = math.isfinite(val)
+            else:
+                continue
+            if not ok:
+                raise ValueError(f"{type(self).__name__}.{f.name} is not finite: {val}")
         return self
 
     def is_finite(self) -> bool:
