@@ -437,11 +437,13 @@ def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end
 
 def print_summary(s: dict):
     ok = "SUCCESS" if s["success"] else "FAILED"
-    fmt = lambda v, unit="": "n/a" if v is None else (f"{v:.3f}{unit}" if isinstance(v, float) else f"{v}{unit}")  # noqa: E731
+    fmt = lambda v, unit="": "n/a" if v is None else (f"{v:.{1 if 'Hz' in unit else 3}f}{unit}" if isinstance(v, float) else f"{v}{unit}")  # noqa: E731
     print(f"\n=== SEAL-py flight: {ok} ({s['reason']})")
     print(f"    time {fmt(s['time_s'], ' s')}, min clearance {fmt(s['min_clearance_m'], ' m')}, "
           f"tracking error avg {fmt(s['tracking_err_avg_m'], ' m')} / max {fmt(s['tracking_err_max_m'], ' m')}")
-    print(f"    replans {s['replans']}, dropped command ticks {s['dropped_cmd_ticks']}, NMPC solve p99 {fmt(s['solve_ms_p99'], ' ms')}")
+    print(f"    replans {s['replans']}, NMPC solve p99 {fmt(s['solve_ms_p99'], ' ms')}; commands {fmt(s['cmd_rate_hz'], ' Hz')}, "
+          f"dropped ticks {s['dropped_cmd_ticks']}, loop latency p50 {fmt(s['odom_to_cmd_ms_p50'], ' ms')} / p99 "
+          f"{fmt(s['odom_to_cmd_ms_p99'], ' ms')}")
     print("    nodes: " + ", ".join(f"{k} cpu {v['cpu_s']:.1f} s exit {v['exit_code']}" for k, v in s["nodes"].items()))
     print(f"    log:  {s['run_dir']}/flight.mcap   plot: {s['run_dir']}/flight.png   summary: {s['run_dir']}/summary.json")
 
