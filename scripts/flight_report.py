@@ -70,21 +70,17 @@ def dropped_ticks(cmd_times, window=None) -> int:
     return int(np.sum(np.maximum(np.round(np.diff(t) / CMD_PERIOD_S) - 1, 0)))
 
 
-def odom_to_cmd_ms(odom_wall, cmd_wall, cmd_times=None, window=None, cmd_src=None) -> np.ndarray:
-    """Odometry -> command pipeline latency [ms] per command (those stamped inside ``window``
-    if given; ``cmd_times``, ``cmd_src`` aligned with ``cmd_wall``): ``cmd_wall`` (command
-    received) minus ``odom_wall`` (publication of the latest odometry published before the
-    command was, ``cmd_src``; before it arrived if ``cmd_src`` is None). All [ns], one clock."""
-    o = np.asarray(odom_wall, dtype=np.int64)
+def odom_to_cmd_ms(odom_wall, cmd_wall, cmd_times=None, window=None) -> np.ndarray:
+    """For every command (stamped inside ``window`` if given; ``cmd_times`` aligned with
+    ``cmd_wall``), wall time [ms] since the latest odometry message arrived, both seen by the
+    same third process (the monitor): transport both ways + the controller's work. [ns] in."""
+    o = np.sort(np.asarray(odom_wall, dtype=np.int64))
     c = np.asarray(cmd_wall, dtype=np.int64)
-    src = c if cmd_src is None else np.asarray(cmd_src, dtype=np.int64)
     if window is not None and cmd_times is not None:
-        keep = in_window(cmd_times, window)[: c.size]
-        c, src = c[keep], src[keep]
+        c = c[in_window(cmd_times, window)[: c.size]]
     if o.size == 0 or c.size == 0:
         return np.zeros(0)
-    o = np.sort(o)
-    i = np.searchsorted(o, src, side="right") - 1
+    i = np.searchsorted(o, c, side="right") - 1
     ok = i >= 0
     return (c[ok] - o[i[ok]]) * 1e-6
 

@@ -69,7 +69,6 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
 
     node = None
     ex = None
-    code = 0
     try:
         rclpy.init(args=args)
         try:
@@ -98,4 +97,4 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
                 ex.shutdown(timeout_sec=1.0)
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    return 0
