@@ -12,6 +12,7 @@ and closes every fd and socket it made (checked by counting /proc/self/fd).
 """
 from __future__ import annotations
 
+import contextlib
 import gc
 import importlib.util
 import os
@@ -290,6 +291,23 @@ def test_serial_missing_device_raises_oserror():
 # ---------------------------------------------------------------------------------------------- TCP
 
 
+@contextlib.contextmanager
+def open_tcp_link(port: int):
+    """The bridge's side: a link to ``tcp:127.0.0.1:port``, opened, closed on exit."""
+    link = MavlinkLink(f"tcp:127.0.0.1:{port}", *BRIDGE_IDS)
+    link.open()
+    try:
+        yield link
+    finally:
+        link.close()
+
+
+def reset(conn: socket.socket) -> None:
+    """Close ``conn`` with an RST (linger 0) instead of a FIN."""
+    conn.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+    conn.close()
+
+
 @pytest.fixture
 def listener():
     """A TCP server socket on 127.0.0.1 (an ephemeral port), like PX4 SITL's or a radio bridge's TCP port."""
@@ -316,19 +334,13 @@ def listener():
 
 def test_tcp_heartbeats_both_ways_survive_a_garbage_burst(listener):
     _, port, accept = listener
-    link = MavlinkLink(f"tcp:127.0.0.1:{port}", *BRIDGE_IDS)
-    link.open()
-    try:
+    with open_tcp_link(port) as link:
         exchange_with_garbage(link, tcp_peer(accept()))
-    finally:
-        link.close()
 
 
 def test_tcp_peer_close_is_a_transport_error_and_open_reconnects(listener, capsys):
     _, port, accept = listener
-    link = MavlinkLink(f"tcp:127.0.0.1:{port}", *BRIDGE_IDS)
-    link.open()
-    try:
+    with open_tcp_link(port) as link:
         conn = accept()
         peer = tcp_peer(conn)
         peer.heartbeat(7)
@@ -342,54 +354,38 @@ def test_tcp_peer_close_is_a_transport_error_and_open_reconnects(listener, capsy
         # reconnecting is the owner's call: open() again
         link.open()
         exchange_with_garbage(link, tcp_peer(accept()))
-    finally:
-        link.close()
 
 
 def test_tcp_peer_reset_is_a_transport_error(listener):
     _, port, accept = listener
-    link = MavlinkLink(f"tcp:127.0.0.1:{port}", *BRIDGE_IDS)
-    link.open()
-    try:
+    with open_tcp_link(port) as link:
         conn = accept()
-        conn.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
-        conn.close()  # RST
+        reset(conn)
         got: list = []
         assert poll_until(link, got, lambda g: not link.is_open)
         assert link.last_error.startswith("receive failed:") and "reset" in link.last_error.lower()
-    finally:
-        link.close()
 
 
 def test_tcp_send_after_peer_close_fails_without_printing(listener, capsys):
     _, port, accept = listener
-    link = MavlinkLink(f"tcp:127.0.0.1:{port}", *BRIDGE_IDS)
-    link.open()
-    try:
+    with open_tcp_link(port) as link:
         conn = accept()
-        conn.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
-        conn.close()
+        reset(conn)
         end = time.monotonic() + DEADLINE
         while link.send(link.mav.heartbeat_encode(0, 0, 0, 0, 0)) and time.monotonic() < end:
             time.sleep(0.002)  # the first sends may still land in the kernel buffer
         assert link.tx_errors == 1 and link.last_error.startswith("send failed:") and link.is_open
         assert poll_until(link, [], lambda g: not link.is_open)  # poll() then closes the link
-    finally:
-        link.close()
     assert capsys.readouterr().out == ""
 
 
 def test_tcp_stalled_peer_does_not_block_send_and_frames_stay_whole(listener):
     srv, port, accept = listener
     srv.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # small buffers: the stall comes after ~1000 frames
-    link = MavlinkLink(f"tcp:127.0.0.1:{port}", *BRIDGE_IDS)
-    link.open()
-    try:
+    with open_tcp_link(port) as link:
         conn = accept()
         link.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
         check_stall_recovery(link, tcp_peer(conn))
-    finally:
-        link.close()
 
 
 def test_tcp_connection_refused_raises_at_once():
