@@ -80,3 +80,77 @@ def test_validation():
 def test_hold():
     tr = Trajectory.hold([1.0, 2.0, 3.0], t0=5.0, yaw=0.5)
     assert np.allclose(tr.position(100.0), [1, 2, 3]) and np.allclose(tr.velocity(6.0), 0) and tr.yaw_at(7.0) == 0.5
+
+
+# --------------------------------------------------------------------------- sample(): compiled kernel vs numpy reference
+def _random_trajectory(rng, M, n1, with_yaw):
+    yc = rng.normal(size=(M, int(rng.integers(1, 5)))) if with_yaw else None
+    return Trajectory(durations=rng.uniform(0.05, 1.5, M), coeffs=rng.normal(size=(M, n1, 3)) * 3.0,
+                      t0=float(rng.uniform(-50, 50)), yaw=float(rng.normal()), yaw_coeffs=yc)
+
+
+def _polyval_derivative(tr, t, order, yaw=False):
+    """Independent reference: numpy.polynomial on the located piece (np.searchsorted, explicit clamp)."""
+    P = np.polynomial.polynomial
+    rel = min(max(t - tr.t0, 0.0), tr.duration)
+    i = min(int(np.searchsorted(tr.knots, rel, side="right")) - 1, tr.num_pieces - 1)
+    c = tr.yaw_coeffs[i] if yaw else tr.coeffs[i]
+    return P.polyval(rel - tr.knots[i], P.polyder(c, order, axis=0) if order < c.shape[0] else np.zeros((1,) + c.shape[1:]))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_sample_kernel_matches_numpy_reference(seed):
+    rng = np.random.default_rng(100 + seed)
+    M = int(rng.integers(1, 40))
+    tr = _random_trajectory(rng, M, n1=int(rng.integers(1, 9)), with_yaw=seed % 3 != 2)
+    knots = tr.t0 + tr.knots
+    inside = rng.uniform(tr.t0, tr.t_end, 150)
+    t = np.concatenate([inside, np.sort(inside), knots, knots - 1e-12, knots + 1e-12,  # unsorted, sorted, at and next to knots
+                        [tr.t0 - 3.0, tr.t_end + 3.0, -np.inf, np.inf]])  # clamped before the start / after the end
+    orders, yaw_orders = (0, 1, 2, 3, 4), (0, 1, 2, 3, 4)
+    pos, yaw = tr.sample(t, orders, yaw_orders)
+    pos_np, yaw_np = tr.sample(t, orders, yaw_orders, backend="numpy")
+    assert pos.shape == (5, t.size, 3) and yaw.shape == (5, t.size)
+    scale = max(1.0, np.abs(pos_np).max(), np.abs(yaw_np).max())
+    assert np.max(np.abs(pos - pos_np)) <= 1e-12 * scale and np.max(np.abs(yaw - yaw_np)) <= 1e-12 * scale
+    for l, order in enumerate(orders):  # the named accessors give the same numbers
+        assert np.array_equal(tr.derivative(t, order), pos[l]) and np.array_equal(tr.yaw_at(t, order), yaw[l])
+    for k in rng.integers(0, t.size, 12):  # scalar t: shapes as before, values as the array call
+        p1, y1 = tr.sample(t[k], orders, yaw_orders)
+        assert p1.shape == (5, 3) and y1.shape == (5,)
+        assert np.array_equal(p1, pos[:, k]) and np.array_equal(y1, yaw[:, k])
+        assert tr.derivative(t[k], 2).shape == (3,) and isinstance(tr.yaw_at(t[k], 1), float)
+        for order in orders:
+            assert np.allclose(_polyval_derivative(tr, t[k], order), pos[order, k], rtol=1e-12, atol=1e-12 * scale)
+            if tr.yaw_coeffs is not None:
+                assert np.isclose(_polyval_derivative(tr, t[k], order, yaw=True), yaw[order, k], rtol=1e-12, atol=1e-12 * scale)
+    nan_new, nan_np = tr.sample(np.nan, orders, yaw_orders), tr.sample(np.nan, orders, yaw_orders, backend="numpy")
+    assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(nan_new, nan_np))  # a NaN time as before
+    # clamping: before t0 the start state, after t_end the end state
+    assert np.array_equal(tr.sample(tr.t0 - 7.0)[0], tr.sample(tr.t0)[0])
+    assert np.array_equal(tr.sample(tr.t_end + 7.0)[0], tr.sample(tr.t_end)[0])
+
+
+def test_sample_orders_shapes_and_validation():
+    rng = np.random.default_rng(7)
+    tr = random_quintic(rng, M=5)
+    t = np.linspace(tr.t0 - 1, tr.t_end + 1, 33)
+    (p, v, a, j), (psi, psi_dot) = tr.sample(t)  # default: p, v, a, jerk; yaw, yaw rate
+    assert np.array_equal(p, tr.position(t)) and np.array_equal(j, tr.jerk(t)) and p.flags.c_contiguous
+    assert np.all(psi == tr.yaw) and np.all(psi_dot == 0.0)  # constant yaw
+    pos, yaw = tr.sample(t, (3, 0, 6, 9), ())  # any order, above the degree: zero
+    assert pos.shape == (4, 33, 3) and yaw.shape == (0, 33)
+    assert np.array_equal(pos[1], p) and np.all(pos[2:] == 0.0)
+    assert tr.sample(np.zeros(0))[0].shape == (4, 0, 3)
+    assert np.array_equal(tr.sample(list(t[:3]))[0], tr.sample(t[:3])[0])
+    assert np.array_equal(tr.sample(t[::2])[0], tr.sample(t[::2].copy())[0])  # strided t
+    ro = t.copy()
+    ro.flags.writeable = False
+    assert np.array_equal(tr.sample(ro)[0], tr.sample(t)[0])
+    for bad in ((-1,), (1.5,)):
+        with pytest.raises(ValueError):
+            tr.sample(t, bad)
+    with pytest.raises(ValueError):
+        tr.sample(t.reshape(3, 11))
+    with pytest.raises(ValueError):
+        tr.sample(t, backend="fortran")

@@ -13,8 +13,11 @@ the estimate's rate is extrapolated from the estimate's own stamp, for at most
 ``force_rate_horizon`` seconds, because a rate extrapolated over a whole second of gusts
 overshoots more often than it helps. ``None`` (the baseline NMPC) is ``F = 0``.
 
-Cost: ``flat_reference`` is a compiled kernel now (~15-30 us per call; it was ~0.7-1.5 ms as
-numpy), but sampling the trajectory's derivatives costs ~0.6 ms per call. :class:`HorizonReference` therefore
+Cost: both halves are compiled kernels now: ``Trajectory.sample`` gives p, v, a, jerk, yaw
+and yaw rate at once (11-20 us for the 113 grid times; the six numpy ``derivative``/``yaw_at``
+calls it replaced took 0.3-0.55 ms) and ``flat_reference`` maps them (~15-40 us; ~0.7-1.5 ms
+as numpy); one grid recompute costs 0.1-0.17 ms (was 0.4-0.75 ms). Evaluating at every tick
+would still cost more than interpolating, so :class:`HorizonReference`
 evaluates it on a fine grid (step ``dt / 5``) covering the horizon plus
 ``reference_refresh`` seconds and linearly interpolates the Euler angles and inputs at the
 node times (positions and velocities too: the interpolation error is below
@@ -52,14 +55,10 @@ def predict_disturbance(dist: Disturbance | None, times: np.ndarray, force_max, 
 def flat_at(traj: Trajectory, times: np.ndarray, dist: Disturbance | None, vp: VehicleParams, force_max, rate_horizon: float,
             iterations: int = 3):
     """Positions, velocities, Euler angles (K, 3 each) and inputs (K, 4) of the flatness map at ``times`` (K,) [s]."""
-    V = traj.derivative(times, 1)
-    A = traj.derivative(times, 2)
-    Jk = traj.derivative(times, 3)
-    yaw = np.asarray(traj.yaw_at(times), float)
-    yaw_rate = np.asarray(traj.yaw_at(times, 1), float)
+    (P, V, A, Jk), (yaw, yaw_rate) = traj.sample(times, (0, 1, 2, 3), (0, 1))
     F, Fd = predict_disturbance(dist, times, force_max, rate_horizon)
     euler, u = flat_reference(V, A, Jk, yaw, yaw_rate, F, Fd, vp, iterations=iterations)
-    return traj.derivative(times, 0), V, np.asarray(euler, float), np.asarray(u, float)
+    return P, V, np.asarray(euler, float), np.asarray(u, float)
 
 
 class HorizonReference:
@@ -80,6 +79,7 @@ class HorizonReference:
         self.force = np.zeros((N, NF))
         self.recomputed = 0  #: grid evaluations so far (statistics)
         self.invalidate()
+        Trajectory.hold(np.zeros(3), 0.0).sample(0.0)  # numba warm-up (cache load or compile) before the first tick
 
     def invalidate(self):
         """Forget the cached grid (next call recomputes)."""
