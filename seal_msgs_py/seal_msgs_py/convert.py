@@ -341,8 +341,7 @@ def trajectory_to_msg(traj: Trajectory, dt: float = 0.05, joint_name: str = FRAM
     velocity.angular.z = yaw rate, acceleration.linear = a, time_from_start.
     """
     ts = traj.sample_times(dt)
-    P, V, A = traj.position(ts), traj.velocity(ts), traj.acceleration(ts)
-    Y, YR = traj.yaw_at(ts), traj.yaw_at(ts, 1)
+    (P, V, A), (Y, YR) = traj.sample(ts, orders=(0, 1, 2), yaw_orders=(0, 1))
     m = MultiDOFJointTrajectory()
     m.header = header(traj.t0, traj.frame_id)
     m.joint_names = [joint_name]

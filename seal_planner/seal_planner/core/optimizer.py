@@ -229,8 +229,8 @@ class Planner:
             K = int(math.ceil(traj.duration / cfg.delta)) + n_extra
             tk = t0 + cfg.delta * np.arange(K)
             if cfg.frs:
-                dq = self.frs.radii(traj.derivative(tk, 1), traj.derivative(tk, 2), traj.derivative(tk, 3),
-                                    np.full(K, yaw), disturbance)
+                (v, a, j), _ = traj.sample(tk, orders=(1, 2, 3), yaw_orders=())
+                dq = self.frs.radii(v, a, j, np.full(K, yaw), disturbance)
             else:
                 dq = np.full(K, self.vehicle.radius)
             timing["frs"] += time.perf_counter() - tf
