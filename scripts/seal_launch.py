@@ -127,6 +127,23 @@ def restart_episode(monitor, timeout: float = 20.0):
     monitor.odom.clear()
 
 
+OBSERVER_STATUS = "seal_observer: gpio"
+
+
+def wait_settled(monitor, quiet: bool, timeout: float = 10.0) -> bool:
+    """Wait (at most ``timeout`` wall seconds) until the observer reports its estimate settled
+    after the episode (re)start: before that its bound b_bar is the warm-up value, the planner's
+    reachable set is wide and a first goal near obstacles or the ground is refused."""
+    n0 = len(monitor.diagnostics)
+    end = time.time() + timeout
+    while time.time() < end:
+        if any(d["name"] == OBSERVER_STATUS and d["message"] == "settled" for d in monitor.diagnostics[n0:]):
+            return True
+        monitor.spin_for(0.1)
+    _progress(f"the observer did not report 'settled' within {timeout:.0f} s: sending the goal anyway", quiet)
+    return False
+
+
 def take_off(monitor, sc, timeout: float = 40.0):
     """Bridge mode: ask the bridge to take off (NMPC climb) and wait until near the start height."""
     from std_srvs.srv import Trigger
@@ -272,6 +289,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             _progress("took off through the bridge; the scenario clock started at the take-off", quiet)
         else:
             restart_episode(monitor)
+        wait_settled(monitor, quiet)
         # ---- fly the goals in order
         goal_idx = 0
         t_goal_sent = monitor.sim_time()
@@ -355,6 +373,11 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     finally:
         t_end = monitor.sim_time()
         wall_end = time.time()
+        for k, p in procs.items():  # a node that exited on its own before the end (e.g. crashed at the goal)
+            if p.starts and not p.alive() and k not in died:
+                died.append(k)
+                tail = "\n    ".join(p.tail(15))
+                print(f"[seal_launch] node '{k}' died (exit {p.exit_code}); last log lines:\n    {tail}", file=sys.stderr)
         for p in procs.values():
             p.sample_cpu()
             p.cpu_at_end = p.cpu_s

@@ -180,8 +180,11 @@ class SimNode(Node):
         for ev in s.events[self.n_events:]:
             self.p_events.publish(String(data=json.dumps({**ev, "stamp": round(self.t_off + ev["t"], 9),
                                                           "min_clearance": s.min_clearance})))
-            log = self.get_logger().warning if ev["type"] in ("collision", "out_of_bounds") else self.get_logger().info
-            log(f"event {ev['type']} at t = {ev['t']:.3f} s: {json.dumps(ev['details'])}")
+            text = f"event {ev['type']} at t = {ev['t']:.3f} s: {json.dumps(ev['details'])}"
+            if ev["type"] in ("collision", "out_of_bounds"):  # two call sites: rclpy refuses one site at two severities
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().info(text)
         self.n_events = len(s.events)
 
 
