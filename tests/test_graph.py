@@ -81,3 +81,23 @@ def test_cpu_layout_gives_the_control_loop_its_own_cpu(monkeypatch):
     assert seal_launch.cpu_layout(["sim", "controller"]) == {}  # one CPU: nothing to separate
     with pytest.raises(ValueError, match="cpu layout"):
         seal_launch.cpu_layout(["sim"], "fastest")
+
+
+def test_wait_settled_waits_for_a_fresh_settled_report():
+    import seal_launch
+
+    class FakeMonitor:
+        def __init__(self):
+            self.diagnostics = [{"name": seal_launch.OBSERVER_STATUS, "message": "settled"}]  # before the restart: ignored
+            self.spins = 0
+
+        def spin_for(self, seconds):
+            self.spins += 1
+            msg = "settled" if self.spins >= 3 else "settling"
+            self.diagnostics.append({"name": seal_launch.OBSERVER_STATUS, "message": msg})
+
+    m = FakeMonitor()
+    assert seal_launch.wait_settled(m, quiet=True, timeout=5.0) and m.spins == 3
+    m = FakeMonitor()
+    m.spin_for = lambda seconds: None  # never settles
+    assert not seal_launch.wait_settled(m, quiet=True, timeout=0.3)

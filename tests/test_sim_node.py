@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 from seal_sim.core.command_hold import CommandHold
 
@@ -73,12 +74,15 @@ def test_sim_node_clock_odometry_commands_events(ros_env):
             rclpy.spin_once(node, timeout_sec=0.05)
             assert proc.poll() is None, proc.stdout.read()
         assert got["odom"], "no odometry from sim_node"
-        # phase 1: no commands -> hover fallback: height holds
+        # phase 1: no command yet -> the plant is held at its start pose; /clock and odometry run on
         z0 = got["odom"][-1].p[2]
+        n0 = len(got["odom"])
         t_end = time.monotonic() + 1.0
         while time.monotonic() < t_end:
             rclpy.spin_once(node, timeout_sec=0.02)
-        assert abs(got["odom"][-1].p[2] - z0) < 0.05
+        held = got["odom"][n0:]
+        assert len(held) > 20 and held[-1].t > held[0].t + 0.5
+        assert all(np.array_equal(s.p, got["odom"][0].p) and not np.any(s.v) for s in held)
         # phase 2: full thrust commands (stamped with sim time) -> the vehicle climbs
         t_end = time.monotonic() + 15.0  # generous: discovery of the publisher is slow on a loaded machine
         while time.monotonic() < t_end and got["odom"][-1].p[2] - z0 < 0.5:
@@ -120,7 +124,8 @@ def test_sim_node_clock_odometry_commands_events(ros_env):
         rclpy.try_shutdown()
         code, out = _stop(proc)
     assert code == 0, out
-    assert out.count("command lost") == 2, out  # warned once per episode (two episodes: start, reset)
+    # hover fallback warned once: when the commands stopped (before the first command the plant is held, no fallback)
+    assert out.count("command lost") == 1, out
 
 
 @pytest.mark.ros
@@ -150,3 +155,22 @@ def test_pacer_and_rate_gate():
     assert g.due(5.0) and not g.due(5.05) and g.due(5.1)
     with pytest.raises(ValueError):
         Pacer(0.0, 0.01)
+
+
+def test_command_hold_started_and_pacer_skip():
+    from seal_msgs_py.types import Command
+    from seal_sim.core.command_hold import CommandHold
+    from seal_sim.core.pacing import Pacer
+
+    h = CommandHold(14.7, timeout=0.1)
+    assert not h.started
+    h.update(Command(thrust=15.0), 0.0)
+    assert h.started
+    h.reset()
+    assert not h.started
+    p = Pacer(1.0, 0.01)
+    p.restart(0.0, 100.0)
+    assert p.steps_due(0.0, 100.05) == 5
+    for _ in range(5):  # five held ticks: simulated time did not move, but the ticks are done
+        p.skip(0.01)
+    assert p.steps_due(0.0, 100.05) == 0 and p.steps_due(0.0, 100.07) == 2

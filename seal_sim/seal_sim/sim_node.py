@@ -7,7 +7,8 @@ Publishes /clock (every tick), /seal/odom (measured), /seal/obstacles, /seal/map
 /diagnostics (1 Hz: odometry -> command latency of the loop, ``core.loop_latency``) and, with
 ``publish_truth``, /seal/sim/odom_true, /seal/sim/wind, /seal/sim/disturbance_true.
 Subscribes /seal/cmd; a command older than ``cmd_timeout`` (simulated) means hover thrust and
-zero rates (warned once per episode). Service /seal/sim/reset (std_srvs/Trigger) restarts the
+zero rates (warned once per episode); before the first command of an episode the plant is held
+at its start pose and the episode clock waits (/clock runs on; ``core.command_hold``). Service /seal/sim/reset (std_srvs/Trigger) restarts the
 episode; /clock stays monotonic (ROS time = episode offset + episode time; events carry both).
 """
 # ruff: noqa: E402 - the SIGINT guard must precede the slow imports
@@ -30,7 +31,7 @@ except ValueError:  # imported from a non-main thread
 import json
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped, Vector3, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
@@ -53,11 +54,10 @@ from .core.node_config import SimNodeConfig
 from .core.pacing import Pacer, RateGate
 from .core.scenario import load_scenario
 from .core.simulator import Simulator
+from .loop_diagnostics import loop_report
 
 if _PREV_SIGINT is not None:
     signal.signal(signal.SIGINT, _PREV_SIGINT)
-
-TRUE_ODOM, TRUE_WIND, TRUE_DIST = "/seal/sim/odom_true", "/seal/sim/wind", "/seal/sim/disturbance_true"
 
 
 def _v3(v) -> Vector3:
@@ -83,11 +83,11 @@ class SimNode(Node):
         self.p_viz_obs = pub(MarkerArray, topics.viz("obstacles"), q(topics.RELIABLE))
         self.p_viz_wind = pub(MarkerArray, topics.viz("wind_zones"), q(topics.LATCHED))
         if c.publish_truth:
-            self.p_true = pub(Odometry, TRUE_ODOM, q(topics.SENSOR))
-            self.p_wind = pub(Vector3Stamped, TRUE_WIND, q(topics.SENSOR))
-            self.p_dist = pub(WrenchStamped, TRUE_DIST, q(topics.SENSOR))
+            self.p_true = pub(Odometry, topics.SIM_ODOM_TRUE, q(topics.SENSOR))
+            self.p_wind = pub(Vector3Stamped, topics.SIM_WIND, q(topics.SENSOR))
+            self.p_dist = pub(WrenchStamped, topics.SIM_DISTURBANCE_TRUE, q(topics.SENSOR))
         self.create_subscription(TwistStamped, topics.CMD, self._on_cmd, q(topics.COMMAND))
-        self.create_service(Trigger, "/seal/sim/reset", self._on_reset)
+        self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self._bad_cmd_logged = False
         self.loop = LoopLatency()
         self.t_off = None
@@ -126,13 +126,7 @@ class SimNode(Node):
                 self._bad_cmd_logged = True
 
     def _report_loop(self):
-        """1 Hz on /diagnostics: odometry -> command latencies [us] of the commands received since the last report."""
-        lat, rng = self.loop.take_batch()
-        vals = {"latency_us": ",".join(str(int(x * 1e6)) for x in lat), "t_first": rng[0] if rng else "", "t_last": rng[1] if rng else "",
-                "answered": self.loop.answered, "unmatched": self.loop.unmatched}
-        self.p_diag.publish(DiagnosticArray(header=convert.header(self.t_off + self.sim.t, ""), status=[DiagnosticStatus(
-            name="seal_sim: command loop", hardware_id="seal_sim", message=f"{len(lat)} commands answered odometry",
-            values=[KeyValue(key=k, value=str(v)) for k, v in vals.items()])]))
+        self.p_diag.publish(loop_report(self.loop, self.t_off + self.sim.t))
 
     def _on_reset(self, _req, resp):
         self._restart()
@@ -146,6 +140,11 @@ class SimNode(Node):
 
     def _on_timer(self):
         for _ in range(self.pacer.steps_due(self.sim.t, time.monotonic())):
+            if not self.hold.started:  # no command yet in this episode: held at the start pose, scenario clock waits
+                self.t_off += self.dt
+                self.pacer.skip(self.dt)
+                self._publish()
+                continue
             cmd, warn = self.hold.select(self.sim.t)
             if warn:
                 self.get_logger().warning(warn)
@@ -160,7 +159,7 @@ class SimNode(Node):
     def _publish(self):
         s, c, te = self.sim, self.cfg, self.sim.t
         t = self.t_off + te  # ROS time
-        if self.gates["odom"].due(te):  # odometry first: it starts the control loop; /clock follows at once
+        if self.gates["odom"].due(t):  # odometry first: it starts the control loop; /clock follows at once
             self.p_odom.publish(self._odom_msg(self.odom))
             self.loop.published(t, time.perf_counter())
             if c.publish_truth:
@@ -170,12 +169,12 @@ class SimNode(Node):
                 d.wrench.force = _v3(s.disturbance_force)
                 self.p_dist.publish(d)
         self.p_clock.publish(convert.clock_to_msg(t))
-        if self.gates["obst"].due(te):
+        if self.gates["obst"].due(t):
             moving = s.moving_obstacles()
             for o in moving:
                 o.t += self.t_off
             self.p_obst.publish(convert.obstacles_to_cloud(moving, t))
-        if c.publish_viz and self.gates["viz"].due(te):
+        if c.publish_viz and self.gates["viz"].due(t):
             self.p_viz_obs.publish(markers.obstacle_markers(s.arrays, obs.moving_state(s.arrays, te), t))
         for ev in s.events[self.n_events:]:
             self.p_events.publish(String(data=json.dumps({**ev, "stamp": round(self.t_off + ev["t"], 9),

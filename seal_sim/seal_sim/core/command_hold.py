@@ -4,6 +4,10 @@ A command is *lost* when the newest one is older than ``timeout`` [s] of simulat
 none has arrived yet). The plant then gets ``Command(thrust=hover_thrust, rates=0)`` - it
 holds its attitude and roughly its height, but drifts with the wind, as a real vehicle in
 a failsafe hover would. The warning is raised once per episode (after :meth:`reset`).
+Before the first command of an episode (:attr:`started` False) ``sim_node`` does not run the
+plant at all: the vehicle is held at its start pose (a test stand) and the scenario clock
+waits, so a flight stack that needs a minute to start (first-run compilation) finds the
+scenario as it was defined instead of a vehicle that drifted into the ground.
 """
 from __future__ import annotations
 
@@ -26,6 +30,11 @@ class CommandHold:
         self._t = -math.inf
         self._warned = False
         self.lost_count = 0  #: ticks flown on the fallback in this episode
+
+    @property
+    def started(self) -> bool:
+        """True once a command has arrived in this episode."""
+        return self._cmd is not None
 
     def update(self, cmd: Command, t: float) -> None:
         """A command received at simulated time t [s] (must be finite: check before)."""

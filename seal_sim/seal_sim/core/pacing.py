@@ -22,6 +22,10 @@ class Pacer:
     def restart(self, sim_t: float, wall: float) -> None:
         self.sim_t0, self.wall0 = float(sim_t), float(wall)
 
+    def skip(self, dt: float) -> None:
+        """A tick of ``dt`` [s] spent without advancing simulated time (the plant held): it counts as done."""
+        self.sim_t0 -= float(dt)
+
     def steps_due(self, sim_t: float, wall: float) -> int:
         target = self.sim_t0 + (wall - self.wall0) * self.rtf
         n = int(math.floor((target - sim_t) / self.dt + 1e-9))
