@@ -12,7 +12,7 @@
     setpoint_rate_hz: 50.0           # [Hz] SET_ATTITUDE_TARGET stream (>= 50), the floor
     forward_immediately: true        # also send each new /seal/cmd at once (a 100 Hz NMPC -> 100 Hz setpoints)
     heartbeat_rate_hz: 1.0           # [Hz]
-    telemetry_rate_hz: 50.0          # [Hz] requested ODOMETRY / ATTITUDE_QUATERNION / LOCAL_POSITION_NED rate
+    telemetry_rate_hz: 100.0         # [Hz] requested ODOMETRY / ATTITUDE_QUATERNION / LOCAL_POSITION_NED rate (the NMPC ticks on each ODOMETRY)
     link_timeout: 3.0                # [s] no PX4 heartbeat -> link lost
     reconnect_period: 2.0            # [s] reopen a failed transport
     cmd_timeout: 0.2                 # [s] /seal/cmd older than this is stale

@@ -129,8 +129,9 @@ class BridgeConfig:
     setpoint_rate_hz: float = param(50.0, unit="Hz", lo=50.0, hi=500.0, doc="SET_ATTITUDE_TARGET stream rate (floor)")
     forward_immediately: bool = param(True, doc="also send each new /seal/cmd at once (no extra hold of up to 1/rate)")
     heartbeat_rate_hz: float = param(1.0, unit="Hz", gt=0.0, hi=10.0, doc="our heartbeat rate")
-    telemetry_rate_hz: float = param(50.0, unit="Hz", lo=0.0, hi=250.0,
-                                     doc="rate requested for ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED (0: leave PX4's)")
+    telemetry_rate_hz: float = param(100.0, unit="Hz", lo=0.0, hi=250.0,
+                                     doc="rate requested for ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED (0: leave PX4's); "
+                                         "the NMPC ticks on each ODOMETRY, so this is its rate (50 Hz or less on a radio link)")
     link_timeout: float = param(3.0, unit="s", gt=0.0, doc="no PX4 heartbeat for this long = link lost")
     reconnect_period: float = param(2.0, unit="s", gt=0.0, doc="retry period for reopening a failed transport")
     cmd_timeout: float = param(0.2, unit="s", gt=0.0, hi=2.0, doc="/seal/cmd older than this is stale")
