@@ -351,6 +351,23 @@ def guide_distance(free, goal_idx, cell):
 
 
 @njit(cache=True)
+def _sift_down(hf, hi, k, m):
+    """Move heap entry k (keys hf, node ids hi, first m entries) down to restore the min-heap order."""
+    while True:
+        left = 2 * k + 1
+        if left >= m:
+            break
+        c = left
+        if left + 1 < m and hf[left + 1] < hf[left]:
+            c = left + 1
+        if hf[k] <= hf[c]:
+            break
+        hf[k], hf[c] = hf[c], hf[k]
+        hi[k], hi[c] = hi[c], hi[k]
+        k = c
+
+
+@njit(cache=True)
 def _rekey_open_set(nf, hf, hi, cnt, guide, gprm, goal, rho, v_max, lam):
     """Recompute f = g + lambda h with the guide for every live open entry and rebuild the heap."""
     size = cnt[_C_HEAP]
@@ -369,19 +386,7 @@ def _rekey_open_set(nf, hf, hi, cnt, guide, gprm, goal, rho, v_max, lam):
         m += 1
     cnt[_C_HEAP] = m
     for start in range(m // 2 - 1, -1, -1):  # heapify
-        k = start
-        while True:
-            left = 2 * k + 1
-            if left >= m:
-                break
-            c = left
-            if left + 1 < m and hf[left + 1] < hf[left]:
-                c = left + 1
-            if hf[k] <= hf[c]:
-                break
-            hf[k], hf[c] = hf[c], hf[k]
-            hi[k], hi[c] = hi[c], hi[k]
-            k = c
+        _sift_down(hf, hi, start, m)
 
 
 @njit(cache=True)
@@ -565,19 +570,7 @@ def _heap_pop(hf, hi, cnt):
     if size > 0:
         hf[0] = hf[size]
         hi[0] = hi[size]
-        k = 0
-        while True:
-            left = 2 * k + 1
-            if left >= size:
-                break
-            c = left
-            if left + 1 < size and hf[left + 1] < hf[left]:
-                c = left + 1
-            if hf[k] <= hf[c]:
-                break
-            hf[k], hf[c] = hf[c], hf[k]
-            hi[k], hi[c] = hi[c], hi[k]
-            k = c
+        _sift_down(hf, hi, 0, size)
     return f, node
 
 
