@@ -152,6 +152,21 @@ def test_occupancy_is_conservative_and_tight():
         O.occupancy(arr, [0, 0, 0], [8, 8, 3], 0.0)
 
 
+def test_occupancy_keeps_a_slot_whose_faces_round_badly():
+    """(2.1 + 6) / 0.1 = 80.999...: the face at y = 2.1 must not take the voxel below it."""
+    arr = _arrays(boxes=[{"min": [4.0, -6.0, 0.0], "max": [5.0, 0.9, 4.0]}, {"min": [4.0, 2.1, 0.0], "max": [5.0, 6.0, 4.0]}],
+                  cyls=[{"center": [10.0, 0.3], "radius": 0.3, "z_min": 0.0, "z_max": 4.0}])
+    res = 0.1
+    occ, origin = O.occupancy(arr, [0.0, -6.0, 0.0], [12.0, 6.0, 4.0], res)
+    ys = origin[1] + (np.arange(occ.shape[1]) + 0.5) * res
+    column = occ[45, :, 10]  # x = 4.55 m, through both boxes
+    free = ys[~column]
+    assert free.min() == pytest.approx(0.95) and free.max() == pytest.approx(2.05)  # the slot keeps 1.2 m (12 voxels)
+    assert (~column).sum() == 12
+    # a cylinder of radius 0.3 centred on a voxel boundary covers exactly 6 voxels across (not 8)
+    assert occ[100 - 3:100 + 3, 63, 10].all() and not occ[96, 63, 10] and not occ[103, 63, 10]
+
+
 def test_specs_validate():
     with pytest.raises(ValueError, match="min"):
         O.BoxSpec(min=[0, 0, 0], max=[1, -1, 1])

@@ -242,11 +242,17 @@ def signed_distance(p, arr: ObstacleArrays, t: float = 0.0) -> tuple[float, str,
 
 
 # --------------------------------------------------------------------------- occupancy
+_SNAP = 1e-6  # [voxels] rounding tolerance of the occupancy grid (faces on voxel boundaries stay on them)
+
+
 def occupancy(arr: ObstacleArrays, bounds_min, bounds_max, resolution: float, inflate: float = 0.0):
     """Voxel grid of the *static* obstacles (moving ones are not in the map).
 
     A voxel is occupied when the obstacle (inflated by ``inflate`` [m]) intersects the voxel's
-    cube (conservative: thin obstacles are never lost between voxel centres).
+    cube (conservative: thin obstacles are never lost between voxel centres). Touching is not
+    intersecting: a face on a voxel boundary (up to ``_SNAP`` voxels of floating-point rounding,
+    e.g. ``(2.1 + 6) / 0.1 = 80.999...``) occupies only the voxels on its own side, so a gap whose
+    walls lie on voxel boundaries keeps its full width in the grid.
     Returns ``(occ (nx, ny, nz) bool, origin (3,))``: ``origin`` is the world position of the
     *min corner* of voxel (0, 0, 0); voxel (i, j, k) has its centre at
     ``origin + (i + 0.5, j + 0.5, k + 0.5) * resolution``; n = ceil((max - min) / resolution).
@@ -260,14 +266,15 @@ def occupancy(arr: ObstacleArrays, bounds_min, bounds_max, resolution: float, in
     occ = np.zeros(tuple(n), dtype=bool)
     h = resolution
     for b in arr.boxes:
-        i0 = np.clip(np.floor((b[:3] - inflate - lo) / h).astype(int), 0, n)
-        i1 = np.clip(np.ceil((b[3:] + inflate - lo) / h).astype(int), 0, n)
+        # a face within _SNAP voxels of a voxel boundary lies on it (2.1 m / 0.1 m is 20.999...)
+        i0 = np.clip(np.floor((b[:3] - inflate - lo) / h + _SNAP).astype(int), 0, n)
+        i1 = np.clip(np.ceil((b[3:] + inflate - lo) / h - _SNAP).astype(int), 0, n)
         occ[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]] = True
     for c in arr.cylinders:
         cx, cy, r, zlo, zhi = c
         r = r + inflate
-        i0 = np.clip(np.floor((np.array([cx - r, cy - r, zlo - inflate]) - lo) / h).astype(int), 0, n)
-        i1 = np.clip(np.ceil((np.array([cx + r, cy + r, zhi + inflate]) - lo) / h).astype(int), 0, n)
+        i0 = np.clip(np.floor((np.array([cx - r, cy - r, zlo - inflate]) - lo) / h + _SNAP).astype(int), 0, n)
+        i1 = np.clip(np.ceil((np.array([cx + r, cy + r, zhi + inflate]) - lo) / h - _SNAP).astype(int), 0, n)
         if np.any(i1 <= i0):
             continue
         xs = lo[0] + np.arange(i0[0], i1[0]) * h
@@ -275,7 +282,7 @@ def occupancy(arr: ObstacleArrays, bounds_min, bounds_max, resolution: float, in
         # distance from the axis to the nearest point of each voxel's xy square
         dx = np.maximum(np.maximum(xs - cx, cx - (xs + h)), 0.0)
         dy = np.maximum(np.maximum(ys - cy, cy - (ys + h)), 0.0)
-        hit = dx[:, None] ** 2 + dy[None, :] ** 2 < r * r
+        hit = dx[:, None] ** 2 + dy[None, :] ** 2 < (r - _SNAP * h) ** 2
         occ[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]] |= hit[:, :, None]
     return occ, lo.copy()
 
