@@ -178,6 +178,7 @@ def test_message_class_lookup():
 
 
 def test_disturbance_joiner_pairs_by_stamp_in_either_order():
+    """Only complete estimates come out (the exhaustive test is in test_msgs_disturbance_joiner.py)."""
     from seal_msgs_py.convert import DisturbanceJoiner, disturbance_to_msgs
     from seal_msgs_py.types import Disturbance
 
@@ -185,20 +186,19 @@ def test_disturbance_joiner_pairs_by_stamp_in_either_order():
         return disturbance_to_msgs(Disturbance(force=[f, 0.0, 0.0], force_rate=[0.5 * f, 0.0, 0.0], bound=[f, f, f], t=t))
 
     j = DisturbanceJoiner()
-    assert j.latest() is None
+    assert j.latest() is None and not j.complete
     f1, rb1 = pair(1.0, 1.0)
-    d = j.force(f1)  # the companion is not in yet: force only
-    assert d.force[0] == 1.0 and d.force_rate[0] == 0.0 and d.bound[0] == 0.0
+    assert j.force(f1) is None and j.latest() is None  # the companion is not in yet: nothing to hand out
     d = j.rate_bound(rb1)  # the pair is complete
-    assert d.force_rate[0] == 0.5 and d.bound[0] == 1.0 and j.latest().force_rate[0] == 0.5
+    assert d.force_rate[0] == 0.5 and d.bound[0] == 1.0 and j.latest() is d and j.complete
     f2, rb2 = pair(1.01, 2.0)
     assert j.rate_bound(rb2) is None  # companion first: no force of that stamp yet
     d = j.force(f2)
     assert d.force[0] == 2.0 and d.force_rate[0] == 1.0 and d.t == pytest.approx(1.01)
     f3, _ = pair(1.02, 3.0)
-    assert j.force(f3).force_rate[0] == 0.0  # the held companion has another stamp: not mixed in
+    assert j.force(f3) is None and j.latest().force[0] == 2.0  # stamp 1.02 incomplete: 1.01 stays in force
     bad, _ = pair(1.03, 4.0)
     bad.wrench.force.x = float("nan")
     with pytest.raises(ValueError):
         j.force(bad)
-    assert j.latest().force[0] == 3.0  # a bad message changes nothing
+    assert j.latest().force[0] == 2.0  # a bad message changes nothing

@@ -61,6 +61,12 @@ def time_from_msg(msg) -> float:
     return msg.sec + msg.nanosec * 1e-9
 
 
+def _stamp_ns(msg) -> int:
+    """A message's header stamp as integer nanoseconds (exact: used to match stamps)."""
+    st = msg.header.stamp
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+
+
 def duration_to_msg(d: float) -> DurationMsg:
     if not math.isfinite(d) or d < 0:
         raise ValueError(f"duration must be finite and >= 0, got {d}")
@@ -211,34 +217,86 @@ def msgs_to_disturbance(w: WrenchStamped, rate_bound: WrenchStamped | None = Non
 
 
 class DisturbanceJoiner:
-    """Joins ``/seal/disturbance`` and ``/seal/disturbance/rate_bound`` by stamp, in either order.
+    """Joins ``/seal/disturbance`` and ``/seal/disturbance/rate_bound`` into one consistent estimate.
 
-    The observer publishes the force first and its companion right after, so a subscriber sees
-    the force while it still holds the *previous* companion: pairing on arrival of the force
-    alone drops the rate and bound every time (it did in ``controller_node`` before this).
-    Feed every message to :meth:`force` / :meth:`rate_bound`; each returns the newest
-    :class:`Disturbance` it can build (with rate and bound once both halves of a stamp are
-    in; force only, rate and bound zero, until then) or None. Raises ValueError on bad input.
+    The observer publishes the force ``F_hat`` and its companion (rate and bound) as two
+    messages of one stamp; a subscriber may see them in either order, interleaved with the
+    halves of neighbouring stamps, or miss one (best-effort QoS). An estimate is *complete*
+    when both halves of one stamp are in; only complete estimates are handed out, so a
+    consumer never mixes the force of one stamp with the bound of another and never sees a
+    zero bound standing in for a companion that has not arrived yet.
+
+    Feed every message to :meth:`force` / :meth:`rate_bound`. Each half is validated on
+    arrival (frame, NaN/Inf, bound >= 0) and a bad one raises ``ValueError`` and is not
+    stored, so it changes nothing. Each call returns the :class:`Disturbance` the message
+    completed if that is now the newest complete estimate, else None. :meth:`latest` returns
+    the newest complete estimate (by stamp; None before the first one) and never raises;
+    :attr:`complete` says whether there is one.
+
+    Unmatched halves wait in a small buffer (``pending`` per topic, newest kept); halves
+    older than the newest complete estimate are dropped (they can never become the newest).
+    A half stamped more than ``reset_s`` seconds before the newest complete estimate means
+    the clock went back (a simulator episode restart): the joiner forgets everything and
+    starts over from that message.
     """
 
-    def __init__(self):
-        self._f: WrenchStamped | None = None
-        self._rb: WrenchStamped | None = None
+    def __init__(self, pending: int = 8, reset_s: float = 1.0):
+        if pending < 1 or not reset_s > 0:
+            raise ValueError("DisturbanceJoiner: pending must be >= 1 and reset_s > 0")
+        self._n, self._reset_ns = int(pending), int(reset_s * 1e9)
+        self._forces: dict[int, np.ndarray] = {}  # stamp [ns] -> force (3,) [N], validated
+        self._rates: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # stamp [ns] -> (rate, bound), validated
+        self._latest: Disturbance | None = None
+        self._latest_ns = -1
 
-    def force(self, msg: WrenchStamped) -> Disturbance:
-        d = msgs_to_disturbance(msg, self._rb)
-        self._f = msg
-        return d
-
-    def rate_bound(self, msg: WrenchStamped) -> Disturbance | None:
-        self._rb = msg
-        if self._f is not None and self._f.header.stamp == msg.header.stamp:
-            return msgs_to_disturbance(self._f, msg)
-        return None
+    @property
+    def complete(self) -> bool:
+        """True once a complete estimate (force, rate and bound of one stamp) has arrived."""
+        return self._latest is not None
 
     def latest(self) -> Disturbance | None:
-        """The newest force with its companion if that has arrived (None before any force)."""
-        return None if self._f is None else msgs_to_disturbance(self._f, self._rb)
+        """The newest complete estimate (None before the first one)."""
+        return self._latest
+
+    def reset(self) -> None:
+        """Forget every half and the latest estimate."""
+        self._forces.clear()
+        self._rates.clear()
+        self._latest, self._latest_ns = None, -1
+
+    def force(self, msg: WrenchStamped) -> Disturbance | None:
+        """Take a ``/seal/disturbance`` message; see the class doc."""
+        _check_frame(msg.header.frame_id, FRAME_WORLD, "disturbance")
+        f = _from_vec3(msg.wrench.force)
+        _finite("disturbance force", f)
+        return self._add(self._forces, _stamp_ns(msg), f)
+
+    def rate_bound(self, msg: WrenchStamped) -> Disturbance | None:
+        """Take a ``/seal/disturbance/rate_bound`` message; see the class doc."""
+        _check_frame(msg.header.frame_id, FRAME_WORLD, "disturbance rate/bound")
+        rate, bound = _from_vec3(msg.wrench.force), _from_vec3(msg.wrench.torque)
+        _finite("disturbance rate/bound", rate, bound)
+        if np.any(bound < 0):
+            raise ValueError("disturbance bound must be >= 0")
+        return self._add(self._rates, _stamp_ns(msg), (rate, bound))
+
+    def _add(self, store: dict, ns: int, value) -> Disturbance | None:
+        if self._latest is not None and ns < self._latest_ns - self._reset_ns:
+            self.reset()  # the clock went back
+        if ns <= self._latest_ns:
+            return None  # not newer than the estimate in hand
+        store[ns] = value
+        if len(store) > self._n:
+            del store[min(store)]
+        if ns not in self._forces or ns not in self._rates:
+            return None
+        rate, bound = self._rates[ns]
+        d = Disturbance(force=self._forces[ns], force_rate=rate, bound=bound, t=ns * 1e-9)
+        self._latest, self._latest_ns = d, ns
+        for s in (self._forces, self._rates):
+            for k in [k for k in s if k <= ns]:
+                del s[k]
+        return d
 
 
 # --------------------------------------------------------------------------- point clouds
