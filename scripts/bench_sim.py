@@ -23,6 +23,8 @@ def add_arguments(parser):
     parser.add_argument("--cylinders", type=int, default=60, help="static cylinders to generate (0: the scenario's own map)")
     parser.add_argument("--dt", type=float, default=0.01, help="simulator tick [s]")
     parser.add_argument("--plot", default="", help="write a top view of the scenario (its own map) to this PNG")
+    parser.add_argument("--rate-loop", default="first_order", choices=("first_order", "px4_pid"),
+                        help="plant rate loop (px4_pid: rate PID + mixer + motor lag)")
 
 
 def plot_scene(scenario: str, path: str) -> str:
@@ -95,12 +97,12 @@ def _numpy_reference_rtf(params, arrays, seconds: float, dt: float) -> float:
 
 
 def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, cylinders: int = 60,
-        dt: float = 0.01, plot: str = "", **_) -> dict:
+        dt: float = 0.01, plot: str = "", rate_loop: str = "first_order", **_) -> dict:
     from seal_msgs_py.types import Command
     from seal_sim.core.scenario import load_scenario
     from seal_sim.core.simulator import Simulator
 
-    ov = {"stop_on_collision": False, "stop_at_goal": False, "time_limit": 1e9}
+    ov = {"stop_on_collision": False, "stop_at_goal": False, "time_limit": 1e5, "plant_overrides": {"rate_loop": rate_loop}}
     if cylinders > 0:
         ov.update({"map.min": [-50.0, -50.0, 0.0], "map.max": [50.0, 50.0, 10.0],
                    "obstacles.random": {"seed": 5, "region_min": [-8.0, -8.0], "region_max": [8.0, 8.0],
@@ -137,7 +139,8 @@ def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, 
     for c in cmds:
         p.step_checked(c, wind, dt, geo, bounds)
     kernel = time.perf_counter() - t
-    numpy_rtf = _numpy_reference_rtf(sc.plant_params, a, min(seconds, 2.0), dt)
+    numpy_rtf = _numpy_reference_rtf(load_scenario(scenario, {**ov, "plant_overrides": {}}).plant_params, a,
+                                     min(seconds, 2.0), dt)
     n_obs = a.boxes.shape[0] + a.cylinders.shape[0] + a.moving.shape[0]
     extra = {"plot": plot_scene(scenario, plot)} if plot else {}
     return {**extra,
@@ -155,5 +158,6 @@ def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, 
         "first_call_s": round(first_call, 3),
         "simulated_s": seconds,
         "scenario": sc.name,
+        "rate_loop": rate_loop,
         "note": "wall time on a shared 2-core machine (see load_avg_1min); best of the repeats",
     }

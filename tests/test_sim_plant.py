@@ -29,14 +29,15 @@ def test_kernel_matches_numpy_reference(params):
     prm = params.vector()
     for _ in range(50):
         q = rng.normal(size=4)
-        x = np.r_[rng.normal(size=3), rng.normal(size=3) * 3, q / np.linalg.norm(q), rng.normal(size=3), rng.uniform(1, 30)]
+        x = np.r_[rng.normal(size=3), rng.normal(size=3) * 3, q / np.linalg.norm(q), rng.normal(size=3), rng.uniform(1, 30),
+                  rng.uniform(0, 8, size=4)]
         cmd = np.r_[rng.uniform(-5, 40), rng.normal(size=3) * 5]
         wind = rng.normal(size=3) * 4
         ref = P.plant_rhs_numpy(x, cmd, wind, params)
-        out = np.zeros(14)
+        out = np.zeros(P.NX)
         vp = params.vehicle
         wc = np.clip(cmd[1:], -np.asarray(vp.body_rate_max), vp.body_rate_max)
-        P._rhs(x, float(np.clip(cmd[0], vp.thrust_min, vp.thrust_max)), wc, wind, prm, out)
+        P._rhs(x, float(np.clip(cmd[0], vp.thrust_min, vp.thrust_max)), wc, wind, prm, out, np.zeros(4))
         np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12)
         f = np.zeros(3)
         P.aero_force(x, wind, prm, f)
@@ -210,10 +211,10 @@ def test_plant_agrees_with_the_nominal_model_up_to_the_disturbance_force(params)
         euler = rng.uniform([-0.6, -0.6, -3], [0.6, 0.6, 3])
         q = frames.euler_to_quat(euler)
         w_body = rng.normal(size=3)
-        x = np.r_[rng.normal(size=3), rng.normal(size=3) * 2, q, w_body, rng.uniform(5, 25)]
+        x = np.r_[rng.normal(size=3), rng.normal(size=3) * 2, q, w_body, rng.uniform(5, 25), np.zeros(4)]
         wind = rng.normal(size=3) * 3
-        xdot = np.zeros(14)
-        P._rhs(x, x[13], w_body, wind, prm, xdot)  # rates already at their command: w_dot = 0
+        xdot = np.zeros(P.NX)
+        P._rhs(x, x[13], w_body, wind, prm, xdot, np.zeros(4))  # rates already at their command: w_dot = 0
         f_aero = np.zeros(3)
         P.aero_force(x, wind, prm, f_aero)
         R = frames.quat_to_rot(q)

@@ -11,4 +11,6 @@
     arm_length: 0.17                # [m]
     radius: 0.25                    # [m] collision sphere of the vehicle
     hover_throttle: 0.5             # [0..1] PX4 MPC_THR_HOVER-style, used by the MAVLink bridge
+    inertia: [0.012, 0.012, 0.022]  # [kg m^2] Jxx Jyy Jzz, body FLU (used by seal_sim's px4_pid rate loop)
+    rate_time_constant: 0.045       # [s] body-rate response to a rate command, first-order fit (NMPC model)
     gravity: 9.81                   # [m/s^2]

@@ -52,6 +52,10 @@ class VehicleParams:
     radius: float = param(unit="m", gt=0.0, doc="radius of the sphere enclosing the vehicle (collision envelope)")
     hover_throttle: float = param(unit="", gt=0.0, lt=1.0,
                                   doc="normalised throttle 0..1 that hovers (PX4 MPC_THR_HOVER), for the bridge")
+    inertia: list[float] = param([0.012, 0.012, 0.022], unit="kg m^2", length=3, gt=0.0,
+                                 doc="principal moments of inertia Jxx, Jyy, Jzz (body FLU)")
+    rate_time_constant: float = param(0.045, unit="s", gt=0.0, hi=0.5,
+                                      doc="first-order time constant of the body-rate response to a rate command (the rate loop)")
     gravity: float = param(GRAVITY, unit="m/s^2", gt=0.0, doc="gravitational acceleration")
 
     def __post_init__(self):

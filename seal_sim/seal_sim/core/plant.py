@@ -2,14 +2,28 @@
 
 Model (world ENU, body FLU, SI units)
 -------------------------------------
-State (14,) ``x = [p (3) m, v (3) m/s, q (4) (x, y, z, w) body->world, w (3) rad/s FLU, T (1) N]``::
+State (18,) ``x = [p (3) m, v (3) m/s, q (4) (x, y, z, w) body->world, w (3) rad/s FLU, T (1) N,
+f (4) N rotor thrusts]``::
 
     p_dot = v
     v_dot = (R e3 T + F_aero) / m - g e3
     F_aero = -R D R^T v_a - c_q |v_a| v_a,      v_a = v - v_wind   (airspeed; wind acts through it)
     q_dot = 1/2 q (x) [w, 0]                    (quaternion kinematics, renormalised every substep)
-    w_dot = (sat(w_cmd) - w) / rate_tau         (first-order body-rate response)
-    T_dot = (sat(T_cmd) - T) / thrust_tau       (thrust lag)
+
+Rate loop, by ``rate_loop``:
+
+* ``first_order``: ``w_dot = (sat(w_cmd) - w) / rate_tau``, ``T_dot = (sat(T_cmd) - T) / thrust_tau``
+  (the rotor states stay unused);
+* ``px4_pid``: a PX4-style rate PID on the true rates produces torques, an X-quad mixer with
+  rotor-thrust saturation (roll/pitch before yaw) the rotor thrust commands, and the rotors
+  follow with ``f_dot = (f_cmd - f) / motor_tau``; ``J w_dot = tau(f) - w x J w`` with the
+  inertia of the vehicle YAML, ``T = sum f`` (:mod:`.rate_loop`; the controller runs once per
+  RK4 substep and holds its output over it).
+
+Vehicle variations for robustness studies (plant only; the flight stack keeps the nominal
+values): ``mass_scale`` and ``drag_scale`` multiply the mass and both drag terms,
+``hover_thrust_error`` ``e`` makes the plant produce ``T_cmd / (1 + e)`` (the vehicle needs
+``1 + e`` times the nominal hover thrust command, like a wrong ``MPC_THR_HOVER``).
 
 ``D = diag(vehicle.drag)`` is the linear rotor drag of the nominal model, ``c_q`` (``quad_drag``)
 the quadratic parasitic drag the nominal model does not know. Commands are saturated to
@@ -47,12 +61,18 @@ from seal_msgs_py.params import config_from_dict, merge, package_config, param, 
 from seal_msgs_py.types import Command, State
 from seal_msgs_py.vehicle import VehicleParams
 
-NX = 14  #: plant state size
+from . import rate_loop as rl
+
+NX = 18  #: plant state size (p, v, q, w, T, 4 rotor thrusts)
+NCTRL = 13  #: rate-controller state: integrator (3), filtered angular acceleration (3), previous rates (3), rotor commands (4)
 
 # indices into the parameter vector of the kernel
 _P_MASS, _P_G, _P_D, _P_CQ, _P_RTAU, _P_TTAU, _P_TMIN, _P_TMAX, _P_WMAX = 0, 1, 2, 5, 6, 7, 8, 9, 10
 _P_LANDV, _P_LANDTILT, _P_GROUND, _P_RADIUS = 13, 14, 15, 16
-NPRM = 17
+_P_MODE, _P_J, _P_MTAU, _P_ARMD, _P_CYAW = 17, 18, 21, 22, 23
+_P_KP, _P_KI, _P_KD, _P_KFF, _P_ILIM, _P_DCUT, _P_TGAIN = 24, 27, 30, 33, 36, 39, 40
+NPRM = 41
+RATE_LOOPS = ("first_order", "px4_pid")
 
 # result slots of the tick kernel (see tick())
 R_MIN_DIST, R_MIN_KIND, R_MIN_INDEX = 0, 1, 2
@@ -86,6 +106,24 @@ class PlantParams:
     rate_tau: float = param(0.03, unit="s", gt=0.0, hi=1.0, doc="body-rate response time constant")
     thrust_tau: float = param(0.02, unit="s", gt=0.0, hi=1.0, doc="thrust lag time constant")
     rate_hz: float = param(500.0, unit="Hz", lo=500.0, hi=20000.0, doc="RK4 substep rate")
+    rate_loop: str = param("first_order", choices=RATE_LOOPS,
+                           doc="first_order: rates follow the command through rate_tau; px4_pid: rate PID + mixer + motor lag")
+    rate_response: float = param(0.1, unit="s", gt=0.0, hi=1.0,
+                                 doc="px4_pid: time of the first crossing of a commanded roll/pitch rate step")
+    rate_overshoot: float = param(0.2, unit="", gt=0.0, lt=1.0, doc="px4_pid: overshoot of that step (fraction)")
+    yaw_response_scale: float = param(2.0, unit="", gt=0.0, doc="px4_pid: yaw rate_response = this x roll/pitch")
+    rate_i_ratio: float = param(1.3, unit="1/s", lo=0.0, doc="px4_pid: I gain / P gain (PX4 default 0.2 / 0.15)")
+    rate_int_limit: float = param(0.3, unit="", lo=0.0, hi=1.0,
+                                  doc="px4_pid: integrator limit as a fraction of the axis' torque authority (PX4 MC_RR_INT_LIM)")
+    rate_ff: list[float] = param([0.0, 0.0, 0.0], unit="1/s", length=3, lo=0.0,
+                                 doc="px4_pid: rate feed-forward (angular acceleration per rad/s of setpoint; PX4 default 0)")
+    dgyro_cutoff: float = param(30.0, unit="Hz", gt=0.0, doc="px4_pid: low-pass of the D term's angular acceleration (PX4 IMU_DGYRO_CUTOFF)")
+    motor_tau: float = param(0.03, unit="s", gt=0.0, hi=1.0, doc="px4_pid: rotor thrust lag")
+    yaw_moment_coeff: float = param(0.016, unit="m", gt=0.0, doc="px4_pid: rotor drag torque per newton of thrust")
+    mass_scale: float = param(1.0, unit="", gt=0.0, doc="plant mass = this x the vehicle's (the flight stack keeps the nominal)")
+    drag_scale: float = param(1.0, unit="", lo=0.0, doc="plant rotor and quadratic drag = this x the nominal")
+    hover_thrust_error: float = param(0.0, unit="", gt=-0.5, lt=1.0,
+                                      doc="the plant produces T_cmd / (1 + e): hover needs (1 + e) x the nominal thrust")
     land_speed_max: float = param(0.5, unit="m/s", lo=0.0, doc="ground contact slower than this is a landing, faster a crash")
     land_tilt_max: float = param(0.35, unit="rad", gt=0.0, lt=1.6, doc="largest tilt at which ground contact is a landing")
     ground_z: float = param(0.0, unit="m", doc="height of the ground plane (vehicle centre rests there)")
@@ -93,21 +131,47 @@ class PlantParams:
 
     def __post_init__(self):
         h = 1.0 / self.rate_hz
-        for name in ("rate_tau", "thrust_tau"):
+        for name in ("rate_tau", "thrust_tau", "motor_tau"):
             if getattr(self, name) < 0.4 * h:
                 raise ValueError(f"{name} ({getattr(self, name)} s) is too short for RK4 substeps of {h} s (need >= {0.4 * h} s)")
+
+    @property
+    def mass(self) -> float:
+        """Plant mass [kg] (vehicle mass x mass_scale)."""
+        return self.vehicle.mass * self.mass_scale
+
+    @property
+    def hover_thrust(self) -> float:
+        """Actual collective thrust [N] that balances the plant's weight."""
+        return self.mass * self.vehicle.gravity
+
+    def rate_gains(self):
+        """px4_pid gains ``(P (3,) 1/s, I (3,) 1/s^2, D (3,), FF (3,) 1/s, integrator limit (3,) rad/s^2)``."""
+        vp = self.vehicle
+        P, Ik, D = rl.design_gains(self.rate_response, self.rate_overshoot, self.motor_tau, self.yaw_response_scale,
+                                   self.rate_i_ratio, self.dgyro_cutoff, 1.0 / self.rate_hz)
+        auth = rl.torque_authority(vp.inertia, vp.arm_length, self.yaw_moment_coeff, vp.thrust_min / 4, vp.thrust_max / 4,
+                                   self.hover_thrust / 4)
+        return P, Ik, D, np.asarray(self.rate_ff, float), self.rate_int_limit * auth
 
     def vector(self) -> np.ndarray:
         """Parameter vector (NPRM,) of the compiled kernel."""
         vp = self.vehicle
         prm = np.zeros(NPRM)
-        prm[_P_MASS], prm[_P_G] = vp.mass, vp.gravity
-        prm[_P_D:_P_D + 3] = vp.drag
-        prm[_P_CQ], prm[_P_RTAU], prm[_P_TTAU] = self.quad_drag, self.rate_tau, self.thrust_tau
+        prm[_P_MASS], prm[_P_G] = self.mass, vp.gravity
+        prm[_P_D:_P_D + 3] = np.asarray(vp.drag, float) * self.drag_scale
+        prm[_P_CQ], prm[_P_RTAU], prm[_P_TTAU] = self.quad_drag * self.drag_scale, self.rate_tau, self.thrust_tau
         prm[_P_TMIN], prm[_P_TMAX] = vp.thrust_min, vp.thrust_max
         prm[_P_WMAX:_P_WMAX + 3] = vp.body_rate_max
         prm[_P_LANDV], prm[_P_LANDTILT], prm[_P_GROUND] = self.land_speed_max, self.land_tilt_max, self.ground_z
         prm[_P_RADIUS] = vp.radius
+        prm[_P_MODE] = float(RATE_LOOPS.index(self.rate_loop))
+        prm[_P_J:_P_J + 3] = vp.inertia
+        prm[_P_MTAU], prm[_P_ARMD], prm[_P_CYAW] = self.motor_tau, vp.arm_length / math.sqrt(2.0), self.yaw_moment_coeff
+        for off, g in zip((_P_KP, _P_KI, _P_KD, _P_KFF, _P_ILIM), self.rate_gains()):
+            prm[off:off + 3] = g
+        prm[_P_DCUT] = self.dgyro_cutoff
+        prm[_P_TGAIN] = 1.0 / (1.0 + self.hover_thrust_error)
         return prm
 
 
@@ -176,8 +240,9 @@ def _aero_xyz(x, wind, prm):
 
 
 @njit(cache=True)
-def _rhs(x, Tc, wc, wind, prm, out):
-    """Plant derivative into out (14,); x (14,), Tc [N] and wc (3,) already saturated, wind (3,)."""
+def _rhs(x, Tc, wc, wind, prm, out, fcmd):
+    """Plant derivative into out (18,); x (18,), Tc [N] and wc (3,) already saturated, wind (3,);
+    fcmd (4,) rotor thrust commands [N] (px4_pid; unused by first_order)."""
     qx, qy, qz, qw = x[6], x[7], x[8], x[9]
     # thrust direction: the body z axis, third column of R (body -> world)
     r02 = 2 * (qx * qz + qy * qw)
@@ -195,10 +260,25 @@ def _rhs(x, Tc, wc, wind, prm, out):
     out[7] = 0.5 * (qw * q + qz * p - qx * r)
     out[8] = 0.5 * (qw * r + qx * q - qy * p)
     out[9] = -0.5 * (qx * p + qy * q + qz * r)
-    out[10] = (wc[0] - p) / prm[6]
-    out[11] = (wc[1] - q) / prm[6]
-    out[12] = (wc[2] - r) / prm[6]
-    out[13] = (Tc - T) / prm[7]
+    if prm[_P_MODE] == 0.0:
+        out[10] = (wc[0] - p) / prm[6]
+        out[11] = (wc[1] - q) / prm[6]
+        out[12] = (wc[2] - r) / prm[6]
+        out[13] = (Tc - T) / prm[7]
+        for i in range(14, NX):
+            out[i] = 0.0
+        return
+    tx, ty, tz = rl.body_torques(x[14:18], prm[_P_ARMD], prm[_P_CYAW])
+    jx, jy, jz = prm[_P_J], prm[_P_J + 1], prm[_P_J + 2]
+    out[10] = (tx - (q * jz * r - r * jy * q)) / jx  # J w_dot = tau - w x J w
+    out[11] = (ty - (r * jx * p - p * jz * r)) / jy
+    out[12] = (tz - (p * jy * q - q * jx * p)) / jz
+    tot = 0.0
+    for i in range(4):
+        fd = (fcmd[i] - x[14 + i]) / prm[_P_MTAU]
+        out[14 + i] = fd
+        tot += fd
+    out[13] = tot
 
 
 @njit(cache=True)
@@ -208,17 +288,17 @@ def aero_force(x, wind, prm, out):
 
 
 @njit(cache=True)
-def _rk4(x, Tc, wc, wind, h, prm, k1, k2, k3, k4, xt):
-    _rhs(x, Tc, wc, wind, prm, k1)
+def _rk4(x, Tc, wc, wind, h, prm, k1, k2, k3, k4, xt, fcmd):
+    _rhs(x, Tc, wc, wind, prm, k1, fcmd)
     for i in range(NX):
         xt[i] = x[i] + 0.5 * h * k1[i]
-    _rhs(xt, Tc, wc, wind, prm, k2)
+    _rhs(xt, Tc, wc, wind, prm, k2, fcmd)
     for i in range(NX):
         xt[i] = x[i] + 0.5 * h * k2[i]
-    _rhs(xt, Tc, wc, wind, prm, k3)
+    _rhs(xt, Tc, wc, wind, prm, k3, fcmd)
     for i in range(NX):
         xt[i] = x[i] + h * k3[i]
-    _rhs(xt, Tc, wc, wind, prm, k4)
+    _rhs(xt, Tc, wc, wind, prm, k4, fcmd)
     for i in range(NX):
         x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     n = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
@@ -294,7 +374,16 @@ def clearance(px, py, pz, t, boxes, cyls, mov, wp, tmp):
 
 
 @njit(cache=True)
-def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, goal, goal_tol, res, work, stop_on_hit):
+def rate_controller(x, wc, Tc, h, prm, ctrl, tau):
+    """px4_pid: the rate PID on the rates x[10:13] and the mixer; rotor commands into ctrl[9:13]."""
+    alpha = h / (h + 1.0 / (2.0 * math.pi * prm[_P_DCUT]))
+    rl.pid_step(x[10:13], wc, h, prm[_P_J:_P_J + 3], prm[_P_KP:_P_KP + 3], prm[_P_KI:_P_KI + 3], prm[_P_KD:_P_KD + 3],
+                prm[_P_KFF:_P_KFF + 3], prm[_P_ILIM:_P_ILIM + 3], alpha, ctrl, tau)
+    rl.mix(Tc, tau[0], tau[1], tau[2], prm[_P_ARMD], prm[_P_CYAW], 0.25 * prm[_P_TMIN], 0.25 * prm[_P_TMAX], ctrl[9:13])
+
+
+@njit(cache=True)
+def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, goal, goal_tol, res, work, stop_on_hit, ctrl):
     """Advance the plant by dt [s] in nsub RK4 substeps and check the geometry after each substep.
 
     x (14,) state (in place); flags (2,) [landed, crashed] as 0.0/1.0 (in place); cmd (4,) [T N, p q r rad/s FLU];
@@ -306,10 +395,10 @@ def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, g
     radius above the ground while not landed and descending or moving sideways faster than
     land_speed_max: kind 4 "ground"), the minimum ground clearance, the
     crash time/speed, the first out-of-bounds time and the first goal-reached time (NaN: none).
-    work (6, 14) scratch. stop_on_hit > 0: end the tick at the substep of the first collision
-    (the state stays where it hit).
+    work (6, NX) scratch. stop_on_hit > 0: end the tick at the substep of the first collision
+    (the state stays where it hit). ctrl (NCTRL,) the px4_pid controller state (in place).
     """
-    Tc = min(max(cmd[0], prm[_P_TMIN]), prm[_P_TMAX])
+    Tc = min(max(cmd[0] * prm[_P_TGAIN], prm[_P_TMIN]), prm[_P_TMAX])
     wc = work[5, 0:3]
     for i in range(3):
         wc[i] = min(max(cmd[1 + i], -prm[_P_WMAX + i]), prm[_P_WMAX + i])
@@ -322,8 +411,12 @@ def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, g
     res[R_OOB_T], res[R_GOAL_T], res[R_GOAL_DIST] = np.nan, np.nan, np.inf
     res[R_HIT_POS], res[R_HIT_POS + 1], res[R_HIT_POS + 2] = np.nan, np.nan, np.nan
     tmp = work[5, 4:8]
+    tau = work[5, 8:11]
+    pid = prm[_P_MODE] == 1.0
     for s in range(nsub):
-        _rk4(x, Tc, wc, wind, h, prm, work[0], work[1], work[2], work[3], work[4])
+        if pid:
+            rate_controller(x, wc, Tc, h, prm, ctrl, tau)
+        _rk4(x, Tc, wc, wind, h, prm, work[0], work[1], work[2], work[3], work[4], ctrl[9:13])
         t = t0 + (s + 1) * h
         # ground contact
         if x[2] <= gz:
@@ -369,7 +462,10 @@ def tick(x, flags, cmd, wind, t0, dt, nsub, prm, boxes, cyls, mov, wp, bounds, g
 
 # layout of the single float buffer a Plant hands to the kernel (numba's dispatch costs
 # ~0.5 us per argument, so the per-tick call takes two arrays instead of seventeen)
-B_X, B_CMD, B_WIND, B_PRM = 0, 14, 18, 21
+B_X = 0
+B_CMD = B_X + NX
+B_WIND = B_CMD + 4
+B_PRM = B_WIND + 3
 B_RES = B_PRM + NPRM
 B_AERO = B_RES + NRES
 B_BOUNDS = B_AERO + 3
@@ -377,7 +473,8 @@ B_GOAL = B_BOUNDS + 6
 B_T0, B_DT, B_NSUB, B_GOALTOL, B_HASBOUNDS = B_GOAL + 3, B_GOAL + 4, B_GOAL + 5, B_GOAL + 6, B_GOAL + 7
 B_FLAGS = B_GOAL + 8
 B_STOPHIT = B_FLAGS + 2
-B_WORK = B_STOPHIT + 1
+B_CTRL = B_STOPHIT + 1
+B_WORK = B_CTRL + NCTRL
 NBUF = B_WORK + 7 * NX
 
 
@@ -411,17 +508,21 @@ def tick_packed(buf, geo):
     flags = buf[B_FLAGS:B_FLAGS + 2]
     backup = work[6]
     backup[0:NX] = x
+    ctrl = buf[B_CTRL:B_CTRL + NCTRL]
+    cbak = np.empty(NCTRL)
+    cbak[:] = ctrl
     f0, f1 = flags[0], flags[1]
     res = buf[B_RES:B_RES + NRES]
     tick(x, flags, buf[B_CMD:B_CMD + 4], wind, buf[B_T0], buf[B_DT], int(buf[B_NSUB]), prm,
          boxes, cyls, mov, wp, buf[B_BOUNDS:B_BOUNDS + nbounds], buf[B_GOAL:B_GOAL + 3], buf[B_GOALTOL],
-         res, work[0:6], buf[B_STOPHIT])
+         res, work[0:6], buf[B_STOPHIT], ctrl)
     total = 0.0
     for i in range(NX):
         total += x[i]
     res[R_NONFINITE] = 0.0
     if not math.isfinite(total):  # undo: the caller gets an error and the state before the step
         x[0:NX] = backup[0:NX]
+        ctrl[:] = cbak
         flags[0], flags[1] = f0, f1
         res[R_NONFINITE] = 1.0
     aero_force(x, wind, prm, buf[B_AERO:B_AERO + 3])
@@ -429,28 +530,34 @@ def tick_packed(buf, geo):
 
 # --------------------------------------------------------------------------- numpy reference
 def plant_rhs_numpy(x, cmd, wind, params: PlantParams) -> np.ndarray:
-    """Reference plant derivative (14,) in plain numpy (tests compare the kernel with it)."""
+    """Reference derivative of the ``first_order`` plant in plain numpy (tests compare the kernel with it).
+
+    x (14,) or (18,) (the rotor states of an 18-vector get zero derivatives); returns the same length."""
     from seal_msgs_py.frames import quat_multiply, quat_to_rot
 
+    if params.rate_loop != "first_order":
+        raise ValueError("plant_rhs_numpy is the reference of the first_order rate loop")
     vp = params.vehicle
     x = np.asarray(x, float)
-    T_c = np.clip(cmd[0], vp.thrust_min, vp.thrust_max)
+    T_c = np.clip(cmd[0] / (1.0 + params.hover_thrust_error), vp.thrust_min, vp.thrust_max)
     w_c = np.clip(np.asarray(cmd[1:4], float), -np.asarray(vp.body_rate_max), vp.body_rate_max)
     q = x[6:10] / np.linalg.norm(x[6:10])
     R = quat_to_rot(q)
     va = x[3:6] - np.asarray(wind, float)
-    F = -R @ np.diag(vp.drag) @ R.T @ va - params.quad_drag * np.linalg.norm(va) * va
-    acc = (R[:, 2] * x[13] + F) / vp.mass - np.array([0.0, 0.0, vp.gravity])
+    ds = params.drag_scale
+    F = -R @ np.diag(np.asarray(vp.drag) * ds) @ R.T @ va - ds * params.quad_drag * np.linalg.norm(va) * va
+    acc = (R[:, 2] * x[13] + F) / params.mass - np.array([0.0, 0.0, vp.gravity])
     qdot = 0.5 * quat_multiply(x[6:10], np.r_[x[10:13], 0.0])
-    return np.concatenate([x[3:6], acc, qdot, (w_c - x[10:13]) / params.rate_tau, [(T_c - x[13]) / params.thrust_tau]])
+    return np.concatenate([x[3:6], acc, qdot, (w_c - x[10:13]) / params.rate_tau, [(T_c - x[13]) / params.thrust_tau],
+                           np.zeros(x.shape[0] - 14)])
 
 
 def state_to_vector(state: State, thrust: float) -> np.ndarray:
-    """Plant state vector (14,) from a :class:`State` and the current actual thrust [N]."""
+    """Plant state vector (18,) from a :class:`State` and the current actual thrust [N] (shared equally by the rotors)."""
     state.check_finite()
     from seal_msgs_py.frames import quat_normalize
 
-    return np.concatenate([state.p, state.v, quat_normalize(state.q), state.w, [float(thrust)]])
+    return np.concatenate([state.p, state.v, quat_normalize(state.q), state.w, [float(thrust)], np.full(4, 0.25 * float(thrust))])
 
 
 def fast_state(x: np.ndarray, t: float) -> State:
@@ -469,7 +576,7 @@ def fast_state(x: np.ndarray, t: float) -> State:
 
 class Plant:
     """Rigid-body quadrotor with quaternion attitude, air-relative linear + quadratic drag,
-    first-order rate response, thrust lag, saturation and ground contact (see the module doc).
+    a first-order or PX4-style rate loop, thrust/motor lag, saturation and ground contact (see the module doc).
 
     Deterministic: the plant itself has no randomness (``seed`` is kept for API symmetry and
     seeds nothing here; noise lives in the simulator's odometry model).
@@ -487,6 +594,7 @@ class Plant:
         self._cmd = b[B_CMD:B_CMD + 4]
         self._wind = b[B_WIND:B_WIND + 3]
         self._res = b[B_RES:B_RES + NRES]
+        self._ctrl = b[B_CTRL:B_CTRL + NCTRL]
         self._aero = b[B_AERO:B_AERO + 3]
         self._t = 0.0
         self._nsub: dict[float, int] = {}
@@ -495,11 +603,15 @@ class Plant:
 
     # ------------------------------------------------------------------ state
     def reset(self, state: State, thrust: float | None = None) -> None:
-        """Set the true state; the actual thrust starts at ``thrust`` (default: hover, m g)."""
+        """Set the true state; the actual thrust starts at ``thrust`` (default: the plant's hover thrust,
+        ``mass_scale m g``); the rate controller starts with an empty integrator."""
         vp = self.params.vehicle
-        T = vp.hover_thrust if thrust is None else float(thrust)
+        T = self.params.hover_thrust if thrust is None else float(thrust)
         self._x[:] = state_to_vector(state, np.clip(T, vp.thrust_min, vp.thrust_max))
         self._t = state.t
+        self._ctrl[:] = 0.0
+        self._ctrl[6:9] = self._x[10:13]
+        self._ctrl[9:13] = self._x[14:18]
         self._flags[:] = 0
         if self._x[2] <= self.params.ground_z:
             self._x[2] = self.params.ground_z
@@ -514,7 +626,7 @@ class Plant:
 
     @property
     def x(self) -> np.ndarray:
-        """Copy of the full plant state vector (14,) [p, v, q(x,y,z,w), w, T]."""
+        """Copy of the full plant state vector (18,) [p, v, q(x,y,z,w), w, T, rotor thrusts (4)]."""
         return self._x.copy()
 
     @property
@@ -525,6 +637,11 @@ class Plant:
     def thrust(self) -> float:
         """Actual (lagged, saturated) collective thrust [N]."""
         return float(self._x[13])
+
+    @property
+    def rotor_thrusts(self) -> np.ndarray:
+        """Actual rotor thrusts (4,) [N] (px4_pid; first_order leaves them at their start value)."""
+        return self._x[14:18].copy()
 
     @property
     def aero_force(self) -> np.ndarray:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 import numpy as np
 from seal_msgs_py.params import load_config, package_share, param
@@ -49,6 +49,24 @@ class StartSpec:
     yaw: float = param(0.0, unit="rad", doc="initial heading")
 
 
+RANDOMISED_PLANT_FIELDS = ("rate_response", "motor_tau", "mass_scale", "drag_scale", "hover_thrust_error")
+
+
+@dataclass(kw_only=True)
+class PlantRandomise:
+    """Per-seed uniform ranges ``[lo, hi]`` of plant fields (None: the plant file's value); drawn by the Simulator."""
+
+    rate_response: Optional[list[float]] = param(None, unit="s", length=2, gt=0.0, doc="px4_pid rate response")  # noqa: UP045 (params.py reads typing.Optional)
+    motor_tau: Optional[list[float]] = param(None, unit="s", length=2, gt=0.0, doc="px4_pid rotor lag")  # noqa: UP045 (params.py reads typing.Optional)
+    mass_scale: Optional[list[float]] = param(None, unit="", length=2, gt=0.0, doc="plant mass factor")  # noqa: UP045 (params.py reads typing.Optional)
+    drag_scale: Optional[list[float]] = param(None, unit="", length=2, lo=0.0, doc="plant drag factor")  # noqa: UP045 (params.py reads typing.Optional)
+    hover_thrust_error: Optional[list[float]] = param(None, unit="", length=2, gt=-0.5, lt=1.0, doc="hover thrust error")  # noqa: UP045 (params.py reads typing.Optional)
+
+    def ranges(self) -> dict:
+        """``{field: (lo, hi)}`` of the randomised fields."""
+        return {k: tuple(getattr(self, k)) for k in RANDOMISED_PLANT_FIELDS if getattr(self, k) is not None}
+
+
 @dataclass(kw_only=True)
 class Scenario:
     """A simulation scene (see the module docstring and seal_sim/README.md)."""
@@ -62,6 +80,8 @@ class Scenario:
     vehicle: str = param("", doc="vehicle YAML (relative to this file; empty: seal_msgs_py's)")
     plant: str = param("", doc="plant YAML (relative to this file; empty: seal_sim/config/plant.yaml)")
     plant_overrides: dict = param({}, doc="plant fields overriding the plant file (nested or dotted keys)")
+    plant_randomise: PlantRandomise = field(default_factory=PlantRandomise,
+                                            metadata=dict(doc="per-seed uniform ranges of plant fields"))
     start: StartSpec = param(doc="initial state")
     goals: list[list[float]] = param([], unit="m", doc="goal positions [[x, y, z], ...] visited in order")
     goal_tolerance: float = param(0.5, unit="m", gt=0.0, doc="goal reached within this distance")
@@ -122,7 +142,8 @@ def load_scenario(path, overrides: dict | None = None) -> Scenario:
     ``{"wind.mean": [0, 5.0, 0]}``, ``{"wind": {"sigma2": 1.0}}``, ``{"seed": 4}`` (see the module doc).
     The random obstacle generator runs here (deterministic for ``obstacles.random.seed``);
     its obstacles are added to ``static_boxes`` / ``static_cylinders``. The plant parameters
-    are loaded into ``scenario.plant_params``.
+    are loaded into ``scenario.plant_params`` (nominal: the per-seed ``plant_randomise`` draw
+    happens in the Simulator, :func:`randomised_plant_params`).
     """
     path = scenario_path(str(path))
     src = str(path)
@@ -138,6 +159,15 @@ def load_scenario(path, overrides: dict | None = None) -> Scenario:
                                             overrides=sc.plant_overrides or None)
     except ValueError as e:
         raise ValueError(f"{src}: plant/vehicle: {e}") from None
+    for fld, (a, b) in sc.plant_randomise.ranges().items():
+        if a > b:
+            raise err(f"plant_randomise.{fld}", f"range [{a}, {b}] is empty (lo > hi)")
+        for v in (a, b):
+            try:
+                load_plant_params(_resolve(base, sc.plant), _resolve(base, sc.vehicle),
+                                  overrides={**(sc.plant_overrides or {}), fld: v}).vector()
+            except ValueError as e:
+                raise err(f"plant_randomise.{fld}", f"{v} gives an invalid plant: {e}") from None
     radius = sc.plant_params.vehicle.radius
     lo, hi = sc.bounds
     keep = [sc.start.position] + list(sc.goals)
@@ -163,3 +193,17 @@ def load_scenario(path, overrides: dict | None = None) -> Scenario:
         if d < need:
             raise err(fld, f"{p.tolist()} is {d:.3f} m from {kind} {idx} (needs > {need:.3f} m: radius + start_clearance)")
     return sc
+
+
+def randomised_plant_params(sc: Scenario, seed: int) -> PlantParams:
+    """The scenario's plant with each ``plant_randomise`` field drawn uniformly in its range from
+    a stream of the run seed that is independent of the turbulence and noise streams
+    (``SeedSequence(seed).spawn(3)[2]``): the same seed gives the same plant."""
+    ranges = sc.plant_randomise.ranges()
+    if not ranges:
+        return sc.plant_params
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(3)[2])
+    draw = {k: float(rng.uniform(a, b)) for k, (a, b) in ranges.items()}
+    from seal_msgs_py.params import config_from_dict, to_dict
+
+    return config_from_dict(PlantParams, {**to_dict(sc.plant_params), **draw}, f"{sc.source}: plant_randomise {draw}")

@@ -22,8 +22,8 @@ recorded after the episode ended:
 * ``out_of_bounds``: the centre left the map box (ends the episode).
 * ``time_limit``: ``t >= time_limit`` (ends the episode).
 
-Seeds: the run seed (``seed`` argument or ``scenario.seed``) drives the turbulence and the
-odometry noise through independent streams; the obstacle map depends only on
+Seeds: the run seed (``seed`` argument or ``scenario.seed``) drives the turbulence, the
+odometry noise and the ``plant_randomise`` draw (:attr:`Simulator.params`) through independent streams; the obstacle map depends only on
 ``obstacles.random.seed``, so trials with different run seeds fly the same map.
 """
 from __future__ import annotations
@@ -53,7 +53,7 @@ from .plant import (
     R_OOB_T,
     Plant,
 )
-from .scenario import Scenario
+from .scenario import Scenario, randomised_plant_params
 from .wind import WindField
 
 EVENT_TYPES = ("collision", "goal_reached", "out_of_bounds", "time_limit")
@@ -69,7 +69,7 @@ class Simulator:
         self.seed = int(scenario.seed if seed is None else seed)
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
-        self.params = scenario.plant_params
+        self.params = randomised_plant_params(scenario, self.seed)  #: the plant of this run (drawn per seed)
         self.radius = self.params.vehicle.radius
         self.plant = Plant(self.params, seed=self.seed)
         self.arrays = scenario.arrays()
