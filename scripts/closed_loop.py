@@ -31,6 +31,10 @@ import time
 import numpy as np
 
 CONTROL_DT = 0.01
+#: per-tick series of ``keep_trace``: t [s]; p, p_ref [m] (true / reference position); radius [m] (FRS d_q in force,
+#: NaN without); v [m/s] true velocity (world); thrust [N], rates [rad/s, FLU] the command; F_hat, bound [N] the
+#: observer's estimate and b_bar (NaN before it is initialised); F_true [N] the simulator's disturbance force.
+TRACE_KEYS = ("t", "p", "p_ref", "radius", "v", "thrust", "rates", "F_hat", "bound", "F_true")
 
 
 def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | None = None, overrides: dict | None = None,
@@ -75,8 +79,8 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     thrust = vehicle.hover_thrust
     next_plan = 0.0
     errs, covered, with_radius, plan_ms = [], 0, 0, []
-    trace = {"t": [], "p": [], "p_ref": [], "radius": []} if keep_trace else None
-    trajectories = []
+    trace = {k: [] for k in TRACE_KEYS} if keep_trace else None
+    trajectories, plans = [], []  # plans: per new trajectory, when and why it was planned and its FRS radii
     wall0 = time.time()
     while not sim.done:
         t = sim.t
@@ -92,6 +96,9 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
             if new is not None:
                 pending = new
                 trajectories.append(new)
+                if keep_trace:
+                    plans.append({"t": t, "t0": new.t0, "message": rp.message,
+                                  "frs_radii": None if rp.radii is None else np.array(rp.radii)})
         if pending is not None and t >= pending.t0 - 1e-9:
             active, pending = pending, None
         if rp.mode == Mode.GOAL_REACHED and goal_i + 1 < len(goals) and sim.goal_index > goal_i:
@@ -114,6 +121,12 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
             trace["p"].append(ts.p.copy())
             trace["p_ref"].append(active.position(t))
             trace["radius"].append(np.nan if radius is None else radius)
+            trace["v"].append(ts.v.copy())
+            trace["thrust"].append(cmd.thrust)
+            trace["rates"].append(np.array(cmd.rates))
+            trace["F_hat"].append(dist.force.copy() if dist is not None else np.full(3, np.nan))
+            trace["bound"].append(dist.bound.copy() if dist is not None else np.full(3, np.nan))
+            trace["F_true"].append(sim.disturbance_force)
         s = sim.step(cmd, CONTROL_DT)
         if progress is not None and len(errs) % 500 == 0:
             progress(sim.t, sc.time_limit)
@@ -142,5 +155,9 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     if keep_trace:
         out["trace"] = {k: np.asarray(v) for k, v in trace.items()}
         out["trajectories"] = trajectories
+        out["plans"] = plans
         out["scenario"] = sc
+        out["limits"] = {"d_s": pcfg.d_s, "d_c": pcfg.d_c, "frs": pcfg.frs, "delta": pcfg.delta, "v_max": pcfg.v_max,
+                         "r_ego": vehicle.radius, "thrust_min": vehicle.thrust_min, "thrust_max": vehicle.thrust_max,
+                         "body_rate_max": list(vehicle.body_rate_max)}
     return out

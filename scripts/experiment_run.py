@@ -1,12 +1,17 @@
 """Fly one scenario headless (the node graph's cores in one process, faster than real time).
 
 ``seal_experiment.py run SCENARIO [--planner seal|baseline] [--no-observer] [--seed N]
-[--plot FILE] [--json]`` — prints the outcome; with ``--json`` the last stdout line is
+[--plot FILE.png] [--json]`` — prints the outcome; with ``--json`` the last stdout line is
 ``{"success", "collision", "reached_goal", "time_s", "min_clearance_m",
 "tracking_err_avg_m", "tracking_err_max_m", "frs_coverage", "replans", ...}``.
 The baseline planner is the same planner with the FRS off (fixed clearance), standing in
 for EGO-Planner-v2. See ``closed_loop.py`` for the loop, the latency model and the metric
 definitions.
+
+``--plot out.png`` writes the map view there and the timeline (clearance, tracking error vs the
+FRS radius, F_hat vs the true force, speed, thrust, rates; ``flight_timeline.py``) to
+``out_timeline.png``. A trial of another experiment is one such run: the same scenario, the
+trial's ``--seed`` and its ``--overrides`` (e.g. the wind of a ``planning`` condition).
 """
 from __future__ import annotations
 
@@ -35,12 +40,14 @@ def run(scenario: str = "default", planner: str = "seal", no_observer: bool = Fa
     out = {k: r[k] for k in KEYS}
     out["events"] = [{k: e[k] for k in ("type", "t") if k in e} for e in r["events"]]
     if plot:
-        import flight_report
+        import flight_timeline
 
-        flight_report.plot_flight(plot, r["scenario"], list(zip(r["trace"]["t"], r["trace"]["p"])), r["trajectories"], {},
-                                  r["events"], title=f"{Path(str(scenario)).stem}: {planner}"
-                                  f"{' (no observer)' if no_observer else ''}: {'success' if r['success'] else 'FAILED'}")
-        out["plot"] = plot
+        title = (f"{Path(str(scenario)).stem}: {planner}{' (no observer)' if no_observer else ''}: "
+                 f"{'success' if r['success'] else 'FAILED'}")
+        fig = flight_timeline.headless_figures(r, plot, title=title)
+        out["plot"] = fig["map"]
+        out["timeline_plot"] = fig["timeline"]
+        out["plot_errors"] = fig["errors"]
     return out
 
 
@@ -50,4 +57,5 @@ def add_arguments(p):
     p.add_argument("--no-observer", action="store_true", help="no disturbance estimate for planner and controller")
     p.add_argument("--seed", type=int, default=None, help="run seed (default: the scenario's)")
     p.add_argument("--overrides", default=None, help='JSON scenario overrides, e.g. \'{"wind.mean": [0, 5, 0]}\'')
-    p.add_argument("--plot", default=None, metavar="FILE.png", help="save a plot of the flight")
+    p.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="save the map view to FILE.png and the timeline to FILE_timeline.png")

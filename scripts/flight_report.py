@@ -1,4 +1,4 @@
-"""Flight summary metrics and the flight plot, from what the launcher's monitor saw.
+"""Flight summary metrics and the map view of a flight (``flight.png``).
 
 Metric definitions (``summary.json``):
 
@@ -26,6 +26,10 @@ Metric definitions (``summary.json``):
   monitor times it instead (``"monitor"``: arrival of the latest odometry before a command to
   the command's arrival, both seen by a third process, so its own scheduling adds noise);
   ``odom_to_cmd_ms_p99_monitor`` is always that second figure.
+* ``figures``: the run's figures (``map``: ``flight.png``, ``timeline``: ``timeline.png``, None if
+  one failed), ``panels_without_data`` (timeline panels the run recorded nothing for),
+  ``missing`` (why) and ``errors`` (plotting failures; they never fail the run). The figures are
+  drawn by ``flight_timeline.py`` from ``flight_record.py``'s series: see there.
 """
 from __future__ import annotations
 
@@ -102,25 +106,6 @@ def loop_latency_ms(diagnostics, window=None) -> np.ndarray:
     return np.asarray(out, dtype=float)
 
 
-def frs_in_force(trajectories, frs_plans):
-    """FRS spheres along the flown route: of each plan, the spheres it drew up to the start of the
-    next plan. ``frs_plans`` is aligned with the *last* ``len(frs_plans)`` trajectories (a plan
-    without FRS draws none). Returns ``(centres (K, 3), radii (K,))`` or None."""
-    if not frs_plans or not trajectories:
-        return None
-    plans = trajectories[-len(frs_plans):]
-    pts, rad = [], []
-    for i, (tr, (P, R)) in enumerate(zip(plans, frs_plans)):
-        t_next = plans[i + 1].t0 if i + 1 < len(plans) else np.inf
-        ts = np.linspace(tr.t0, tr.t_end, 400)
-        S = tr.position(ts)
-        t_of = ts[np.argmin(np.linalg.norm(P[:, None, :] - S[None, :, :], axis=2), axis=1)]
-        keep = t_of < t_next
-        pts.append(P[keep])
-        rad.append(R[keep])
-    return np.concatenate(pts), np.concatenate(rad)
-
-
 def event_of(events, kind):
     return [e for e in events if e.get("type") == kind]
 
@@ -130,27 +115,48 @@ def min_clearance(events):
     return float(min(vals)) if vals else None
 
 
-def plot_flight(path, scenario, odom, trajectories, obstacle_tracks, events, frs=None, title=""):
+def _tube_polygon(P: np.ndarray, R: np.ndarray, dims=(0, 1)) -> np.ndarray:
+    """Outline (M, 2) of the band of half-width R (K,) around the path P (K, 3) projected on ``dims``."""
+    Q = P[:, list(dims)]
+    d = np.gradient(Q, axis=0)
+    n = np.stack([-d[:, 1], d[:, 0]], axis=1)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-9)
+    return np.vstack([Q + n * R[:, None], (Q - n * R[:, None])[::-1]])
+
+
+def plot_flight(path, scenario, odom, trajectories, obstacle_tracks, events, title="", closest=None, tubes=None,
+                t_origin: float = 0.0, dpi: int = 110):
     """XY and XZ views: static obstacles, wind zones, planned vs flown path, moving-obstacle
-    tracks, the FRS radius along the final plan (if given as ``(points (K,3), radii (K,))``),
-    collisions marked. ``scenario`` is a seal_sim Scenario (or None)."""
+    routes (and tracks as seen), collisions marked. ``scenario`` is a seal_sim Scenario (or None).
+
+    Plans: the replans faint, the final plan bold (its start marked with its time), the FRS as a
+    tube of half-width d_q along each plan while it was in force (``tubes``: ``[(P (n, 3), R (n,))]``). ``closest``:
+    per moving obstacle, where it was at the vehicle's closest approach (``id``, ``t`` [s since the
+    first goal], ``position``, ``radius``, ``clearance``, ``vehicle``). Trajectory times are on the
+    run's clock, ``t_origin`` + the report's time."""
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.patheffects as pe
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.patches import Circle, Polygon, Rectangle
 
     fig, (ax_xy, ax_xz) = plt.subplots(2, 1, figsize=(11, 9), gridspec_kw={"height_ratios": [2, 1]})
+    flown = np.array([p for _, p in odom]) if odom else np.zeros((0, 3))
     if scenario is not None:
+        # the side view shows only what is near the flown corridor in y (walls along the path would hide it)
+        y_lo, y_hi = ((float(flown[:, 1].min()) - 1.5, float(flown[:, 1].max()) + 1.5) if len(flown) else (-np.inf, np.inf))
         for box in scenario.static_boxes:
             lo, hi = np.asarray(box.min, float), np.asarray(box.max, float)
             ax_xy.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], color="0.45"))
-            ax_xz.add_patch(Rectangle(lo[[0, 2]], *(hi - lo)[[0, 2]], color="0.45", alpha=0.12))
+            if hi[1] >= y_lo and lo[1] <= y_hi:
+                ax_xz.add_patch(Rectangle(lo[[0, 2]], *(hi - lo)[[0, 2]], color="0.45", alpha=0.25))
         for cyl in scenario.static_cylinders:
             c = np.asarray(cyl.center, float)
             ax_xy.add_patch(Circle(c, cyl.radius, color="0.45"))
-            ax_xz.add_patch(Rectangle((c[0] - cyl.radius, cyl.z_min), 2 * cyl.radius, cyl.z_max - cyl.z_min,
-                                      color="0.45", alpha=0.12))
+            if c[1] + cyl.radius >= y_lo and c[1] - cyl.radius <= y_hi:
+                ax_xz.add_patch(Rectangle((c[0] - cyl.radius, cyl.z_min), 2 * cyl.radius, cyl.z_max - cyl.z_min,
+                                          color="0.45", alpha=0.25))
         for mv in scenario.obstacles.moving:
             w = np.asarray(mv.waypoints, float)
             ax_xy.plot(w[:, 0], w[:, 1], "--", color="tab:red", lw=0.8, alpha=0.6, label="moving obstacle route")
@@ -172,40 +178,59 @@ def plot_flight(path, scenario, odom, trajectories, obstacle_tracks, events, frs
         tr = np.asarray(track)
         if len(tr):
             ax_xy.plot(tr[:, 0], tr[:, 1], ":", color="tab:red", lw=1.5, label="moving obstacle (seen)")
-    for i, tr in enumerate(trajectories):
-        ts = np.linspace(tr.t0, tr.t_end, 200)
-        P = tr.position(ts)
-        last = i == len(trajectories) - 1
-        ax_xy.plot(P[:, 0], P[:, 1], "-", color="tab:blue", lw=1.8 if last else 0.6, alpha=1.0 if last else 0.35,
-                   label="planned (final)" if last else ("planned (replans)" if i == 0 else None))
-        ax_xz.plot(P[:, 0], P[:, 2], "-", color="tab:blue", lw=1.8 if last else 0.6, alpha=1.0 if last else 0.35)
-    if frs is not None:
-        pts, radii = frs
-        for i, (p, r) in enumerate(zip(np.asarray(pts), np.asarray(radii))):
-            ax_xy.add_patch(Circle(p[:2], r, fill=False, color="tab:orange", lw=0.6, alpha=0.7,
-                                   label="FRS radius d_q (plan in force)" if i == 0 else None))
-    if odom:
-        P = np.array([p for _, p in odom])
-        ax_xy.plot(P[:, 0], P[:, 1], "-", color="tab:green", lw=1.5, label="flown")
-        ax_xz.plot(P[:, 0], P[:, 2], "-", color="tab:green", lw=1.5)
-        ax_xy.plot(*P[0, :2], "o", color="k", label="start")
+    for i, (P, R) in enumerate(tubes or []):
+        P, R = np.asarray(P, float), np.asarray(R, float)
+        lab = "FRS tube d_q (plans in force)" if i == 0 else None
+        ax_xy.add_patch(Polygon(_tube_polygon(P, R, (0, 1)), closed=True, color="tab:orange", alpha=0.3, lw=0, label=lab))
+        ax_xz.add_patch(Polygon(np.vstack([P[:, [0, 2]] + [0, 1] * R[:, None], (P[:, [0, 2]] - [0, 1] * R[:, None])[::-1]]),
+                                closed=True, color="tab:orange", alpha=0.3, lw=0))
+    for i, tr in enumerate(trajectories[:-1]):
+        P = tr.position(np.linspace(tr.t0, tr.t_end, 200))
+        ax_xy.plot(P[:, 0], P[:, 1], "-", color="tab:blue", lw=0.7, alpha=0.4, label="planned (replans)" if i == 0 else None)
+        ax_xz.plot(P[:, 0], P[:, 2], "-", color="tab:blue", lw=0.7, alpha=0.4)
+    if len(flown):
+        ax_xy.plot(flown[:, 0], flown[:, 1], "-", color="tab:green", lw=1.4, label="flown")
+        ax_xz.plot(flown[:, 0], flown[:, 2], "-", color="tab:green", lw=1.4)
+        ax_xy.plot(*flown[0, :2], "o", color="k", label="start")
+    if trajectories:  # the final plan on top: bold, dashed, outlined, its start marked
+        tr = trajectories[-1]
+        P = tr.position(np.linspace(tr.t0, tr.t_end, 200))
+        halo = [pe.Stroke(linewidth=4.5, foreground="white"), pe.Normal()]
+        lab = f"final plan (from t = {tr.t0 - t_origin:.1f} s)"
+        ax_xy.plot(P[:, 0], P[:, 1], "--", color="navy", lw=2.4, path_effects=halo, label=lab, zorder=5)
+        ax_xz.plot(P[:, 0], P[:, 2], "--", color="navy", lw=2.4, path_effects=halo, zorder=5)
+        ax_xy.plot(*P[0, :2], "s", color="navy", ms=7, mec="white", zorder=6)
+        ax_xz.plot(P[0, 0], P[0, 2], "s", color="navy", ms=7, mec="white", zorder=6)
+    for i, c in enumerate(closest or []):
+        o, v = np.asarray(c["position"], float), np.asarray(c["vehicle"], float)
+        ax_xy.add_patch(Circle(o[:2], c["radius"], color="tab:red", alpha=0.55, zorder=4,
+                               label="moving obstacle at closest approach" if i == 0 else None))
+        ax_xy.plot([o[0], v[0]], [o[1], v[1]], "-", color="tab:red", lw=0.9, zorder=4)
+        ax_xy.plot(*v[:2], "o", color="tab:red", mec="k", ms=5, zorder=6)
+        ax_xy.annotate(f"obstacle {c['id']} at t = {c['t']:.1f} s\ngap {c['clearance']:.2f} m", xy=o[:2],
+                       xytext=(10, 10), textcoords="offset points", fontsize=8, color="darkred", zorder=7,
+                       bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "tab:red", "alpha": 0.85})
+        h = c.get("height")
+        if h:
+            ax_xz.add_patch(Rectangle((o[0] - c["radius"], o[2] - h / 2), 2 * c["radius"], h, color="tab:red", alpha=0.35))
     for e in events:
         if e.get("type") == "collision" and e.get("position") is not None:
             p = np.asarray(e["position"], float)
-            ax_xy.plot(p[0], p[1], "x", color="red", ms=14, mew=3, label="collision")
-            ax_xz.plot(p[0], p[2], "x", color="red", ms=14, mew=3)
+            ax_xy.plot(p[0], p[1], "x", color="red", ms=14, mew=3, label="collision", zorder=8)
+            ax_xz.plot(p[0], p[2], "x", color="red", ms=14, mew=3, zorder=8)
     for g in (scenario.goals if scenario is not None else []):
         g = np.asarray(g, float)
-        ax_xy.plot(g[0], g[1], "*", color="gold", ms=16, mec="k", label="goal")
+        ax_xy.plot(g[0], g[1], "*", color="gold", ms=16, mec="k", label="goal", zorder=7)
     ax_xy.set_aspect("equal")
     ax_xy.set_xlabel("x [m] (east)")
     ax_xy.set_ylabel("y [m] (north)")
     ax_xz.set_xlabel("x [m]")
     ax_xz.set_ylabel("z [m]")
+    ax_xz.set_title("side view (obstacles within 1.5 m of the flown y range)", fontsize=8)
     h, lab = ax_xy.get_legend_handles_labels()
     uniq = dict(zip(lab, h))
-    ax_xy.legend(uniq.values(), uniq.keys(), loc="upper left", fontsize=8)
+    ax_xy.legend(uniq.values(), uniq.keys(), loc="upper left", fontsize=7.5, framealpha=0.85)
     ax_xy.set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)

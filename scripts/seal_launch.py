@@ -403,13 +403,12 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     summary["cpu_layout"] = {k: sorted(v) for k, v in layout.items()}
     summary["launcher_cpu_flight_s"] = round(cpu_end - cpu_goal, 3) if cpu_goal is not None else None
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    if plot:
-        try:
-            fr.plot_flight(run_dir / "flight.png", sc, monitor.odom, monitor.trajectories, monitor.obstacle_tracks, monitor.events,
-                           frs=fr.frs_in_force(monitor.trajectories, monitor.frs_plans),
-                           title=f"{Path(path).stem}: {'SUCCESS' if summary['success'] else 'FAILED'} ({reason})")
-        except Exception as e:  # noqa: BLE001 - a plot problem must not hide the result
-            print(f"[seal_launch] plot failed: {e}", file=sys.stderr)
+    if plot:  # flight.png (map) + timeline.png from the monitor and flight.mcap; never raises, problems are logged
+        import flight_timeline
+
+        summary["figures"] = flight_timeline.run_figures(run_dir, sc, monitor, t_goal_sent, t_end, bridge=bool(bridge),
+                                                         title=f"{Path(path).stem}: {'SUCCESS' if summary['success'] else 'FAILED'} ({reason})")
+        (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if not quiet:
         print_summary(summary)
     return summary

@@ -46,6 +46,9 @@ def test_default_scenario_flies_and_records(launch):
     for t in ("/seal/odom", "/seal/cmd", "/seal/trajectory", "/seal/disturbance"):
         assert topics.get(t, 0) > 0, (t, topics)
     assert os.path.getsize(os.path.join(s["run_dir"], "flight.png")) > 10_000
+    # the timeline beside it: every panel drawn from the run's log (the simulator's truth included)
+    assert s["figures"]["errors"] == [] and s["figures"]["panels_without_data"] == [], s["figures"]
+    assert os.path.getsize(os.path.join(s["run_dir"], "timeline.png")) > 30_000
 
 
 def test_planner_killed_mid_flight(launch):

@@ -174,13 +174,20 @@ class PlannerNode(Node):
         if self.cfg.publish_viz:
             self.pub_path.publish(convert.trajectory_to_path(traj))
             self.pub_markers.publish(planner_markers(traj, self.rp.radii, self.cfg.delta, res, obstacles, t))
-        self.publish_state()
+        self.publish_state(plan=traj)
 
-    def publish_state(self):
+    def publish_state(self, plan=None):
+        """The state JSON; after a new trajectory ``plan`` it also carries that plan's clearance
+        terms (``"plan"``: its start ``t0`` [s], the FRS radii d_q^k [m] every ``delta`` from t0,
+        null for a braking trajectory, ``d_s``/``d_c``/``r_ego`` [m]) for the flight report."""
         st = self.rp.status()
         res = self.rp.last_result
         if res is not None:
             st.update({"status": res.status, "plan_ms": round(res.total_ms, 3)})
+        if plan is not None:
+            radii = None if self.rp.radii is None else [round(float(r), 4) for r in self.rp.radii]
+            st["plan"] = {"t0": plan.t0, "delta": self.cfg.delta, "frs_radii": radii, "frs": self.cfg.frs,
+                          "d_s": self.cfg.d_s, "d_c": self.cfg.d_c, "r_ego": self.vehicle.radius, "v_max": self.cfg.v_max}
         self.pub_state.publish(String(data=json.dumps(st)))
 
 
