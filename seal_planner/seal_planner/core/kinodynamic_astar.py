@@ -16,8 +16,21 @@ Search space
     dip by at most ``sqrt(3) check_step / 2`` between two such samples); end points are checked.
     Nodes are merged by position cell (``resolution`` m, a coarse hash of the state): a cell
     keeps the cheapest arrival; children in the parent's cell are dropped (as in Fast-Planner).
-    Merging makes the search incomplete in tight gaps, so when the open set runs dry it is
-    repeated once with cells of half the size (within the same budgets) before ``no_path``.
+    Merging makes the search incomplete in tight gaps, so when the open set runs dry, or the first
+    search has used its share ``first_search_share`` of ``max_expansions``, it is repeated once
+    with cells of half the size (with the rest of the budget) before ``no_path`` /
+    ``budget_exhausted``.
+
+Moving obstacles
+    With ``obstacles`` (vertical cylinders predicted with constant velocity, as the optimiser
+    sees them) every node carries its arrival time, and every sample of a primitive or of the
+    shot at time ``t`` must stay ``dyn_clearance`` from each cylinder's surface (capsule distance
+    to its axis segment minus its radius) while ``t`` is within that obstacle's prediction.
+    So the seed already passes a mover on one side (a head-on encounter gets its symmetry broken
+    by the search, not by the optimiser's gradient, which points along the axis). As with the
+    static floor, a start already closer than ``dyn_clearance`` only requires the path never to
+    get closer than at the start. Node merging ignores time (a later arrival in a cell may be
+    lost), so with movers the search is a heuristic, like the merging itself.
 
 Cost and heuristic
     ``g = sum (|a|^2 + rho) tau`` (control energy plus ``rho`` times duration, ``rho = time_weight``).
@@ -63,6 +76,13 @@ Start inside the clearance
     A start with distance ``< min_start_distance`` (default 0: the centre inside an obstacle)
     or outside the map is ``start_in_collision``.
 
+Unreachable goals
+    When the guide is built (after ``guide_after_expansions``, or at once) and its breadth-first
+    search from the goal does not reach the start's cell, no path can exist (every admissible point
+    lies in a free guide cell, and a continuous path crosses 26-connected cells): the search stops
+    at once with ``no_path`` and ``unreachable = True``. Only claimed when the start itself has the
+    full clearance.
+
 Failures are results, not exceptions: ``start_in_collision``, ``goal_in_collision``,
 ``goal_outside_map``, ``no_path`` (the reachable region is exhausted), ``budget_exhausted``
 (``max_expansions``, ``time_budget_ms`` or ``max_nodes`` hit). Non-finite or malformed inputs raise
@@ -90,26 +110,28 @@ __all__ = ["AstarConfig", "AstarResult", "KinodynamicAstar", "heuristic", "quart
 class AstarConfig:
     """Kinodynamic A* parameters (``astar`` section of the planner YAML)."""
 
-    v_max: float = param(3.0, unit="m/s", gt=0.0, doc="speed limit |v|")
-    a_max: float = param(6.0, unit="m/s^2", gt=0.0, doc="acceleration limit |a| (inputs and shot)")
-    primitive_durations: list[float] = param([1.0, 0.5], unit="s", gt=0.0, doc="durations of the motion primitives")
+    v_max: float = param(3.0, unit="m/s", gt=0.0, hi=30.0, doc="speed limit |v|")
+    a_max: float = param(6.0, unit="m/s^2", gt=0.0, hi=50.0, doc="acceleration limit |a| (inputs and shot)")
+    primitive_durations: list[float] = param([1.0, 0.5], unit="s", gt=0.0, hi=10.0, doc="durations of the motion primitives")
     acceleration_samples: int = param(5, lo=2, hi=11, doc="acceleration levels per axis in [-a_max, a_max]")
-    resolution: float = param(0.35, unit="m", gt=0.0, doc="position cell of the node hash")
-    time_weight: float = param(10.0, unit="m^2/s^4", gt=0.0, doc="rho: weight of time against |a|^2 in g and h")
-    lambda_heuristic: float = param(5.0, unit="", gt=0.0, doc="heuristic weight (> 1: greedier, faster)")
+    resolution: float = param(0.35, unit="m", gt=0.0, hi=10.0, doc="position cell of the node hash")
+    time_weight: float = param(10.0, unit="m^2/s^4", gt=0.0, hi=1e4, doc="rho: weight of time against |a|^2 in g and h")
+    lambda_heuristic: float = param(5.0, unit="", gt=0.0, hi=1000.0, doc="heuristic weight (> 1: greedier, faster)")
     shot_distance: float = param(8.0, unit="m", lo=0.0, allow_inf=True,
-                                 doc="try the analytic shot from popped nodes this close to the goal")
+                                 hi=1000.0, doc="try the analytic shot from popped nodes this close to the goal")
     horizon: float = param(math.inf, unit="m", gt=0.0, allow_inf=True,
-                           doc="local horizon: stop at the first node this far from the start (inf = whole map)")
-    check_step: float = param(0.1, unit="m", gt=0.0, doc="largest spacing of the collision samples along a path")
-    max_expansions: int = param(20000, lo=1, doc="expansion budget")
-    time_budget_ms: float = param(50.0, unit="ms", gt=0.0, allow_inf=True, doc="wall-clock budget of one search")
-    max_nodes: int = param(100000, lo=16, doc="node storage (allocated once per instance)")
-    min_start_distance: float = param(0.0, unit="m", doc="start closer than this to obstacles -> start_in_collision")
-    output_dt: float = param(0.1, unit="s", gt=0.0, doc="time step of the sampled path in the result")
-    guide_after_expansions: int = param(150, lo=0, doc="switch to the obstacle-aware guide after this many "
+                           hi=1000.0, doc="local horizon: stop at the first node this far from the start (inf = whole map)")
+    check_step: float = param(0.1, unit="m", gt=0.0, hi=10.0, doc="largest spacing of the collision samples along a path")
+    max_expansions: int = param(20000, lo=1, hi=10_000_000, doc="expansion budget (both searches together)")
+    first_search_share: float = param(0.5, gt=0.0, hi=1.0, doc="share of max_expansions the first search may use; "
+                                      "the rest is for the half-resolution retry")
+    time_budget_ms: float = param(50.0, unit="ms", gt=0.0, allow_inf=True, hi=1e4, doc="wall-clock budget of one search")
+    max_nodes: int = param(100000, lo=16, hi=10_000_000, doc="node storage (allocated once per instance)")
+    min_start_distance: float = param(0.0, unit="m", lo=0.0, hi=10.0, doc="start closer than this to obstacles -> start_in_collision")
+    output_dt: float = param(0.1, unit="s", gt=0.0, hi=10.0, doc="time step of the sampled path in the result")
+    guide_after_expansions: int = param(150, lo=0, hi=10_000_000, doc="switch to the obstacle-aware guide after this many "
                                         "expansions (0: always guide; >= max_expansions: never)")
-    guide_resolution: float = param(0.5, unit="m", gt=0.0, doc="cell of the guide's coarse search grid")
+    guide_resolution: float = param(0.5, unit="m", gt=0.0, hi=10.0, doc="cell of the guide's coarse search grid")
 
 
 @dataclass
@@ -135,6 +157,7 @@ class AstarResult:
     expanded: int = 0
     elapsed_ms: float = 0.0
     message: str = ""
+    unreachable: bool = False
 
     @property
     def success(self) -> bool:
@@ -433,10 +456,11 @@ def shot_coefficients(p0, v0, p1, T: float) -> np.ndarray:
 # params layout (float64): see _pack_params
 _P_VMAX, _P_AMAX, _P_RHO, _P_LAM, _P_RES, _P_SHOT, _P_HOR, _P_STEP, _P_CLEAR = range(9)
 _P_GOAL, _P_START, _P_BMIN, _P_BMAX = 9, 12, 15, 18
-_P_N = 21
-# node float columns
-_N_P, _N_V, _N_A, _N_TAU, _N_G, _N_F, _N_FLOOR = 0, 3, 6, 9, 10, 11, 12
-_N_COLS = 13
+_P_DYN, _P_VOBS = 21, 22
+_P_N = 23
+# node float columns (time: of the node's arrival, from the search start; dynamic floor: see _moving_distance)
+_N_P, _N_V, _N_A, _N_TAU, _N_G, _N_F, _N_FLOOR, _N_T, _N_DFLOOR = 0, 3, 6, 9, 10, 11, 12, 13, 14
+_N_COLS = 15
 # counters
 _C_NODES, _C_HEAP, _C_EXP, _C_STAMP, _C_RESULT = range(5)
 # chunk return codes
@@ -453,38 +477,77 @@ _LIPSCHITZ = math.sqrt(3.0)  # bound on |grad d| of the trilinear ESDF (each axi
 
 
 @njit(cache=True)
-def _primitive_min_distance(grid, origin, res, p, v, a, tau, speed_max, floor, prm):
-    """Smallest ESDF distance met along a primitive (sphere tracing); -inf as soon as it is below floor or out.
+def _moving_distance(obs, otmax, x, y, z, t):
+    """Smallest distance [m] from (x, y, z) at time t [s from the search start] to the surface of the
+    moving cylinders ``obs`` (n, 8: centre at the start, velocity, radius, half height; capsule
+    geometry as the optimiser's), counting only those with ``t <= otmax`` (their prediction
+    horizon); inf when none counts."""
+    best = math.inf
+    for i in range(obs.shape[0]):
+        if t > otmax[i]:
+            continue
+        cx = obs[i, 0] + obs[i, 3] * t
+        cy = obs[i, 1] + obs[i, 4] * t
+        cz = obs[i, 2] + obs[i, 5] * t
+        dz = abs(z - cz) - obs[i, 7]
+        if dz < 0.0:
+            dz = 0.0
+        dxy2 = (x - cx) * (x - cx) + (y - cy) * (y - cy)
+        d = math.sqrt(dxy2 + dz * dz) - obs[i, 6]
+        if d < best:
+            best = d
+    return best
 
-    Samples start at t = 0 and advance by the path length ``max(check_step, (d - floor) / L)``
-    (``L = sqrt(3)`` bounds the slope of the trilinear field), so between samples the distance
-    stays above ``floor`` except within ``check_step`` of a sample; the end point is always checked.
+
+@njit(cache=True)
+def _primitive_min_distance(grid, origin, res, p, v, a, tau, speed_max, floor, prm, obs, otmax, t_node, dfloor):
+    """Smallest ESDF and moving-obstacle distances met along a primitive (sphere tracing).
+
+    Returns ``(d_static, d_moving)``; ``d_static = -inf`` as soon as a sample is out of the map,
+    below ``floor`` (ESDF) or below ``dfloor`` (moving obstacles at the sample's time
+    ``t_node + t``). Samples start at t = 0 and advance by the path length
+    ``max(check_step, (d - floor) / L)`` (``L = sqrt(3)`` bounds the slope of the trilinear field)
+    and, with moving obstacles, by at most ``max(check_step, d_moving - dfloor)`` of relative
+    motion (speed bound plus the fastest obstacle's speed), so between samples both distances stay
+    above their floors except within ``check_step`` of a sample; the end point is always checked.
     """
     dmin = math.inf
+    ddmin = math.inf
     step = prm[_P_STEP]
+    vobs = prm[_P_VOBS]
+    nobs = obs.shape[0]
     t = 0.0
     while True:
         x = p[0] + v[0] * t + 0.5 * a[0] * t * t
         y = p[1] + v[1] * t + 0.5 * a[1] * t * t
         z = p[2] + v[2] * t + 0.5 * a[2] * t * t
         if not _inside(x, y, z, prm):
-            return -math.inf
+            return -math.inf, ddmin
         d = trilinear_distance(grid, origin, res, x, y, z)
         if d < floor:
-            return -math.inf
+            return -math.inf, ddmin
         if d < dmin:
             dmin = d
+        dd = math.inf
+        if nobs > 0:
+            dd = _moving_distance(obs, otmax, x, y, z, t_node + t)
+            if dd < dfloor:
+                return -math.inf, dd
+            if dd < ddmin:
+                ddmin = dd
         if t >= tau:
-            return dmin
-        if speed_max <= 0.0:
-            t = tau
-        else:
-            t = min(tau, t + max(step, (d - floor) / _LIPSCHITZ) / speed_max)
+            return dmin, ddmin
+        dt = tau if speed_max <= 0.0 else max(step, (d - floor) / _LIPSCHITZ) / speed_max
+        if dd < math.inf and speed_max + vobs > 0.0:
+            dt = min(dt, max(step, dd - dfloor) / (speed_max + vobs))
+        t = min(tau, t + dt)
 
 
 @njit(cache=True)
-def _try_shot(grid, origin, res, p, v, prm, floor, T0, coef):
-    """Check the analytic shot (cubic) from (p, v) for T0, 1.3 T0, 1.7 T0; returns the T that passes or -1."""
+def _try_shot(grid, origin, res, p, v, prm, floor, T0, coef, obs, otmax, t_node, dfloor):
+    """Check the analytic shot (cubic) from (p, v) for T0, 1.3 T0, 1.7 T0; returns the T that passes or -1.
+
+    With moving obstacles the samples are also checked against them at ``t_node + t`` (``dfloor``)."""
     goal = prm[_P_GOAL:_P_GOAL + 3]
     v_max = prm[_P_VMAX]
     a_max = prm[_P_AMAX]
@@ -527,9 +590,17 @@ def _try_shot(grid, origin, res, p, v, prm, floor, T0, coef):
             if d < floor:
                 ok = False
                 break
+            dt = max(prm[_P_STEP], (d - floor) / _LIPSCHITZ) / smax
+            if obs.shape[0] > 0:
+                dd = _moving_distance(obs, otmax, x, y, z, t_node + t)
+                if dd < dfloor:
+                    ok = False
+                    break
+                if dd < math.inf:
+                    dt = min(dt, max(prm[_P_STEP], dd - dfloor) / (smax + prm[_P_VOBS]))
             if t >= T:
                 break
-            t = min(T, t + max(prm[_P_STEP], (d - floor) / _LIPSCHITZ) / smax)
+            t = min(T, t + dt)
         while ok and t_speed <= T:
             vx = coef[1, 0] + t_speed * (2.0 * coef[2, 0] + 3.0 * t_speed * coef[3, 0])
             vy = coef[1, 1] + t_speed * (2.0 * coef[2, 1] + 3.0 * t_speed * coef[3, 1])
@@ -598,7 +669,7 @@ def _cell_key(x, y, z, prm, dims):
 
 @njit(cache=True)
 def _search_chunk(grid, origin, res, prm, dims, inputs, taus, start_acc, nf, ni, hf, hi, keys, vals, stamps, cnt,
-                  shot_coef, shot_T, limit, guide, gprm):
+                  shot_coef, shot_T, limit, guide, gprm, obs, otmax):
     """Expand up to ``limit`` nodes; returns a chunk code (_CONTINUE, _GOAL, _HORIZON, _EMPTY, _FULL)."""
     stamp = cnt[_C_STAMP]
     goal = prm[_P_GOAL:_P_GOAL + 3]
@@ -625,10 +696,12 @@ def _search_chunk(grid, origin, res, prm, dims, inputs, taus, start_acc, nf, ni,
         p = nf[n, _N_P:_N_P + 3]
         v = nf[n, _N_V:_N_V + 3]
         floor = nf[n, _N_FLOOR]
+        dfloor = nf[n, _N_DFLOOR]
+        t_node = nf[n, _N_T]
         dgx, dgy, dgz = goal[0] - p[0], goal[1] - p[1], goal[2] - p[2]
         if math.sqrt(dgx * dgx + dgy * dgy + dgz * dgz) <= prm[_P_SHOT]:
             h, T0 = _heuristic(p[0], p[1], p[2], v[0], v[1], v[2], goal[0], goal[1], goal[2], rho, v_max)
-            T = _try_shot(grid, origin, res, p, v, prm, floor, T0, shot_coef)
+            T = _try_shot(grid, origin, res, p, v, prm, floor, T0, shot_coef, obs, otmax, t_node, dfloor)
             if T > 0.0:
                 shot_T[0] = T
                 cnt[_C_RESULT] = n
@@ -666,7 +739,8 @@ def _search_chunk(grid, origin, res, prm, dims, inputs, taus, start_acc, nf, ni,
                 g1 = nf[n, _N_G] + (aa + rho) * tau
                 if existing >= 0 and g1 >= nf[existing, _N_G]:
                     continue
-                dmin = _primitive_min_distance(grid, origin, res, p, v, a, tau, max(speed0, speed1), floor, prm)
+                dmin, ddmin = _primitive_min_distance(grid, origin, res, p, v, a, tau, max(speed0, speed1), floor, prm,
+                                                      obs, otmax, t_node, dfloor)
                 if dmin == -math.inf:
                     continue
                 glen = _guide_length(guide, gprm, p1[0], p1[1], p1[2])
@@ -691,6 +765,8 @@ def _search_chunk(grid, origin, res, prm, dims, inputs, taus, start_acc, nf, ni,
                 nf[m, _N_G] = g1
                 nf[m, _N_F] = f1
                 nf[m, _N_FLOOR] = min(clearance, dmin)
+                nf[m, _N_T] = t_node + tau
+                nf[m, _N_DFLOOR] = min(prm[_P_DYN], ddmin)
                 ni[m, 0] = n
                 ni[m, 1] = 0
                 ni[m, 2] = key
@@ -739,10 +815,15 @@ class KinodynamicAstar:
             raise ValueError(f"{name} is not finite: {a}")
         return a
 
-    def search(self, start_p, start_v, start_a, goal_p, esdf: Esdf, clearance: float) -> AstarResult:
+    def search(self, start_p, start_v, start_a, goal_p, esdf: Esdf, clearance: float, obstacles=None,
+               dyn_clearance: float = 0.0) -> AstarResult:
         """Search from (start_p, start_v, start_a) to rest at goal_p keeping ``clearance`` [m] from obstacles.
 
         clearance is the required ESDF distance of the vehicle centre (e.g. r_ego + d_s).
+        obstacles: None or ``(arr (n, 8), tmax (n,))``, the moving cylinders at the search start
+        (centre, velocity, radius, half height) and the last time [s from the start] each one's
+        prediction covers; every sample of the path at time t is then kept ``dyn_clearance`` [m]
+        from their surfaces (module docstring, "Moving obstacles").
         """
         t_start = time.perf_counter()
         cfg = self.config
@@ -778,6 +859,19 @@ class KinodynamicAstar:
             return res
         an = np.linalg.norm(a0)
         a0c = a0 * (cfg.a_max / an) if an > cfg.a_max else a0
+        if obstacles is None:
+            obs, otmax = np.zeros((0, 8)), np.zeros(0)
+        else:
+            obs = np.ascontiguousarray(np.asarray(obstacles[0], float).reshape(-1, 8))
+            otmax = np.ascontiguousarray(np.asarray(obstacles[1], float).reshape(-1))
+            if otmax.shape[0] != obs.shape[0] or not (np.all(np.isfinite(obs)) and np.all(np.isfinite(otmax))):
+                raise ValueError("obstacles must be finite arrays (n, 8) and (n,)")
+        dyn_clearance = float(dyn_clearance)
+        if not (math.isfinite(dyn_clearance) and dyn_clearance >= 0.0):
+            raise ValueError(f"dyn_clearance must be finite and >= 0, got {dyn_clearance}")
+        d_start_dyn = math.inf
+        if obs.shape[0]:
+            d_start_dyn = float(_moving_distance(obs, otmax, p0[0], p0[1], p0[2], 0.0))
 
         prm = np.zeros(_P_N)
         prm[_P_VMAX], prm[_P_AMAX], prm[_P_RHO], prm[_P_LAM] = cfg.v_max, cfg.a_max, cfg.time_weight, cfg.lambda_heuristic
@@ -787,6 +881,8 @@ class KinodynamicAstar:
         prm[_P_START:_P_START + 3] = p0
         prm[_P_BMIN:_P_BMIN + 3] = esdf.bounds_min
         prm[_P_BMAX:_P_BMAX + 3] = esdf.bounds_max
+        prm[_P_DYN] = dyn_clearance
+        prm[_P_VOBS] = float(np.max(np.linalg.norm(obs[:, 3:6], axis=1))) if obs.shape[0] else 0.0
 
         shot_coef = np.zeros((4, 3))
         shot_T = np.zeros(1)
@@ -794,29 +890,48 @@ class KinodynamicAstar:
         no_guide = (np.zeros((1, 1, 1)), np.zeros(5))
         resolution = cfg.resolution
         done_before = 0
+        unreachable = False
+
+        def cut_off(guide):
+            """The guide proves the goal unreachable: its breadth-first search from the goal never reaches
+            the start's cell (only claimed for a start that has the full clearance itself)."""
+            return d_start >= clearance and _guide_length(guide[0], guide[1], p0[0], p0[1], p0[2]) >= 1e9
+
         for attempt in range(2):
             prm[_P_RES] = resolution
             dims = (np.ceil((esdf.bounds_max - esdf.bounds_min) / resolution).astype(np.int64) + 1)
             guided = cfg.guide_after_expansions <= 0
-            phase_limit = cfg.max_expansions - done_before
+            # the first search keeps part of the expansion budget back for the half-resolution retry
+            budget_total = cfg.max_expansions if attempt == 1 else max(int(cfg.max_expansions * cfg.first_search_share), 1)
+            phase_limit = budget_total - done_before
             phase_limit = phase_limit if guided else min(phase_limit, cfg.guide_after_expansions)
             guide = self._guide(esdf, goal, clearance) if guided else no_guide
-            self._start(p0, v0, goal, d_start, clearance, esdf, dims, guide, resolution)
+            if guided and cut_off(guide):
+                code, unreachable = _EMPTY, True
+                break
+            self._start(p0, v0, goal, d_start, clearance, esdf, dims, guide, resolution, d_start_dyn, dyn_clearance)
             while True:
-                code, total = self._run(esdf, prm, dims, a0c, shot_coef, shot_T, phase_limit, guide, t_start, budget_s)
-                if (code != _CONTINUE or guided or total + done_before >= cfg.max_expansions
+                code, total = self._run(esdf, prm, dims, a0c, shot_coef, shot_T, phase_limit, guide, t_start, budget_s,
+                                        obs, otmax)
+                if (code != _CONTINUE or guided or total + done_before >= budget_total
                         or time.perf_counter() - t_start > budget_s):
                     break
                 # the straight-line heuristic is stuck in front of an obstacle: re-rank the open set with the guide
                 guided = True
-                phase_limit = cfg.max_expansions - done_before
+                phase_limit = budget_total - done_before
                 guide = self._guide(esdf, goal, clearance)
+                if cut_off(guide):
+                    code, unreachable = _EMPTY, True
+                    break
                 _rekey_open_set(self._nf, self._hf, self._hi, self._cnt, guide[0], guide[1], goal, cfg.time_weight,
                                 cfg.v_max, cfg.lambda_heuristic)
             done_before += int(self._cnt[_C_EXP])
-            # the open set ran dry: the position hash may have merged away the way through a tight
-            # gap; search once more with cells of half the size while the budgets last
-            if (code != _EMPTY or attempt == 1 or done_before >= cfg.max_expansions
+            if unreachable:
+                break
+            # the open set ran dry or the first search's share of the budget is spent: the position
+            # hash may have merged away the way through a tight gap; search once more with cells of
+            # half the size with the rest of the budget
+            if (code not in (_EMPTY, _CONTINUE) or attempt == 1 or done_before >= cfg.max_expansions
                     or time.perf_counter() - t_start > budget_s):
                 break
             resolution *= 0.5
@@ -831,7 +946,11 @@ class KinodynamicAstar:
                                 f"stopped at the local horizon ({cfg.horizon} m)")
         res = fail("no_path" if code == _EMPTY else "budget_exhausted", "")
         res.expanded = expanded
-        if code == _EMPTY:
+        res.unreachable = unreachable
+        if unreachable:
+            res.message = (f"goal unreachable: no free way from the start to the goal with clearance {clearance:.2f} m "
+                           f"(breadth-first search on the {cfg.guide_resolution} m guide grid)")
+        elif code == _EMPTY:
             res.message = f"no collision-free path within the limits (expanded {expanded} nodes)"
         elif code == _FULL:
             res.message = f"node storage full (max_nodes = {cfg.max_nodes})"
@@ -855,7 +974,8 @@ class KinodynamicAstar:
             self.config = saved
             self._guide_cache = None
 
-    def _start(self, p0, v0, goal, d_start, clearance, esdf, dims, guide, resolution):
+    def _start(self, p0, v0, goal, d_start, clearance, esdf, dims, guide, resolution, d_start_dyn=math.inf,
+               dyn_clearance=0.0):
         """Reset the storage and put the start node in the open set."""
         cfg = self.config
         self._stamp += 1
@@ -870,6 +990,7 @@ class KinodynamicAstar:
         h0, _ = heuristic(p0, v0, goal, cfg.time_weight, cfg.v_max, glen)
         nf[0, _N_F] = cfg.lambda_heuristic * h0
         nf[0, _N_FLOOR] = min(clearance, d_start)
+        nf[0, _N_DFLOOR] = min(dyn_clearance, d_start_dyn)
         prm = np.zeros(_P_N)
         prm[_P_RES] = resolution
         prm[_P_BMIN:_P_BMIN + 3] = esdf.bounds_min
@@ -881,7 +1002,7 @@ class KinodynamicAstar:
         cnt[_C_NODES] = 1
         _heap_push(self._hf, self._hi, cnt, nf[0, _N_F], 0)
 
-    def _run(self, esdf, prm, dims, a0c, shot_coef, shot_T, limit, guide, t_start, budget_s):
+    def _run(self, esdf, prm, dims, a0c, shot_coef, shot_T, limit, guide, t_start, budget_s, obs, otmax):
         """Expand in growing chunks until a result, ``limit`` expansions or the time budget; (code, expanded)."""
         cnt = self._cnt
         code = _CONTINUE
@@ -892,7 +1013,7 @@ class KinodynamicAstar:
                 break
             code = _search_chunk(esdf.grid, esdf.origin, esdf.resolution, prm, dims, self.inputs, self.taus, a0c,
                                  self._nf, self._ni, self._hf, self._hi, self._keys, self._vals, self._stamps, cnt,
-                                 shot_coef, shot_T, min(chunk, remaining), guide[0], guide[1])
+                                 shot_coef, shot_T, min(chunk, remaining), guide[0], guide[1], obs, otmax)
             if code != _CONTINUE or time.perf_counter() - t_start > budget_s:
                 break
             chunk = min(chunk * 2, 2048)

@@ -3,9 +3,26 @@
 ``Planner(config, vehicle).plan(start, goal, t0, esdf, obstacles, disturbance) -> PlanResult``
 
 1. **Front end**: kinodynamic A* from the start (p, v, a) to the goal with clearance
-   ``d_q,hover + d_s`` (the FRS radius of hovering under the current disturbance estimate, so
-   the seed already leaves room for the tube); if that finds no path it is retried once with
-   the baseline clearance ``r_ego + d_s``. A* failures are returned with A*'s status.
+   ``c = min(d_q,hover + d_s, d_goal)`` (the FRS radius of hovering under the current
+   disturbance estimate, so the seed already leaves room for the tube, but never more than the
+   goal's own ESDF distance ``d_goal``), keeping ``c - d_s + d_c`` from the moving obstacles at the
+   times the seed passes them (``dynamic_front_end``). If that finds no path it is retried with the
+   baseline clearance ``r_ego + d_s`` (still with the movers), then without the movers.
+   A* failures are returned with A*'s status; ``no_path`` with ``unreachable = True`` means the
+   front end's breadth-first guide proved the goal cut off at the baseline clearance.
+
+   **Goal rule** (shared with the replanner, :func:`replan.goal_accepted`): a goal is accepted when its
+   ESDF distance is at least ``r_ego + d_s``; A* never asks for more at the goal than it has.
+
+   **When the FRS clearance does not fit** (the goal is closer to obstacles than
+   ``d_q,hover + d_s``, only the baseline clearance finds a path, e.g. a narrow slot in strong
+   wind, or the optimised trajectory fails its static check because the radius at speed does not
+   fit): the plan is **degraded**, not refused: the FRS radii are capped so that
+   ``d_q + d_s <= C`` with ``C`` the largest clearance that fits along the front-end path
+   (the smallest ESDF distance of the A* path, clipped to ``[r_ego + d_s, max d_q + d_s]``).
+   ``PlanResult.clearance_cap`` reports ``C`` (inf when not degraded), ``degraded`` is True and
+   the message says why. The cap applies to the whole plan (static and dynamic terms); the
+   next plan starts again from the full FRS clearance.
 2. **Seed**: the A* path is cut into ``M = round(L / segment_length)`` pieces of equal arc
    length (at most ``max_pieces``); the cut points are the initial waypoints and the A*
    timing at them gives the initial durations (>= ``min_piece_duration``). The trajectory
@@ -16,7 +33,8 @@
    ``frs: false`` they are ``r_ego`` (the fixed-clearance baseline). They are constants of the
    optimisation (objective module).
 4. **Optimise** with L-BFGS (relative-decrease stop test over ``past`` iterations, iteration
-   and wall-clock budgets, durations bounded to ``[time_lower_ratio, time_upper_ratio]`` times
+   and wall-clock budgets — only the iteration and expansion budgets with ``deterministic``,
+   which lockstep runs use so that results do not depend on the machine — durations bounded to ``[time_lower_ratio, time_upper_ratio]`` times
    the seed's with the ``bounded`` time map).
 5. **FRS update**: the radii are recomputed once on the optimised trajectory; if any changed by
    more than ``frs_tolerance`` the problem is re-optimised, warm-started, with the new radii.
@@ -32,11 +50,17 @@
    is **not** returned as the plan (``trajectory = None``, ``candidate`` holds it for
    diagnostics) and ``status`` names the violated check.
 
+Disturbance plausibility: an estimate with a force component beyond ``max_disturbance_force``
+or a bound beyond ``max_disturbance_bound`` (a diverged observer) is clipped to those limits
+and the plan says so (``disturbance_clipped``, message); :meth:`Planner.plan` never raises:
+anything unexpected inside is returned as ``status = "planner_error"``.
+
 Yaw: the trajectory carries a constant yaw, the start state's yaw when ``start`` is a
 ``State`` (or the ``yaw`` argument), else 0; the FRS linearisation uses the same yaw.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -53,6 +77,7 @@ from .kinodynamic_astar import KinodynamicAstar
 from .minco import solve_coeffs
 from .objective import Objective, ObjectiveProblem
 from .reachable_set import ReachableSet
+from .replan import goal_accepted
 
 
 @dataclass
@@ -62,7 +87,12 @@ class PlanResult:
     trajectory: the plan (``t0`` = the requested start time), None unless ``success``.
     status: "success", an A* status ("start_in_collision", "goal_in_collision",
     "goal_outside_map", "no_path", "budget_exhausted"), "invalid_input", "optimizer_failed",
-    "clearance_violated", "dynamic_clearance_violated" or "limits_violated".
+    "clearance_violated", "dynamic_clearance_violated", "limits_violated" or "planner_error".
+    unreachable: with ``no_path``, the front end proved that no path exists (not just none found).
+    frs_clearance [m]: ``d_q,hover + d_s`` asked of the front end (``r_ego + d_s`` without FRS);
+    clearance_cap [m]: the cap ``C`` on ``d_q + d_s`` of a degraded plan (inf: not degraded);
+    degraded: the FRS clearance did not fit and the plan flies with ``C``;
+    disturbance_clipped: the estimate was beyond the plausibility limits and was clipped.
     reached_goal: the trajectory ends at the goal (False: at the front end's local horizon).
     iterations, evaluations: L-BFGS totals over all rounds; rounds: optimisation rounds.
     astar_ms, optimize_ms, frs_ms, check_ms, total_ms: wall time per stage [ms].
@@ -97,6 +127,11 @@ class PlanResult:
     astar_positions: np.ndarray | None = None
     candidate: Trajectory | None = None
     timings: dict = field(default_factory=dict)
+    unreachable: bool = False
+    frs_clearance: float = math.nan
+    clearance_cap: float = math.inf
+    degraded: bool = False
+    disturbance_clipped: bool = False
 
 
 @dataclass
@@ -124,7 +159,10 @@ class Planner:
     def __init__(self, config: PlannerConfig | None = None, vehicle: VehicleParams | None = None):
         self.config = config or load_planner_config()
         self.vehicle = vehicle or load_vehicle()
-        self.astar = KinodynamicAstar(self.config.astar)
+        acfg = self.config.astar
+        if self.config.deterministic:
+            acfg = dataclasses.replace(acfg, time_budget_ms=math.inf)
+        self.astar = KinodynamicAstar(acfg)
         self.frs = ReachableSet(self.config.frs_config(), self.vehicle)
         self._hover_cache: dict = {}
         self._warm_up()
@@ -157,6 +195,13 @@ class Planner:
         estimate (None = no disturbance). Never raises on bad input: returns a failed result.
         """
         t_start = time.perf_counter()
+        try:
+            return self._plan(start, goal, t0, esdf, obstacles, disturbance, yaw, t_start)
+        except Exception as e:  # noqa: BLE001 - plan never raises; the node keeps its current trajectory
+            return PlanResult(None, "planner_error", False, message=f"{type(e).__name__}: {e}",
+                              total_ms=1e3 * (time.perf_counter() - t_start))
+
+    def _plan(self, start, goal, t0, esdf, obstacles, disturbance, yaw, t_start) -> PlanResult:
         cfg = self.config
         try:
             head, yaw_val = self._parse_start(start, yaw)
@@ -167,32 +212,78 @@ class Planner:
                 raise ValueError("t0 must be finite")
             if not isinstance(esdf, Esdf):
                 raise ValueError(f"esdf must be an Esdf, got {type(esdf).__name__}")
-            dist = self._parse_disturbance(disturbance)
+            dist, clipped = self._plausible_disturbance(self._parse_disturbance(disturbance))
             obs = self._obstacle_arrays(obstacles, float(t0))
         except (ValueError, TypeError) as e:
             return PlanResult(None, "invalid_input", False, message=str(e),
                               total_ms=1e3 * (time.perf_counter() - t_start))
+        note = (f"disturbance estimate clipped to the plausibility limits ({cfg.max_disturbance_force} N force, "
+                f"{cfg.max_disturbance_bound} N bound); ") if clipped else ""
         # ---- front end
         t = time.perf_counter()
         frs_ms = 0.0
         r_ego = self.vehicle.radius
-        clearance = r_ego + cfg.d_s
+        c_base = r_ego + cfg.d_s
+        c_frs = c_base
         if cfg.frs and np.any(dist.bound > 0):
             tf = time.perf_counter()
-            clearance = self._hover_radius(dist, yaw_val) + cfg.d_s
+            c_frs = max(self._hover_radius(dist, yaw_val) + cfg.d_s, c_base)
             frs_ms += 1e3 * (time.perf_counter() - tf)
+
+        def failed(status, message, **kw):
+            return PlanResult(None, status, False, message=note + message, frs_ms=frs_ms, frs_clearance=c_frs,
+                              disturbance_clipped=clipped, total_ms=1e3 * (time.perf_counter() - t_start), **kw)
+
+        if not bool(esdf.is_inside_map(goal[None])[0]):
+            return failed("goal_outside_map", f"goal {np.round(goal, 2).tolist()} is outside the map")
+        d_goal = float(esdf.distance(goal[None])[0])
+        if not goal_accepted(d_goal, r_ego, cfg.d_s):
+            return failed("goal_in_collision", f"goal is {d_goal:.3f} m from obstacles (< r_ego + d_s = {c_base:.3f} m)")
+        c1 = min(c_frs, d_goal)
+        movers = obs if cfg.dynamic_front_end and obs[0].shape[0] else None
+        attempts = [(c1, movers)]
+        if c1 > c_base + 1e-9:
+            attempts.append((c_base, movers))
+        if movers is not None:
+            attempts.append((c_base, None))
         try:
-            ar = self.astar.search(head[0], head[1], head[2], goal, esdf, clearance)
-            if not ar.success and ar.status in ("no_path", "budget_exhausted") and clearance > r_ego + cfg.d_s + 1e-9:
-                ar = self.astar.search(head[0], head[1], head[2], goal, esdf, r_ego + cfg.d_s)
+            for c, o in attempts:
+                ar = self.astar.search(head[0], head[1], head[2], goal, esdf, c, o, c - cfg.d_s + cfg.d_c)
+                if ar.success or ar.status not in ("no_path", "budget_exhausted"):
+                    break
+                if ar.unreachable and c <= c_base + 1e-9:
+                    break  # proven at the smallest clearance; the movers do not change a static proof
         except ValueError as e:  # the front end rejects malformed input up front
-            return PlanResult(None, "invalid_input", False, message=f"front end: {e}",
-                              total_ms=1e3 * (time.perf_counter() - t_start))
+            return failed("invalid_input", f"front end: {e}")
         astar_ms = 1e3 * (time.perf_counter() - t)
         if not ar.success or ar.positions.shape[0] < 1:
-            return PlanResult(None, ar.status, False, message=f"front end: {ar.message}", astar_ms=astar_ms,
-                              frs_ms=frs_ms, total_ms=1e3 * (time.perf_counter() - t_start))
-        res = self.optimize_path(head, ar.positions, ar.times, float(t0), esdf, obs, dist, yaw_val)
+            return failed(ar.status, f"front end: {ar.message}", astar_ms=astar_ms,
+                          unreachable=bool(ar.unreachable and ar.status == "no_path"))
+        cap = math.inf
+        why = ""
+        if c < c_frs - 1e-9:
+            cap = self._fitting_clearance(ar.positions, esdf, c_base, c_frs)
+            why = (f"the goal is {d_goal:.2f} m from obstacles" if c1 < c_frs - 1e-9 and c >= c1 - 1e-9
+                   else "no path with it")
+        res = self.optimize_path(head, ar.positions, ar.times, float(t0), esdf, obs, dist, yaw_val,
+                                 radius_cap=cap - cfg.d_s)
+        if (not res.success and res.status == "clearance_violated" and cfg.frs and not math.isfinite(cap)
+                and res.frs_radii is not None):
+            # the radius at speed does not fit where the seed passes: degrade to what the seed has
+            c_top = float(np.max(res.frs_radii)) + cfg.d_s
+            cap = self._fitting_clearance(ar.positions, esdf, c_base, c_top)
+            if cap < c_top - 1e-9:
+                why = "the optimised trajectory's FRS clearance does not fit along the path"
+                res = self.optimize_path(head, ar.positions, ar.times, float(t0), esdf, obs, dist, yaw_val,
+                                         radius_cap=cap - cfg.d_s)
+        if math.isfinite(cap):
+            res.degraded = True
+            res.clearance_cap = cap
+            note += (f"FRS clearance {c_frs:.2f} m does not fit ({why}): degraded to the largest clearance that fits, "
+                     f"{cap:.2f} m; ")
+        res.message = note + res.message
+        res.frs_clearance = c_frs
+        res.disturbance_clipped = clipped
         res.reached_goal = bool(ar.reached_goal)
         res.astar_positions = ar.positions
         res.astar_ms = astar_ms
@@ -202,12 +293,18 @@ class Planner:
                            check_ms=res.check_ms, total_ms=res.total_ms)
         return res
 
+    @staticmethod
+    def _fitting_clearance(path, esdf, c_lo: float, c_hi: float) -> float:
+        """Largest clearance [m] that fits along a front-end path: its smallest ESDF distance, in [c_lo, c_hi]."""
+        return float(np.clip(np.min(esdf.distance(np.asarray(path, float).reshape(-1, 3))), c_lo, c_hi))
+
     def optimize_path(self, head, path, path_times, t0: float, esdf: Esdf | None, obstacles=(),
-                      disturbance: Disturbance | None = None, yaw: float = 0.0) -> PlanResult:
+                      disturbance: Disturbance | None = None, yaw: float = 0.0, radius_cap: float = math.inf) -> PlanResult:
         """The back end alone: seed from a path (N, 3) [m] with times (N,) [s from the start].
 
         head (3, 3) start p, v, a; obstacles: list of ``Obstacle`` or the packed arrays of
-        :meth:`_obstacle_arrays`; the trajectory ends at rest at ``path[-1]``.
+        :meth:`_obstacle_arrays`; the trajectory ends at rest at ``path[-1]``. radius_cap [m]:
+        the FRS radii are capped at this (never below ``r_ego``; a degraded plan).
         """
         t_start = time.perf_counter()
         cfg = self.config
@@ -230,7 +327,8 @@ class Planner:
             tk = t0 + cfg.delta * np.arange(K)
             if cfg.frs:
                 (v, a, j), _ = traj.sample(tk, orders=(1, 2, 3), yaw_orders=())
-                dq = self.frs.radii(v, a, j, np.full(K, yaw), disturbance)
+                dq = np.minimum(self.frs.radii(v, a, j, np.full(K, yaw), disturbance),
+                                max(radius_cap, self.vehicle.radius))
             else:
                 dq = np.full(K, self.vehicle.radius)
             timing["frs"] += time.perf_counter() - tf
@@ -240,7 +338,7 @@ class Planner:
         totals = dict(iterations=0, evaluations=0, rounds=0)
 
         def budget_left():  # the budget covers the L-BFGS rounds only (not the FRS or the check)
-            return cfg.time_budget - timing["optimize"]
+            return math.inf if cfg.deterministic else cfg.time_budget - timing["optimize"]
 
         def solve(x0, dq, w):
             to = time.perf_counter()
@@ -255,7 +353,7 @@ class Planner:
             obj = Objective(pb)
             prm = lbfgs.LbfgsParams(mem_size=cfg.mem_size, g_epsilon=cfg.g_epsilon, past=cfg.past,
                                     delta=cfg.rel_decrease, max_iterations=cfg.max_iterations,
-                                    time_budget=max(budget_left(), 1e-4))
+                                    time_budget=math.inf if cfg.deterministic else max(budget_left(), 1e-4))
             r = lbfgs.minimize(obj, x0, prm)
             totals["iterations"] += r.iterations
             totals["evaluations"] += r.evaluations
@@ -342,6 +440,15 @@ class Planner:
         if not np.all(np.isfinite(head)) or not math.isfinite(y):
             raise ValueError("start state is not finite")
         return head.copy(), y
+
+    def _plausible_disturbance(self, d: Disturbance) -> tuple[Disturbance, bool]:
+        """The estimate clipped to the plausibility limits (module docstring); (estimate, clipped)."""
+        cfg = self.config
+        f = np.clip(d.force, -cfg.max_disturbance_force, cfg.max_disturbance_force)
+        b = np.clip(d.bound, 0.0, cfg.max_disturbance_bound)
+        if np.array_equal(f, d.force) and np.array_equal(b, d.bound):
+            return d, False
+        return dataclasses.replace(d, force=f, bound=b), True
 
     @staticmethod
     def _parse_disturbance(d):

@@ -23,9 +23,22 @@ current trajectory it starts from the measured state (acceleration zero).
 Failure handling: a failed plan keeps the current trajectory while its collision check still
 passes; otherwise the vehicle switches to a braking trajectory (stop within ``a_brake``) and
 keeps trying. ``max_failures`` consecutive failures end in ``EMERGENCY_STOP`` with the reason.
+A plan that fails with ``no_path`` and ``unreachable`` (the front end proved the goal cut off)
+ends in ``EMERGENCY_STOP`` at once, with ``stop_code = "no_path"`` (``"max_failures"`` for the
+other way in); retries go on at the emergency cadence (the map may change) and a new goal
+leaves the state.
+
+Braking near moving obstacles (:func:`evasive_stop`): the stop point is not simply straight
+ahead. If a moving obstacle's prediction comes close to it, stop points shifted sideways
+(perpendicular to the obstacle's velocity, both sides, 1-3 m) are tried, and the one whose
+stopping trajectory keeps the largest margin to the movers and the map wins (the straight
+stop on ties). While braking or stopped, a failed collision check against a mover issues a
+new evasive stop from the current reference, so the vehicle steps out of a mover's sweep
+instead of waiting in it.
 
 Goals: a goal outside the map is rejected with a reason; a goal inside an obstacle (closer
-than the vehicle radius plus ``d_s``) is **moved to the nearest free point** within
+than the vehicle radius plus ``d_s``, the rule :func:`goal_accepted` the planner applies
+too) is **moved to the nearest free point** within
 ``goal_search_radius`` (searched on the ESDF), else rejected — a goal given by a click in
 RViz on an obstacle is usually meant "as close as safely possible". Both are reported in
 the status message. No planning loop runs on a rejected goal.
@@ -46,6 +59,11 @@ from seal_msgs_py.params import param
 from seal_msgs_py.types import Disturbance, Obstacle, State, Trajectory
 
 
+def goal_accepted(d_goal: float, r_ego: float, d_s: float) -> bool:
+    """The goal rule shared by the replanner and the planner: ESDF distance ``>= r_ego + d_s`` [m]."""
+    return bool(d_goal >= r_ego + d_s)
+
+
 class Mode(enum.StrEnum):
     WAIT_GOAL = "wait_goal"
     PLAN = "plan"
@@ -59,18 +77,18 @@ class Mode(enum.StrEnum):
 class ReplanConfig:
     """Replanning parameters."""
 
-    period: float = param(1.0, unit="s", gt=0.0, doc="periodic replan interval")
+    period: float = param(1.0, unit="s", gt=0.0, hi=60.0, doc="periodic replan interval")
     latency: float = param(0.05, unit="s", lo=0.0, hi=1.0, doc="a new trajectory starts this much after the plan request")
-    check_horizon: float = param(3.0, unit="s", gt=0.0, doc="collision check looks this far ahead")
-    check_dt: float = param(0.05, unit="s", gt=0.0, doc="collision check sample period")
-    trigger_static: float = param(0.0, unit="m", doc="static clearance beyond the FRS radius that triggers a replan")
-    trigger_dynamic: float = param(0.1, unit="m", doc="dynamic clearance beyond the FRS radius that triggers a replan")
-    short_horizon: float = param(1.0, unit="s", lo=0.0, doc="replan when less remains and the end is not the goal")
-    goal_tolerance: float = param(0.3, unit="m", gt=0.0, doc="a trajectory ending this close to the goal reaches it")
-    reached_tolerance: float = param(0.5, unit="m", gt=0.0, doc="vehicle this close to the goal at the end: goal reached")
-    max_failures: int = param(8, gt=0, doc="consecutive failed plans before the emergency stop")
-    a_brake: float = param(4.0, unit="m/s^2", gt=0.0, doc="deceleration of the braking fallback")
-    goal_search_radius: float = param(2.0, unit="m", lo=0.0, doc="how far a goal in an obstacle may be moved")
+    check_horizon: float = param(3.0, unit="s", gt=0.0, hi=60.0, doc="collision check looks this far ahead")
+    check_dt: float = param(0.05, unit="s", gt=0.0, hi=1.0, doc="collision check sample period")
+    trigger_static: float = param(0.0, unit="m", lo=-10.0, hi=10.0, doc="static clearance beyond the FRS radius that triggers a replan")
+    trigger_dynamic: float = param(0.1, unit="m", lo=-10.0, hi=10.0, doc="dynamic clearance beyond the FRS radius that triggers a replan")
+    short_horizon: float = param(1.0, unit="s", lo=0.0, hi=60.0, doc="replan when less remains and the end is not the goal")
+    goal_tolerance: float = param(0.3, unit="m", gt=0.0, hi=10.0, doc="a trajectory ending this close to the goal reaches it")
+    reached_tolerance: float = param(0.5, unit="m", gt=0.0, hi=10.0, doc="vehicle this close to the goal at the end: goal reached")
+    max_failures: int = param(8, gt=0, hi=1000, doc="consecutive failed plans before the emergency stop")
+    a_brake: float = param(4.0, unit="m/s^2", gt=0.0, hi=50.0, doc="deceleration of the braking fallback")
+    goal_search_radius: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="how far a goal in an obstacle may be moved")
     switch_gain: float = param(0.95, unit="", gt=0.0, hi=1.0,
                                doc="a periodic replan replaces a valid trajectory only if its remaining time is below this fraction")
 
@@ -85,17 +103,21 @@ class CheckResult:
     kind: str = ""
 
 
-def braking_trajectory(p0, v0, a0, t0: float, a_brake: float, hold: float = 1.0) -> Trajectory:
+def braking_trajectory(p0, v0, a0, t0: float, a_brake: float, hold: float = 1.0, target=None) -> Trajectory:
     """Quintic from (p0, v0, a0) to rest whose peak acceleration is within ``a_brake`` [m/s^2].
 
-    The stop point is ``p0 + v0 T / 2`` (constant-deceleration distance) and the duration T
-    is grown until the sampled peak acceleration is within the limit.
+    The stop point is ``p0 + v0 T / 2`` (constant-deceleration distance), or ``target`` + the
+    same run-out when given (a sideways stop), and the duration T is grown until the sampled
+    peak acceleration is within the limit.
     """
     p0, v0, a0 = (np.asarray(x, float) for x in (p0, v0, a0))
     speed = float(np.linalg.norm(v0))
     T = max(1.5 * speed / a_brake, 0.3)
+    if target is not None:
+        target = np.asarray(target, float)
+        T = max(T, 2.0 * np.sqrt(float(np.linalg.norm(target - p0 - v0 * T / 2.0)) / a_brake) * 1.5)
     for _ in range(40):
-        p1 = p0 + v0 * T / 2.0
+        p1 = p0 + v0 * T / 2.0 if target is None else target
         tr = Trajectory.from_hermite([t0, t0 + T, t0 + T + hold], [p0, p1, p1], [v0, np.zeros(3), np.zeros(3)],
                                      [a0, np.zeros(3), np.zeros(3)])
         ts = np.linspace(t0, t0 + T, 60)
@@ -103,6 +125,61 @@ def braking_trajectory(p0, v0, a0, t0: float, a_brake: float, hold: float = 1.0)
             return tr
         T *= 1.15
     return tr
+
+
+def _stop_margin(traj: Trajectory, t0: float, horizon: float, esdf, obstacles, need_static: float,
+                 need_dynamic: float) -> float:
+    """Smallest margin [m] of a stopping trajectory over ``[t0, t0 + horizon]``: ESDF distance minus
+    ``need_static`` and moving-obstacle surface distance minus ``need_dynamic`` (the held end point
+    counts after the trajectory ends)."""
+    ts = np.arange(t0, t0 + horizon + 1e-9, 0.05)
+    P = traj.position(np.minimum(ts, traj.t_end))
+    m = float(np.min(esdf.distance(P))) - need_static if esdf is not None else np.inf
+    for o in obstacles:
+        C = o.predict(ts)
+        dz = np.maximum(np.abs(P[:, 2] - C[:, 2]) - o.height / 2.0, 0.0)
+        dxy = np.maximum(np.linalg.norm(P[:, :2] - C[:, :2], axis=1) - o.radius, 0.0)
+        m = min(m, float(np.min(np.hypot(dxy, dz))) - need_dynamic)
+    return m
+
+
+def evasive_stop(p0, v0, a0, t0: float, a_brake: float, esdf, obstacles: list[Obstacle], need_static: float,
+                 need_dynamic: float, horizon: float = 4.0) -> Trajectory:
+    """A stopping trajectory that steps away from predicted moving obstacles (module docstring).
+
+    Candidates: the straight stop of :func:`braking_trajectory` and, when a mover comes within
+    ``need_dynamic`` [m] of it within ``horizon`` [s], stops shifted by 1, 2 and 3 m to either side
+    of each such mover's velocity (horizontal). Each candidate reaches rest within ``a_brake``;
+    the one with the largest :func:`_stop_margin` wins (the straight stop unless another is better).
+    """
+    p0, v0, a0 = (np.asarray(x, float) for x in (p0, v0, a0))
+    best = braking_trajectory(p0, v0, a0, t0, a_brake)
+    if not obstacles:
+        return best
+    best_m = _stop_margin(best, t0, horizon, esdf, obstacles, need_static, need_dynamic)
+    if best_m >= 0.0:
+        return best
+    stop = best.position(best.t_end)
+    for o in obstacles:
+        vo = np.array([o.velocity[0], o.velocity[1], 0.0])
+        sp = float(np.linalg.norm(vo))
+        # sideways to the mover's motion; a standing obstacle: away from it
+        side = np.array([-vo[1], vo[0], 0.0]) / sp if sp > 1e-6 else np.r_[stop[:2] - o.position[:2], 0.0]
+        n = float(np.linalg.norm(side))
+        if n < 1e-9:
+            side = np.array([0.0, 1.0, 0.0])
+        else:
+            side = side / n
+        for sign in (1.0, -1.0):
+            for dist in (1.0, 2.0, 3.0):
+                target = stop + sign * dist * side
+                if esdf is not None and not bool(esdf.is_inside_map(target[None])[0]):
+                    continue
+                tr = braking_trajectory(p0, v0, a0, t0, a_brake, target=target)
+                m = _stop_margin(tr, t0, horizon, esdf, obstacles, need_static, need_dynamic)
+                if m > best_m + 1e-6:
+                    best, best_m = tr, m
+    return best
 
 
 def collision_check(traj: Trajectory, radii: np.ndarray | None, delta: float, t_from: float, horizon: float, dt: float,
@@ -166,6 +243,7 @@ class Replanner:
         self.plans_ok = 0
         self.message = "waiting for a goal"
         self.stop_reason = ""
+        self.stop_code = ""
         self.last_result = None
         self.last_check: CheckResult | None = None
         self._new_goal = False
@@ -182,6 +260,7 @@ class Replanner:
             return False, reason
         self.goal = g
         self.failures = 0
+        self.stop_code = ""
         self._new_goal = True
         self.mode = Mode.PLAN
         return True, reason
@@ -193,7 +272,7 @@ class Replanner:
         if not bool(esdf.is_inside_map(g[None])[0]):
             return False, f"goal {np.round(g, 2).tolist()} rejected: outside the map", None
         need = self.r_ego + self.d_s
-        if float(esdf.distance(g[None])[0]) >= need:
+        if goal_accepted(float(esdf.distance(g[None])[0]), self.r_ego, self.d_s):
             return True, f"goal {np.round(g, 2).tolist()} accepted", g
         moved = self._nearest_free(g, esdf, need)
         if moved is None:
@@ -291,24 +370,30 @@ class Replanner:
             self.message = f"planned ({why})"
             return self.trajectory
         self.failures += 1
+        # a mover threatens the stop (or the current trajectory): step aside again instead of waiting
+        dodge = not chk.ok and chk.kind.startswith("obstacle")
         if self.mode == Mode.EMERGENCY_STOP:
             self.message = f"{self.stop_reason}; retry {self.failures} failed: {res.status}"
-            return None
+            return self._brake(t0, start, esdf, obstacles) if dodge else None
         self.message = f"plan failed ({why}): {res.status} {res.message}".strip()
-        if self.failures >= self.cfg.max_failures:
+        unreachable = res.status == "no_path" and bool(getattr(res, "unreachable", False))
+        if self.failures >= self.cfg.max_failures or unreachable:
             self.mode = Mode.EMERGENCY_STOP
-            self.stop_reason = f"emergency stop after {self.failures} failed plans: {res.status} {res.message}".strip()
+            self.stop_code = "no_path" if unreachable else "max_failures"
+            self.stop_reason = (f"no_path: {res.message}" if unreachable else
+                                f"emergency stop after {self.failures} failed plans: {res.status} {res.message}".strip())
             self.message = self.stop_reason
-            return self._brake(t0, start) if not self.braking else None
+            return self._brake(t0, start, esdf, obstacles) if not self.braking or dodge else None
         if self.trajectory is not None and chk.ok and not self.braking:
             self.mode = Mode.EXECUTE
             return None  # keep the current, still collision-free trajectory
-        if not self.braking:
-            return self._brake(t0, start)
+        if not self.braking or dodge:
+            return self._brake(t0, start, esdf, obstacles)
         return None
 
-    def _brake(self, t0, start) -> Trajectory:
-        self.trajectory = braking_trajectory(start[0], start[1], start[2], t0, self.cfg.a_brake)
+    def _brake(self, t0, start, esdf=None, obstacles=()) -> Trajectory:
+        self.trajectory = evasive_stop(start[0], start[1], start[2], t0, self.cfg.a_brake, esdf, list(obstacles or ()),
+                                       self.r_ego + self.d_s, self.r_ego + self.cfg.trigger_dynamic + 0.2)
         self.radii = None
         self.braking = True
         if self.mode != Mode.EMERGENCY_STOP:
@@ -318,6 +403,7 @@ class Replanner:
     def status(self) -> dict:
         """JSON-able state for ``/seal/planner/state``."""
         return {"mode": self.mode.value, "message": self.message, "goal": None if self.goal is None else self.goal.tolist(),
+                "stop_code": self.stop_code,
                 "replans": self.replans, "failures": self.failures, "braking": self.braking,
                 "check_margin": None if self.last_check is None or not np.isfinite(self.last_check.margin)
                 else round(self.last_check.margin, 3)}
