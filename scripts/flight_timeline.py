@@ -61,7 +61,7 @@ def _replan_colour(why: str) -> str:
     return "tab:blue"
 
 
-def _markers(axes, rec, top_ax):
+def _markers(axes, rec, top_ax, t_max: float = np.inf):
     """Plans and events as vertical lines on every panel; event names above the top panel."""
     for pl in rec.plans:
         for ax in axes:
@@ -71,7 +71,8 @@ def _markers(axes, rec, top_ax):
         for ax in axes:
             ax.axvline(ev["t"], color=c, lw=1.6, ls="-" if ev["type"] == "collision" else "--", zorder=1)
         top_ax.annotate(f"{ev['type'].replace('_', ' ')} {ev['t']:.1f} s", xy=(ev["t"], 1.0), xycoords=("data", "axes fraction"),
-                        xytext=(0, 2), textcoords="offset points", ha="center", va="bottom", fontsize=8, color=c)
+                        xytext=(0, 2), textcoords="offset points", ha="right" if ev["t"] > 0.9 * t_max else "center",
+                        va="bottom", fontsize=8, color=c)
 
 
 def _marker_legend(ax, rec):
@@ -89,6 +90,13 @@ def _marker_legend(ax, rec):
         return None
     return ax.legend(list(seen.values()), list(seen), loc="lower left", bbox_to_anchor=(1.005, 0.0), fontsize=7,
                      framealpha=0.9, title="vertical lines (all panels)", title_fontsize=7)
+
+
+def _label(ax, ylabel: str, **legend) -> bool:
+    """The panel's y label and its legend outside on the right; True (the panel has data)."""
+    ax.set_ylabel(ylabel)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, framealpha=0.9, **legend)
+    return True
 
 
 def _panel_clearance(ax, rec, log):
@@ -123,9 +131,7 @@ def _panel_clearance(ax, rec, log):
     vals = np.concatenate([v[np.isfinite(v)] for v in (rec.clear_static, rec.clear_moving) if len(v)])
     hi = max(2.5, 2.0 * max(top or [0.0]))
     ax.set_ylim(min(-0.1, float(np.min(vals)) - 0.1 if vals.size else 0.0), min(hi, float(np.max(vals)) + 0.2 if vals.size else hi))
-    ax.set_ylabel("clearance [m]")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, framealpha=0.9)
-    return True
+    return _label(ax, "clearance [m]")
 
 
 def _panel_tracking(ax, rec, log):
@@ -150,9 +156,7 @@ def _panel_tracking(ax, rec, log):
         ax.annotate(f"FRS radius: {why}", xy=(0.99, 0.95), xycoords="axes fraction", ha="right", va="top", fontsize=7, color="0.4")
         log(f"timeline panel 'tracking': {why}")
         ax.set_ylim(0, float(np.nanmax(rec.err)) * 1.25 + 1e-3)
-    ax.set_ylabel("error [m]")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, framealpha=0.9)
-    return True
+    return _label(ax, "error [m]")
 
 
 def _panel_force(ax, rec, i, log):
@@ -181,9 +185,7 @@ def _panel_force(ax, rec, i, log):
         if inside.size:
             ax.annotate(f"|F - F_hat| <= b_bar: {100.0 * np.mean(inside):.1f} %", xy=(0.99, 0.92), xycoords="axes fraction",
                         ha="right", va="top", fontsize=7.5)
-    ax.set_ylabel(f"F{AXES[i]} [N]")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, framealpha=0.9)
-    return True
+    return _label(ax, f"F{AXES[i]} [N]")
 
 
 def _panel_speed(ax, rec, log):
@@ -193,9 +195,7 @@ def _panel_speed(ax, rec, log):
     if "v_max" in rec.limits:
         ax.axhline(rec.limits["v_max"], color="red", lw=0.9, ls="--", label="v_max (planner)")
     ax.set_ylim(0, max(float(np.nanmax(rec.speed)), rec.limits.get("v_max", 0.0)) * 1.15 + 0.05)
-    ax.set_ylabel("speed [m/s]")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, framealpha=0.9)
-    return True
+    return _label(ax, "speed [m/s]")
 
 
 def _panel_thrust(ax, rec, log):
@@ -208,9 +208,7 @@ def _panel_thrust(ax, rec, log):
             ax.axhline(v, color="red", lw=0.9, ls="--", label="thrust limits" if v == lo else None)
     if lo is not None and hi is not None:
         ax.set_ylim(lo - 0.06 * (hi - lo), hi + 0.06 * (hi - lo))
-    ax.set_ylabel("thrust [N]")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, framealpha=0.9)
-    return True
+    return _label(ax, "thrust [N]")
 
 
 def _panel_rates(ax, rec, log):
@@ -222,10 +220,26 @@ def _panel_rates(ax, rec, log):
         if lim is not None:
             for s in (1, -1):
                 ax.axhline(s * lim[i], color=AXIS_COLOURS[i], lw=0.8, ls="--", alpha=0.8)
-    ax.set_ylabel("rates [rad/s]")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=7, framealpha=0.9, title="commanded (dashed: limits)",
-              title_fontsize=7)
-    return True
+    return _label(ax, "rates [rad/s]", title="commanded (dashed: limits)", title_fontsize=7)
+
+
+def headline(rec) -> str:
+    """One line of the figure's numbers: smallest clearances, tracking error, share inside the FRS radius."""
+    def fin(a):
+        a = np.asarray(a, float)
+        return a[np.isfinite(a)]
+
+    parts = []
+    for name, a in (("static", rec.clear_static), ("moving", rec.clear_moving)):
+        if fin(a).size:
+            parts.append(f"min clearance {name} {fin(a).min():.2f} m")
+    if fin(rec.err).size:
+        parts.append(f"tracking error avg {fin(rec.err).mean():.3f} / max {fin(rec.err).max():.3f} m")
+    ok = np.isfinite(rec.err_radius) & np.isfinite(rec.err) if len(rec.err_radius) == len(rec.err) else np.zeros(0, bool)
+    if np.any(ok):
+        parts.append(f"inside the FRS radius {100.0 * np.mean(rec.err[ok] <= rec.err_radius[ok]):.0f} % of ticks")
+    parts.append(f"{len(rec.plans)} plans")
+    return ";  ".join(parts)
 
 
 def plot_timeline(path, rec, log=_log_stderr, dpi: int = 90) -> dict[str, bool]:
@@ -246,18 +260,19 @@ def plot_timeline(path, rec, log=_log_stderr, dpi: int = 90) -> dict[str, bool]:
     has["speed"] = _panel_speed(axes[5], rec, log)
     has["thrust"] = _panel_thrust(axes[6], rec, log)
     has["rates"] = _panel_rates(axes[7], rec, log)
-    _markers(axes, rec, axes[0])
+    t_all = [a for a in (rec.t, rec.t_cmd, rec.t_dist) if len(a)]
+    t_max = max(float(np.max(a)) for a in t_all) if t_all else np.inf
+    _markers(axes, rec, axes[0], t_max)
     first = axes[0].get_legend()
     if _marker_legend(axes[0], rec) is not None and first is not None:
         axes[0].add_artist(first)  # keep the clearance legend above the markers' legend
-    t_all = [a for a in (rec.t, rec.t_cmd, rec.t_dist) if len(a)]
     if t_all:
-        axes[-1].set_xlim(min(0.0, min(float(np.min(a)) for a in t_all)), max(float(np.max(a)) for a in t_all))
+        axes[-1].set_xlim(min(0.0, min(float(np.min(a)) for a in t_all)), t_max)
     for ax in axes:
         ax.grid(True, lw=0.3, alpha=0.5)
         ax.tick_params(labelsize=8)
     axes[-1].set_xlabel("time since the first goal [s]")
-    fig.suptitle(f"{rec.title}  [{rec.source}]" if rec.title else rec.source, fontsize=11)
+    fig.suptitle((f"{rec.title}  [{rec.source}]" if rec.title else rec.source) + "\n" + headline(rec), fontsize=10)
     fig.align_ylabels(axes)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
@@ -327,10 +342,11 @@ def headless_figures(result: dict, plot_path, title: str = "", log=_log_stderr) 
     return write_figures(rec, result.get("scenario"), plot_path, timeline_path_for(plot_path), log=log)
 
 
-def redraw_run(run_dir, log=_log_stderr) -> dict:
+def redraw_run(run_dir, timeline_out=None, dpi: int = 90, log=_log_stderr) -> dict:
     """Re-draw ``flight.png`` and ``timeline.png`` of a past launcher run from its folder alone
     (``flight.mcap`` + ``summary.json``): the flight window starts at the first goal on
-    ``/goal_pose`` and lasts the summary's ``window_s``."""
+    ``/goal_pose`` and lasts the summary's ``window_s``. With ``timeline_out`` only the timeline
+    is drawn, to that file, at ``dpi`` (e.g. a small copy for a document)."""
     import json
 
     import flight_record
@@ -349,9 +365,12 @@ def redraw_run(run_dir, log=_log_stderr) -> dict:
     t0 = mon.goal_times[0] if mon.goal_times else None
     t_end = t0 + summary["window_s"] if t0 is not None and summary.get("window_s") else None
     bridge = "bridge" in summary.get("nodes", {})
-    ok = "SUCCESS" if summary.get("success") else "FAILED"
-    return run_figures(run_dir, sc, mon, t0, t_end, bridge=bridge, title=f"{Path(meta['scenario']).stem}: {ok} "
-                       f"({summary.get('reason', '?')})", log=log)
+    title = f"{Path(meta['scenario']).stem}: {'SUCCESS' if summary.get('success') else 'FAILED'} ({summary.get('reason', '?')})"
+    if timeline_out is not None:
+        rec = flight_record.from_graph(sc, mon, t0, log_path, bridge=bridge, title=title, t_end=t_end)
+        has = plot_timeline(timeline_out, rec, log=log, dpi=dpi)
+        return {"timeline": str(timeline_out), "panels_without_data": [k for k, v in has.items() if not v]}
+    return run_figures(run_dir, sc, mon, t0, t_end, bridge=bridge, title=title, log=log)
 
 
 if __name__ == "__main__":
@@ -361,4 +380,7 @@ if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     ap = argparse.ArgumentParser(description="Re-draw flight.png and timeline.png of a launcher run folder.")
     ap.add_argument("run_dir")
-    print(json.dumps(redraw_run(ap.parse_args().run_dir)))
+    ap.add_argument("--timeline-out", default=None, help="draw only the timeline, to this file")
+    ap.add_argument("--dpi", type=int, default=90, help="resolution of --timeline-out")
+    a = ap.parse_args()
+    print(json.dumps(redraw_run(a.run_dir, a.timeline_out, a.dpi)))
