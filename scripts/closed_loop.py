@@ -22,7 +22,12 @@ Metrics (returned dict): ``success`` (last goal reached, no collision), ``collis
 ``reached_goal``, ``time_s`` (simulated), ``min_clearance_m`` (exact, from the simulator),
 ``tracking_err_avg_m``/``max`` (true position vs the reference in force, per control tick),
 ``frs_coverage`` (fraction of ticks with an FRS radius at which the true tracking error is
-within ``d_q - r_ego``, the error part of the radius the planner used), ``replans``.
+within ``d_q - r_ego``, the error part of the radius the planner used), ``replans``,
+``reason`` (why the episode ended: ``goal_reached``, ``collision``, ``no_path``, ``time_limit``, ...).
+
+Budgets: the planner runs with ``deterministic: true`` (A* expansions and L-BFGS iterations,
+no wall-clock budgets), so a run gives the same result on any machine. An unreachable goal
+(the planner's ``no_path`` proof) ends the episode at once with ``reason = "no_path"``.
 """
 from __future__ import annotations
 
@@ -35,6 +40,20 @@ CONTROL_DT = 0.01
 #: NaN without); v [m/s] true velocity (world); thrust [N], rates [rad/s, FLU] the command; F_hat, bound [N] the
 #: observer's estimate and b_bar (NaN before it is initialised); F_true [N] the simulator's disturbance force.
 TRACE_KEYS = ("t", "p", "p_ref", "radius", "v", "thrust", "rates", "F_hat", "bound", "F_true")
+
+
+def _end_reason(events, rp, reached: bool) -> str:
+    """Why the episode ended: "goal_reached", "collision", "no_path", "out_of_bounds", "time_limit"
+    (with the planner's emergency-stop reason appended when it was in that state)."""
+    kinds = [e["type"] for e in events]
+    if "collision" in kinds:
+        return "collision"
+    if reached:
+        return "goal_reached"
+    if rp.stop_code == "no_path":
+        return "no_path"
+    end = next((k for k in ("out_of_bounds", "time_limit") if k in kinds), "stopped")
+    return f"{end} ({rp.stop_reason})" if rp.stop_reason else end
 
 
 def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | None = None, overrides: dict | None = None,
@@ -58,8 +77,8 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     sim = Simulator(sc, seed=seed)
     vehicle = sc.plant_params.vehicle  # the scenario's vehicle file (nominal parameters of the flight stack)
     pcfg = load_planner_config()
-    if planner == "baseline":
-        pcfg = config_from_dict(type(pcfg), {**to_dict(pcfg), "frs": False})
+    # lockstep: budgets count A* expansions and L-BFGS iterations, never wall time (same result on any machine)
+    pcfg = config_from_dict(type(pcfg), {**to_dict(pcfg), "deterministic": True, **({"frs": False} if planner == "baseline" else {})})
     plan = Planner(pcfg, vehicle)
     lo, hi = sc.bounds
     res = pcfg.map_resolution
@@ -93,6 +112,8 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
             t_p = time.perf_counter()
             new = rp.update(t, s, esdf, sim.moving_obstacles(t), dist)
             plan_ms.append((time.perf_counter() - t_p) * 1e3)
+            if rp.mode == Mode.EMERGENCY_STOP and rp.stop_code == "no_path":
+                break  # the goal is proven unreachable: the episode ends (reason "no_path")
             if new is not None:
                 pending = new
                 trajectories.append(new)
@@ -148,6 +169,7 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
         "plan_ms_p99": float(np.percentile(plan_ms, 99)) if plan_ms else None,
         "planner_mode": rp.mode.value,
         "planner_message": rp.message,
+        "reason": _end_reason(ev, rp, summary["goals_reached"] >= len(goals)),
         "events": ev,
         "wall_s": time.time() - wall0,
     }

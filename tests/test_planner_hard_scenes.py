@@ -4,6 +4,7 @@ steps aside), goal near a wall in wind (shared goal rule, degraded clearance), a
 deterministic budgets, the FRS clearance that does not fit (degrade, reported), and a plan that
 never raises on an absurd disturbance estimate."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from seal_planner.core.optimizer import Planner
 from seal_planner.core.replan import Mode, Replanner, evasive_stop
 from seal_sim.core import obstacles as so
 
+SUITE = Path(__file__).resolve().parents[1] / "seal_sim" / "config" / "scenarios" / "suite"
 VEHICLE = load_vehicle()
 R_EGO = VEHICLE.radius
 LO, HI = np.array([0.0, -6.0, 0.0]), np.array([24.0, 6.0, 4.0])
@@ -193,7 +195,7 @@ def test_unreachable_goal_is_proved_at_once_and_stops_the_replanner(planner):
 def test_unreachable_episode_ends_with_no_path_within_2_s():
     import closed_loop
 
-    r = closed_loop.fly("seal_sim/config/scenarios/suite/unreachable.yaml", planner="seal", seed=0)
+    r = closed_loop.fly(SUITE / "unreachable.yaml", planner="seal", seed=0)
     assert r["reason"] == "no_path" and not r["success"] and not r["collision"]
     assert r["time_s"] <= 2.0
 
