@@ -342,11 +342,12 @@ def headless_figures(result: dict, plot_path, title: str = "", log=_log_stderr) 
     return write_figures(rec, result.get("scenario"), plot_path, timeline_path_for(plot_path), log=log)
 
 
-def redraw_run(run_dir, timeline_out=None, dpi: int = 90, log=_log_stderr) -> dict:
+def redraw_run(run_dir, timeline_out=None, dpi: int = 90, palette: bool = False, log=_log_stderr) -> dict:
     """Re-draw ``flight.png`` and ``timeline.png`` of a past launcher run from its folder alone
     (``flight.mcap`` + ``summary.json``): the flight window starts at the first goal on
     ``/goal_pose`` and lasts the summary's ``window_s``. With ``timeline_out`` only the timeline
-    is drawn, to that file, at ``dpi`` (e.g. a small copy for a document)."""
+    is drawn, to that file, at ``dpi`` (e.g. a small copy for a document; ``palette``: stored with
+    255 colours, about a quarter of the size)."""
     import json
 
     import flight_record
@@ -369,6 +370,12 @@ def redraw_run(run_dir, timeline_out=None, dpi: int = 90, log=_log_stderr) -> di
     if timeline_out is not None:
         rec = flight_record.from_graph(sc, mon, t0, log_path, bridge=bridge, title=title, t_end=t_end)
         has = plot_timeline(timeline_out, rec, log=log, dpi=dpi)
+        if palette:
+            from PIL import Image  # matplotlib's own image library
+
+            with Image.open(timeline_out) as im:
+                small = im.convert("RGB").quantize(colors=255, method=Image.Quantize.FASTOCTREE)
+            small.save(timeline_out, optimize=True)
         return {"timeline": str(timeline_out), "panels_without_data": [k for k, v in has.items() if not v]}
     return run_figures(run_dir, sc, mon, t0, t_end, bridge=bridge, title=title, log=log)
 
@@ -382,5 +389,6 @@ if __name__ == "__main__":
     ap.add_argument("run_dir")
     ap.add_argument("--timeline-out", default=None, help="draw only the timeline, to this file")
     ap.add_argument("--dpi", type=int, default=90, help="resolution of --timeline-out")
+    ap.add_argument("--palette", action="store_true", help="store --timeline-out with 255 colours (smaller file)")
     a = ap.parse_args()
-    print(json.dumps(redraw_run(a.run_dir, a.timeline_out, a.dpi)))
+    print(json.dumps(redraw_run(a.run_dir, a.timeline_out, a.dpi, a.palette)))
