@@ -121,7 +121,8 @@ def _closest(t, P, tracks, r_ego):
 def _in_force(t: np.ndarray, trajectories, plan_radii, limits) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
     """For sample times t (absolute, the trajectories' clock): reference position (K, 3), the FRS
     radius d_q in force (K,) (NaN without), the index of the trajectory in force (K,) (-1: none),
-    and the FRS tube segments [(P, R)] of each plan while it was in force."""
+    and the FRS tube segments [(P, R)] of each plan while it was in force (none with the FRS off:
+    the radii are then the bare vehicle radius)."""
     K = len(t)
     ref, dq, idx = np.full((K, 3), np.nan), np.full(K, np.nan), np.full(K, -1)
     if not trajectories or not K:
@@ -141,7 +142,7 @@ def _in_force(t: np.ndarray, trajectories, plan_radii, limits) -> tuple[np.ndarr
                 r[okk] = np.asarray(radii, float)[k[okk]]
                 dq[sel] = r
     tubes = []
-    for i, tr in enumerate(trajectories):
+    for i, tr in enumerate(trajectories if limits.get("frs", True) else []):
         radii = plan_radii[i] if i < len(plan_radii) else None
         if radii is None or not len(radii):
             continue
@@ -335,8 +336,9 @@ def from_graph(scenario, monitor, t0: float | None, mcap_path=None, bridge: bool
     radii = []
     for tr in trajectories:
         p = by_t0.get(round(float(tr.t0), 4))
-        radii.append(None if p is None or not p.get("frs") or p.get("frs_radii") is None else np.asarray(p["frs_radii"], float))
-    rec.plans = [{"t": float(tr.t0) - t0, "why": reasons.get(round(float(tr.t0), 4), "plan"), "frs": r is not None}
+        radii.append(None if p is None or p.get("frs_radii") is None else np.asarray(p["frs_radii"], float))
+    rec.plans = [{"t": float(tr.t0) - t0, "why": reasons.get(round(float(tr.t0), 4), "plan"),
+                  "frs": r is not None and bool(rec.limits.get("frs", True))}
                  for tr, r in zip(trajectories, radii)]
     rec.trajectories = trajectories
     for e in getattr(monitor, "events", []):

@@ -148,7 +148,8 @@ def _panel_tracking(ax, rec, log):
             ax.fill_between(rec.t, 0, 1, where=out, transform=ax.get_xaxis_transform(), color="red", alpha=0.18, lw=0,
                             label="outside the FRS radius")
         if n:
-            ax.annotate(f"inside the FRS radius: {100.0 * (1 - np.count_nonzero(out) / n):.1f} % of {n} ticks",
+            off = " (FRS off: the plan assumes no tracking error)" if rec.limits.get("frs") is False else ""
+            ax.annotate(f"inside the FRS radius: {100.0 * (1 - np.count_nonzero(out) / n):.1f} % of {n} ticks{off}",
                         xy=(0.99, 0.95), xycoords="axes fraction", ha="right", va="top", fontsize=8)
         ax.set_ylim(0, max(float(np.nanmax(rec.err)), float(np.nanmax(r))) * 1.25 + 1e-3)
     else:

@@ -177,3 +177,10 @@ def test_graph_record_reads_the_mcap_log(short_flight, tmp_path):
         flight_record.from_closed_loop(r).closest[0]["clearance"], abs=0.05)
     has = flight_timeline.plot_timeline(tmp_path / "t.png", rec, log=lambda m: None)
     assert all(has.values()), has
+
+
+def test_no_frs_tube_when_the_frs_is_off(short_flight):
+    import flight_record
+
+    rec = flight_record.from_closed_loop(dict(short_flight, limits={**short_flight["limits"], "frs": False}))
+    assert rec.tubes == [] and flight_record.from_closed_loop(short_flight).tubes
