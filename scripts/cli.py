@@ -3,12 +3,19 @@
 A program module provides ``add_arguments(parser)`` and ``run(**options) -> dict``;
 argparse only maps onto ``run``. With ``--json`` the result is printed as one JSON object
 on the last stdout line.
+
+Bad input (a ``ValueError`` from ``run``: a rejected scenario, option or file, or an
+``OSError`` on a file the user named) is one line on stderr, ``<program> <name>: error:
+<message>`` (the message names the file and field), and exit code 2, like argparse's own
+usage errors; ``SEAL_TRACEBACK=1`` shows the traceback instead.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 import json
+import os
+import sys
 
 
 def dispatch(description: str, programs: dict[str, str], argv=None) -> int:
@@ -31,7 +38,14 @@ def dispatch(description: str, programs: dict[str, str], argv=None) -> int:
     args = vars(parser.parse_args(argv))
     name = args.pop("program")
     as_json = args.pop("json")
-    result = modules[name].run(**args)
+    try:
+        result = modules[name].run(**args)
+    except (ValueError, OSError) as e:
+        if os.environ.get("SEAL_TRACEBACK"):
+            raise
+        msg = " ".join(str(e).split()) or type(e).__name__
+        print(f"{parser.prog} {name}: error: {msg}", file=sys.stderr, flush=True)
+        return 2
     if as_json:
         print(json.dumps(result))
     else:

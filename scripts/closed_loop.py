@@ -91,6 +91,8 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     active = Trajectory.hold(s.p, 0.0, yaw=float(s.euler[2]))
     pending = None
     goals = [np.asarray(g, float) for g in sc.goals]
+    if not goals:
+        raise ValueError(f"{sc.source}: field 'goals': a closed-loop flight needs at least one goal")
     goal_i = 0
     ok, why = rp.set_goal(goals[0], esdf)
     if not ok:

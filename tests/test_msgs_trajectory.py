@@ -124,8 +124,9 @@ def test_sample_kernel_matches_numpy_reference(seed):
             assert np.allclose(_polyval_derivative(tr, t[k], order), pos[order, k], rtol=1e-12, atol=1e-12 * scale)
             if tr.yaw_coeffs is not None:
                 assert np.isclose(_polyval_derivative(tr, t[k], order, yaw=True), yaw[order, k], rtol=1e-12, atol=1e-12 * scale)
-    nan_new, nan_np = tr.sample(np.nan, orders, yaw_orders), tr.sample(np.nan, orders, yaw_orders, backend="numpy")
-    assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(nan_new, nan_np))  # a NaN time as before
+    for backend in ("numba", "numpy"):  # a NaN time is an error, not NaN samples
+        with pytest.raises(ValueError, match="NaN"):
+            tr.sample(np.nan, orders, yaw_orders, backend=backend)
     # clamping: before t0 the start state, after t_end the end state
     assert np.array_equal(tr.sample(tr.t0 - 7.0)[0], tr.sample(tr.t0)[0])
     assert np.array_equal(tr.sample(tr.t_end + 7.0)[0], tr.sample(tr.t_end)[0])

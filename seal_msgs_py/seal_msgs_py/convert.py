@@ -139,7 +139,10 @@ def odometry_to_state(m: Odometry) -> State:
     vb = _from_vec3(m.twist.twist.linear)
     w = _from_vec3(m.twist.twist.angular)
     _finite("odometry", p, vb, w)
-    return State(p=p, v=frames.quat_rotate(q, vb), q=q, w=w, t=time_from_msg(m.header.stamp))
+    with np.errstate(over="ignore", invalid="ignore"):
+        v = frames.quat_rotate(q, vb)
+    _finite("odometry velocity (rotated to world)", v)  # a huge body velocity can overflow
+    return State(p=p, v=v, q=q, w=w, t=time_from_msg(m.header.stamp))
 
 
 def pose_stamped(p, t: float, yaw: float = 0.0, frame_id: str = FRAME_WORLD) -> PoseStamped:

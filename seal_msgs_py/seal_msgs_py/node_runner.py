@@ -11,8 +11,10 @@ variable ``SEAL_EXECUTOR=single`` to fall back to the stock executor (also used 
 installed rclpy has no EventsExecutor).
 
 Exit codes of :func:`run_node`: 0 after Ctrl-C / SIGINT / SIGTERM-driven shutdown, 2 for a
-configuration error (``ValueError`` while building the node: the message names the file and
-field, no traceback). Any other exception while the context is still valid propagates (a
+configuration error, printed as one line naming the file / parameter, no traceback: a
+``ValueError`` while building the node, a ROS parameter of the wrong type (rclpy's
+``ParameterException`` family) or a ``-p`` / parameter-file name the node does not declare
+(a typo would otherwise be ignored silently). Any other exception while the context is still valid propagates (a
 real bug); one raised after shutdown began (a callback publishing on a dead context) is a
 clean exit.
 """
@@ -58,6 +60,20 @@ def freeze_heap() -> None:
     gc.freeze()
 
 
+def unknown_parameters(node) -> list[str]:
+    """Names given to ``node`` as parameter overrides (``-p``, parameter files) that it did not declare.
+
+    rclpy keeps the overrides in ``Node._parameter_overrides`` (no public accessor in Jazzy);
+    with another rclpy this returns [] rather than guess. rclpy's own ``qos_overrides.*``
+    names are left to rclpy.
+    """
+    overrides = getattr(node, "_parameter_overrides", None)
+    declared = getattr(node, "_parameters", None)
+    if not isinstance(overrides, dict) or not isinstance(declared, dict):
+        return []
+    return sorted(k for k in overrides if k not in declared and not k.startswith("qos_overrides."))
+
+
 def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Callable[[object], None] | None = None,
              executor: str | None = None) -> int:
     """Create the node with ``factory()`` and spin it until shutdown; returns the exit code.
@@ -65,6 +81,7 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
     ``on_exit(node)`` runs before the node is destroyed (stop threads, close links).
     """
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
     node = None
@@ -73,10 +90,14 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
         rclpy.init(args=args)
         try:
             node = factory()
-        except ValueError as e:  # configuration errors: a clear message, no traceback
+            unknown = unknown_parameters(node)
+            if unknown:
+                raise ValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} "
+                                 f"(declared: {', '.join(sorted(node._parameters))})")
+        except (ValueError, ParameterException) as e:  # configuration errors: a clear message, no traceback
             if not rclpy.ok():
                 return 0  # Ctrl-C while starting up
-            print(f"{name}: {e}", file=sys.stderr, flush=True)
+            print(f"{name}: {' '.join(str(e).split())}", file=sys.stderr, flush=True)
             return 2
         freeze_heap()
         ex = make_executor(executor)

@@ -10,9 +10,16 @@ Every node and script describes its configuration as a ``@dataclass(kw_only=True
 
 or, with ``section=None``, a plain mapping (scenario files). Validation raises
 ``ValueError`` whose message names the file and the dotted field path, for:
-malformed YAML, a missing required field, an unknown key, a wrong type (a bool is
-never a number, a float is never an int), NaN/Inf, a value out of range, a list of
-the wrong length, a string not among the allowed choices.
+malformed YAML, a duplicate key, a missing required field, an unknown key, a wrong type
+(a bool is never a number, a float is never an int), NaN/Inf, a value out of range, a
+list of the wrong length, a string not among the allowed choices.
+
+Bounds: every numeric field states its range in :func:`param` (``lo``/``hi``/``gt``/``lt``);
+on top of that no number beyond +-:data:`MAX_MAGNITUDE` is accepted unless the field's own
+bounds reach further (huge values overflow the numerics downstream instead of failing here).
+Files: :func:`read_text_file` reads only regular files (a FIFO or ``/dev/zero`` would block
+or never end) of at most :data:`MAX_FILE_BYTES`, as UTF-8; YAML nesting deeper than
+:data:`MAX_DEPTH` is refused.
 
 Nodes call :func:`declare_node_config`: each scalar/list field becomes a ROS
 parameter (dotted names for nested dataclasses) whose default is the YAML value, so
@@ -25,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import stat
 import sys
 import typing
 from pathlib import Path
@@ -33,6 +41,9 @@ from typing import Any
 import yaml
 
 REQUIRED = dataclasses.MISSING
+MAX_MAGNITUDE = 1e6  # largest |number| a field accepts unless its own bounds allow more
+MAX_FILE_BYTES = 4 * 1024 * 1024  # largest configuration / scenario file read [bytes]
+MAX_DEPTH = 64  # deepest nesting of mappings and lists in a YAML file
 
 
 def param(default=REQUIRED, *, unit: str = "", lo=None, hi=None, gt=None, lt=None, length=None,
@@ -43,7 +54,7 @@ def param(default=REQUIRED, *, unit: str = "", lo=None, hi=None, gt=None, lt=Non
     unit: SI unit shown in docs and errors ("" for dimensionless).
     lo/hi: inclusive bounds; gt/lt: exclusive bounds (applied to every element of a list).
     length: required list length; choices: allowed values of a string.
-    allow_inf: accept +-inf (e.g. "no limit"); NaN is never accepted.
+    allow_inf: accept +-inf (e.g. "no limit"; +inf skips the upper bounds); NaN is never accepted.
     """
     meta = dict(unit=unit, lo=lo, hi=hi, gt=gt, lt=lt, length=length, choices=choices, doc=doc,
                 allow_inf=allow_inf)
@@ -71,31 +82,39 @@ class _Err:
         return ValueError(f"{self.source}: {where}: {msg}")
 
 
+def _short(val) -> str:
+    r = repr(val)
+    return r if len(r) <= 40 else f"{r[:20]}...({len(r)} characters)"
+
+
 def _check_number(val, path, meta, err, is_int: bool):
     if isinstance(val, bool) or not isinstance(val, (int, float)):
-        raise err(path, f"expected {'an integer' if is_int else 'a number'}, got {type(val).__name__} {val!r}")
-    if is_int:
-        if isinstance(val, float):
-            if not val.is_integer():
-                raise err(path, f"expected an integer, got {val!r}")
-            val = int(val)
-    else:
-        val = float(val)
-        if math.isnan(val):
-            raise err(path, "NaN is not allowed")
-        if math.isinf(val) and not meta.get("allow_inf"):
-            raise err(path, "Inf is not allowed")
+        raise err(path, f"expected {'an integer' if is_int else 'a number'}, got {type(val).__name__} {_short(val)}")
+    if isinstance(val, float) and math.isnan(val):
+        raise err(path, "NaN is not allowed")
+    if isinstance(val, float) and math.isinf(val) and not (meta.get("allow_inf") and not is_int):
+        raise err(path, "Inf is not allowed")
+    if is_int and isinstance(val, float) and not val.is_integer():
+        raise err(path, f"expected an integer, got {val!r}")
+    # the bounds are compared before any conversion: an int may be too large for a float
     unit = f" {meta.get('unit')}" if meta.get("unit") else ""
     lo, hi, gt, lt = meta.get("lo"), meta.get("hi"), meta.get("gt"), meta.get("lt")
+    if val == math.inf:  # allowed (allow_inf) +inf means "no limit": only the lower bounds apply
+        hi = lt = None
     if lo is not None and val < lo:
-        raise err(path, f"{val}{unit} is below the minimum {lo}{unit}")
+        raise err(path, f"{_short(val)}{unit} is below the minimum {lo}{unit}")
     if hi is not None and val > hi:
-        raise err(path, f"{val}{unit} is above the maximum {hi}{unit}")
+        raise err(path, f"{_short(val)}{unit} is above the maximum {hi}{unit}")
     if gt is not None and not val > gt:
-        raise err(path, f"{val}{unit} must be > {gt}{unit}")
+        raise err(path, f"{_short(val)}{unit} must be > {gt}{unit}")
     if lt is not None and not val < lt:
-        raise err(path, f"{val}{unit} must be < {lt}{unit}")
-    return val
+        raise err(path, f"{_short(val)}{unit} must be < {lt}{unit}")
+    if isinstance(val, int) or math.isfinite(val):
+        top = max([MAX_MAGNITUDE] + [abs(b) for b in (hi, lt) if b is not None and math.isfinite(b)])
+        bottom = max([MAX_MAGNITUDE] + [abs(b) for b in (lo, gt) if b is not None and math.isfinite(b)])
+        if val > top or val < -bottom:
+            raise err(path, f"{_short(val)}{unit} is beyond the largest accepted magnitude ({-bottom:g} .. {top:g}{unit})")
+    return int(val) if is_int else float(val)
 
 
 def _convert(val, tp, path: str, meta: dict, err: _Err):
@@ -174,17 +193,105 @@ def config_from_dict(cls, data: dict, source: str = "<dict>"):
     return _build(cls, data, "", err)
 
 
-def read_yaml(path) -> Any:
-    """Parse a YAML file; a missing file or malformed YAML raises ValueError naming the file."""
+def read_text_file(path, limit: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most ``limit`` bytes.
+
+    Raises ValueError naming the file if it cannot be opened, is not a regular file (a FIFO,
+    a device such as ``/dev/zero``, a directory: opened without blocking, then refused), is
+    larger than ``limit`` or is not UTF-8.
+    """
     p = Path(path)
     try:
-        text = p.read_text()
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
     except OSError as e:
         raise ValueError(f"{p}: cannot read: {e.strerror or e}") from None
     try:
-        return yaml.safe_load(text)
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError(f"{p}: not a regular file")
+        if st.st_size > limit:
+            raise ValueError(f"{p}: file is {st.st_size} bytes, larger than the limit of {limit} bytes")
+        chunks, n = [], 0
+        while n <= limit:
+            b = os.read(fd, min(1 << 16, limit + 1 - n))
+            if not b:
+                break
+            chunks.append(b)
+            n += len(b)
+    except OSError as e:
+        raise ValueError(f"{p}: cannot read: {e.strerror or e}") from None
+    finally:
+        os.close(fd)
+    if n > limit:
+        raise ValueError(f"{p}: file is larger than the limit of {limit} bytes")
+    try:
+        return b"".join(chunks).decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{p}: not UTF-8 text (byte {e.start}: {e.reason})") from None
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping (PyYAML keeps the last silently)."""
+
+
+def _construct_mapping(loader, node, deep=False):
+    seen = {}
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue  # '<<' merges are PyYAML's business (their keys may be overridden)
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            first = seen.get(key)
+        except TypeError:
+            raise yaml.constructor.ConstructorError(None, None, "a mapping key must be a scalar",
+                                                    key_node.start_mark) from None
+        if first is not None:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicate key {_short(key)} (first on line {first.line + 1})", key_node.start_mark)
+        seen[key] = key_node.start_mark
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def _depth(data) -> int:
+    """Deepest nesting of lists/mappings in ``data`` (iterative; aliases counted once per node)."""
+    best, stack, seen = 0, [(data, 1)], set()
+    while stack:
+        x, d = stack.pop()
+        if isinstance(x, (dict, list)):
+            if (id(x), d) in seen or d > MAX_DEPTH + 1:
+                continue
+            seen.add((id(x), d))
+            best = max(best, d)
+            stack.extend((v, d + 1) for v in (x.values() if isinstance(x, dict) else x))
+    return best
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """Parse YAML text (see :func:`read_yaml`); errors are ValueErrors naming ``source``."""
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.MarkedYAMLError as e:  # one line: where, then what
+        m = e.problem_mark or e.context_mark
+        where = f"line {m.line + 1}, column {m.column + 1}: " if m is not None else ""
+        what = " ".join(str(e.problem or e.context or "").split())
+        raise ValueError(f"{source}: malformed YAML: {where}{what}") from None
     except yaml.YAMLError as e:
-        raise ValueError(f"{p}: malformed YAML: {e}") from None
+        raise ValueError(f"{source}: malformed YAML: {' '.join(str(e).split())}") from None
+    except RecursionError:
+        raise ValueError(f"{source}: malformed YAML: nested deeper than {MAX_DEPTH} levels") from None
+    if _depth(data) > MAX_DEPTH:
+        raise ValueError(f"{source}: malformed YAML: nested deeper than {MAX_DEPTH} levels")
+    return data
+
+
+def read_yaml(path) -> Any:
+    """Parse a YAML file (:func:`read_text_file`, then safe YAML without duplicate keys);
+    every problem (missing, not a regular file, too large, not UTF-8, malformed, duplicate
+    key, too deeply nested) raises ValueError naming the file."""
+    return parse_yaml(read_text_file(path), str(Path(path)))
 
 
 def ros_parameters_section(data: Any, source: str, node_name: str | None = None) -> dict:
@@ -235,6 +342,9 @@ def load_config(cls, path, node_name: str | None = None, section: str | None = "
         data = ros_parameters_section(data, source, node_name)
     elif data is None:
         data = {}
+    if overrides is not None and not isinstance(overrides, dict):
+        raise ValueError(f"{source}: overrides: expected a mapping of field -> value, got "
+                         f"{type(overrides).__name__} {_short(overrides)}")
     if overrides:
         if not isinstance(data, dict):
             raise ValueError(f"{source}: top level: expected a mapping")
@@ -298,7 +408,10 @@ def declare_node_config(node, cls, path, node_name: str | None = None):
     """Declare ``cls``'s fields as ROS parameters of ``node`` (defaults from ``path``) and load them.
 
     Returns the validated config. Fields whose values cannot be ROS parameters (lists of
-    mappings, empty lists) keep the file's value. ``node`` is any object with rclpy's
+    mappings, empty lists) keep the file's value. A ``-p`` override of the wrong ROS type
+    (rclpy refuses it while declaring) is a ValueError naming the field, like every other bad
+    value; unknown parameter names are refused by :func:`seal_msgs_py.node_runner.run_node`
+    once the node has declared all of its parameters. ``node`` is any object with rclpy's
     ``declare_parameter(name, value)`` and ``get_parameter(name).value``.
     """
     name = node_name or node.get_name()
@@ -308,7 +421,14 @@ def declare_node_config(node, cls, path, node_name: str | None = None):
     for key, default in flat.items():
         if not _ros_parameterizable(default):
             continue
-        node.declare_parameter(key, default)
+        try:
+            node.declare_parameter(key, default)
+        except ValueError:
+            raise
+        except Exception as e:  # noqa: BLE001 - rclpy's InvalidParameterTypeException & co. (no rclpy import here)
+            msg = " ".join(str(e).split())
+            hint = " (a float needs a decimal point, e.g. 20.0)" if "'INTEGER" in msg and "'DOUBLE" in msg else ""
+            raise ValueError(f"{path} (+ ROS parameters): field '{key}': wrong type: {msg}{hint}") from None
         val = node.get_parameter(key).value
         if isinstance(default, float) and isinstance(val, int) and not isinstance(val, bool):
             val = float(val)

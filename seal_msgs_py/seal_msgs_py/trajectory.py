@@ -209,14 +209,20 @@ class Trajectory:
 
         ``backend="numba"`` (default) runs the compiled kernel :func:`_nb_sample` (pieces located
         once for all orders); ``backend="numpy"`` the vectorised reference (one pass per order).
-        Raises ValueError for negative or non-integer orders, t with more than one axis or an
-        unknown backend.
+        Raises ValueError for negative or non-integer orders, t that is not numbers, NaN (it
+        would give NaN samples; +-inf clamps like any time outside) or has more than one axis,
+        or an unknown backend.
         """
         o, yo = _order_array(tuple(orders)), _order_array(tuple(yaw_orders))
-        ts = np.asarray(t, dtype=float)
+        try:
+            ts = np.asarray(t, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"Trajectory.sample: t must be a number or an array of numbers, got {type(t).__name__}") from None
         scalar = ts.ndim == 0
         if ts.ndim > 1:
             raise ValueError(f"Trajectory.sample: t must be a scalar or (K,), got shape {ts.shape}")
+        if np.isnan(ts).any():
+            raise ValueError("Trajectory.sample: t must be a number, not NaN")
         if backend == "numpy":
             pos, yaw = self._sample_numpy(ts.reshape(-1), o, yo)
         elif backend == "numba":

@@ -113,7 +113,9 @@ class Disturbance(_Checked):
 
     force (3,) [N] estimated F_hat, world ENU; force_rate (3,) [N/s] its rate F_hat_dot;
     bound (3,) [N] per-axis bound b_bar on the uncompensated disturbance (what the
-    reachable set uses); t [s] stamp.
+    reachable set uses); t [s] stamp. The bound must be finite and >= 0 (a NaN bound would
+    silently disable every comparison made with it); NaN in force or rate is kept for
+    :meth:`check_finite` to report, as for the other types.
     """
 
     force: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -126,8 +128,8 @@ class Disturbance(_Checked):
         self.force_rate = _vec(self.force_rate, 3, "Disturbance.force_rate")
         self.bound = _vec(self.bound, 3, "Disturbance.bound")
         self.t = float(self.t)
-        if np.any(self.bound < 0):
-            raise ValueError("Disturbance.bound must be >= 0")
+        if not np.all(self.bound >= 0) or not np.all(np.isfinite(self.bound)):
+            raise ValueError(f"Disturbance.bound must be finite and >= 0, got {self.bound}")
 
 
 @dataclass

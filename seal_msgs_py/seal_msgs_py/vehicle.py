@@ -42,21 +42,21 @@ NX, NU, NF = 9, 4, 3  #: nominal state, input and disturbance sizes
 class VehicleParams:
     """Physical parameters of the quadrotor (``seal_msgs_py/config/vehicle.yaml``)."""
 
-    mass: float = param(unit="kg", gt=0.0, doc="take-off mass")
-    drag: list[float] = param(unit="N s/m", length=3, lo=0.0, doc="diagonal of the body-frame rotor-drag matrix D")
-    thrust_min: float = param(unit="N", lo=0.0, doc="minimum collective thrust")
-    thrust_max: float = param(unit="N", gt=0.0, doc="maximum collective thrust")
-    body_rate_max: list[float] = param(unit="rad/s", length=3, gt=0.0, doc="body-rate limits |p|, |q|, |r| (FLU)")
+    mass: float = param(unit="kg", gt=0.0, hi=100.0, doc="take-off mass")
+    drag: list[float] = param(unit="N s/m", length=3, lo=0.0, hi=100.0, doc="diagonal of the body-frame rotor-drag matrix D")
+    thrust_min: float = param(unit="N", lo=0.0, hi=1e4, doc="minimum collective thrust")
+    thrust_max: float = param(unit="N", gt=0.0, hi=1e4, doc="maximum collective thrust")
+    body_rate_max: list[float] = param(unit="rad/s", length=3, gt=0.0, hi=50.0, doc="body-rate limits |p|, |q|, |r| (FLU)")
     tilt_max: float = param(0.7, unit="rad", gt=0.0, lt=1.5, doc="largest roll/pitch the controller may command")
-    arm_length: float = param(unit="m", gt=0.0, doc="motor arm length (centre to rotor axis)")
-    radius: float = param(unit="m", gt=0.0, doc="radius of the sphere enclosing the vehicle (collision envelope)")
+    arm_length: float = param(unit="m", gt=0.0, hi=5.0, doc="motor arm length (centre to rotor axis)")
+    radius: float = param(unit="m", gt=0.0, hi=5.0, doc="radius of the sphere enclosing the vehicle (collision envelope)")
     hover_throttle: float = param(unit="", gt=0.0, lt=1.0,
                                   doc="normalised throttle 0..1 that hovers (PX4 MPC_THR_HOVER), for the bridge")
     inertia: list[float] = param([0.012, 0.012, 0.022], unit="kg m^2", length=3, gt=0.0,
-                                 doc="principal moments of inertia Jxx, Jyy, Jzz (body FLU)")
+                                 hi=10.0, doc="principal moments of inertia Jxx, Jyy, Jzz (body FLU)")
     rate_time_constant: float = param(0.045, unit="s", gt=0.0, hi=0.5,
                                       doc="first-order time constant of the body-rate response to a rate command (the rate loop)")
-    gravity: float = param(GRAVITY, unit="m/s^2", gt=0.0, doc="gravitational acceleration")
+    gravity: float = param(GRAVITY, unit="m/s^2", gt=0.0, hi=30.0, doc="gravitational acceleration")
 
     def __post_init__(self):
         if self.thrust_min >= self.thrust_max:

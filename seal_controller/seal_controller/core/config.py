@@ -17,12 +17,12 @@ NODE_NAME = "controller_node"
 class NmpcWeights:
     """Diagonal weights of eq. 25: ``G_p`` (state), ``G_u`` (input), ``G_N = terminal_scale * G_p``."""
 
-    position: list[float] = param([60.0, 60.0, 80.0], unit="1/m^2", length=3, lo=0.0, doc="G_p position block")
-    velocity: list[float] = param([6.0, 6.0, 8.0], unit="s^2/m^2", length=3, lo=0.0, doc="G_p velocity block")
-    attitude: list[float] = param([1.0, 1.0, 2.0], unit="1/rad^2", length=3, lo=0.0, doc="G_p Euler angles phi theta psi")
-    thrust: float = param(0.02, unit="1/N^2", gt=0.0, doc="G_u collective thrust")
-    rates: list[float] = param([0.4, 0.4, 0.4], unit="s^2/rad^2", length=3, gt=0.0, doc="G_u Euler-angle rates")
-    terminal_scale: float = param(4.0, unit="", lo=0.0, doc="G_N = terminal_scale * G_p")
+    position: list[float] = param([60.0, 60.0, 80.0], unit="1/m^2", length=3, lo=0.0, hi=1e4, doc="G_p position block")
+    velocity: list[float] = param([6.0, 6.0, 8.0], unit="s^2/m^2", length=3, lo=0.0, hi=1e4, doc="G_p velocity block")
+    attitude: list[float] = param([1.0, 1.0, 2.0], unit="1/rad^2", length=3, lo=0.0, hi=1e4, doc="G_p Euler angles phi theta psi")
+    thrust: float = param(0.02, unit="1/N^2", gt=0.0, hi=1e4, doc="G_u collective thrust")
+    rates: list[float] = param([0.4, 0.4, 0.4], unit="s^2/rad^2", length=3, gt=0.0, hi=1e4, doc="G_u Euler-angle rates")
+    terminal_scale: float = param(4.0, unit="", lo=0.0, hi=1e3, doc="G_N = terminal_scale * G_p")
 
     def state_diag(self) -> list[float]:
         """Diagonal of G_p (9,) in state order p, v, euler."""
@@ -53,12 +53,12 @@ class NmpcConfig:
     flatness_iterations: int = param(2, lo=0, hi=10,
                                      doc="fixed-point iterations of flat_reference's drag term (2: 1e-6 rad from converged)")
     reference_force_tol: float = param(0.3, unit="N", gt=0.0,
-                                       doc="recompute the flatness reference when F_hat moved more than this")
+                                       hi=100.0, doc="recompute the flatness reference when F_hat moved more than this")
     force_max: list[float] = param([15.0, 15.0, 15.0], unit="N", length=3, gt=0.0,
-                                   doc="per-axis clip of the predicted disturbance force")
-    force_rate_horizon: float = param(0.5, unit="s", lo=0.0, doc="longest time F_hat_dot is extrapolated over")
+                                   hi=100.0, doc="per-axis clip of the predicted disturbance force")
+    force_rate_horizon: float = param(0.5, unit="s", lo=0.0, hi=10.0, doc="longest time F_hat_dot is extrapolated over")
     gap_tol: float = param(1.0, unit="", gt=0.0,
-                           doc="largest dynamics residual (m, m/s, rad mixed) of an accepted step; above it the QP counts as failed")
+                           hi=100.0, doc="largest dynamics residual (m, m/s, rad mixed) of an accepted step; above it the QP counts as failed")
     fallback_ticks: int = param(10, lo=0, hi=1000, doc="ticks of shifted previous solution after a failure, then hover")
     level_gain: float = param(2.0, unit="1/s", lo=0.0, hi=20.0, doc="roll/pitch -> body-rate gain of the level hover command")
     weights: NmpcWeights = field(default_factory=NmpcWeights)
@@ -74,10 +74,10 @@ class ControllerConfig:
     """Everything under ``/controller_node: ros__parameters:``."""
 
     rate_hz: float = param(100.0, unit="Hz", gt=0.0, hi=1000.0, doc="command rate")
-    odom_timeout: float = param(0.1, unit="s", gt=0.0, doc="odometry older than this -> level hover")
-    disturbance_timeout: float = param(0.2, unit="s", gt=0.0, doc="disturbance older than this is dropped")
+    odom_timeout: float = param(0.1, unit="s", gt=0.0, hi=10.0, doc="odometry older than this -> level hover")
+    disturbance_timeout: float = param(0.2, unit="s", gt=0.0, hi=10.0, doc="disturbance older than this is dropped")
     trajectory_frame: str = param("world", doc="frame id trajectories must be expressed in")
-    horizon_viz_every: int = param(5, lo=0, doc="publish the predicted horizon every n-th tick while it has subscribers (0: never)")
+    horizon_viz_every: int = param(5, lo=0, hi=1000, doc="publish the predicted horizon every n-th tick while it has subscribers (0: never)")
     nmpc: NmpcConfig = field(default_factory=NmpcConfig)
 
 

@@ -132,17 +132,17 @@ class BridgeConfig:
     telemetry_rate_hz: float = param(100.0, unit="Hz", lo=0.0, hi=250.0,
                                      doc="rate requested for ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED (0: leave PX4's); "
                                          "the NMPC ticks on each ODOMETRY, so this is its rate (50 Hz or less on a radio link)")
-    link_timeout: float = param(3.0, unit="s", gt=0.0, doc="no PX4 heartbeat for this long = link lost")
-    reconnect_period: float = param(2.0, unit="s", gt=0.0, doc="retry period for reopening a failed transport")
+    link_timeout: float = param(3.0, unit="s", gt=0.0, hi=60.0, doc="no PX4 heartbeat for this long = link lost")
+    reconnect_period: float = param(2.0, unit="s", gt=0.0, hi=60.0, doc="retry period for reopening a failed transport")
     cmd_timeout: float = param(0.2, unit="s", gt=0.0, hi=2.0, doc="/seal/cmd older than this is stale")
     hover_hold_time: float = param(1.0, unit="s", gt=0.0, hi=10.0, doc="stale command: level hover this long, then safe mode")
     safe_mode: str = param("hold", choices=("hold", "land"), doc="mode requested after the hover hold")
     stream_before_offboard: float = param(1.2, unit="s", gt=1.0, hi=10.0, doc="setpoint streaming before the OFFBOARD request")
-    command_timeout: float = param(1.0, unit="s", gt=0.0, doc="wait for COMMAND_ACK / heartbeat confirmation")
+    command_timeout: float = param(1.0, unit="s", gt=0.0, hi=60.0, doc="wait for COMMAND_ACK / heartbeat confirmation")
     command_retries: int = param(3, lo=1, hi=10, doc="attempts per command before giving up")
-    takeoff_timeout: float = param(5.0, unit="s", gt=0.0, doc="armed for take-off but still on the ground -> disarm")
+    takeoff_timeout: float = param(5.0, unit="s", gt=0.0, hi=600.0, doc="armed for take-off but still on the ground -> disarm")
     idle_throttle: float = param(0.0, unit="", lo=0.0, hi=0.3, doc="normalised thrust while armed on the ground without commands")
-    hover_throttle: float = param(-1.0, unit="", lt=1.0, doc="MPC_THR_HOVER used for the mapping; <= 0: vehicle.yaml's")
+    hover_throttle: float = param(-1.0, unit="", lt=1.0, lo=-1.0, doc="MPC_THR_HOVER used for the mapping; <= 0: vehicle.yaml's")
     hover_throttle_from_vehicle: bool = param(False, doc="adopt the vehicle's MPC_THR_HOVER parameter when read")
     signing_key_file: str = param("", doc="MAVLink 2 signing key file (never logged)")
     signing_key_env: str = param("", doc="environment variable holding the signing key")
@@ -150,7 +150,7 @@ class BridgeConfig:
     allow_unsigned: bool = param(False, doc="with signing on, still accept unsigned frames")
     vehicle_config: str = param("", doc="vehicle YAML (empty: seal_msgs_py/config/vehicle.yaml)")
     world_offset: list[float] = param([0.0, 0.0, 0.0], unit="m", length=3,
-                                      doc="world ENU position of PX4's local origin (added to every odometry position)")
+                                      lo=-1e4, hi=1e4, doc="world ENU position of PX4's local origin (added to every odometry position)")
     auto_arm: bool = param(False, doc="run the offboard + arm sequence once the link is up and /seal/cmd flows")
     takeoff_altitude: float = param(1.5, unit="m", gt=0.0, hi=100.0, doc="take-off height above the current position")
     takeoff_via: str = param("goal", choices=("goal", "trajectory"),

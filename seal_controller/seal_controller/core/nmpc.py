@@ -122,11 +122,16 @@ class Nmpc:
         reference: the trajectory to track (evaluated at ``t + k dt``, clamped to its ends);
         disturbance: the observer's estimate, or None for the baseline NMPC.
         Returns the command (thrust [N], body rates [rad/s FLU], stamp ``t``); never NaN.
-        Raises ValueError for non-finite state, disturbance or time.
+        Raises ValueError for an argument of the wrong type (e.g. ``reference=None``) and for
+        non-finite state, disturbance or time.
         """
         tic, tic_cpu = time.perf_counter(), time.thread_time()
-        if not math.isfinite(t):
-            raise ValueError(f"Nmpc.solve: time {t} is not finite")
+        if not (isinstance(state, State) and isinstance(reference, Trajectory)
+                and (disturbance is None or isinstance(disturbance, Disturbance))):
+            raise ValueError(f"Nmpc.solve: expected (State, Trajectory, t, Disturbance | None), got ({type(state).__name__}, "
+                             f"{type(reference).__name__}, t, {type(disturbance).__name__})")
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not math.isfinite(t):
+            raise ValueError(f"Nmpc.solve: time {t!r} is not a finite number")
         if not math.isfinite(float(np.sum(state.p) + np.sum(state.v) + np.sum(state.q))):
             state.check_finite()  # raises ValueError naming the field
         if disturbance is not None and not math.isfinite(float(np.sum(disturbance.force) + np.sum(disturbance.force_rate))):

@@ -333,19 +333,25 @@ class Gpio:
         t [s] measurement stamp; v (3,) measured velocity [m/s, world ENU]; R (3, 3) measured
         attitude body FLU -> world ENU (a rotation matrix); thrust [N] >= 0 the collective
         thrust applied at t (body +z). Returns an :class:`Update` code; the outputs
-        (:attr:`force`, :attr:`force_rate`, :attr:`bound`) are always finite.
+        (:attr:`force`, :attr:`force_rate`, :attr:`bound`) are always finite. Arguments that are
+        not numbers (e.g. ``thrust=None``) or arrays of the wrong shape raise ValueError;
+        non-finite numbers are rejected samples (see :class:`Update`).
         """
-        if type(v) is not np.ndarray or v.dtype != np.float64:
-            v = np.asarray(v, dtype=np.float64)
-        if type(R) is not np.ndarray or R.dtype != np.float64:
-            R = np.asarray(R, dtype=np.float64)
+        try:
+            t, thrust = float(t), float(thrust)
+            if type(v) is not np.ndarray or v.dtype != np.float64:
+                v = np.asarray(v, dtype=np.float64)
+            if type(R) is not np.ndarray or R.dtype != np.float64:
+                R = np.asarray(R, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"Gpio.update: t and thrust must be numbers, v (3,) and R (3, 3) arrays of numbers ({e})") from None
         if v.shape != (3,) or R.shape != (3, 3):
-            raise ValueError(f"v must be (3,) and R (3, 3), got {v.shape} and {R.shape}")
+            raise ValueError(f"Gpio.update: v must be (3,) and R (3, 3), got {v.shape} and {R.shape}")
         st = self.stats
         t_prev = self._s[S_TLAST]
         code = _sample(self._p, self._s, self._X, self._u_prev, self._u_now, self._innov, self._Phi, self._Ga,
                        self._Gb, st._t, st._e, st._r, st._meta, st.stats, self._drag, self._bound,
-                       float(t), v, R, float(thrust))
+                       t, v, R, thrust)
         if code == 0:
             self.n_updates += 1
             dtm = self._s[S_DTMEAN]

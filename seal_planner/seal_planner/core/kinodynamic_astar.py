@@ -110,28 +110,28 @@ __all__ = ["AstarConfig", "AstarResult", "KinodynamicAstar", "heuristic", "quart
 class AstarConfig:
     """Kinodynamic A* parameters (``astar`` section of the planner YAML)."""
 
-    v_max: float = param(3.0, unit="m/s", gt=0.0, doc="speed limit |v|")
-    a_max: float = param(6.0, unit="m/s^2", gt=0.0, doc="acceleration limit |a| (inputs and shot)")
-    primitive_durations: list[float] = param([1.0, 0.5], unit="s", gt=0.0, doc="durations of the motion primitives")
+    v_max: float = param(3.0, unit="m/s", gt=0.0, hi=30.0, doc="speed limit |v|")
+    a_max: float = param(6.0, unit="m/s^2", gt=0.0, hi=50.0, doc="acceleration limit |a| (inputs and shot)")
+    primitive_durations: list[float] = param([1.0, 0.5], unit="s", gt=0.0, hi=10.0, doc="durations of the motion primitives")
     acceleration_samples: int = param(5, lo=2, hi=11, doc="acceleration levels per axis in [-a_max, a_max]")
-    resolution: float = param(0.35, unit="m", gt=0.0, doc="position cell of the node hash")
-    time_weight: float = param(10.0, unit="m^2/s^4", gt=0.0, doc="rho: weight of time against |a|^2 in g and h")
-    lambda_heuristic: float = param(5.0, unit="", gt=0.0, doc="heuristic weight (> 1: greedier, faster)")
+    resolution: float = param(0.35, unit="m", gt=0.0, hi=10.0, doc="position cell of the node hash")
+    time_weight: float = param(10.0, unit="m^2/s^4", gt=0.0, hi=1e4, doc="rho: weight of time against |a|^2 in g and h")
+    lambda_heuristic: float = param(5.0, unit="", gt=0.0, hi=1000.0, doc="heuristic weight (> 1: greedier, faster)")
     shot_distance: float = param(8.0, unit="m", lo=0.0, allow_inf=True,
-                                 doc="try the analytic shot from popped nodes this close to the goal")
+                                 hi=1000.0, doc="try the analytic shot from popped nodes this close to the goal")
     horizon: float = param(math.inf, unit="m", gt=0.0, allow_inf=True,
-                           doc="local horizon: stop at the first node this far from the start (inf = whole map)")
-    check_step: float = param(0.1, unit="m", gt=0.0, doc="largest spacing of the collision samples along a path")
-    max_expansions: int = param(20000, lo=1, doc="expansion budget (both searches together)")
+                           hi=1000.0, doc="local horizon: stop at the first node this far from the start (inf = whole map)")
+    check_step: float = param(0.1, unit="m", gt=0.0, hi=10.0, doc="largest spacing of the collision samples along a path")
+    max_expansions: int = param(20000, lo=1, hi=10_000_000, doc="expansion budget (both searches together)")
     first_search_share: float = param(0.5, gt=0.0, hi=1.0, doc="share of max_expansions the first search may use; "
                                       "the rest is for the half-resolution retry")
-    time_budget_ms: float = param(50.0, unit="ms", gt=0.0, allow_inf=True, doc="wall-clock budget of one search")
-    max_nodes: int = param(100000, lo=16, doc="node storage (allocated once per instance)")
-    min_start_distance: float = param(0.0, unit="m", doc="start closer than this to obstacles -> start_in_collision")
-    output_dt: float = param(0.1, unit="s", gt=0.0, doc="time step of the sampled path in the result")
-    guide_after_expansions: int = param(150, lo=0, doc="switch to the obstacle-aware guide after this many "
+    time_budget_ms: float = param(50.0, unit="ms", gt=0.0, allow_inf=True, hi=1e4, doc="wall-clock budget of one search")
+    max_nodes: int = param(100000, lo=16, hi=10_000_000, doc="node storage (allocated once per instance)")
+    min_start_distance: float = param(0.0, unit="m", lo=0.0, hi=10.0, doc="start closer than this to obstacles -> start_in_collision")
+    output_dt: float = param(0.1, unit="s", gt=0.0, hi=10.0, doc="time step of the sampled path in the result")
+    guide_after_expansions: int = param(150, lo=0, hi=10_000_000, doc="switch to the obstacle-aware guide after this many "
                                         "expansions (0: always guide; >= max_expansions: never)")
-    guide_resolution: float = param(0.5, unit="m", gt=0.0, doc="cell of the guide's coarse search grid")
+    guide_resolution: float = param(0.5, unit="m", gt=0.0, hi=10.0, doc="cell of the guide's coarse search grid")
 
 
 @dataclass

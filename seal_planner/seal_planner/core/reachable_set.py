@@ -83,16 +83,16 @@ class FrsConfig:
     enabled: bool = param(True, doc="compute the FRS; false = fixed radius r_ego (the baseline planner)")
     delta: float = param(0.1, unit="s", gt=0.0, hi=1.0, doc="sample period of the constraint points and of the FRS")
     epsilon: float = param(1e-4, unit="(state unit)^2/s^2", lo=0.0,
-                           doc="conservativeness: epsilon delta^2 I added to each active channel's shape (eq. 5)")
-    q0: float = param(0.0, unit="m | m/s | rad", lo=0.0, doc="radius of the initial error ball Q(0) = q0^2 I")
+                           hi=1.0, doc="conservativeness: epsilon delta^2 I added to each active channel's shape (eq. 5)")
+    q0: float = param(0.0, unit="m | m/s | rad", lo=0.0, hi=10.0, doc="radius of the initial error ball Q(0) = q0^2 I")
     weight_position: list[float] = param([60.0, 60.0, 80.0], unit="1/m^2", length=3, gt=0.0,
-                                         doc="LQR weight on the position error (x = y required)")
+                                         hi=1e6, doc="LQR weight on the position error (x = y required)")
     weight_velocity: list[float] = param([6.0, 6.0, 8.0], unit="s^2/m^2", length=3, gt=0.0,
-                                         doc="LQR weight on the velocity error (x = y required)")
+                                         hi=1e6, doc="LQR weight on the velocity error (x = y required)")
     weight_euler: list[float] = param([1.0, 1.0, 2.0], unit="1/rad^2", length=3, gt=0.0,
-                                      doc="LQR weight on the roll, pitch, yaw error")
+                                      hi=1e6, doc="LQR weight on the roll, pitch, yaw error")
     weight_input: list[float] = param([0.02, 0.4, 0.4, 0.4], unit="1/N^2 | s^2/rad^2", length=4, gt=0.0,
-                                      doc="LQR weight on thrust [N] and Euler rates [rad/s]")
+                                      hi=1e6, doc="LQR weight on thrust [N] and Euler rates [rad/s]")
 
     def __post_init__(self):
         for name in ("weight_position", "weight_velocity"):

@@ -77,18 +77,18 @@ class Mode(enum.StrEnum):
 class ReplanConfig:
     """Replanning parameters."""
 
-    period: float = param(1.0, unit="s", gt=0.0, doc="periodic replan interval")
+    period: float = param(1.0, unit="s", gt=0.0, hi=60.0, doc="periodic replan interval")
     latency: float = param(0.05, unit="s", lo=0.0, hi=1.0, doc="a new trajectory starts this much after the plan request")
-    check_horizon: float = param(3.0, unit="s", gt=0.0, doc="collision check looks this far ahead")
-    check_dt: float = param(0.05, unit="s", gt=0.0, doc="collision check sample period")
-    trigger_static: float = param(0.0, unit="m", doc="static clearance beyond the FRS radius that triggers a replan")
-    trigger_dynamic: float = param(0.1, unit="m", doc="dynamic clearance beyond the FRS radius that triggers a replan")
-    short_horizon: float = param(1.0, unit="s", lo=0.0, doc="replan when less remains and the end is not the goal")
-    goal_tolerance: float = param(0.3, unit="m", gt=0.0, doc="a trajectory ending this close to the goal reaches it")
-    reached_tolerance: float = param(0.5, unit="m", gt=0.0, doc="vehicle this close to the goal at the end: goal reached")
-    max_failures: int = param(8, gt=0, doc="consecutive failed plans before the emergency stop")
-    a_brake: float = param(4.0, unit="m/s^2", gt=0.0, doc="deceleration of the braking fallback")
-    goal_search_radius: float = param(2.0, unit="m", lo=0.0, doc="how far a goal in an obstacle may be moved")
+    check_horizon: float = param(3.0, unit="s", gt=0.0, hi=60.0, doc="collision check looks this far ahead")
+    check_dt: float = param(0.05, unit="s", gt=0.0, hi=1.0, doc="collision check sample period")
+    trigger_static: float = param(0.0, unit="m", lo=-10.0, hi=10.0, doc="static clearance beyond the FRS radius that triggers a replan")
+    trigger_dynamic: float = param(0.1, unit="m", lo=-10.0, hi=10.0, doc="dynamic clearance beyond the FRS radius that triggers a replan")
+    short_horizon: float = param(1.0, unit="s", lo=0.0, hi=60.0, doc="replan when less remains and the end is not the goal")
+    goal_tolerance: float = param(0.3, unit="m", gt=0.0, hi=10.0, doc="a trajectory ending this close to the goal reaches it")
+    reached_tolerance: float = param(0.5, unit="m", gt=0.0, hi=10.0, doc="vehicle this close to the goal at the end: goal reached")
+    max_failures: int = param(8, gt=0, hi=1000, doc="consecutive failed plans before the emergency stop")
+    a_brake: float = param(4.0, unit="m/s^2", gt=0.0, hi=50.0, doc="deceleration of the braking fallback")
+    goal_search_radius: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="how far a goal in an obstacle may be moved")
     switch_gain: float = param(0.95, unit="", gt=0.0, hi=1.0,
                                doc="a periodic replan replaces a valid trajectory only if its remaining time is below this fraction")
 

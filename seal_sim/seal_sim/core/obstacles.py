@@ -29,8 +29,8 @@ from . import plant as _k
 class BoxSpec:
     """Axis-aligned box obstacle."""
 
-    min: list[float] = param(unit="m", length=3, doc="lower corner (world)")
-    max: list[float] = param(unit="m", length=3, doc="upper corner (world)")
+    min: list[float] = param(unit="m", length=3, lo=-1e4, hi=1e4, doc="lower corner (world)")
+    max: list[float] = param(unit="m", length=3, lo=-1e4, hi=1e4, doc="upper corner (world)")
 
     def __post_init__(self):
         if any(a >= b for a, b in zip(self.min, self.max)):
@@ -41,10 +41,10 @@ class BoxSpec:
 class CylinderSpec:
     """Static vertical cylinder."""
 
-    center: list[float] = param(unit="m", length=2, doc="axis position (x, y)")
-    radius: float = param(unit="m", gt=0.0, doc="radius")
-    z_min: float = param(0.0, unit="m", doc="bottom")
-    z_max: float = param(4.0, unit="m", doc="top")
+    center: list[float] = param(unit="m", length=2, lo=-1e4, hi=1e4, doc="axis position (x, y)")
+    radius: float = param(unit="m", gt=0.0, hi=100.0, doc="radius")
+    z_min: float = param(0.0, unit="m", lo=-1e4, hi=1e4, doc="bottom")
+    z_max: float = param(4.0, unit="m", lo=-1e4, hi=1e4, doc="top")
 
     def __post_init__(self):
         if self.z_min >= self.z_max:
@@ -55,13 +55,13 @@ class CylinderSpec:
 class MovingCylinderSpec:
     """Vertical cylinder moving back and forth along waypoints at constant speed."""
 
-    waypoints: list[list[float]] = param(unit="m", doc="polyline [[x, y], ...] (>= 2 points)")
-    speed: float = param(unit="m/s", lo=0.0, doc="constant speed along the path")
-    radius: float = param(unit="m", gt=0.0, doc="radius")
-    z_min: float = param(0.0, unit="m", doc="bottom")
-    z_max: float = param(2.5, unit="m", doc="top")
-    phase: float = param(0.0, unit="m", lo=0.0, doc="arc length along the path at t = 0")
-    id: int = param(-1, lo=-1, doc="obstacle id on /seal/obstacles (-1: 1000 + index)")
+    waypoints: list[list[float]] = param(unit="m", lo=-1e4, hi=1e4, doc="polyline [[x, y], ...] (>= 2 points)")
+    speed: float = param(unit="m/s", lo=0.0, hi=50.0, doc="constant speed along the path")
+    radius: float = param(unit="m", gt=0.0, hi=100.0, doc="radius")
+    z_min: float = param(0.0, unit="m", lo=-1e4, hi=1e4, doc="bottom")
+    z_max: float = param(2.5, unit="m", lo=-1e4, hi=1e4, doc="top")
+    phase: float = param(0.0, unit="m", lo=0.0, hi=1e5, doc="arc length along the path at t = 0")
+    id: int = param(-1, lo=-1, hi=1_000_000, doc="obstacle id on /seal/obstacles (-1: 1000 + index)")
 
     def __post_init__(self):
         if len(self.waypoints) < 2 or any(len(w) != 2 for w in self.waypoints):
@@ -79,17 +79,17 @@ class MovingCylinderSpec:
 class RandomObstacles:
     """Seeded generator of a forest of cylinders and boxes (see :func:`generate_obstacles`)."""
 
-    seed: int = param(0, lo=0, doc="generator seed (the map is fixed by it, independent of the run seed)")
-    region_min: list[float] = param(unit="m", length=2, doc="(x, y) lower corner of the area to fill")
-    region_max: list[float] = param(unit="m", length=2, doc="(x, y) upper corner")
-    density: float = param(0.05, unit="1/m^2", lo=0.0, doc="obstacles per square metre of the region")
+    seed: int = param(0, lo=0, hi=2**32 - 1, doc="generator seed (the map is fixed by it, independent of the run seed)")
+    region_min: list[float] = param(unit="m", length=2, lo=-1e4, hi=1e4, doc="(x, y) lower corner of the area to fill")
+    region_max: list[float] = param(unit="m", length=2, lo=-1e4, hi=1e4, doc="(x, y) upper corner")
+    density: float = param(0.05, unit="1/m^2", lo=0.0, hi=10.0, doc="obstacles per square metre of the region")
     box_fraction: float = param(0.3, lo=0.0, hi=1.0, doc="fraction of the obstacles that are boxes")
-    radius: list[float] = param([0.3, 0.6], unit="m", length=2, gt=0.0, doc="cylinder radius range")
-    box_size: list[float] = param([0.6, 1.6], unit="m", length=2, gt=0.0, doc="box side length range (x and y)")
-    height: list[float] = param([3.0, 4.0], unit="m", length=2, gt=0.0, doc="obstacle height range (from z = 0)")
-    min_gap: float = param(1.2, unit="m", lo=0.0, doc="smallest free gap between two obstacles")
-    keep_clear: float = param(1.5, unit="m", lo=0.0, doc="free radius around the start and the goals")
-    max_tries: int = param(20000, gt=0, doc="rejection-sampling attempts")
+    radius: list[float] = param([0.3, 0.6], unit="m", length=2, gt=0.0, hi=100.0, doc="cylinder radius range")
+    box_size: list[float] = param([0.6, 1.6], unit="m", length=2, gt=0.0, hi=100.0, doc="box side length range (x and y)")
+    height: list[float] = param([3.0, 4.0], unit="m", length=2, gt=0.0, hi=1000.0, doc="obstacle height range (from z = 0)")
+    min_gap: float = param(1.2, unit="m", lo=0.0, hi=100.0, doc="smallest free gap between two obstacles")
+    keep_clear: float = param(1.5, unit="m", lo=0.0, hi=100.0, doc="free radius around the start and the goals")
+    max_tries: int = param(20000, gt=0, hi=200_000, doc="rejection-sampling attempts")
 
     def __post_init__(self):
         if any(a >= b for a, b in zip(self.region_min, self.region_max)):

@@ -90,10 +90,10 @@ KIND_NAMES = {KIND_BOX: "box", KIND_CYLINDER: "cylinder", KIND_MOVING: "moving_c
 class OdometryNoise:
     """White Gaussian noise on the measured odometry (standard deviations) and its latency."""
 
-    position: float = param(0.0, unit="m", lo=0.0, doc="position noise std per axis")
-    velocity: float = param(0.0, unit="m/s", lo=0.0, doc="velocity noise std per axis (world)")
-    attitude: float = param(0.0, unit="rad", lo=0.0, doc="attitude noise std per axis (small body rotation)")
-    rates: float = param(0.0, unit="rad/s", lo=0.0, doc="body-rate noise std per axis")
+    position: float = param(0.0, unit="m", lo=0.0, hi=10.0, doc="position noise std per axis")
+    velocity: float = param(0.0, unit="m/s", lo=0.0, hi=10.0, doc="velocity noise std per axis (world)")
+    attitude: float = param(0.0, unit="rad", lo=0.0, hi=1.0, doc="attitude noise std per axis (small body rotation)")
+    rates: float = param(0.0, unit="rad/s", lo=0.0, hi=10.0, doc="body-rate noise std per axis")
     latency: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="age of the measured odometry (rounded down to whole ticks)")
 
 
@@ -102,7 +102,7 @@ class PlantParams:
     """Vehicle parameters (``seal_msgs_py/config/vehicle.yaml``) plus the plant-only terms (``plant.yaml``)."""
 
     vehicle: VehicleParams = param(doc="the shared vehicle parameters")
-    quad_drag: float = param(0.03, unit="N s^2/m^2", lo=0.0, doc="quadratic parasitic drag c_q (F = -c_q |v_a| v_a)")
+    quad_drag: float = param(0.03, unit="N s^2/m^2", lo=0.0, hi=10.0, doc="quadratic parasitic drag c_q (F = -c_q |v_a| v_a)")
     rate_tau: float = param(0.03, unit="s", gt=0.0, hi=1.0, doc="body-rate response time constant")
     thrust_tau: float = param(0.02, unit="s", gt=0.0, hi=1.0, doc="thrust lag time constant")
     rate_hz: float = param(500.0, unit="Hz", lo=500.0, hi=20000.0, doc="RK4 substep rate")
@@ -111,22 +111,23 @@ class PlantParams:
     rate_response: float = param(0.1, unit="s", gt=0.0, hi=1.0,
                                  doc="px4_pid: time of the first crossing of a commanded roll/pitch rate step")
     rate_overshoot: float = param(0.2, unit="", gt=0.0, lt=1.0, doc="px4_pid: overshoot of that step (fraction)")
-    yaw_response_scale: float = param(2.0, unit="", gt=0.0, doc="px4_pid: yaw rate_response = this x roll/pitch")
-    rate_i_ratio: float = param(1.3, unit="1/s", lo=0.0, doc="px4_pid: I gain / P gain (PX4 default 0.2 / 0.15)")
+    yaw_response_scale: float = param(2.0, unit="", gt=0.0, hi=10.0, doc="px4_pid: yaw rate_response = this x roll/pitch")
+    rate_i_ratio: float = param(1.3, unit="1/s", lo=0.0, hi=100.0, doc="px4_pid: I gain / P gain (PX4 default 0.2 / 0.15)")
     rate_int_limit: float = param(0.3, unit="", lo=0.0, hi=1.0,
                                   doc="px4_pid: integrator limit as a fraction of the axis' torque authority (PX4 MC_RR_INT_LIM)")
     rate_ff: list[float] = param([0.0, 0.0, 0.0], unit="1/s", length=3, lo=0.0,
-                                 doc="px4_pid: rate feed-forward (angular acceleration per rad/s of setpoint; PX4 default 0)")
-    dgyro_cutoff: float = param(30.0, unit="Hz", gt=0.0, doc="px4_pid: low-pass of the D term's angular acceleration (PX4 IMU_DGYRO_CUTOFF)")
+                                 hi=10.0, doc="px4_pid: rate feed-forward (angular acceleration per rad/s of setpoint; PX4 default 0)")
+    dgyro_cutoff: float = param(30.0, unit="Hz", gt=0.0, hi=1000.0, doc="px4_pid: low-pass of the D term's angular acceleration (PX4 IMU_DGYRO_CUTOFF)")
     motor_tau: float = param(0.03, unit="s", gt=0.0, hi=1.0, doc="px4_pid: rotor thrust lag")
-    yaw_moment_coeff: float = param(0.016, unit="m", gt=0.0, doc="px4_pid: rotor drag torque per newton of thrust")
-    mass_scale: float = param(1.0, unit="", gt=0.0, doc="plant mass = this x the vehicle's (the flight stack keeps the nominal)")
-    drag_scale: float = param(1.0, unit="", lo=0.0, doc="plant rotor and quadratic drag = this x the nominal")
+    yaw_moment_coeff: float = param(0.016, unit="m", gt=0.0, hi=1.0, doc="px4_pid: rotor drag torque per newton of thrust")
+    mass_scale: float = param(1.0, unit="", gt=0.0, hi=10.0, doc="plant mass = this x the vehicle's (the flight stack keeps the nominal)")
+    drag_scale: float = param(1.0, unit="", lo=0.0, hi=10.0, doc="plant rotor and quadratic drag = this x the nominal")
     hover_thrust_error: float = param(0.0, unit="", gt=-0.5, lt=1.0,
                                       doc="the plant produces T_cmd / (1 + e): hover needs (1 + e) x the nominal thrust")
-    land_speed_max: float = param(0.5, unit="m/s", lo=0.0, doc="ground contact slower than this is a landing, faster a crash")
+    land_speed_max: float = param(0.5, unit="m/s", lo=0.0, hi=10.0, doc="ground contact slower than this is a landing, faster a crash")
     land_tilt_max: float = param(0.35, unit="rad", gt=0.0, lt=1.6, doc="largest tilt at which ground contact is a landing")
-    ground_z: float = param(0.0, unit="m", doc="height of the ground plane (vehicle centre rests there)")
+    ground_z: float = param(0.0, unit="m", lo=-1e6, hi=1e4,
+                           doc="height of the ground plane (vehicle centre rests there; -1e6: no ground)")
     noise: OdometryNoise = field(default_factory=OdometryNoise, metadata=dict(doc="odometry noise and latency"))
 
     def __post_init__(self):

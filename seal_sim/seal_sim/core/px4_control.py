@@ -49,12 +49,12 @@ def throttle_to_thrust(u: float, vp: VehicleParams, hover_throttle: float) -> fl
 class HoldGains:
     """Gains of the hold controller (see the module doc)."""
 
-    kp: float = param(2.5, unit="1/s^2", gt=0.0, doc="position gain")
-    kv: float = param(3.0, unit="1/s", gt=0.0, doc="velocity gain")
-    k_att: float = param(8.0, unit="1/s", gt=0.0, doc="attitude gain (rad/s per rad)")
-    v_max_xy: float = param(2.0, unit="m/s", gt=0.0, doc="largest horizontal speed while holding/flying to a point")
-    v_max_up: float = param(1.5, unit="m/s", gt=0.0, doc="largest climb rate (take-off)")
-    v_max_down: float = param(1.0, unit="m/s", gt=0.0, doc="largest descent rate")
+    kp: float = param(2.5, unit="1/s^2", gt=0.0, hi=100.0, doc="position gain")
+    kv: float = param(3.0, unit="1/s", gt=0.0, hi=100.0, doc="velocity gain")
+    k_att: float = param(8.0, unit="1/s", gt=0.0, hi=100.0, doc="attitude gain (rad/s per rad)")
+    v_max_xy: float = param(2.0, unit="m/s", gt=0.0, hi=30.0, doc="largest horizontal speed while holding/flying to a point")
+    v_max_up: float = param(1.5, unit="m/s", gt=0.0, hi=30.0, doc="largest climb rate (take-off)")
+    v_max_down: float = param(1.0, unit="m/s", gt=0.0, hi=30.0, doc="largest descent rate")
 
 
 def _vee(S: np.ndarray) -> np.ndarray:

@@ -45,10 +45,10 @@ class KnownMapConfig:
 
     scenario: str = param("default", doc="shipped scenario name or path to a scenario YAML")
     overrides: str = param("", doc="JSON scenario overrides, as for sim_node")
-    map_resolution: float = param(0.1, unit="m", gt=0.0, hi=2.0, doc="voxel size of /seal/map/cloud")
+    map_resolution: float = param(0.1, unit="m", lo=0.02, hi=2.0, doc="voxel size of /seal/map/cloud")
     obstacles_rate: float = param(20.0, unit="Hz", gt=0.0, hi=200.0, doc="/seal/obstacles rate (node clock)")
     markers_rate: float = param(5.0, unit="Hz", gt=0.0, hi=50.0, doc="marker rate")
-    time_origin: float = param(0.0, unit="s", lo=0.0, doc="fixed node-clock time of scenario time 0 (0: clock_start decides)")
+    time_origin: float = param(0.0, unit="s", lo=0.0, hi=1e10, doc="fixed node-clock time of scenario time 0 (0: clock_start decides)")
     clock_start: str = param("takeoff", choices=("takeoff", "node_start"),
                              doc="scenario time 0 when time_origin is 0: take-off seen on /seal/odom, or the node's start")
     clock_start_height: float = param(0.3, unit="m", gt=0.0, hi=10.0,

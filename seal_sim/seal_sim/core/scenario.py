@@ -32,8 +32,8 @@ from .wind import WindConfig
 class MapBounds:
     """The flight volume; leaving it is an ``out_of_bounds`` event."""
 
-    min: list[float] = param(unit="m", length=3, doc="lower corner (world ENU)")
-    max: list[float] = param(unit="m", length=3, doc="upper corner")
+    min: list[float] = param(unit="m", length=3, lo=-1e4, hi=1e4, doc="lower corner (world ENU)")
+    max: list[float] = param(unit="m", length=3, lo=-1e4, hi=1e4, doc="upper corner")
 
     def __post_init__(self):
         if any(a >= b for a, b in zip(self.min, self.max)):
@@ -44,9 +44,9 @@ class MapBounds:
 class StartSpec:
     """Initial state (level attitude with the given yaw, zero body rates, hover thrust)."""
 
-    position: list[float] = param(unit="m", length=3, doc="initial position (world)")
-    velocity: list[float] = param([0.0, 0.0, 0.0], unit="m/s", length=3, doc="initial velocity (world)")
-    yaw: float = param(0.0, unit="rad", doc="initial heading")
+    position: list[float] = param(unit="m", length=3, lo=-1e4, hi=1e4, doc="initial position (world)")
+    velocity: list[float] = param([0.0, 0.0, 0.0], unit="m/s", length=3, lo=-20.0, hi=20.0, doc="initial velocity (world)")
+    yaw: float = param(0.0, unit="rad", lo=-6.2832, hi=6.2832, doc="initial heading")
 
 
 RANDOMISED_PLANT_FIELDS = ("rate_response", "motor_tau", "mass_scale", "drag_scale", "hover_thrust_error")
@@ -56,10 +56,10 @@ RANDOMISED_PLANT_FIELDS = ("rate_response", "motor_tau", "mass_scale", "drag_sca
 class PlantRandomise:
     """Per-seed uniform ranges ``[lo, hi]`` of plant fields (None: the plant file's value); drawn by the Simulator."""
 
-    rate_response: Optional[list[float]] = param(None, unit="s", length=2, gt=0.0, doc="px4_pid rate response")  # noqa: UP045 (params.py reads typing.Optional)
-    motor_tau: Optional[list[float]] = param(None, unit="s", length=2, gt=0.0, doc="px4_pid rotor lag")  # noqa: UP045 (params.py reads typing.Optional)
-    mass_scale: Optional[list[float]] = param(None, unit="", length=2, gt=0.0, doc="plant mass factor")  # noqa: UP045 (params.py reads typing.Optional)
-    drag_scale: Optional[list[float]] = param(None, unit="", length=2, lo=0.0, doc="plant drag factor")  # noqa: UP045 (params.py reads typing.Optional)
+    rate_response: Optional[list[float]] = param(None, unit="s", length=2, gt=0.0, hi=1.0, doc="px4_pid rate response")  # noqa: UP045 (params.py reads typing.Optional)
+    motor_tau: Optional[list[float]] = param(None, unit="s", length=2, gt=0.0, hi=1.0, doc="px4_pid rotor lag")  # noqa: UP045 (params.py reads typing.Optional)
+    mass_scale: Optional[list[float]] = param(None, unit="", length=2, gt=0.0, hi=10.0, doc="plant mass factor")  # noqa: UP045 (params.py reads typing.Optional)
+    drag_scale: Optional[list[float]] = param(None, unit="", length=2, lo=0.0, hi=10.0, doc="plant drag factor")  # noqa: UP045 (params.py reads typing.Optional)
     hover_thrust_error: Optional[list[float]] = param(None, unit="", length=2, gt=-0.5, lt=1.0, doc="hover thrust error")  # noqa: UP045 (params.py reads typing.Optional)
 
     def ranges(self) -> dict:
@@ -73,9 +73,9 @@ class Scenario:
 
     name: str = param("", doc="label")
     description: str = param("", doc="free text")
-    seed: int = param(0, lo=0, doc="run seed: turbulence and odometry noise")
-    time_limit: float = param(60.0, unit="s", gt=0.0, doc="episode ends with a time_limit event")
-    dt: float = param(0.01, unit="s", gt=0.0, hi=0.1, doc="simulator tick (command hold) used by the node")
+    seed: int = param(0, lo=0, hi=2**32 - 1, doc="run seed: turbulence and odometry noise")
+    time_limit: float = param(60.0, unit="s", gt=0.0, hi=1e9, doc="episode ends with a time_limit event")
+    dt: float = param(0.01, unit="s", lo=0.001, hi=0.1, doc="simulator tick (command hold) used by the node")
     map: MapBounds = param(doc="flight volume")
     vehicle: str = param("", doc="vehicle YAML (relative to this file; empty: seal_msgs_py's)")
     plant: str = param("", doc="plant YAML (relative to this file; empty: seal_sim/config/plant.yaml)")
@@ -83,14 +83,14 @@ class Scenario:
     plant_randomise: PlantRandomise = field(default_factory=PlantRandomise,
                                             metadata=dict(doc="per-seed uniform ranges of plant fields"))
     start: StartSpec = param(doc="initial state")
-    goals: list[list[float]] = param([], unit="m", doc="goal positions [[x, y, z], ...] visited in order")
-    goal_tolerance: float = param(0.5, unit="m", gt=0.0, doc="goal reached within this distance")
+    goals: list[list[float]] = param([], unit="m", lo=-1e4, hi=1e4, doc="goal positions [[x, y, z], ...] visited in order")
+    goal_tolerance: float = param(0.5, unit="m", gt=0.0, hi=10.0, doc="goal reached within this distance")
     obstacles: ObstacleSet = field(default_factory=ObstacleSet, metadata=dict(doc="static and moving obstacles"))
     wind: WindConfig = field(default_factory=WindConfig, metadata=dict(doc="wind field"))
     stop_on_collision: bool = param(True, doc="a collision ends the episode (and freezes the vehicle)")
     stop_at_goal: bool = param(True, doc="reaching the last goal ends the episode")
     start_clearance: float = param(0.1, unit="m", lo=0.0,
-                                   doc="start and goals must be this much farther than the vehicle radius from obstacles")
+                                   hi=10.0, doc="start and goals must be this much farther than the vehicle radius from obstacles")
 
     def __post_init__(self):
         for i, g in enumerate(self.goals):

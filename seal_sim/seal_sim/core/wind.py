@@ -42,17 +42,17 @@ MODELS = ("none", "gauss_markov", "dryden")
 FT = 0.3048  #: [m] per foot
 
 
-def _per_axis(val, name: str, positive: bool) -> list[float]:
-    """A scalar or a 3-list of finite numbers -> 3-list (ValueError naming ``name``)."""
+def _per_axis(val, name: str, positive: bool, hi: float) -> list[float]:
+    """A scalar or a 3-list of finite numbers in [0, hi] (> 0 if positive) -> 3-list (ValueError naming ``name``)."""
     vals = [val] * 3 if isinstance(val, (int, float)) and not isinstance(val, bool) else val
     if not isinstance(vals, (list, tuple)) or len(vals) != 3:
         raise ValueError(f"field '{name}': expected a number or a list of 3 numbers, got {val!r}")
     out = []
     for v in vals:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not -math.inf < v < math.inf:  # (no float() of a huge int)
             raise ValueError(f"field '{name}': expected finite numbers, got {val!r}")
-        if (positive and v <= 0) or v < 0:
-            raise ValueError(f"field '{name}': values must be {'> 0' if positive else '>= 0'}, got {val!r}")
+        if (positive and v <= 0) or v < 0 or v > hi:
+            raise ValueError(f"field '{name}': values must be {'> 0' if positive else '>= 0'} and <= {hi:g}, got {val!r}")
         out.append(float(v))
     return out
 
@@ -61,10 +61,10 @@ def _per_axis(val, name: str, positive: bool) -> list[float]:
 class WindZone:
     """An axis-aligned box whose wind velocity adds to the uniform mean."""
 
-    min: list[float] = param(unit="m", length=3, doc="lower corner (world)")
-    max: list[float] = param(unit="m", length=3, doc="upper corner (world)")
-    velocity: list[float] = param(unit="m/s", length=3, doc="wind added inside the zone (world)")
-    edge: float = param(0.0, unit="m", lo=0.0, doc="width of the smooth transition across each face")
+    min: list[float] = param(unit="m", length=3, lo=-1e4, hi=1e4, doc="lower corner (world)")
+    max: list[float] = param(unit="m", length=3, lo=-1e4, hi=1e4, doc="upper corner (world)")
+    velocity: list[float] = param(unit="m/s", length=3, lo=-50.0, hi=50.0, doc="wind added inside the zone (world)")
+    edge: float = param(0.0, unit="m", lo=0.0, hi=100.0, doc="width of the smooth transition across each face")
     name: str = param("", doc="label for markers and logs")
 
     def __post_init__(self):
@@ -76,9 +76,9 @@ class WindZone:
 class DrydenConfig:
     """Parameters of the Dryden forming filters."""
 
-    airspeed: float = param(5.0, unit="m/s", gt=0.0, doc="V: speed through the frozen turbulence field (T = L / V)")
-    altitude: float = param(3.0, unit="m", gt=0.0, doc="height for the MIL-F-8785C low-altitude scale lengths")
-    scale_lengths: list[float] = param([], unit="m", gt=0.0, doc="explicit [L_u, L_v, L_w] (empty: from altitude)")
+    airspeed: float = param(5.0, unit="m/s", gt=0.0, hi=100.0, doc="V: speed through the frozen turbulence field (T = L / V)")
+    altitude: float = param(3.0, unit="m", gt=0.0, hi=1e4, doc="height for the MIL-F-8785C low-altitude scale lengths")
+    scale_lengths: list[float] = param([], unit="m", gt=0.0, hi=1e4, doc="explicit [L_u, L_v, L_w] (empty: from altitude)")
 
     def __post_init__(self):
         if self.scale_lengths and len(self.scale_lengths) != 3:
@@ -97,16 +97,17 @@ class DrydenConfig:
 class WindConfig:
     """Wind of a scenario (see the module docstring)."""
 
-    mean: list[float] = param([0.0, 0.0, 0.0], unit="m/s", length=3, doc="uniform mean wind (world)")
+    mean: list[float] = param([0.0, 0.0, 0.0], unit="m/s", length=3, lo=-50.0, hi=50.0, doc="uniform mean wind (world)")
     model: str = param("gauss_markov", choices=MODELS, doc="turbulence model")
-    sigma2: Any = param(0.0, unit="m^2/s^2", doc="turbulence variance, one number or per axis (x y z; u v w for dryden)")
-    tau: Any = param(1.0, unit="s", doc="Gauss-Markov correlation time, one number or per axis")
+    sigma2: Any = param(0.0, unit="m^2/s^2", lo=0.0, hi=100.0,
+                        doc="turbulence variance, one number or per axis (x y z; u v w for dryden)")
+    tau: Any = param(1.0, unit="s", gt=0.0, hi=1000.0, doc="Gauss-Markov correlation time, one number or per axis")
     dryden: DrydenConfig = field(default_factory=DrydenConfig, metadata=dict(doc="Dryden filter parameters"))
     zones: list[WindZone] = param([], doc="wind zones (boxes)")
 
     def __post_init__(self):
-        self.sigma2 = _per_axis(self.sigma2, "sigma2", positive=False)
-        self.tau = _per_axis(self.tau, "tau", positive=True)
+        self.sigma2 = _per_axis(self.sigma2, "sigma2", positive=False, hi=100.0)
+        self.tau = _per_axis(self.tau, "tau", positive=True, hi=1000.0)
 
 
 def zone_array(zones: list[WindZone]) -> np.ndarray:
