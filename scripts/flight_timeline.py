@@ -129,8 +129,10 @@ def _panel_clearance(ax, rec, log):
                     xytext=(8, 4), textcoords="offset points", fontsize=7.5, color="darkred",
                     bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8})
     vals = np.concatenate([v[np.isfinite(v)] for v in (rec.clear_static, rec.clear_moving) if len(v)])
-    hi = max(2.5, 2.0 * max(top or [0.0]))
-    ax.set_ylim(min(-0.1, float(np.min(vals)) - 0.1 if vals.size else 0.0), min(hi, float(np.max(vals)) + 0.2 if vals.size else hi))
+    req = max(top or [0.0])
+    if vals.size:  # the range where the margins are, and at least the closest approach and 0.5 m above it
+        hi = min(max(2.5, 2.0 * req, float(np.min(vals)) + 0.5), max(float(np.max(vals)), req) + 0.2)
+        ax.set_ylim(min(-0.1, float(np.min(vals)) - 0.1), hi)
     return _label(ax, "clearance [m]")
 
 
