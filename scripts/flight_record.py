@@ -35,9 +35,6 @@ from pathlib import Path
 
 import numpy as np
 
-SERIES_KEYS = ("t", "p", "speed", "err", "err_radius", "clear_static", "clear_moving", "req_static", "req_moving",
-               "t_cmd", "thrust", "rates", "t_dist", "F_hat", "bound", "t_true", "F_true")
-
 
 def _empty(*shape):
     return np.zeros((0, *shape))
