@@ -9,7 +9,8 @@ Starts one OS process per node — the same executables as ``ros2 run`` — with
 bridge and the scenario's map publisher), ``observer_node``, ``controller_node``,
 ``planner_node``. Waits until every node is up and odometry flows, sends the scenario's
 goals on ``/goal_pose`` one after the other, and ends on the last goal reached, a
-collision, the scenario's time limit, a node that died, or Ctrl-C. Every child is stopped
+collision, the scenario's time limit, a node that died, the planner's proof that the goal is
+unreachable (``reason`` "no_path: ..." in ``summary.json``), or Ctrl-C. Every child is stopped
 with SIGINT, then SIGTERM after a grace period (process groups: no orphans).
 
 Writes ``<out>/<timestamp>/``: ``flight.mcap`` (every topic, ROS 2 CDR + schemas),
@@ -333,6 +334,10 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                 reason = "collision"
                 if sc.stop_on_collision:
                     break
+            planner_st = monitor.planner_states[-1] if monitor.planner_states else {}
+            if planner_st.get("stop_code") == "no_path" and t_goal_done is None:
+                reason = "no_path: " + str(planner_st.get("message", "")).removeprefix("no_path: ")  # proved unreachable
+                break
             n_reached = len(fr.event_of(evs, "goal_reached"))
             if n_reached > reached:
                 reached = n_reached
