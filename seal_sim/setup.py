@@ -19,6 +19,7 @@ setup(
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
         ("share/" + PACKAGE + "/config/scenarios", glob("config/scenarios/*.yaml")),
+        ("share/" + PACKAGE + "/config/scenarios/suite", glob("config/scenarios/suite/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "pyyaml", "numba", "seal_msgs_py"],
     zip_safe=True,
