@@ -46,9 +46,9 @@ class PlannerConfig:
                                       hi=60.0, doc="moving obstacles are predicted (constant velocity) this long after their stamp")
     dynamic_front_end: bool = param(True, doc="the front end keeps clear of the moving obstacles' predictions "
                                     "(time-indexed check); false: static map only")
-    max_disturbance_force: float = param(20.0, unit="N", gt=0.0,
+    max_disturbance_force: float = param(20.0, unit="N", gt=0.0, hi=1e4,
                                          doc="plausibility limit per axis of the force estimate (clipped beyond, reported)")
-    max_disturbance_bound: float = param(10.0, unit="N", gt=0.0,
+    max_disturbance_bound: float = param(10.0, unit="N", gt=0.0, hi=1e4,
                                          doc="plausibility limit per axis of the estimate's bound (clipped beyond, reported)")
     # ---- seeding from the front end
     segment_length: float = param(1.5, unit="m", gt=0.1, hi=100.0, doc="arc length of the front-end path per MINCO piece")
