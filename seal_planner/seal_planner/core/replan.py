@@ -127,6 +127,15 @@ def braking_trajectory(p0, v0, a0, t0: float, a_brake: float, hold: float = 1.0,
     return tr
 
 
+def obstacle_distance(P: np.ndarray, ts: np.ndarray, o: Obstacle) -> np.ndarray:
+    """Distance (K,) [m] from points P (K, 3) at times ts (K,) [s] to the surface of the moving
+    cylinder ``o`` as predicted then (horizontal within its height, else to the nearest rim)."""
+    C = o.predict(ts)
+    dz = np.maximum(np.abs(P[:, 2] - C[:, 2]) - o.height / 2.0, 0.0)
+    dxy = np.maximum(np.linalg.norm(P[:, :2] - C[:, :2], axis=1) - o.radius, 0.0)
+    return np.hypot(dxy, dz)
+
+
 def _stop_margin(traj: Trajectory, t0: float, horizon: float, esdf, obstacles, need_static: float,
                  need_dynamic: float) -> float:
     """Smallest margin [m] of a stopping trajectory over ``[t0, t0 + horizon]``: ESDF distance minus
@@ -136,10 +145,7 @@ def _stop_margin(traj: Trajectory, t0: float, horizon: float, esdf, obstacles, n
     P = traj.position(np.minimum(ts, traj.t_end))
     m = float(np.min(esdf.distance(P))) - need_static if esdf is not None else np.inf
     for o in obstacles:
-        C = o.predict(ts)
-        dz = np.maximum(np.abs(P[:, 2] - C[:, 2]) - o.height / 2.0, 0.0)
-        dxy = np.maximum(np.linalg.norm(P[:, :2] - C[:, :2], axis=1) - o.radius, 0.0)
-        m = min(m, float(np.min(np.hypot(dxy, dz))) - need_dynamic)
+        m = min(m, float(np.min(obstacle_distance(P, ts, o))) - need_dynamic)
     return m
 
 
@@ -208,10 +214,7 @@ def collision_check(traj: Trajectory, radii: np.ndarray | None, delta: float, t_
     # (margin - trigger, result): the most violated (or closest) check decides
     candidates = [(d_static[i] - trigger_static, CheckResult(True, float(d_static[i]), float(ts[i]), "static"))]
     for o in obstacles:
-        C = o.predict(ts)
-        dz = np.maximum(np.abs(P[:, 2] - C[:, 2]) - o.height / 2.0, 0.0)
-        dxy = np.maximum(np.linalg.norm(P[:, :2] - C[:, :2], axis=1) - o.radius, 0.0)
-        d = np.hypot(dxy, dz) - r
+        d = obstacle_distance(P, ts, o) - r
         j = int(np.argmin(d))
         candidates.append((d[j] - trigger_dynamic, CheckResult(True, float(d[j]), float(ts[j]), f"obstacle {o.id}")))
     slack, worst = min(candidates, key=lambda c: c[0])
