@@ -209,6 +209,31 @@ def _progress(msg: str, quiet: bool):
         print(f"[seal_launch] {msg}", file=sys.stderr, flush=True)
 
 
+MAX_DOMAIN_ID = 232  # largest ROS_DOMAIN_ID on Linux (DDS port arithmetic); 0..101 avoids ephemeral ports
+
+
+def check_options(real_time_factor: float, out, domain_id: int | None, startup_timeout: float) -> None:
+    """ValueError (one line, naming the option) for launcher options that cannot work; checked
+    before anything starts, so a typo never leaves a half-started graph or a stray run folder."""
+    if not isinstance(real_time_factor, (int, float)) or not 0.0 < real_time_factor <= 1000.0:  # (NaN fails too)
+        raise ValueError(f"--real-time-factor must be > 0 and <= 1000, got {real_time_factor}")
+    if not isinstance(startup_timeout, (int, float)) or not 0.0 < startup_timeout <= 3600.0:
+        raise ValueError(f"--startup-timeout must be > 0 and <= 3600 s, got {startup_timeout}")
+    if domain_id is None and os.environ.get("ROS_DOMAIN_ID"):
+        try:
+            domain_id = int(os.environ["ROS_DOMAIN_ID"])
+        except ValueError:
+            raise ValueError(f"$ROS_DOMAIN_ID must be an integer, got {os.environ['ROS_DOMAIN_ID']!r}") from None
+        what = "$ROS_DOMAIN_ID"
+    else:
+        what = "--domain-id"
+    if domain_id is not None and not 0 <= domain_id <= MAX_DOMAIN_ID:
+        raise ValueError(f"{what} must be in 0..{MAX_DOMAIN_ID}, got {domain_id}")
+    p = Path(out)
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"--out {out}: not a folder (the run folder is created inside it)")
+
+
 def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool = False, record: bool = True,
         out: str = "runs", bridge: str | None = None, domain_id: int | None = None, respawn: bool = False,
         startup_timeout: float = 180.0, cpu_layout_mode: str = "auto", quiet: bool = False, plot: bool = True, kill_after: dict | None = None,
@@ -229,6 +254,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     sc = load_scenario(path)
     if not sc.goals:
         raise ValueError(f"{path}: the scenario has no goals to fly to")
+    check_options(real_time_factor, out, domain_id, startup_timeout)
     run_dir = Path(out) / time.strftime("%Y%m%d-%H%M%S")
     n = 1
     while run_dir.exists():

@@ -261,3 +261,46 @@ def test_observer_node_bad_parameters_one_line_exit_2(ros_env, capfd, arg, match
     lines = [ln for ln in err.splitlines() if ln.startswith("observer_node:")]
     assert len(lines) == 1 and re.search(match, lines[0]), err
     assert "Traceback" not in err
+
+
+# ------------------------------------------------------------------ the launcher's options
+@pytest.mark.parametrize("argv, match", [
+    (["--real-time-factor", "nan"], "--real-time-factor must be > 0"),
+    (["--real-time-factor", "0"], "--real-time-factor must be > 0"),
+    (["--real-time-factor", "-1"], "--real-time-factor must be > 0"),
+    (["--domain-id", "500"], r"--domain-id must be in 0\.\.232, got 500"),
+    (["--startup-timeout", "inf"], "--startup-timeout must be"),
+])
+def test_launcher_rejects_bad_options_before_starting(tmp_path, capsys, argv, match):
+    import re
+
+    import seal_launch
+
+    code = seal_launch.main(["default", "--out", str(tmp_path / "runs"), *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and re.search(match, err), err
+    assert not (tmp_path / "runs").exists()  # nothing was started or created
+
+
+def test_launcher_out_must_be_a_folder(tmp_path, capsys):
+    import seal_launch
+
+    f = write(tmp_path, "not a folder", "file.txt")
+    assert seal_launch.main(["default", "--out", str(f)]) == 2
+    assert "--out" in capsys.readouterr().err and f.read_text() == "not a folder"
+
+
+def test_launcher_bad_ros_domain_id_env(tmp_path, capsys, monkeypatch):
+    import seal_launch
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", "abc")
+    assert seal_launch.main(["default", "--out", str(tmp_path / "runs")]) == 2
+    assert "$ROS_DOMAIN_ID must be an integer" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("opt", [["--duration", "nan"], ["--duration", "-1"], ["--duration", "inf"], ["--time-origin", "nan"]])
+def test_px4_endpoint_rejects_non_finite_duration(capsys, opt):
+    from seal_sim.px4_endpoint import main
+
+    assert main([*opt, "--quiet"]) == 2
+    assert "px4_endpoint: --" in capsys.readouterr().err

@@ -42,6 +42,10 @@ def _overrides(pairs) -> dict:
 def run(config: str = "", url: str = "", scenario: str = "", seed: int | None = None, duration: float = 0.0,
         time_origin: float = 0.0, set_values=None, quiet: bool = False) -> dict:
     """Run the endpoint in real time until ``duration`` [s] (0: forever) or SIGINT/SIGTERM; returns the status."""
+    if not 0.0 <= duration < float("inf"):  # NaN fails too (it would never compare >= now: run forever)
+        raise ValueError(f"--duration must be a finite number of seconds >= 0, got {duration}")
+    if not 0.0 <= time_origin < float("inf"):
+        raise ValueError(f"--time-origin must be a finite unix time >= 0, got {time_origin}")
     over = _overrides(set_values)
     if url:
         over["url"] = url
