@@ -22,12 +22,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from seal_msgs_py.node_runner import make_executor
+from seal_msgs_py.vehicle_status import VehicleStatus
 
 from seal_msgs_py import convert, topics
 
 PLANNER_MARKERS = topics.viz("planner")
 DECODED = {topics.EVENTS, topics.ODOM, topics.TRAJECTORY, topics.CMD, topics.PLANNER_STATE, topics.DIAGNOSTICS,
-           topics.OBSTACLES, PLANNER_MARKERS}
+           topics.OBSTACLES, PLANNER_MARKERS, topics.VEHICLE_STATUS}
 
 
 def _recorder_qos(spec: topics.QosSpec) -> topics.QosSpec:
@@ -58,6 +59,8 @@ class GraphMonitor(Node):
         self.obstacle_tracks: dict[int, list] = {}  # id -> [position (3,)] as seen on /seal/obstacles
         self.frs_plans: list[tuple] = []  # per plan, in arrival order: (centres (K, 3), radii (K,)) of its FRS spheres
         self.diagnostics: list[dict] = []
+        self.vehicle_status: dict | None = None  # bridge mode: the last /seal/vehicle_status (armed, landed_state, active, mode)
+        self.vehicle_status_wall = 0.0  # time.time() of its receipt
         self.first_seen: dict[str, float] = {}
         self.bad_messages = 0
         self.goal_pub = self.create_publisher(convert.message_class("geometry_msgs/msg/PoseStamped"), topics.GOAL,
@@ -116,6 +119,8 @@ class GraphMonitor(Node):
     def _decode(self, name, msg, t_sim):
         if name == topics.EVENTS:
             ev = json.loads(msg.data)
+            if not isinstance(ev, dict):
+                raise ValueError("event is not a JSON object")
             ev.setdefault("t", t_sim)
             self.events.append(ev)
         elif name == topics.ODOM:  # only stamp and position (100 Hz: the full conversion is not needed here)
@@ -140,8 +145,13 @@ class GraphMonitor(Node):
                                        np.array([m.scale.x / 2.0 for m in spheres])))
         elif name == topics.PLANNER_STATE:
             st = json.loads(msg.data)
+            if not isinstance(st, dict):
+                raise ValueError("planner state is not a JSON object")
             st.setdefault("t", t_sim)
             self.planner_states.append(st)
+        elif name == topics.VEHICLE_STATUS:
+            self.vehicle_status = VehicleStatus.from_json(msg.data).__dict__.copy()
+            self.vehicle_status_wall = time.time()
         elif name == topics.DIAGNOSTICS:
             for status in msg.status:
                 self.diagnostics.append({"name": status.name, "level": int.from_bytes(status.level, "little")

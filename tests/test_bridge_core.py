@@ -70,6 +70,7 @@ class Rig:
                 self.odom = out.odometry[-1]
             if out.takeoff:
                 self.goal = self.odom.p + np.array([0.0, 0.0, 1.5])
+                self.br.takeoff_reference_sent()  # what the node does once it published the reference
             if self.control and self.goal is not None and self.odom is not None:
                 self.br.set_command(hold_command(self.odom, self.goal, np.zeros(3), 0.0, VP, HoldGains(), self.t), self.t)
             if until is not None and until():
@@ -177,7 +178,7 @@ def test_signing_key_sources(tmp_path, monkeypatch):
 # --------------------------------------------------------------------------- frames over the wire
 def test_odometry_frames_round_trip_over_mavlink(rig_factory):
     """Random ENU/FLU states -> endpoint (NED/FRD ODOMETRY) -> bridge -> the same ENU/FLU state."""
-    r = rig_factory(br_over={"telemetry_rate_hz": 0.0})
+    r = rig_factory(br_over={"telemetry_rate_hz": 0.0, "ground_anchor": False})
     assert r.run(2.0, lambda: r.br.link_ok)
     rng = np.random.default_rng(7)
     for src in ("odometry", "local_position_ned"):
@@ -197,13 +198,13 @@ def test_odometry_frames_round_trip_over_mavlink(rig_factory):
 
 def test_hand_worked_frames_north_facing_vehicle(rig_factory):
     """ENU yaw +90 deg (nose north) is PX4 yaw 0; FLU rates (p, q, r) go out as FRD (p, -q, -r)."""
-    r = rig_factory()
-    assert r.run(2.0, lambda: r.br.link_ok)
-    r.ep.plant.reset(State.from_euler([1.0, 2.0, 3.0], [0.0, 1.0, 0.0], [0.0, 0.0, math.pi / 2]))
-    R_nf = frames.rot_enu_flu_to_ned_frd(r.ep.plant.state.R)
+    R_nf = frames.rot_enu_flu_to_ned_frd(State.from_euler([1.0, 2.0, 3.0], [0.0, 1.0, 0.0], [0.0, 0.0, math.pi / 2]).R)
     e = frames.rot_to_euler(R_nf)
     assert np.allclose(e, [0, 0, 0], atol=1e-9)  # level, heading north
     assert np.allclose(frames.enu_to_ned([1.0, 2.0, 3.0]), [2.0, 1.0, -3.0])
+    r = rig_factory()
+    r.fly_to_hover()  # commands reach PX4 only while the vehicle is active (armed in offboard, airborne)
+    r.control = False
     r.br.set_command(Command(thrust=VP.hover_thrust, rates=[0.1, 0.2, 0.3]), r.t)
     r.run(0.05)
     sp = r.ep.setpoint
@@ -231,19 +232,27 @@ def test_takeoff_sequence_streams_first_then_offboard_then_arm_and_hovers(rig_fa
     assert abs(r.odom.p[2] - r.ep.plant.state.p[2]) < 0.05  # the bridge's odometry is the vehicle's
 
 
-def test_stale_commands_hover_level_then_request_hold(rig_factory):
+def test_stale_commands_level_through_rates_then_request_hold(rig_factory):
+    """The controller dies with the vehicle banked 20 deg and its last command rolling on: the bridge stays in
+    body-rate mode (PX4 v1.14 would run the last rate setpoint for ~0.4 s while switching to attitude setpoints)
+    and levels it through rates at hover / cos(tilt) thrust, then asks for Hold."""
     r = rig_factory(br_over={"hover_hold_time": 1.0, "safe_mode": "hold"})
     r.fly_to_hover()
     z0 = r.ep.plant.state.p[2]
-    r.control = False  # the controller dies
+    r.control = False  # the controller dies after a last command: roll right at 1 rad/s
+    s = r.ep.plant.state
+    r.ep.plant.reset(State.from_euler(s.p, s.v, [math.radians(20.0), 0.0, 0.3]))
+    r.br.set_command(Command(thrust=VP.hover_thrust, rates=[1.0, 0.0, 0.0]), r.t)
     n0 = r.ep.setpoint_count
-    assert r.run(0.6, lambda: r.ep.setpoint["type_mask"] != ATTITUDE_IGNORE)
+    assert r.run(0.6, lambda: "levelling through body rates" in r.text()), r.text()
     n1 = r.ep.setpoint_count
     r.run(0.4)
     assert 19 <= r.ep.setpoint_count - n1 <= 21 and r.ep.setpoint_count - n0 >= 25  # the 50 Hz stream goes on
     sp = r.ep.setpoint
-    assert sp["thrust"] == pytest.approx(VP.hover_throttle) and r.ep.mode == MODES["OFFBOARD"]
-    assert np.allclose(frames.quat_to_euler(sp["q_flu_enu"])[:2], 0.0, atol=1e-9)  # level
+    assert sp["type_mask"] == ATTITUDE_IGNORE and r.ep.mode == MODES["OFFBOARD"]  # still body rates
+    assert sp["thrust"] >= VP.hover_throttle - 1e-6
+    r.run(0.5)
+    assert np.all(np.abs(frames.quat_to_euler(r.ep.plant.state.q)[:2]) < math.radians(5.0))  # level ~1 s after the stop
     assert r.run(4.0, lambda: r.ep.mode == MODES["AUTO.LOITER"]), r.text()
     assert "requesting safe mode (hold)" in r.text() and r.br.phase == "safe_mode"
     r.run(2.0)
@@ -389,7 +398,7 @@ def test_world_offset_puts_px4_local_positions_into_the_map_frame(rig_factory):
     assert r.run(2.0, lambda: r.br.link_ok and r.odom is not None)
     assert np.allclose(r.odom.p, [1.5, 0.0, 0.0], atol=0.02)
     assert np.allclose(r.ep.plant.state.p, [1.5, 0.0, 0.0], atol=0.02)  # the simulator's world position
-    r2 = rig_factory(ep_over={"local_origin_at_start": False, "start": [2.0, 1.0, 0.0]})
+    r2 = rig_factory(ep_over={"local_origin_at_start": False, "start": [2.0, 1.0, 0.0]}, br_over={"ground_anchor": False})
     assert r2.run(2.0, lambda: r2.br.link_ok and r2.odom is not None)
     assert np.allclose(r2.odom.p, [2.0, 1.0, 0.0], atol=0.02)  # local origin at the world origin: no offset
 

@@ -16,21 +16,25 @@
     link_timeout: 3.0                # [s] no PX4 heartbeat -> link lost
     reconnect_period: 2.0            # [s] reopen a failed transport
     cmd_timeout: 0.2                 # [s] /seal/cmd older than this is stale
-    hover_hold_time: 1.0             # [s] stale: level hover this long, then safe_mode
+    hover_hold_time: 1.0             # [s] stale: level through body rates this long, then safe_mode
+    liftoff_height: 0.2              # [m] above the ground anchor + PX4 in_air = airborne (observer and NMPC start)
+    max_ground_tilt_deg: 20.0        # [deg] refuse to arm a vehicle tilted more than this on the ground
+    level_gain: 3.0                  # [1/s] levelling body-rate gain of the stale-command setpoint
     safe_mode: "hold"                # hold (AUTO.LOITER) | land (AUTO.LAND)
     stream_before_offboard: 1.2      # [s] setpoint streaming before requesting OFFBOARD (> 1)
     command_timeout: 1.0             # [s] COMMAND_ACK / heartbeat confirmation wait
     command_retries: 3
     takeoff_timeout: 5.0             # [s] < PX4 COM_DISARM_PRFLT (10 s): armed but still on the ground -> disarm
     idle_throttle: 0.0               # [0..1] armed on the ground without commands
-    hover_throttle: -1.0             # [0..1] MPC_THR_HOVER for the thrust mapping; <= 0: vehicle.yaml hover_throttle
-    hover_throttle_from_vehicle: false  # adopt the vehicle's MPC_THR_HOVER when read over MAVLink
+    hover_throttle: -1.0             # [0..1] MPC_THR_HOVER for the thrust mapping; <= 0: PX4's MPC_THR_HOVER once read
+    px4_params: ""                   # PX4 parameter set written at link-up (disarmed): sitl | hardware | a YAML file
+    ground_anchor: true              # heights above the ground PX4 reports at arming (see README_mavlink.md)
     signing_key_file: ""             # MAVLink 2 signing key file (64 hex digits, 32 raw bytes, or a passphrase)
     signing_key_env: ""              # or the name of an environment variable holding it (never logged)
     signing_link_id: 0
     allow_unsigned: false
     vehicle_config: ""               # vehicle YAML (empty: seal_msgs_py/config/vehicle.yaml)
-    world_offset: [0.0, 0.0, 0.0]    # [m] ENU position of PX4's local (EKF) origin in the world/map frame
-    auto_arm: false                  # arm in OFFBOARD by itself once the link is up and /seal/cmd flows (once)
-    takeoff_altitude: 1.5            # [m] above the current position
+    world_offset: [0.0, 0.0, 0.0]    # [m] world ENU position of the ground point under the vehicle at arming
+    auto_arm: false                  # arm in OFFBOARD and take off by itself once the link is up and /seal/cmd flows (once)
+    takeoff_altitude: 1.5            # [m] above the ground at arming
     takeoff_via: "goal"              # goal (/goal_pose, planner) | trajectory (/seal/trajectory hold, NMPC only)

@@ -2,7 +2,8 @@
 
 Subscribes ``/seal/odom`` (nav_msgs/Odometry), ``/seal/trajectory``
 (trajectory_msgs/MultiDOFJointTrajectory via ``convert.msg_to_trajectory``),
-``/seal/disturbance`` + ``/seal/disturbance/rate_bound`` (WrenchStamped pair). Publishes
+``/seal/disturbance`` + ``/seal/disturbance/rate_bound`` (WrenchStamped pair), ``/seal/vehicle_status``
+(bridge mode: idle and NMPC held while the vehicle cannot act, see ``seal_msgs_py.vehicle_status``). Publishes
 ``/seal/cmd`` (TwistStamped: thrust [N] in linear.z, body rates FLU) on a ``rate_hz`` timer
 of the node clock (``use_sim_time`` works), the predicted horizon as nav_msgs/Path on
 ``/seal/viz/nmpc_horizon`` and solve time / status / mode on ``/diagnostics`` (10 Hz).
@@ -25,6 +26,8 @@ from geometry_msgs.msg import TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from seal_msgs_py.node_runner import run_node
+from seal_msgs_py.vehicle_status import VehicleStatus
+from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from seal_msgs_py import convert, params, topics, vehicle
@@ -33,7 +36,8 @@ from .core.config import NODE_NAME, ControllerConfig, default_config_path
 from .core.supervisor import Supervisor
 
 _LEVEL = {"track": DiagnosticStatus.OK, "hold": DiagnosticStatus.OK, "no_odometry": DiagnosticStatus.WARN,
-          "stale_odometry": DiagnosticStatus.ERROR, "error": DiagnosticStatus.ERROR}
+          "stale_odometry": DiagnosticStatus.ERROR, "error": DiagnosticStatus.ERROR, "held": DiagnosticStatus.OK,
+          "takeoff": DiagnosticStatus.OK}
 
 
 class ControllerNode(Node):
@@ -49,6 +53,7 @@ class ControllerNode(Node):
         self.create_subscription(MultiDOFJointTrajectory, topics.TRAJECTORY, self.on_traj, q(topics.RELIABLE))
         self.create_subscription(WrenchStamped, topics.DISTURBANCE, self.on_dist, q(topics.SENSOR))
         self.create_subscription(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, self.on_rate_bound, q(topics.SENSOR))
+        self.create_subscription(String, topics.VEHICLE_STATUS, self.on_vehicle_status, q(topics.RELIABLE))
         self.joiner = convert.DisturbanceJoiner()  # force + rate/bound pairs, either arrival order
         self.ticks = 0
         self.last_tick = -1.0  # node-clock time of the last tick [s]
@@ -87,6 +92,13 @@ class ControllerNode(Node):
             self.get_logger().info(f"trajectory accepted: {len(msg.points)} points ({(time.perf_counter() - tic) * 1e3:.1f} ms)")
         except ValueError as e:
             self.get_logger().warning(f"rejected trajectory: {e}")
+
+    def on_vehicle_status(self, msg: String):
+        try:
+            self.sup.on_vehicle_status(VehicleStatus.from_json(msg.data), self.now())
+            self.bad_input_logged.discard("vehicle status")
+        except ValueError as e:
+            self._bad("vehicle status", e)
 
     def on_rate_bound(self, msg: WrenchStamped):
         self._dist(self.joiner.rate_bound, msg)

@@ -4,11 +4,17 @@ Thin adapter around :class:`seal_controller.core.mavlink_bridge.MavlinkBridge` (
 and the thrust mapping are documented there and in ``seal_controller/README_mavlink.md``).
 
 Topics: sub ``/seal/cmd`` (TwistStamped), ``/seal/bridge/takeoff`` (std_msgs/Float64, height [m]
-above the current position; <= 0 uses ``takeoff_altitude``); pub ``/seal/odom`` (Odometry),
-``/seal/bridge/status`` (std_msgs/String, JSON), ``/diagnostics``, and on take-off ``/goal_pose``
+above the ground at arming; <= 0 uses ``takeoff_altitude``); pub ``/seal/odom`` (Odometry),
+``/seal/vehicle_status`` (armed / landed / active for the controller and the observer, on change and
+at 5 Hz, ``seal_msgs_py.vehicle_status``), ``/seal/bridge/status`` (std_msgs/String, JSON, 1 Hz),
+``/diagnostics``, and on take-off ``/goal_pose``
 (``takeoff_via: goal``) or ``/seal/trajectory`` (``takeoff_via: trajectory``).
 Services (std_srvs/Trigger): ``~/arm``, ``~/disarm``, ``~/takeoff``, ``~/land``.
 The vehicle runs in real time: do not run this node with ``use_sim_time`` against PX4.
+
+The take-off reference is built with the compiled trajectory kernels; the node runs them once at
+construction, so their first use (numba compilation or cache load, 0.3-2 s) never stalls the executor
+in the middle of a take-off.
 """
 from __future__ import annotations
 
@@ -24,6 +30,7 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from seal_msgs_py.node_runner import run_node
 from seal_msgs_py.params import declare_node_config, package_config
+from seal_msgs_py.types import State
 from seal_msgs_py.vehicle import load_vehicle
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
@@ -53,17 +60,26 @@ class MavlinkBridgeNode(Node):
         for name, fn in (("arm", self.core.request_arm), ("disarm", self.core.request_disarm),
                          ("takeoff", self.core.request_takeoff), ("land", self.core.request_land)):
             self.create_service(Trigger, f"~/{name}", self._service(name, fn))
+        self.pub_vstatus = self.create_publisher(String, topics.VEHICLE_STATUS, q(topics.RELIABLE))
         self.takeoff_height = self.cfg.takeoff_altitude
         self.last_state = None
+        self._last_vstatus, self._vstatus_t = None, -1e9
+        self._warm_up()
         self._warned: set[str] = set()
         # MAVLink I/O runs in its own thread so a slow ROS callback can never starve the setpoint
         # stream (PX4 leaves offboard after COM_OF_LOSS_T without setpoints); a lock guards the core
         self.lock, self.stop, self.takeoff_pending = threading.Lock(), threading.Event(), False
         self.io = threading.Thread(target=self.io_loop, name="mavlink_io", daemon=True)
-        self.create_timer(0.05, self.housekeeping)
+        self.create_timer(0.02, self.housekeeping)
         self.create_timer(1.0, self.publish_status)
         self.io.start()
         self.get_logger().info(f"MAVLink bridge on {self.core.link.url} (signing {'on' if self.core.link.signing else 'off'})")
+
+    def _warm_up(self) -> None:
+        """Build and convert one take-off reference now (the kernels' first use; see the module doc)."""
+        s = State(p=np.zeros(3), v=np.zeros(3), q=np.array([0.0, 0.0, 0.0, 1.0]), w=np.zeros(3), t=0.0)
+        _goal, traj = takeoff_reference(s, 1.0, 0.0)
+        convert.trajectory_to_msg(traj)
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -110,9 +126,16 @@ class MavlinkBridgeNode(Node):
             self.stop.wait(max(0.0, period - (time.monotonic() - t_wall)))
 
     def housekeeping(self):
-        if self.takeoff_pending:
+        if self.takeoff_pending:  # before the status that makes the controller active: it has the reference then
             self.takeoff_pending = False
             self.publish_takeoff(self.now())
+        now = self.now()
+        with self.lock:
+            vs = self.core.vehicle_status(now)
+        key = (vs.armed, vs.landed_state, vs.active, vs.mode)
+        if key != self._last_vstatus or now - self._vstatus_t >= 0.2:  # on change and at 5 Hz
+            self._last_vstatus, self._vstatus_t = key, now
+            self.pub_vstatus.publish(String(data=vs.to_json()))
 
     def dispatch(self, out):
         for ev in out.events:
@@ -130,12 +153,18 @@ class MavlinkBridgeNode(Node):
         s = self.last_state
         if s is None:
             self.get_logger().error("take-off: no odometry from the vehicle yet, no reference published")
+            with self.lock:
+                self.core.request_disarm(now)
             return
-        goal, traj = takeoff_reference(s, self.takeoff_height, now)
+        with self.lock:
+            climb = self.core.takeoff_height(s, self.takeoff_height)
+        goal, traj = takeoff_reference(s, climb, now)
         if self.cfg.takeoff_via == "goal":
             self.pub_goal.publish(convert.pose_stamped(goal, now, float(s.euler[2])))
         else:  # straight to the NMPC (no planner in the graph)
             self.pub_traj.publish(convert.trajectory_to_msg(traj))
+        with self.lock:
+            self.core.takeoff_reference_sent()
         self.get_logger().info(f"take-off reference: {goal.round(2).tolist()} via {self.cfg.takeoff_via}")
 
     def publish_status(self):

@@ -60,6 +60,7 @@ SIM_ODOM_TRUE = "/seal/sim/odom_true"
 SIM_WIND = "/seal/sim/wind"
 SIM_DISTURBANCE_TRUE = "/seal/sim/disturbance_true"
 SIM_RESET = "/seal/sim/reset"  # std_srvs/Trigger service
+VEHICLE_STATUS = "/seal/vehicle_status"  # bridge mode: armed / landed / active (seal_msgs_py.vehicle_status)
 
 
 def viz(name: str) -> str:
@@ -81,6 +82,7 @@ TOPICS: dict[str, tuple[str, QosSpec, str]] = {
     EVENTS: ("std_msgs/msg/String", RELIABLE, "sim -> launcher (JSON run events)"),
     PLANNER_STATE: ("std_msgs/msg/String", RELIABLE, "planner -> launcher (JSON state)"),
     DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", RELIABLE, "all nodes -> monitoring"),
+    VEHICLE_STATUS: ("std_msgs/msg/String", RELIABLE, "bridge -> controller, observer, launcher (JSON armed/landed/active)"),
 }
 
 

@@ -15,6 +15,11 @@ receipt time of the inputs: no command within ``cmd_timeout`` -> no estimate is 
 logged once per episode, and again once when the inputs are fresh. A bad message (NaN,
 wrong frame) is dropped and logged once. Parameters: ``config/observer.yaml`` (every key
 is a ROS parameter).
+
+Bridge mode: while ``/seal/vehicle_status`` says the vehicle cannot act on commands or is not yet
+airborne (disarmed, on the ground, the first tenths of a second of a take-off, AUTO.LAND;
+``seal_msgs_py.vehicle_status``) the observer is reset and not updated (a vehicle held by the ground
+would read as a huge disturbance) and publishes no estimate; it starts afresh once airborne.
 """
 from __future__ import annotations
 
@@ -23,6 +28,8 @@ from geometry_msgs.msg import TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from seal_msgs_py.node_runner import run_node
+from seal_msgs_py.vehicle_status import VehicleStatus, is_held
+from std_msgs.msg import String
 
 from seal_msgs_py import convert, params, topics, vehicle
 
@@ -38,6 +45,7 @@ class ObserverNode(Node):
         self.cmd = None
         self.cmd_rx = None  # node-clock receipt times [s]
         self.odom_rx = None
+        self.vstatus, self.vstatus_rx, self.held = None, -1.0, False
         self._said: set[str] = set()
         sensor = convert.qos_profile(topics.SENSOR)
         self.pub_force = self.create_publisher(WrenchStamped, topics.DISTURBANCE, sensor)
@@ -45,6 +53,7 @@ class ObserverNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, convert.qos_profile(topics.RELIABLE))
         self.create_subscription(Odometry, topics.ODOM, self.on_odom, sensor)
         self.create_subscription(TwistStamped, topics.CMD, self.on_cmd, convert.qos_profile(topics.COMMAND))
+        self.create_subscription(String, topics.VEHICLE_STATUS, self.on_vehicle_status, convert.qos_profile(topics.RELIABLE))
         self.create_timer(self.cfg.status_period, self.on_timer)
         self.get_logger().info(f"GPIO observer: lambda = {self.gpio.lam} rad/s, mass = {self.gpio.mass} kg, "
                                f"settling {self.gpio.settle_time:.2f} s")
@@ -73,8 +82,22 @@ class ObserverNode(Node):
             return
         self.cmd_rx = self._now()
 
+    def on_vehicle_status(self, msg: String):
+        try:
+            self.vstatus, self.vstatus_rx = VehicleStatus.from_json(msg.data), self._now()
+        except ValueError as e:
+            self._say_once("bad_status", f"dropping bad vehicle status: {e}")
+
     def on_odom(self, msg: Odometry):
         now = self._now()
+        held = is_held(self.vstatus, self.vstatus_rx, now, need_airborne=True)
+        if held != self.held:
+            self.held = held
+            self.gpio.reset()  # entering: forget; leaving: start afresh from the airborne vehicle
+            self.get_logger().info("vehicle not active: observer held" if held else "vehicle active: observer running")
+        if held:
+            self.odom_rx = now
+            return
         try:
             state = convert.odometry_to_state(msg)
         except ValueError as e:
@@ -120,6 +143,8 @@ class ObserverNode(Node):
         st = self.gpio.status()
         level = DiagnosticStatus.WARN if stale or not st["settled"] else DiagnosticStatus.OK
         msg = "inputs stale: not estimating" if stale else ("settled" if st["settled"] else "settling")
+        if self.held:
+            level, msg = DiagnosticStatus.OK, "held: vehicle not active"
         status = DiagnosticStatus(level=level, name="seal_observer: gpio", hardware_id="seal_observer", message=msg,
                                   values=[KeyValue(key=k, value=str(v)) for k, v in st.items()])
         self.pub_diag.publish(DiagnosticArray(header=convert.header(max(now, 0.0), ""), status=[status]))

@@ -16,3 +16,7 @@
     publish_moving: true     # false when a tracker publishes /seal/obstacles
     publish_viz: true
     publish_events: true     # goal_reached / collision / out_of_bounds / time_limit from /seal/odom on /seal/events
+    truth_url: ""            # PX4 SIH ground truth (HIL_STATE_QUATERNION), udpin:127.0.0.1:<19410+N>: judge on it while it flows
+    truth_timeout: 0.5       # [s] older truth: judge on /seal/odom
+    flip_tilt_deg: 60.0      # [deg] tilt beyond this after take-off = crash (collision, obstacle kind "flip")
+    impact_speed: 1.0        # [m/s] reaching the ground faster than this = crash (collision, obstacle kind "ground")

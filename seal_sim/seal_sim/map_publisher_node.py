@@ -5,7 +5,11 @@ the moving cylinders advanced on the node clock, and ``/seal/viz/obstacles`` mar
 and QoS as sim_node, so the planner works unchanged. With ``publish_events`` it also judges
 ``/seal/odom`` against the known map (:class:`~seal_sim.core.px4_known_map.Referee`) and publishes
 the scenario events on ``/seal/events`` as sim_node does (``t``: scenario time, ``stamp``: node time,
-``min_clearance``), so a launcher sees goals and collisions.
+``min_clearance``), so a launcher sees goals and collisions. With ``truth_url`` (PX4 SIH's display
+link, ``seal_sim.core.sih_truth``) the referee judges on the simulator's ground truth while it flows
+(PX4's estimate can be a metre off: a ground strike would go unseen), on ``/seal/odom`` otherwise;
+each event's ``details.judged_on`` and the ``seal_sim: referee`` status on ``/diagnostics`` (1 Hz:
+``judged_on``, ``max_tilt_deg``, sample counts) say which. Nothing is judged before the take-off.
 
 Scenario clock (:class:`~seal_sim.core.px4_known_map.ScenarioClock`): by default scenario time 0 is
 the take-off, the first ``/seal/odom`` sample ``clock_start_height`` above the ground, the same rule
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import json
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from seal_msgs_py.node_runner import run_node
@@ -30,6 +35,7 @@ from seal_msgs_py import convert, topics
 
 from . import markers
 from .core.px4_known_map import KnownMap, KnownMapConfig, Referee, ScenarioClock
+from .core.sih_truth import SihTruth, tilt_deg
 
 
 class MapPublisherNode(Node):
@@ -43,9 +49,19 @@ class MapPublisherNode(Node):
         self.p_viz = self.create_publisher(MarkerArray, topics.viz("obstacles"), q(topics.RELIABLE))
         pp = self.map.scenario.plant_params
         self.clock = ScenarioClock(c, pp.ground_z)
-        self.referee = Referee(self.map, pp.vehicle.radius) if c.publish_events else None
+        self.referee = (Referee(self.map, pp.vehicle.radius, pp.ground_z, c.flip_tilt_deg, c.impact_speed)
+                        if c.publish_events else None)
+        self.truth = None
+        self.truth_rx = -1e9
         if c.publish_events:
             self.p_events = self.create_publisher(String, topics.EVENTS, q(topics.RELIABLE))
+            self.p_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, q(topics.RELIABLE))
+            self.create_timer(1.0, self.publish_referee_status)
+            if c.truth_url:
+                start = self.map.scenario.start.position
+                self.truth = SihTruth(c.truth_url, [float(start[0]), float(start[1]), pp.ground_z])
+                self._next_truth_open = 0.0
+                self.create_timer(0.01, self.poll_truth)
         if c.publish_events or self.clock.mode == "takeoff":
             self.create_subscription(Odometry, topics.ODOM, self.on_odom, q(topics.SENSOR))
         self.map_sent = False
@@ -91,12 +107,48 @@ class MapPublisherNode(Node):
         if self.clock.on_odometry(float(s.p[2]), s.t):
             self.get_logger().info(f"scenario clock started: take-off at {s.t:.3f} s, "
                                    f"{s.p[2] - self.clock.ground_z:.3f} m above the ground")
-        if self.referee is None:
+        if self.referee is None or self.truth_fresh(self.now()):
             return
-        for ev in self.referee.update(s.p, s.t, self.t_origin):
-            out = {**ev, "stamp": round(float(s.t), 9), "min_clearance": float(self.referee.min_clearance)}
+        self.judge(self.referee.update(s.p, s.t, self.t_origin, v=s.v, tilt_deg=tilt_deg(s.q)), s.t)
+
+    def truth_fresh(self, now: float) -> bool:
+        return self.truth is not None and now - self.truth_rx <= self.cfg.truth_timeout
+
+    def poll_truth(self):
+        now = self.now()
+        if not self.truth.link.is_open:
+            if now < self._next_truth_open:
+                return
+            try:
+                self.truth.open()
+            except OSError as e:  # e.g. the port is taken: judge on the estimate, retry every 2 s
+                self._next_truth_open = now + 2.0
+                self.get_logger().warning(f"cannot listen for ground truth on {self.cfg.truth_url}: {e}; "
+                                          "judging on /seal/odom", throttle_duration_sec=30.0)
+                return
+        for ts in self.truth.poll(now):
+            if self.truth_rx < 0:
+                self.get_logger().info(f"ground truth flowing from {self.cfg.truth_url}: the referee judges on it")
+            self.truth_rx = now
+            self.judge(self.referee.update(ts.p, ts.t, self.t_origin, v=ts.v, tilt_deg=ts.tilt_deg, source="truth"), ts.t)
+
+    def judge(self, events: list[dict], stamp: float):
+        for ev in events:
+            out = {**ev, "stamp": round(float(stamp), 9), "min_clearance": float(self.referee.min_clearance)}
             self.p_events.publish(String(data=json.dumps(out)))
             self.get_logger().info(f"event {ev['type']} at t = {ev['t']:.2f} s: {json.dumps(ev['details'])}")
+
+    def publish_referee_status(self):
+        now = self.now()
+        r = self.referee
+        src = "truth" if self.truth_fresh(now) else "estimate"
+        vals = {"judged_on": src, "max_tilt_deg": f"{r.max_tilt_deg:.2f}", "truth_samples": str(r.samples.get("truth", 0)),
+                "estimate_samples": str(r.samples.get("estimate", 0)), "truth_url": self.cfg.truth_url or "none",
+                "min_clearance": f"{r.min_clearance:.3f}"}
+        st = DiagnosticStatus(level=DiagnosticStatus.OK, name="seal_sim: referee", hardware_id="map_publisher",
+                              message=f"judging on {'SIH ground truth' if src == 'truth' else '/seal/odom (estimate)'}",
+                              values=[KeyValue(key=k, value=v) for k, v in vals.items()])
+        self.p_diag.publish(DiagnosticArray(header=convert.header(max(now, 0.0), ""), status=[st]))
 
     def viz(self):
         t = self.now()

@@ -5,13 +5,36 @@ PX4 ``SET_ATTITUDE_TARGET`` setpoints and PX4's telemetry into ENU/FLU :class:`S
 The ROS node (``mavlink_bridge_node``) only converts messages and calls :class:`MavlinkBridge`.
 Conventions and the full behaviour: ``seal_controller/README_mavlink.md``.
 
-Setpoints (streamed at ``setpoint_rate_hz`` >= 50 Hz whenever the link is open)
-    * fresh command: ``type_mask = 128`` (ATTITUDE_IGNORE), body rates FRD = ``flu_to_frd(rates)``
-      = (p, -q, -r), normalised thrust :func:`thrust_to_throttle`;
-    * stale command (none received for ``cmd_timeout``) while flying: a *level hover* setpoint
-      (attitude setpoint roll = pitch = 0 at the current heading, rates ignored, thrust =
-      hover throttle) for ``hover_hold_time``, then the bridge asks PX4 for ``safe_mode``
-      (Hold = AUTO.LOITER or Land) and reports it; on the ground: idle thrust, zero rates.
+Setpoints (streamed at ``setpoint_rate_hz`` >= 50 Hz once PX4's first heartbeat was heard; nothing
+is sent before: the bridge does not know yet whether the vehicle flies)
+    * the vehicle is *active* (:attr:`MavlinkBridge.active`: armed, in OFFBOARD, and airborne or in
+      the take-off the bridge started) and the command is fresh: ``type_mask = 128``
+      (ATTITUDE_IGNORE), body rates FRD = ``flu_to_frd(rates)`` = (p, -q, -r), normalised thrust
+      :func:`thrust_to_throttle`;
+    * flying (armed, landed state not ``on_ground``; an unknown landed state counts as flying) but
+      no fresh command (none for ``cmd_timeout``) or not active: a *levelling* body-rate setpoint
+      (:func:`level_rates`: rates toward roll = pitch = 0 at the current heading, thrust = hover
+      throttle / cos(tilt)). It stays in body-rate mode: PX4 v1.14 switching from rate to attitude
+      setpoints stops taking the rates at once but enables its attitude controller only 0.35-0.45 s
+      later, executing the last rate setpoint meanwhile. After ``hover_hold_time`` of stale commands
+      in OFFBOARD the bridge asks PX4 for ``safe_mode`` (Hold = AUTO.LOITER, or Land) and reports it;
+    * on the ground or disarmed: idle thrust ``idle_throttle``, zero rates.
+
+Vehicle status (:meth:`MavlinkBridge.vehicle_status`, published by the node for the controller and
+the observer, ``seal_msgs_py.vehicle_status``): armed, landed state (EXTENDED_SYS_STATE) and
+``active``; while not active the controller sends idle commands and neither the NMPC nor the observer
+integrates (a grounded vehicle cannot follow them: the estimates wind up).
+
+Heights (``ground_anchor``, default on): PX4's local origin is where its estimator started, and its
+height estimate on the ground is off by tens of centimetres and drifts. The bridge keeps the *ground
+anchor* = the local position of the vehicle standing on the ground: while disarmed and landed, the
+current estimate; from arming on, frozen. A bridge started with the vehicle already armed takes PX4's
+HOME_POSITION. Published positions
+are ``local - anchor + world_offset``: ``world_offset`` is the world ENU position of the ground point
+the vehicle stands on before take-off, so heights are above the ground PX4 reported at arming. Take-off
+goes to ``world_offset z + takeoff_altitude``. (PX4 v1.14 sets home when its estimator starts, not at
+every arming, so the estimate at arming is the better ground; home serves only a bridge that starts
+after arming, e.g. a respawned one.)
 
 Thrust mapping (PX4's linear thrust model through ``MPC_THR_HOVER``)
     ``u = clamp(T * hover_throttle / (m g), 0, 1)``, T first clamped to the vehicle's
@@ -23,7 +46,8 @@ Offboard sequence (:meth:`MavlinkBridge.request_arm` / :meth:`request_takeoff`)
     ``(custom_mode >> 16) & 0xFF == 6`` -> ``COMPONENT_ARM_DISARM`` confirmed by ACK and the
     heartbeat's SAFETY_ARMED flag -> "offboard": commands are forwarded. After a take-off request
     the vehicle must leave the ground within ``takeoff_timeout`` (below PX4's COM_DISARM_PRFLT),
-    otherwise the bridge disarms and says why. Every refusal (ACK result != ACCEPTED, no ACK after
+    otherwise the bridge disarms and says why. :meth:`MavlinkBridge.request_land` asks for
+    AUTO.LAND (``MAV_CMD_NAV_LAND``); PX4 disarms by itself after touch-down (``COM_DISARM_LAND``). Every refusal (ACK result != ACCEPTED, no ACK after
     ``command_retries``, heartbeat not confirming) is an event with the ACK result name and the
     STATUSTEXTs PX4 sent around it (e.g. "Preflight Fail: ..."); the sequence stops cleanly.
 
@@ -39,12 +63,21 @@ Link supervision
     when heartbeats return, the phase is re-derived from the heartbeat. A transport error closes
     the link, which is reopened every ``reconnect_period``. Malformed frames (garbage, bad CRC,
     bad signature), messages from other systems, and non-finite telemetry are counted and ignored.
+
+Parameters (``MPC_THR_HOVER``, ``px4_params``)
+    With ``hover_throttle`` <= 0 (the default) the thrust mapping uses vehicle.yaml's value until PX4's
+    ``MPC_THR_HOVER`` arrives (read at link-up), then PX4's. An explicit ``hover_throttle`` wins and a
+    mismatch is reported. ``px4_params`` (a YAML file or a shipped set name, ``sitl`` / ``hardware``,
+    in ``seal_controller/config/px4_params_<name>.yaml``) is written to PX4 with PARAM_SET at link-up
+    (disarmed only) and each value is confirmed by PX4's PARAM_VALUE echo (an event per parameter).
 """
 from __future__ import annotations
 
 import math
+import struct
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from seal_msgs_py.mavlink_link import MavlinkLink, load_signing_key
@@ -53,12 +86,13 @@ from seal_msgs_py.params import load_config, package_config, param
 from seal_msgs_py.trajectory import Trajectory
 from seal_msgs_py.types import Command, State
 from seal_msgs_py.vehicle import VehicleParams
+from seal_msgs_py.vehicle_status import VehicleStatus
 
 from seal_msgs_py import frames
 
 MAIN_AUTO, MAIN_OFFBOARD = 4, 6
 SUB_LOITER, SUB_LAND = 3, 6
-ATTITUDE_IGNORE, RATES_IGNORE = 128, 0b111
+ATTITUDE_IGNORE = 128
 MAIN_NAMES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED",
               8: "RATTITUDE"}
 AUTO_NAMES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 7: "RTGS",
@@ -88,6 +122,74 @@ def thrust_to_throttle(thrust: float, vp: VehicleParams, hover_throttle: float) 
 def throttle_to_thrust(u: float, vp: VehicleParams, hover_throttle: float) -> float:
     """Inverse of :func:`thrust_to_throttle` on its unclamped range: T = u m g / hover_throttle [N]."""
     return float(u) * vp.hover_thrust / hover_throttle
+
+
+def level_rates(q_enu_flu, gain: float = 3.0, rate_max: float = 1.5) -> np.ndarray:
+    """Body rates [rad/s, FLU] (3,) that turn attitude ``q_enu_flu`` (x y z w) toward level at its heading.
+
+    rates = 2 gain sign(w_e) vec(q_e), q_e = q^-1 * q_level (the error in the body frame), yaw rate 0,
+    clipped to +-``rate_max``: a first-order return to level with time constant 1/gain [s].
+    """
+    q = frames.quat_normalize(np.asarray(q_enu_flu, float))
+    yaw = float(frames.quat_to_euler(q)[2])
+    qe = frames.quat_multiply(frames.quat_conjugate(q), frames.yaw_to_quat(yaw))
+    w = 2.0 * gain * (1.0 if qe[3] >= 0.0 else -1.0) * qe[:3]
+    w[2] = 0.0
+    return np.clip(w, -rate_max, rate_max)
+
+
+def level_throttle(q_enu_flu, hover_throttle: float, max_tilt_comp: float = 1.4) -> float:
+    """Normalised thrust that holds height at attitude ``q_enu_flu``: hover / cos(tilt), at most x``max_tilt_comp``."""
+    R = frames.quat_to_rot(np.asarray(q_enu_flu, float))
+    c = float(R[2, 2])  # cos(tilt): body z . world z
+    return float(min(hover_throttle / max(c, 1.0 / max_tilt_comp), 1.0))
+
+
+def load_px4_params(spec: str) -> dict[str, int | float]:
+    """PX4 parameters to write: ``spec`` is a shipped set name (``sitl``, ``hardware``:
+    ``seal_controller/config/px4_params_<name>.yaml``) or a YAML file path ``{NAME: value}`` (an int
+    value is sent as INT32, a float as REAL32). ValueError naming the file on anything else."""
+    import yaml
+
+    if "/" in spec or spec.endswith((".yaml", ".yml")):
+        path = Path(spec)
+        if not path.is_file():
+            raise ValueError(f"px4_params: {path} is not a file")
+    else:
+        try:
+            path = package_config("seal_controller", f"px4_params_{spec}.yaml")
+        except ValueError:
+            raise ValueError(f"px4_params: no shipped parameter set '{spec}' (sitl, hardware) and not a YAML file") from None
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as e:
+        raise ValueError(f"px4_params: {path}: {e}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"px4_params: {path} must map PX4 parameter names to numbers")
+    out: dict[str, int | float] = {}
+    for k, v in data.items():
+        if not isinstance(k, str) or not 0 < len(k) <= 16 or not k.replace("_", "").isalnum():
+            raise ValueError(f"px4_params: {path}: {k!r} is not a PX4 parameter name (<= 16 characters)")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"px4_params: {path}: {k} must be a finite number, got {v!r}")
+        if isinstance(v, int) and not -2**31 <= v < 2**31:
+            raise ValueError(f"px4_params: {path}: {k} = {v} does not fit an INT32")
+        out[k.upper()] = v
+    return out
+
+
+def param_wire_value(v: int | float) -> tuple[float, int]:
+    """(param_value, MAV_PARAM_TYPE) for PARAM_SET: PX4 encodes INT32 bytewise in the float field."""
+    if isinstance(v, int):
+        return struct.unpack("<f", struct.pack("<i", v))[0], M.MAV_PARAM_TYPE_INT32
+    return float(v), M.MAV_PARAM_TYPE_REAL32
+
+
+def param_from_wire(value: float, ptype: int) -> int | float:
+    """Inverse of :func:`param_wire_value` for a PARAM_VALUE."""
+    if ptype == M.MAV_PARAM_TYPE_INT32:
+        return struct.unpack("<i", struct.pack("<f", value))[0]
+    return float(value)
 
 
 def takeoff_reference(s: State, height: float, now: float, climb_rate: float = 0.75):
@@ -136,23 +238,31 @@ class BridgeConfig:
     reconnect_period: float = param(2.0, unit="s", gt=0.0, hi=60.0, doc="retry period for reopening a failed transport")
     cmd_timeout: float = param(0.2, unit="s", gt=0.0, hi=2.0, doc="/seal/cmd older than this is stale")
     hover_hold_time: float = param(1.0, unit="s", gt=0.0, hi=10.0, doc="stale command: level hover this long, then safe mode")
+    liftoff_height: float = param(0.2, unit="m", gt=0.0, hi=2.0,
+                                  doc="height above the ground anchor that, with PX4's in_air, counts as airborne")
+    max_ground_tilt_deg: float = param(20.0, unit="deg", gt=0.0, hi=60.0, doc="refuse to arm a vehicle tilted more than this on the ground")
+    level_gain: float = param(3.0, unit="1/s", gt=0.0, hi=10.0, doc="levelling body-rate gain of the stale-command setpoint")
     safe_mode: str = param("hold", choices=("hold", "land"), doc="mode requested after the hover hold")
     stream_before_offboard: float = param(1.2, unit="s", gt=1.0, hi=10.0, doc="setpoint streaming before the OFFBOARD request")
     command_timeout: float = param(1.0, unit="s", gt=0.0, hi=60.0, doc="wait for COMMAND_ACK / heartbeat confirmation")
     command_retries: int = param(3, lo=1, hi=10, doc="attempts per command before giving up")
     takeoff_timeout: float = param(5.0, unit="s", gt=0.0, hi=600.0, doc="armed for take-off but still on the ground -> disarm")
     idle_throttle: float = param(0.0, unit="", lo=0.0, hi=0.3, doc="normalised thrust while armed on the ground without commands")
-    hover_throttle: float = param(-1.0, unit="", lt=1.0, lo=-1.0, doc="MPC_THR_HOVER used for the mapping; <= 0: vehicle.yaml's")
-    hover_throttle_from_vehicle: bool = param(False, doc="adopt the vehicle's MPC_THR_HOVER parameter when read")
+    hover_throttle: float = param(-1.0, unit="", lt=1.0,
+                                  lo=-1.0, doc="MPC_THR_HOVER used for the mapping; <= 0: PX4's MPC_THR_HOVER once read (vehicle.yaml's before)")
+    px4_params: str = param("", doc="PX4 parameter set written at link-up (PARAM_SET, disarmed only): 'sitl', 'hardware' or a YAML file; empty: none")
+    ground_anchor: bool = param(True, doc="heights above the ground PX4 reports at arming (module doc); false: PX4's local origin + world_offset")
     signing_key_file: str = param("", doc="MAVLink 2 signing key file (never logged)")
     signing_key_env: str = param("", doc="environment variable holding the signing key")
     signing_link_id: int = param(0, lo=0, hi=255, doc="MAVLink 2 signing link id")
     allow_unsigned: bool = param(False, doc="with signing on, still accept unsigned frames")
     vehicle_config: str = param("", doc="vehicle YAML (empty: seal_msgs_py/config/vehicle.yaml)")
     world_offset: list[float] = param([0.0, 0.0, 0.0], unit="m", length=3,
-                                      lo=-1e4, hi=1e4, doc="world ENU position of PX4's local origin (added to every odometry position)")
-    auto_arm: bool = param(False, doc="run the offboard + arm sequence once the link is up and /seal/cmd flows")
-    takeoff_altitude: float = param(1.5, unit="m", gt=0.0, hi=100.0, doc="take-off height above the current position")
+                                      lo=-1e4, hi=1e4, doc="world ENU position of the ground point under the vehicle at arming (ground_anchor), "
+                                          "else of PX4's local origin")
+    auto_arm: bool = param(False, doc="run the offboard + arm + take-off sequence once the link is up and /seal/cmd flows")
+    takeoff_altitude: float = param(1.5, unit="m", gt=0.0, hi=100.0,
+                                    doc="take-off height above the ground at arming (ground_anchor), else above the current position")
     takeoff_via: str = param("goal", choices=("goal", "trajectory"),
                              doc="take-off reference: a /goal_pose for the planner, or a /seal/trajectory hold for the NMPC")
 
@@ -216,6 +326,13 @@ class MavlinkBridge:
                                         signing_key=key, allow_unsigned=cfg.allow_unsigned,
                                         link_id=cfg.signing_link_id)
         self.hover_throttle = cfg.hover_throttle if cfg.hover_throttle > 0 else vehicle.hover_throttle
+        self.px4_params = load_px4_params(cfg.px4_params) if cfg.px4_params else {}
+        self.params_written: dict[str, int | float] = {}  # confirmed by PARAM_VALUE
+        self._params_sent = False
+        self.anchor: np.ndarray | None = None  # local ENU position of the ground under the vehicle (module doc)
+        self.anchor_source = ""
+        self._q: np.ndarray | None = None  # latest attitude ENU/FLU (x y z w)
+        self.home: np.ndarray | None = None
         self.target = cfg.target_system
         self.phase = "no_link"
         self.link_ok = False
@@ -236,6 +353,8 @@ class MavlinkBridge:
         self.pending: _Pending | None = None
         self.after_arm_takeoff = False
         self.takeoff_t: float | None = None
+        self.takeoff_ref_sent = False
+        self._airborne = False
         self.last_error = ""
         self.statustexts: deque = deque(maxlen=20)
         self.counters = dict(setpoints=0, commands=0, other_system=0, invalid=0, ignored=0, link_losses=0)
@@ -251,6 +370,8 @@ class MavlinkBridge:
         self._offset = np.asarray(cfg.world_offset, float)
         self._auto_armed = False
         self._out = BridgeOutput()
+        self._next_params = math.inf
+        self._param_tries = 0
 
     # ------------------------------------------------------------------ vehicle state
     @property
@@ -274,6 +395,64 @@ class MavlinkBridge:
         """Armed and not reported on the ground (an unknown landed state counts as flying: hover beats idle)."""
         return self.armed and self.landed_state != M.MAV_LANDED_STATE_ON_GROUND
 
+    @property
+    def active(self) -> bool:
+        """The vehicle executes our commands: armed in OFFBOARD and airborne (or landed state unknown), or in the
+        take-off this bridge started (PX4 still reports on_ground until its land detector sees the climb)."""
+        if not (self.armed and self.in_offboard and self.link_ok):
+            return False
+        if self.takeoff_t is not None:
+            return self.takeoff_ref_sent  # the controller has the take-off reference before it is told to fly
+        return self.landed_state != M.MAV_LANDED_STATE_ON_GROUND
+
+    def vehicle_status(self, now: float) -> VehicleStatus:
+        """armed / landed state / active for the controller and the observer (``seal_msgs_py.vehicle_status``)."""
+        return VehicleStatus(armed=self.armed, landed_state=LANDED_NAMES.get(self.landed_state, "undefined"),
+                             active=self.active, airborne=self.airborne, mode=self.mode_name, t=float(now))
+
+    @property
+    def airborne(self) -> bool:
+        """Off the ground: PX4's land detector says in_air (or landing) *and*, with a ground anchor, the vehicle
+        was seen ``liftoff_height`` above the ground since. Latched until PX4 reports on_ground or disarmed: PX4 v1.14
+        on SIH reported in_air at 0.65 m g with the vehicle still standing (its estimate's vertical velocity drifts)."""
+        return self._airborne
+
+    def _update_airborne(self, height: float | None) -> None:
+        if not self.armed or self.landed_state == M.MAV_LANDED_STATE_ON_GROUND:
+            self._airborne = False
+        elif (not self._airborne and self.landed_state in (M.MAV_LANDED_STATE_IN_AIR, M.MAV_LANDED_STATE_LANDING)
+              and (height is None or height >= self.cfg.liftoff_height)):
+            self._airborne = True
+
+    @property
+    def ground_z(self) -> float | None:
+        """World z [m] of the ground under the vehicle at arming (None without a ground anchor)."""
+        return float(self._offset[2]) if (self.cfg.ground_anchor and self.anchor is not None) else None
+
+    def takeoff_height(self, s: State, altitude: float) -> float:
+        """Climb [m] from state s to ``altitude`` above the ground at arming (above s without an anchor)."""
+        gz = self.ground_z
+        return float(altitude) if gz is None else float(gz + altitude - s.p[2])
+
+    def _world(self, p_local_enu: np.ndarray) -> np.ndarray:
+        if self.cfg.ground_anchor and self.anchor is not None:
+            return p_local_enu - self.anchor + self._offset
+        return p_local_enu + self._offset
+
+    def _update_anchor(self, p_local_enu: np.ndarray | None = None, home: np.ndarray | None = None) -> None:
+        """Ground anchor rules (module doc): the estimate while disarmed on the ground, frozen at arming;
+        HOME_POSITION only when the bridge starts with the vehicle armed (no estimate on the ground seen)."""
+        if not self.cfg.ground_anchor:
+            return
+        if p_local_enu is not None and not self.armed and self.landed_state in (M.MAV_LANDED_STATE_UNDEFINED,
+                                                                                   M.MAV_LANDED_STATE_ON_GROUND):
+            if self.anchor_source != "ground estimate":
+                self._event(f"ground anchor: PX4's estimate on the ground, local ENU {np.round(p_local_enu, 3).tolist()}")
+            self.anchor, self.anchor_source = p_local_enu.copy(), "ground estimate"
+        elif home is not None and self.armed and self.anchor is None:
+            self._event(f"ground anchor: PX4's home, local ENU {np.round(home, 3).tolist()} (bridge started with the vehicle armed)")
+            self.anchor, self.anchor_source = home.copy(), "home"
+
     # ------------------------------------------------------------------ requests
     def set_command(self, cmd: Command, now: float) -> None:
         """New controller command (thrust N, rates FLU). Raises ValueError on NaN/Inf or negative thrust."""
@@ -294,6 +473,14 @@ class MavlinkBridge:
             return False, "no link to the vehicle (no PX4 heartbeat)"
         if self.pending is not None or self.phase in ("starting",):
             return False, f"busy: {self.phase}"
+        if not self.armed and self._q is not None and self.landed_state != M.MAV_LANDED_STATE_IN_AIR:
+            tilt = math.degrees(math.acos(min(1.0, max(-1.0, float(frames.quat_to_rot(self._q)[2, 2])))))
+            if tilt > self.cfg.max_ground_tilt_deg:
+                return False, (f"the vehicle stands {tilt:.0f} deg tilted on the ground (> {self.cfg.max_ground_tilt_deg:.0f} deg): "
+                               "not arming (upright it first)")
+        if len(self.params_written) < len(self.px4_params) and not self.armed:
+            return False, (f"busy: PX4 parameter set '{self.cfg.px4_params}' not confirmed yet "
+                           f"({len(self.params_written)}/{len(self.px4_params)})")
         if self.armed and self.in_offboard:
             self.phase = "offboard"
             if takeoff:
@@ -372,7 +559,7 @@ class MavlinkBridge:
         if (self.cfg.auto_arm and not self._auto_armed and self.link_ok and self.phase == "idle"
                 and now - self.cmd_rx <= self.cfg.cmd_timeout and self.prearm_ok is not False):
             self._auto_armed = True  # once: a refusal or a later disarm is not retried behind the user's back
-            self._event("auto_arm: link up and commands flowing: " + self.request_arm(now)[1])
+            self._event("auto_arm: link up and commands flowing: " + self.request_takeoff(now)[1])
         self._sequence(now)
         if self.link.is_open:
             if now >= self._next_hb:
@@ -448,6 +635,7 @@ class MavlinkBridge:
                 return
             q_enu = frames.quat_ned_frd_to_enu_flu(q)
             self._att = (now, q_enu, frames.frd_to_flu(w))
+            self._q = q_enu
             self._yaw = float(frames.quat_to_euler(q_enu)[2])
         elif typ == "LOCAL_POSITION_NED":
             if now - self._last_odom_rx < 0.5 or self._att is None or now - self._att[0] > 0.2:
@@ -458,19 +646,33 @@ class MavlinkBridge:
                 self.counters["invalid"] += 1
                 return
             t = self._tm.map(m.time_boot_ms * 1e-3, now)
-            self._out.odometry.append(State(p=frames.ned_to_enu(p) + self._offset, v=frames.ned_to_enu(v), q=self._att[1],
-                                            w=self._att[2], t=t))
+            p_local = frames.ned_to_enu(p)
+            self._update_anchor(p_local)
+            p_world = self._world(p_local)
+            self._update_airborne(None if self.ground_z is None else float(p_world[2] - self.ground_z))
+            self._out.odometry.append(State(p=p_world, v=frames.ned_to_enu(v), q=self._att[1], w=self._att[2], t=t))
+        elif typ == "HOME_POSITION":
+            h = np.array([m.x, m.y, m.z], float)
+            if np.all(np.isfinite(h)):
+                self.home = frames.ned_to_enu(h)
+                self._update_anchor(home=self.home)
         elif typ == "PARAM_VALUE":
-            pid = m.param_id.decode(errors="ignore") if isinstance(m.param_id, bytes) else str(m.param_id)
-            if pid.rstrip("\x00") == "MPC_THR_HOVER" and 0.0 < m.param_value < 1.0:
+            pid = (m.param_id.decode(errors="ignore") if isinstance(m.param_id, bytes) else str(m.param_id)).rstrip("\x00")
+            if pid in self.px4_params and pid not in self.params_written:
+                got, want = param_from_wire(m.param_value, m.param_type), self.px4_params[pid]
+                if (got == want) if isinstance(want, int) else abs(float(got) - want) <= 1e-6 * max(1.0, abs(want)):
+                    self.params_written[pid] = got
+                    self._event(f"PX4 parameter {pid} = {got} confirmed")
+                    if len(self.params_written) == len(self.px4_params):
+                        self._event(f"PX4 parameter set '{self.cfg.px4_params}' written ({len(self.px4_params)} parameters)")
+            if pid == "MPC_THR_HOVER" and 0.0 < m.param_value < 1.0 and self.vehicle_hover_throttle is None:
                 self.vehicle_hover_throttle = float(m.param_value)
-                if abs(self.vehicle_hover_throttle - self.hover_throttle) > 0.02:
-                    if self.cfg.hover_throttle_from_vehicle:
-                        self._event(f"using the vehicle's MPC_THR_HOVER = {self.vehicle_hover_throttle:.3f}")
-                        self.hover_throttle = self.vehicle_hover_throttle
-                    else:
-                        self._event(f"warning: vehicle MPC_THR_HOVER = {self.vehicle_hover_throttle:.3f} differs from "
-                                    f"the bridge's hover_throttle {self.hover_throttle:.3f}")
+                if self.cfg.hover_throttle <= 0.0:
+                    self._event(f"hover throttle: PX4's MPC_THR_HOVER = {self.vehicle_hover_throttle:.3f}")
+                    self.hover_throttle = self.vehicle_hover_throttle
+                elif abs(self.vehicle_hover_throttle - self.hover_throttle) > 0.02:
+                    self._event(f"warning: vehicle MPC_THR_HOVER = {self.vehicle_hover_throttle:.3f} differs from "
+                                f"the bridge's hover_throttle {self.hover_throttle:.3f}")
         else:
             self.counters["ignored"] += 1
 
@@ -494,9 +696,14 @@ class MavlinkBridge:
             self.counters["invalid"] += 1
             return
         self._last_odom_rx = now
+        self._q = q_enu
         self._yaw = float(frames.quat_to_euler(q_enu)[2])
         t = self._tm.map(m.time_usec * 1e-6, now)
-        self._out.odometry.append(State(p=frames.ned_to_enu(p) + self._offset, v=v_enu, q=q_enu, w=frames.frd_to_flu(w), t=t))
+        p_local = frames.ned_to_enu(p)
+        self._update_anchor(p_local)
+        p_world = self._world(p_local)
+        self._update_airborne(None if self.ground_z is None else float(p_world[2] - self.ground_z))
+        self._out.odometry.append(State(p=p_world, v=v_enu, q=q_enu, w=frames.frd_to_flu(w), t=t))
 
     def _recent_text(self, now: float, window: float) -> str:
         txt = [t for (ts, _sev, t) in self.statustexts if now - ts <= window]
@@ -522,10 +729,28 @@ class MavlinkBridge:
         if self.cfg.telemetry_rate_hz > 0:
             us = 1e6 / self.cfg.telemetry_rate_hz
             for mid, interval in ((M.MAVLINK_MSG_ID_ODOMETRY, us), (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, us),
-                                  (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, us), (M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 2e5)):
+                                  (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, us), (M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 1e5),
+                                  (M.MAVLINK_MSG_ID_HOME_POSITION, 1e6)):
                 self.link.send(mav.command_long_encode(self.target, self.cfg.target_component,
                                                        M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, interval, 0, 0, 0, 0, 0))
         self.link.send(mav.param_request_read_encode(self.target, self.cfg.target_component, b"MPC_THR_HOVER", -1))
+        self._write_params(now)
+
+    def _write_params(self, now: float) -> None:
+        """PARAM_SET every parameter of ``px4_params`` not yet confirmed (disarmed only: never change a flying vehicle)."""
+        todo = {k: v for k, v in self.px4_params.items() if k not in self.params_written}
+        if not todo or not self.link_ok:
+            return
+        if self.armed:
+            if not self._params_sent:
+                self._event(f"PX4 parameter set '{self.cfg.px4_params}' not written: the vehicle is armed")
+                self._params_sent = True
+            return
+        self._params_sent = True
+        self._next_params = now + self.cfg.command_timeout
+        for k, v in todo.items():
+            val, typ = param_wire_value(v)
+            self.link.send(self.link.mav.param_set_encode(self.target, self.cfg.target_component, k.encode(), val, typ))
 
     def _supervise(self, now: float) -> None:
         if self.link_ok and now - self.last_hb > self.cfg.link_timeout:
@@ -557,14 +782,27 @@ class MavlinkBridge:
         self.link.send(self.link.mav.command_long_encode(self.target, self.cfg.target_component, p.command,
                                                          p.tries - 1, *[float(x) for x in p.params]))
 
+    def takeoff_reference_sent(self) -> None:
+        """The node published the take-off reference: the vehicle may be reported active now."""
+        self.takeoff_ref_sent = True
+
     def _start_takeoff(self, now: float) -> None:
         self.takeoff_t = now
+        self.takeoff_ref_sent = False
         self._takeoff_signal = True
         self._event("take-off: reference above the current position handed to the controller")
 
     def _sequence(self, now: float) -> None:
         if not self.link_ok:
             return
+        if now >= self._next_params and len(self.params_written) < len(self.px4_params):
+            self._param_tries += 1
+            if self._param_tries > self.cfg.command_retries:
+                missing = sorted(set(self.px4_params) - set(self.params_written))
+                self._next_params = math.inf
+                self._fail(f"PX4 parameters not confirmed after {self.cfg.command_retries} attempts: {', '.join(missing)}")
+                return
+            self._write_params(now)
         p = self.pending
         if p is not None:
             if p.acked and p.confirm():
@@ -636,29 +874,36 @@ class MavlinkBridge:
             self._start_takeoff(now)
 
     # ------------------------------------------------------------------ setpoints
-    def _send_setpoint(self, now: float) -> None:
-        mav = self.link.mav
+    def setpoint(self, now: float) -> tuple[str, float, np.ndarray]:
+        """What goes to PX4 now: (kind 'command' | 'level' | 'idle', normalised thrust, body rates FRD (3,))."""
         fresh = self.cmd is not None and now - self.cmd_rx <= self.cfg.cmd_timeout
-        flying = self.flying
+        if fresh and self.active:
+            return "command", thrust_to_throttle(self.cmd.thrust, self.vp, self.hover_throttle), frames.flu_to_frd(self.cmd.rates)
+        if self.flying:
+            if self._q is None:
+                return "level", float(self.hover_throttle), np.zeros(3)
+            w = level_rates(self._q, self.cfg.level_gain)
+            return "level", level_throttle(self._q, self.hover_throttle), frames.flu_to_frd(w)
+        return "idle", float(self.cfg.idle_throttle), np.zeros(3)
+
+    def _send_setpoint(self, now: float) -> None:
+        if self.last_hb == -math.inf:
+            return  # no PX4 heard yet: its state (flying or not) is unknown, send nothing
+        mav = self.link.mav
         ms = int(now * 1000) & 0xFFFFFFFF
         tgt, tc = self.target, self.cfg.target_component
-        if fresh:
-            u = thrust_to_throttle(self.cmd.thrust, self.vp, self.hover_throttle)
-            r = frames.flu_to_frd(self.cmd.rates)
-            msg = mav.set_attitude_target_encode(ms, tgt, tc, ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0],
-                                                 float(r[0]), float(r[1]), float(r[2]), u)
-        elif flying:
+        kind, u, r = self.setpoint(now)
+        if kind == "level" and self.active:  # active but no fresh command: the controller stopped
             if self.stale_since is None:
                 self.stale_since = now
-                self._event(f"/seal/cmd stale (> {self.cfg.cmd_timeout:.2f} s): level hover setpoint")
-            q = frames.quat_enu_flu_to_ned_frd(frames.yaw_to_quat(self._yaw))  # level, current heading
-            msg = mav.set_attitude_target_encode(ms, tgt, tc, RATES_IGNORE, [float(q[3]), float(q[0]), float(q[1]),
-                                                                             float(q[2])], 0.0, 0.0, 0.0,
-                                                 float(self.hover_throttle))
+                self._event(f"/seal/cmd stale (> {self.cfg.cmd_timeout:.2f} s): levelling through body rates")
             if (now - self.stale_since > self.cfg.hover_hold_time and not self.safe_mode_requested
                     and self.in_offboard and self.phase == "offboard"):
                 self.safe_mode_requested = True
                 self.request_safe_mode(now, f"no command for {now - self.cmd_rx:.1f} s")
+        if kind != "idle":
+            msg = mav.set_attitude_target_encode(ms, tgt, tc, ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0],
+                                                 float(r[0]), float(r[1]), float(r[2]), float(u))
         else:
             msg = mav.set_attitude_target_encode(ms, tgt, tc, ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
                                                  float(self.cfg.idle_throttle))
@@ -677,7 +922,9 @@ class MavlinkBridge:
             vehicle_hover_throttle=self.vehicle_hover_throttle,
             heartbeat_age=None if self.last_hb == -math.inf else round(now - self.last_hb, 3),
             cmd_age=None if self.cmd_rx == -math.inf else round(now - self.cmd_rx, 3),
-            pending=self.pending.name if self.pending else None, last_error=self.last_error,
+            pending=self.pending.name if self.pending else None, last_error=self.last_error, active=self.active,
+            ground_anchor=self.anchor_source or None,
+            params_written=f"{len(self.params_written)}/{len(self.px4_params)}" if self.px4_params else None,
             counters=dict(self.counters, rx=self.link.rx_messages, rx_bad_data=self.link.rx_bad_data,
                           rx_bad_signature=self.link.rx_bad_signature, tx=self.link.tx_messages,
                           time_resets=self._tm.resets),

@@ -10,6 +10,17 @@ Inputs carry their *receipt* time on the node clock (simulated time under the si
   vehicle was when holding began (a hold trajectory, kept until a trajectory arrives).
 * ``track``: the NMPC tracks the last accepted trajectory (after its end it holds the end).
 * ``error``: the NMPC rejected its inputs (ValueError) -> level hover from the last state.
+* ``held``: the vehicle cannot act on commands (bridge mode: disarmed, on the ground, or in an
+  autopilot mode such as AUTO.LAND; :mod:`seal_msgs_py.vehicle_status`) -> idle command
+  (``thrust_min``, zero rates), no NMPC solve, no hold point kept. When the vehicle becomes
+  active again (arming for take-off) the NMPC's warm start is dropped, so the first commands
+  are computed afresh from the vehicle's state and not from a wound-up ground solution.
+* ``takeoff``: active but not airborne yet (bridge mode, armed for take-off; airborne = PX4's
+  land detector says in_air and the vehicle rose ``liftoff_height`` above the ground, see the
+  bridge) -> a vertical thrust ramp from ``0.6 m g`` up to
+  ``1.2 m g`` over 1.5 s with levelling rates, no NMPC: on the ground the estimate's velocity
+  drifts (0.2-0.3 m/s on PX4 SIH) and a position controller would tilt a vehicle that stands on
+  its legs. Once airborne the NMPC tracks the take-off reference from the airborne state.
 
 A disturbance estimate older than ``disturbance_timeout`` is dropped (the NMPC then runs
 as the baseline, ``F = 0``), never reused forever. Trajectories are validated on arrival
@@ -20,8 +31,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
 from seal_msgs_py.types import Command, Disturbance, State, Trajectory
 from seal_msgs_py.vehicle import VehicleParams
+from seal_msgs_py.vehicle_status import STALE_S, VehicleStatus, is_held
 
 from .config import ControllerConfig
 from .nmpc import Nmpc
@@ -43,6 +56,10 @@ class Supervisor:
     def __init__(self, cfg: ControllerConfig, vehicle: VehicleParams, nmpc: Nmpc | None = None):
         self.cfg = cfg
         self.nmpc = nmpc if nmpc is not None else Nmpc(cfg.nmpc, vehicle)
+        self.vp = vehicle
+        self.vehicle_status: VehicleStatus | None = None
+        self.vehicle_status_rx = -1.0
+        self._takeoff_t0: float | None = None
         self.state: State | None = None
         self.state_rx = -1.0
         self.trajectory: Trajectory | None = None
@@ -72,6 +89,10 @@ class Supervisor:
         self.trajectory = traj
         self.hold = None
 
+    def on_vehicle_status(self, status: VehicleStatus, now: float):
+        """The bridge's armed / landed / active state (receipt time ``now`` on the node clock)."""
+        self.vehicle_status, self.vehicle_status_rx = status, now
+
     def on_disturbance(self, dist: Disturbance, now: float):
         dist.check_finite()
         self.disturbance, self.disturbance_rx = dist, now
@@ -83,6 +104,26 @@ class Supervisor:
         if now - self.state_rx > self.cfg.odom_timeout:
             return self._result(self.nmpc.hover_command(None, now), "stale_odometry", warnings,
                                 f"odometry is {now - self.state_rx:.3f} s old (> {self.cfg.odom_timeout} s): level hover")
+        if is_held(self.vehicle_status, self.vehicle_status_rx, now):
+            self.hold = None
+            self._takeoff_t0 = None
+            vs = self.vehicle_status
+            why = f"vehicle not active ({'armed' if vs.armed else 'disarmed'}, {vs.landed_state}, {vs.mode or 'mode ?'})"
+            return self._result(Command(thrust=float(self.vp.thrust_min), rates=np.zeros(3), t=now), "held", warnings,
+                                f"{why}: idle command, NMPC held")
+        vs = self.vehicle_status
+        if vs is not None and now - self.vehicle_status_rx <= STALE_S and not vs.airborne:
+            if self._takeoff_t0 is None:  # the ramp starts when the vehicle becomes active (a stale-odometry tick keeps it)
+                self._takeoff_t0 = now
+            ramp = min(1.0, max(0.0, (now - self._takeoff_t0) / 1.5))
+            cmd = self.nmpc.hover_command(self.state, now)
+            thrust = float(min(max((0.6 + 0.6 * ramp) * self.vp.hover_thrust, self.vp.thrust_min), self.vp.thrust_max))
+            return self._result(Command(thrust=thrust, rates=cmd.rates, t=now), "takeoff", warnings,
+                                "vehicle active on the ground: take-off thrust ramp until PX4 reports in_air")
+        if self.mode in ("held", "takeoff"):
+            self.nmpc.reset()  # the vehicle became active / left the ground: no warm start from before
+            self.hold = None
+            warnings.append("vehicle airborne and active: NMPC running")
         dist = self.disturbance
         if dist is not None and now - self.disturbance_rx > self.cfg.disturbance_timeout:
             warnings.append(f"disturbance estimate is {now - self.disturbance_rx:.3f} s old: dropped (baseline NMPC)")

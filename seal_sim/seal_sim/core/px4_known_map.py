@@ -57,6 +57,11 @@ class KnownMapConfig:
     publish_moving: bool = param(True, doc="publish the moving obstacles (off: a tracker provides them)")
     publish_viz: bool = param(True, doc="obstacle markers on /seal/viz/obstacles")
     publish_events: bool = param(True, doc="judge /seal/odom against the known map: events on /seal/events")
+    truth_url: str = param("", doc="SIH ground truth (HIL_STATE_QUATERNION), e.g. udpin:127.0.0.1:19410; "
+                                   "the referee judges on it instead of /seal/odom while it flows; empty: none")
+    truth_timeout: float = param(0.5, unit="s", gt=0.0, hi=10.0, doc="truth older than this: judge on /seal/odom")
+    flip_tilt_deg: float = param(60.0, unit="deg", gt=0.0, hi=180.0, doc="tilt beyond this after take-off = crash (flip)")
+    impact_speed: float = param(1.0, unit="m/s", gt=0.0, hi=20.0, doc="descent faster than this at the ground = crash")
 
 
 class KnownMap:
@@ -128,36 +133,60 @@ class ScenarioClock:
 
 
 class Referee:
-    """Scenario events in bridge mode, judged from odometry against the known map (no simulator).
+    """Scenario events in bridge mode, judged against the known map (no simulator).
 
     Same event dicts as :class:`seal_sim.core.simulator.Simulator` (``type``, ``t``, ``position``,
     ``details``; ``t`` is scenario time, as the simulator's): ``goal_reached`` (goals in order, within
     ``goal_tolerance``), ``collision`` (centre closer than the vehicle radius to a static or moving
-    obstacle of the scenario; the ground is not an obstacle here: PX4 takes off and lands on it),
-    ``out_of_bounds``, ``time_limit`` (scenario time ``t - t_origin`` >= the scenario's limit; with
-    ``t_origin`` None the scenario clock has not started: time 0, obstacles parked, no limit).
-    Checked at each odometry sample (not between samples, unlike the simulator's per-substep
-    check): at 50 Hz and 2 m/s that is one check per 4 cm of flight.
+    obstacle of the scenario; or a crash: ``obstacle.kind`` ``"flip"`` for a tilt beyond ``flip_tilt``
+    [deg], ``"ground"`` for reaching the ground (centre within 5 cm of ``ground_z``) descending faster
+    than ``impact_speed`` [m/s]; the ground itself is no obstacle: PX4 takes off and lands on it),
+    ``out_of_bounds``, ``time_limit`` (scenario time ``t - t_origin`` >= the scenario's limit).
+
+    The ground phase is not judged: before the scenario clock starts (``t_origin`` None: the vehicle
+    has not taken off) nothing is checked, because PX4's estimate of a vehicle on the ground may sit
+    below the ground or drift. Each sample carries its ``source`` (``"truth"``: SIH's ground truth,
+    ``"estimate"``: /seal/odom); every event says which one it was judged on. Checked at each sample
+    (not between samples, unlike the simulator's per-substep check): at 25-100 Hz and 2 m/s that is
+    one check per 2-8 cm of flight.
     """
 
-    def __init__(self, known: KnownMap, radius: float):
+    def __init__(self, known: KnownMap, radius: float, ground_z: float = 0.0, flip_tilt: float = 60.0,
+                 impact_speed: float = 1.0):
         self.known, self.radius = known, float(radius)
+        self.ground_z, self.flip_tilt, self.impact_speed = float(ground_z), float(flip_tilt), float(impact_speed)
+        self.max_tilt_deg = 0.0
+        self.samples = {"truth": 0, "estimate": 0}
         self.goals = [np.asarray(g, float) for g in known.scenario.goals]
         self.goal_index = 0
         self.done = False
         self.collided = False
         self.min_clearance = np.inf
 
-    def update(self, p, t: float, t_origin: float | None) -> list[dict]:
-        """Events (possibly none) for the vehicle at p (3,) [m, world] at node time t [s]."""
-        if self.done:
+    def update(self, p, t: float, t_origin: float | None, v=None, tilt_deg: float | None = None,
+               source: str = "estimate") -> list[dict]:
+        """Events (possibly none) for the vehicle at p (3,) [m, world] at node time t [s]; v (3,) [m/s, world] and
+        tilt [deg] enable the crash checks; ``source`` ("truth" | "estimate") is reported in each event."""
+        if self.done or t_origin is None:  # ground phase: nothing judged before the take-off
             return []
         p = np.asarray(p, float)
         sc, out = self.known.scenario, []
-        tau = 0.0 if t_origin is None else max(0.0, float(t) - t_origin)
+        tau = max(0.0, float(t) - t_origin)
+        self.samples[source] = self.samples.get(source, 0) + 1
 
         def ev(kind, details):
-            out.append({"type": kind, "t": round(tau, 6), "position": [float(v) for v in p], "details": details})
+            out.append({"type": kind, "t": round(tau, 6), "position": [float(x) for x in p], "details": {**details, "judged_on": source}})
+
+        if tilt_deg is not None:
+            self.max_tilt_deg = max(self.max_tilt_deg, float(tilt_deg))
+        if not self.collided and tilt_deg is not None and tilt_deg > self.flip_tilt:
+            ev("collision", {"obstacle": {"kind": "flip"}, "tilt_deg": float(tilt_deg)})
+            self.collided = True
+            self.done = self.done or sc.stop_on_collision
+        if (not self.collided and v is not None and p[2] - self.ground_z < 0.05 and float(v[2]) < -self.impact_speed):
+            ev("collision", {"obstacle": {"kind": "ground"}, "vertical_speed": float(v[2])})
+            self.collided = True
+            self.done = self.done or sc.stop_on_collision
 
         d, kind, idx = obs.signed_distance(p, self.known.arrays, tau)
         self.min_clearance = min(self.min_clearance, d - self.radius)
