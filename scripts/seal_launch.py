@@ -2,7 +2,8 @@
 """Start the SEAL-py node graph, fly a scenario, record it, and report.
 
 ``seal_launch.py [SCENARIO] [--real-time-factor R] [--headless] [--no-record] [--out DIR]
-[--bridge URL|endpoint] [--domain-id N] [--respawn]``
+[--bridge URL|endpoint] [--bridge-param NAME:=VALUE]... [--px4-params sitl|hardware|FILE] [--truth auto|none|URL]
+[--domain-id N] [--respawn]``
 
 Starts one OS process per node — the same executables as ``ros2 run`` — with
 ``use_sim_time`` and each node's YAML: ``sim_node`` (or, with ``--bridge``, the MAVLink
@@ -36,6 +37,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 EXIT_GRACE_S = 5.0
+# DDS domain d takes UDP ports 7400 + 250 d ... + 250: domains 28, 44 and 48 hold PX4 SITL's ports (offboard
+# 14540+N / 14580+N, GCS 18570+N, SIH display 19410+N / 19450+N), so a random domain avoids them
+FREE_DOMAINS = [d for d in range(1, 102) if d not in (28, 44, 48)]
 
 
 def _executable(name: str) -> str:
@@ -57,7 +61,8 @@ def free_udp_port() -> int:
         return sock.getsockname()[1]
 
 
-def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: str | None) -> dict[str, list[str]]:
+def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: str | None, bridge_params=(),
+                  px4_params: str | None = None, truth: str = "auto") -> dict[str, list[str]]:
     """name -> argv of every node of the graph (each node's own YAML plus these overrides).
 
     Simulator mode: ``sim_node`` owns ``/clock`` and every other node runs with ``use_sim_time``.
@@ -75,6 +80,12 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
     simulator mode) and PX4 SITL/hardware need no start signal. A fixed origin (the old
     ``launch + 20 s``) raced the start-up; ``px4_endpoint --time-origin`` and the map publisher's
     ``time_origin`` still offer one for scripted use.
+
+    Bridge extras: ``bridge_params`` ("name:=value" strings) go to the bridge after the launcher's own
+    (so they win); ``px4_params`` (a shipped set name or a YAML file) makes the bridge write those PX4
+    parameters at link-up; ``truth`` gives the referee ground truth: ``auto`` = PX4 SIH's display link
+    when the bridge URL is SIH's offboard port (``udpin:127.0.0.1:14540+N`` -> ``19410+N``), ``none``,
+    or a URL.
     """
     viz = str(not headless).lower()
     lo, hi = sc.bounds
@@ -91,8 +102,18 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
         gz = float(sc.plant_params.ground_z)  # PX4 boots on the ground: its local origin is the start on the ground
         cmds["bridge"] = [_executable("mavlink_bridge_node"), "--ros-args", "-p", f"url:={url}", "-p", "takeoff_via:=trajectory",
                           "-p", f"takeoff_altitude:={sz - gz!r}", "-p", f"world_offset:={_ros_list([sx, sy, gz])}"]
+        if px4_params:
+            cmds["bridge"] += ["-p", f"px4_params:={px4_params}"]
+        for kv in bridge_params:
+            if ":=" not in kv or not kv.split(":=", 1)[0].strip():
+                raise ValueError(f"--bridge-param wants NAME:=VALUE, got {kv!r}")
+            cmds["bridge"] += ["-p", kv]
+        from seal_sim.core.sih_truth import sih_truth_url
+
+        truth_url = (sih_truth_url(url) if truth == "auto" and bridge != "endpoint" else None) if truth in ("auto", "none") else truth
         cmds["map_publisher"] = [_executable("map_publisher_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
-                                 "-p", f"publish_viz:={viz}", "-p", "clock_start:=takeoff", "-p", "time_origin:=0.0"]
+                                 "-p", f"publish_viz:={viz}", "-p", "clock_start:=takeoff", "-p", "time_origin:=0.0",
+                                 "-p", f"truth_url:={truth_url or ''}"]
     else:
         timed = ["-p", "use_sim_time:=true"]
         cmds["sim"] = [_executable("sim_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
@@ -155,17 +176,63 @@ def take_off(monitor, sc, timeout: float = 40.0):
         monitor.spin_for(0.2)
     if not cli.service_is_ready():
         raise RuntimeError("the bridge's ~/takeoff service did not appear")
-    fut = cli.call_async(Trigger.Request())
-    while not fut.done() and time.time() < end:
-        monitor.spin_for(0.1)
-    if not fut.done() or not fut.result().success:
-        raise RuntimeError(f"take-off refused: {fut.result().message if fut.done() else 'no answer'}")
+    while True:  # "busy: ..." (e.g. PX4 parameters being written) is retried until the timeout
+        fut = cli.call_async(Trigger.Request())
+        while not fut.done() and time.time() < end:
+            monitor.spin_for(0.1)
+        if fut.done() and fut.result().success:
+            break
+        msg = fut.result().message if fut.done() else "no answer"
+        if not msg.startswith("busy") or time.time() > end:
+            raise RuntimeError(f"take-off refused: {msg}")
+        monitor.spin_for(1.0)
     z_need = float(sc.start.position[2]) - 0.2
     while time.time() < end:
         monitor.spin_for(0.1)
         if monitor.odom and monitor.odom[-1][1][2] > z_need:
             return
     raise RuntimeError(f"take-off: not above {z_need:.2f} m after {timeout:.0f} s")
+
+
+ODOM_LOSS_S = 1.5  # bridge mode: no odometry for this long (wall) ends the run ("link lost")
+
+
+def odometry_age(monitor) -> float:
+    """Wall seconds since the last /seal/odom (inf before the first)."""
+    return (time.perf_counter_ns() - monitor.odom_wall[-1]) * 1e-9 if monitor.odom_wall else float("inf")
+
+
+def land_and_wait(monitor, quiet: bool, timeout: float = 45.0) -> tuple[bool, str]:
+    """Bridge mode, end of a run: ask the bridge to land (AUTO.LAND, ``MAV_CMD_NAV_LAND``) and wait until
+    PX4 reports the vehicle disarmed (it disarms itself after touch-down, ``COM_DISARM_LAND``).
+    Returns (landed and disarmed, what happened). Nothing is stopped before this returns."""
+    from std_srvs.srv import Trigger
+
+    vs = monitor.vehicle_status
+    if vs is None or time.time() - monitor.vehicle_status_wall > 2.0:
+        return False, "no vehicle status from the bridge: not landed by the launcher"
+    if not vs["armed"]:
+        return True, "already disarmed"
+    cli = monitor.create_client(Trigger, "/mavlink_bridge/land")
+    t0 = end = time.time()
+    end += timeout
+    while not cli.service_is_ready() and time.time() < t0 + 5.0:
+        monitor.spin_for(0.1)
+    sent = False
+    while time.time() < end:
+        if not sent and cli.service_is_ready():
+            fut = cli.call_async(Trigger.Request())
+            sent = True
+            _progress("end of run: landing (AUTO.LAND), waiting for PX4 to disarm", quiet)
+        monitor.spin_for(0.2)
+        vs = monitor.vehicle_status
+        if vs is not None and not vs["armed"]:
+            return True, f"landed and disarmed {time.time() - t0:.1f} s after the land request"
+        if odometry_age(monitor) > ODOM_LOSS_S:
+            return False, "link lost while landing"
+        if sent and fut.done() and not fut.result().success:
+            return False, f"land refused: {fut.result().message}"
+    return False, f"not disarmed {timeout:.0f} s after the land request"
 
 
 CONTROL_LOOP = ("sim", "bridge", "controller")  # the processes the 100 Hz loop runs through
@@ -237,7 +304,8 @@ def check_options(real_time_factor: float, out, domain_id: int | None, startup_t
 def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool = False, record: bool = True,
         out: str = "runs", bridge: str | None = None, domain_id: int | None = None, respawn: bool = False,
         startup_timeout: float = 180.0, cpu_layout_mode: str = "auto", quiet: bool = False, plot: bool = True, kill_after: dict | None = None,
-        max_sim_time: float | None = None, hold_after_goal: bool = False) -> dict:
+        max_sim_time: float | None = None, hold_after_goal: bool = False, bridge_params=(), px4_params: str | None = None,
+        truth: str = "auto", land: bool = True) -> dict:
     """Fly ``scenario`` through the node graph; returns the summary dict (also written to summary.json).
 
     kill_after: ``{"planner": 6.0}`` kills that node (SIGKILL) after so many simulated seconds
@@ -245,6 +313,11 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     so many simulated seconds of flight (the graph benchmark; the run then counts as failed
     unless the goal was reached before). hold_after_goal (with max_sim_time): after the last goal
     keep the graph running, holding there, until max_sim_time (the benchmark's fixed duration).
+
+    Bridge mode: ``bridge_params``, ``px4_params``, ``truth`` see :func:`node_commands`. The run also ends
+    within ``ODOM_LOSS_S`` of the vehicle's odometry stopping (reason "link lost: ..."); at the end
+    (``land``, default) the launcher lands the vehicle through the bridge and waits for PX4's disarm
+    before it stops any node (``landed_disarmed`` and ``landing`` in the summary).
     """
     import flight_report as fr
     from node_process import NodeProcess
@@ -262,7 +335,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         n += 1
     (run_dir / "logs").mkdir(parents=True)
     if domain_id is None:
-        domain_id = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else random.randint(1, 101)
+        domain_id = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else random.choice(FREE_DOMAINS)
     os.environ["ROS_DOMAIN_ID"] = str(domain_id)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -278,13 +351,14 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     rclpy.init()
     log = McapLog(run_dir / "flight.mcap", metadata={"scenario": path, "domain_id": domain_id}) if record else None
     monitor = GraphMonitor(log=log, use_sim_time=not bridge)
-    commands = node_commands(path, sc, real_time_factor, headless, bridge)
+    commands = node_commands(path, sc, real_time_factor, headless, bridge, bridge_params, px4_params, truth)
     layout = cpu_layout(list(commands), cpu_layout_mode)
     own_cpus = os.sched_getaffinity(0) if layout else None
     if layout.get("launcher"):
         os.sched_setaffinity(0, layout["launcher"])  # restored when the run ends
     procs = {name: NodeProcess(name, argv, run_dir / "logs", env, layout.get(name)) for name, argv in commands.items()}
     outcome, reason, died = "failed", "", []
+    landed_disarmed, landing = None, ""
     t_goal_sent = t_goal_done = None
     wall0 = time.time()
     wall_goal = cpu_goal = None
@@ -386,6 +460,12 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             if fr.event_of(evs, "out_of_bounds"):
                 reason = "left the map"
                 break
+            if bridge and odometry_age(monitor) > ODOM_LOSS_S:
+                if "bridge" in procs and not procs["bridge"].alive():
+                    reason = f"node(s) {died or ['bridge']} died"
+                else:
+                    reason = f"link lost: no odometry from the vehicle for {odometry_age(monitor):.1f} s"
+                break
             if now > wall_limit:
                 reason = "wall-clock guard (simulation too slow)"
                 break
@@ -413,6 +493,12 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             p.sample_cpu()
             p.cpu_at_end = p.cpu_s
         cpu_end = _self_cpu_s()
+        if bridge and land and "bridge" in procs and procs["bridge"].alive():
+            try:
+                landed_disarmed, landing = land_and_wait(monitor, quiet)
+            except Exception as e:  # noqa: BLE001 - stopping the graph must still happen
+                landed_disarmed, landing = False, f"landing failed: {e!r}"
+            _progress(f"end of run: {landing}", quiet)
         for name in reversed(list(procs)):
             procs[name].stop(EXIT_GRACE_S)
         monitor.spin_for(0.2)
@@ -431,6 +517,12 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     if wall_goal is not None and summary["window_s"]:  # simulated / wall seconds from the first goal to the end
         summary["real_time_factor"] = summary["window_s"] / max(wall_end - wall_goal, 1e-9)
     summary["domain_id"] = domain_id
+    if bridge:
+        summary["landed_disarmed"] = landed_disarmed
+        summary["landing"] = landing
+        ref = [d for d in monitor.diagnostics if d.get("name") == "seal_sim: referee"]
+        summary["judged_on"] = ref[-1].get("judged_on") if ref else None
+        summary["max_tilt_deg"] = float(ref[-1]["max_tilt_deg"]) if ref and "max_tilt_deg" in ref[-1] else None
     summary["cpu_layout"] = {k: sorted(v) for k, v in layout.items()}
     summary["launcher_cpu_flight_s"] = round(cpu_end - cpu_goal, 3) if cpu_goal is not None else None
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -511,6 +603,15 @@ def main(argv=None) -> int:
     ap.add_argument("--bridge", metavar="URL", default=None,
                     help="fly through the MAVLink bridge instead of sim_node: a PX4 URL (udpin:127.0.0.1:14540 for SITL, "
                          "serial:/dev/ttyACM0:921600), or 'endpoint' for seal_sim's PX4-like endpoint")
+    ap.add_argument("--bridge-param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="a mavlink_bridge_node parameter (repeatable), e.g. hover_throttle:=0.49")
+    ap.add_argument("--px4-params", default=None, metavar="SET",
+                    help="PX4 parameters the bridge writes at link-up (disarmed): sitl, hardware or a YAML file "
+                         "(seal_controller/config/px4_params_*.yaml)")
+    ap.add_argument("--truth", default="auto", metavar="auto|none|URL",
+                    help="ground truth for the referee: auto = PX4 SIH's display link for an SIH offboard URL")
+    ap.add_argument("--no-land", dest="land", action="store_false",
+                    help="bridge mode: do not land and wait for the disarm at the end of the run")
     ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID for this run")
     ap.add_argument("--respawn", action="store_true", help="restart a node that dies instead of failing the run")
     ap.add_argument("--startup-timeout", type=float, default=180.0,
@@ -522,7 +623,8 @@ def main(argv=None) -> int:
     try:
         s = run(scenario=a.scenario, real_time_factor=a.real_time_factor, headless=a.headless, record=a.record,
                 out=a.out, bridge=a.bridge, domain_id=a.domain_id, respawn=a.respawn, quiet=a.quiet,
-                startup_timeout=a.startup_timeout, cpu_layout_mode=a.cpu_layout)
+                startup_timeout=a.startup_timeout, cpu_layout_mode=a.cpu_layout, bridge_params=a.bridge_param,
+                px4_params=a.px4_params, truth=a.truth, land=a.land)
     except (ValueError, RuntimeError) as e:
         print(f"seal_launch: {e}", file=sys.stderr)
         return 2
