@@ -138,8 +138,12 @@ QUATS = st.one_of(st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lamb
                   st.lists(FLOATS, min_size=4, max_size=4))
 
 
-def _stamp(m, stamp):
+def _msg(cls, stamp, frame="world"):
+    """An empty message of ``cls`` with its header stamp (sec, nanosec) and frame id set."""
+    m = cls()
     m.header.stamp.sec, m.header.stamp.nanosec = stamp
+    m.header.frame_id = frame
+    return m
 
 
 @FUZZ
@@ -147,9 +151,7 @@ def _stamp(m, stamp):
 def test_odometry_to_state(vals, q, stamp, frame):
     from nav_msgs.msg import Odometry
 
-    m = Odometry()
-    _stamp(m, stamp)
-    m.header.frame_id = frame
+    m = _msg(Odometry, stamp, frame)
     p, o, tl, ta = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist.linear, m.twist.twist.angular
     p.x, p.y, p.z, tl.x, tl.y, tl.z, ta.x, ta.y, ta.z = vals
     o.x, o.y, o.z, o.w = q
@@ -166,9 +168,7 @@ def test_odometry_to_state(vals, q, stamp, frame):
 def test_msg_to_command(vals, stamp, frame):
     from geometry_msgs.msg import TwistStamped
 
-    m = TwistStamped()
-    _stamp(m, stamp)
-    m.header.frame_id = frame
+    m = _msg(TwistStamped, stamp, frame)
     m.twist.linear.z, m.twist.angular.x, m.twist.angular.y, m.twist.angular.z = vals
     try:
         c = convert.msg_to_command(m)
@@ -182,9 +182,7 @@ def test_msg_to_command(vals, stamp, frame):
 def test_goal_pose(vals, q, stamp, frame):
     from geometry_msgs.msg import PoseStamped
 
-    m = PoseStamped()
-    _stamp(m, stamp)
-    m.header.frame_id = frame
+    m = _msg(PoseStamped, stamp, frame)
     p, o = m.pose.position, m.pose.orientation
     p.x, p.y, p.z = vals
     o.x, o.y, o.z, o.w = q
@@ -203,9 +201,7 @@ def test_disturbance_joiner_any_messages(msgs):
 
     j = convert.DisturbanceJoiner()
     for kind, k, vals, frame in msgs:
-        m = WrenchStamped()
-        _stamp(m, (k, 0))
-        m.header.frame_id = frame
+        m = _msg(WrenchStamped, (k, 0), frame)
         f, tq = m.wrench.force, m.wrench.torque
         f.x, f.y, f.z, tq.x, tq.y, tq.z = vals
         try:
@@ -247,9 +243,7 @@ def test_msg_to_trajectory(points, stamp):
     from geometry_msgs.msg import Transform, Twist
     from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-    m = MultiDOFJointTrajectory()
-    _stamp(m, stamp)
-    m.header.frame_id = "world"
+    m = _msg(MultiDOFJointTrajectory, stamp)
     for sec, ns, v in points:
         pt = MultiDOFJointTrajectoryPoint()
         tr = Transform()
