@@ -182,7 +182,9 @@ class Planner:
         z = np.zeros((3, 3))
         self.frs.radii(z, z, z, np.zeros(3), Disturbance(bound=np.full(3, 0.1)))
         free = Esdf.from_occupancy(np.zeros((20, 20, 20), bool), [0.05, 0.05, 0.05], 0.1, ground_z=None)
-        self.astar.search(np.array([0.5, 0.5, 1.0]), np.zeros(3), np.zeros(3), np.array([1.5, 1.5, 1.0]), free, 0.2)
+        mover = (np.array([[1.0, 0.2, 1.0, 0.0, 0.3, 0.0, 0.1, 0.5]]), np.ones(1))
+        self.astar.search(np.array([0.5, 0.5, 1.0]), np.zeros(3), np.zeros(3), np.array([1.5, 1.5, 1.0]), free, 0.2,
+                          mover, 0.2)
 
     # ------------------------------------------------------------------ public API
     def plan(self, start, goal, t0: float, esdf: Esdf, obstacles=(), disturbance: Disturbance | None = None,
