@@ -6,9 +6,10 @@ turbulence (variance 1 m^2/s^2), NMPC at 100 Hz with the GPIO observer. Every
 ``Nmpc.solve`` call is timed (``time.perf_counter`` around the whole call: flatness
 reference, warm start, solver, command conversion), thousands of samples.
 
-Peer: the same optimal control problem -- the shared nominal model, forward Euler, N = 20,
-dt = 0.05 s, the same diagonal weights (eq. 25), thrust/Euler-rate/tilt bounds and the
-per-stage disturbance -- written as users commonly write it in do-mpc 5.1.2 (a discrete
+Peer: the same optimal control problem -- the NMPC's own discrete model (``Ocp.step_fn``: the
+shared rate-lag model with RK4 by default), N = 20, dt = 0.05 s, the same diagonal weights
+(eq. 25), thrust/rate/tilt bounds and the per-stage disturbance -- written as users commonly
+write it in do-mpc 5.1.2 (a discrete
 ``do_mpc.model.Model``, references and F as time-varying parameters, ``lterm``/``mterm``,
 ``bounds``) and solved by do-mpc's default IPOPT set-up (its default options; printing off),
 in its own closed loop on the same plant and wind. Only ``make_step`` is timed for the
@@ -26,7 +27,7 @@ import time
 
 import numpy as np
 
-TARGETS = {"solve_ms_p50": 1.0, "solve_ms_p99": 3.0, "speedup_p50": 5.0}
+TARGETS = {"solve_ms_p50": 0.7, "solve_ms_p99": 2.0, "speedup_p50": 10.0}
 
 
 def add_arguments(parser):
@@ -40,18 +41,17 @@ def build_peer(nmpc):
     """do-mpc MPC of the same problem as ``nmpc`` (model, horizon, weights, bounds); returns (mpc, tvp buffer)."""
     import casadi as cs
     import do_mpc
-    from seal_msgs_py.vehicle import nominal_dynamics_casadi
 
-    cfg, vp = nmpc.cfg, nmpc.vp
-    f = nominal_dynamics_casadi(vp)
+    cfg, vp, ocp = nmpc.cfg, nmpc.vp, nmpc.ocp
+    nx = ocp.nx
     model = do_mpc.model.Model("discrete", "SX")
-    x = model.set_variable("_x", "x", (9, 1))
+    x = model.set_variable("_x", "x", (nx, 1))
     u = model.set_variable("_u", "u", (4, 1))
-    xr = model.set_variable("_tvp", "xr", (9, 1))
+    xr = model.set_variable("_tvp", "xr", (nx, 1))
     ur = model.set_variable("_tvp", "ur", (4, 1))
     F = model.set_variable("_tvp", "F", (3, 1))
-    model.set_rhs("x", x + cfg.dt * f(x, u, F))
-    q = np.asarray(cfg.weights.state_diag())
+    model.set_rhs("x", ocp.step_fn(x, u, F))
+    q = np.asarray(cfg.weights.state_diag(ocp.rate_states))
     r = np.asarray(cfg.weights.input_diag())
     ex, eu = x - xr, u - ur
     model.set_expression("lterm", 0.5 * cs.dot(q * ex, ex) + 0.5 * cs.dot(r * eu, eu))
@@ -68,8 +68,8 @@ def build_peer(nmpc):
     mpc.bounds["lower", "_u", "u"] = np.r_[vp.thrust_min, -box].reshape(4, 1)
     mpc.bounds["upper", "_u", "u"] = np.r_[vp.thrust_max, box].reshape(4, 1)
     big = 1e20
-    xl = np.full((9, 1), -big)
-    xu = np.full((9, 1), big)
+    xl = np.full((nx, 1), -big)
+    xu = np.full((nx, 1), big)
     xl[6:8], xu[6:8] = -vp.tilt_max, vp.tilt_max
     mpc.bounds["lower", "_x", "x"] = xl
     mpc.bounds["upper", "_x", "x"] = xu
@@ -90,7 +90,7 @@ def _peer_loop(nmpc, traj, ticks, wind, seed=0):
     mpc, tvp = build_peer(nmpc)
     vp = nmpc.vp
     over = {"wind.mean": [0.0, wind, 0.0], "wind.sigma2": 1.0, "seed": seed,
-            "start.position": [float(v) for v in traj.position(traj.t0)], "time_limit": 1e4}
+            "start.position": [float(v) for v in traj.position(traj.t0)], "time_limit": 3600.0}
     sim = Simulator(load_scenario(scenario_path("figure8"), overrides=over))
     update, disturbance = make_observer(vp)
     s = sim.reset()
@@ -102,7 +102,8 @@ def _peer_loop(nmpc, traj, ticks, wind, seed=0):
     for k in range(ticks):
         t = sim.t
         e0 = s.euler
-        x0 = np.r_[s.p, s.v, e0].reshape(9, 1)
+        lag = nmpc.ocp.rate_states
+        x0 = (np.r_[s.p, s.v, e0, s.w] if lag else np.r_[s.p, s.v, e0]).reshape(-1, 1)
         xref, uref, force = ref.compute(traj, t, disturbance(), yaw_now=float(e0[2]))
         for j in range(N + 1):
             tvp["_tvp", j, "xr"] = xref[j]
@@ -116,7 +117,8 @@ def _peer_loop(nmpc, traj, ticks, wind, seed=0):
         u0 = np.asarray(mpc.make_step(x0), float).ravel()
         times.append((time.perf_counter() - tic) * 1e3)
         cpu.append((time.thread_time() - tic_cpu) * 1e3)
-        rates = np.clip(euler_rates_to_body_rates(e0, u0[1:]), -np.asarray(vp.body_rate_max), vp.body_rate_max)
+        rates = np.clip(u0[1:] if lag else euler_rates_to_body_rates(e0, u0[1:]), -np.asarray(vp.body_rate_max),
+                        vp.body_rate_max)
         cmd = Command(thrust=float(np.clip(u0[0], vp.thrust_min, vp.thrust_max)), rates=rates, t=t)
         s = sim.step(cmd, 0.01)
         update(s, cmd.thrust)
@@ -145,7 +147,7 @@ def run(quick: bool = False, laps: float = 2.0, peer_ticks: int = 400, wind: flo
     n_peer = min(len(perr), peer_ticks)
     res = {
         "solver": f"casadi sqpmethod (1 Gauss-Newton SQP iteration, RTI) + hpipm ({nmpc.cfg.hpipm_mode}), "
-                  f"rate bounds {nmpc.cfg.rate_bounds}",
+                  f"model {nmpc.cfg.model}, {nmpc.cfg.integrator} x{nmpc.ocp.substeps}, codegen {nmpc.cfg.codegen}",
         "horizon": nmpc.N, "dt": nmpc.dt,
         "solve_ms_p50": float(np.percentile(ts, 50)), "solve_ms_p99": float(np.percentile(ts, 99)),
         "solve_ms_max": float(np.max(ts)), "solve_ms_mean": float(np.mean(ts)), "samples": int(ts.size),

@@ -137,13 +137,18 @@ def make_observer(vehicle):
 
 def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, seed: int = 0, with_observer: bool = True,
                 duration: float | None = None, nmpc=None, nmpc_overrides: dict | None = None, settle: float = 0.0,
-                record: bool = True, scenario: str = "figure8", start=None, timer=None):
+                record: bool = True, scenario: str = "figure8", start=None, timer=None, plant: dict | None = None,
+                plant_randomise: dict | None = None, diverge=None):
     """Fly ``traj`` on the seal_sim plant with the NMPC at 100 Hz; returns a dict of arrays and stats.
 
     wind (3,) [m/s] mean wind (world); sigma2 [m^2/s^2] turbulence variance; seed: run seed;
     with_observer: feed the GPIO estimate to the NMPC (else the baseline, ``None``);
     settle [s]: errors before this time are excluded from the statistics; start (3,): initial
     position (default: the reference's start). ``timer(ms)`` is called with each solve time.
+    nmpc: any tracker with the Nmpc interface (``solve``, ``reset``, ``last_stats``), e.g. ``Se3Tracker``.
+    plant: scenario ``plant_overrides`` (e.g. ``{"rate_loop": "px4_pid", "motor_tau": 0.05}``);
+    plant_randomise: the scenario's per-seed ranges; ``diverge(sim, cmd) -> str | None``: a reason ends
+    the run early (``out["diverged"]``).
     Keys: ``t (K,)``, ``p (K, 3)`` true positions, ``p_ref (K, 3)``, ``err (K,)`` [m],
     ``force_true (K, 3)`` [N] and ``force_hat (K, 3)`` [N] (the disturbance the plant applied
     relative to the nominal model, and the estimate), ``solve_ms (K,)``, ``status`` counts.
@@ -156,7 +161,11 @@ def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, 
     vp = load_vehicle()
     p0 = traj.position(traj.t0) if start is None else np.asarray(start, float)
     over = {"wind.mean": [float(x) for x in wind], "wind.sigma2": float(sigma2), "seed": int(seed),
-            "start.position": [float(x) for x in p0], "time_limit": 1e4}
+            "start.position": [float(x) for x in p0], "time_limit": 3600.0}
+    if plant:
+        over["plant_overrides"] = dict(plant)
+    if plant_randomise:
+        over["plant_randomise"] = dict(plant_randomise)
     sim = Simulator(load_scenario(scenario_path(scenario), overrides=over))
     if nmpc is None:
         nmpc = Nmpc(load_nmpc_config(overrides=nmpc_overrides), vp)
@@ -170,6 +179,7 @@ def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, 
     out["solve_ms"] = np.zeros(K)
     out["solve_cpu_ms"] = np.zeros(K)
     status: dict[str, int] = {}
+    out["diverged"] = None
     s = sim.reset()
     for k in range(K):
         t = sim.t
@@ -192,7 +202,10 @@ def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, 
             if d is not None:
                 out["force_hat"][k] = d.force
             out["force_true"][k] = _model_disturbance(sim, vp)
-        if sim.done:
+        why = diverge(sim, cmd) if diverge is not None else None
+        if why is not None:
+            out["diverged"] = {"t": float(sim.t), "reason": why}
+        if sim.done or why is not None:
             out = {k: (v[:k + 1] if isinstance(v, np.ndarray) else v) for k, v in out.items()}
             break
     out["err"] = np.linalg.norm(out["p"] - out["p_ref"], axis=1)

@@ -37,3 +37,63 @@ def test_closed_loop_tracking(nmpc, shape):
     # the observer's estimate follows the force the nominal model misses (mean over the run)
     k = windy["t"] > 2.0
     np.testing.assert_allclose(windy["force_hat"][k].mean(0), windy["force_true"][k].mean(0), atol=0.25)
+
+
+SLOWEST_PX4 = {"rate_loop": "px4_pid", "rate_response": 0.15, "motor_tau": 0.05}
+
+
+def _diverged(traj):
+    def check(sim, cmd):
+        s = sim.true_state
+        if np.linalg.norm(s.p - traj.position(sim.t)) > 1.0 or s.R[2, 2] < np.cos(np.radians(80.0)):
+            return "diverged"
+        return None
+    return check
+
+
+@pytest.mark.slow
+def test_rate_aware_nmpc_on_the_slowest_px4_plant_in_5_mps_wind(nmpc):
+    """30 s of the figure-eight on the px4_pid plant with a 150 ms rate response and 50 ms rotors in 5 m/s
+    mean wind + turbulence: no divergence, average error < 5 cm, maximum < 12 cm (measured ~1.6 cm avg)."""
+    from experiment_ablation import figure_eight
+
+    traj = figure_eight(laps=2.0)
+    r = closed_loop(traj, wind=(0.0, 5.0, 0.0), sigma2=1.0, seed=0, with_observer=True, nmpc=nmpc, settle=4.0,
+                    duration=30.0, plant=SLOWEST_PX4, diverge=_diverged(traj))
+    assert r["diverged"] is None and r["events"] == []
+    assert r["t"][-1] == pytest.approx(30.0, abs=0.02)
+    assert set(r["status"]) == {"ok"}
+    assert r["stats"]["avg_m"] < 0.05 and r["stats"]["max_m"] < 0.12, r["stats"]
+
+
+@pytest.mark.parametrize("plant", [{}, SLOWEST_PX4], ids=["first_order", "px4_slowest"])
+def test_se3_tracks_a_circle(plant):
+    """The geometric SE(3) peer on a 3 m circle at 2 m/s in calm air: average < 3 cm, maximum < 5 cm
+    (measured 1.3 cm / 1.4 cm on the first-order plant)."""
+    from seal_controller.core.se3 import Se3Tracker
+
+    traj = circle(laps=0.75)
+    r = closed_loop(traj, with_observer=False, nmpc=Se3Tracker(), settle=1.0, duration=traj.duration + 1.0,
+                    plant=plant, diverge=_diverged(traj))
+    assert r["diverged"] is None and r["events"] == [] and set(r["status"]) == {"ok"}
+    assert r["stats"]["avg_m"] < 0.03 and r["stats"]["max_m"] < 0.05, r["stats"]
+
+
+def test_tracker_choice_and_supervisor_with_se3():
+    from seal_controller.core.config import load_controller_config
+    from seal_controller.core.se3 import Se3Tracker, make_tracker
+    from seal_controller.core.supervisor import Supervisor
+    from seal_msgs_py.types import State
+    from seal_msgs_py.vehicle import load_vehicle
+
+    vp = load_vehicle()
+    cfg = load_controller_config(overrides={"tracker": "se3"})
+    tr = make_tracker(cfg, vp)
+    assert isinstance(tr, Se3Tracker) and isinstance(make_tracker(load_controller_config(), vp), Nmpc)
+    with pytest.raises(ValueError, match="tracker"):
+        load_controller_config(overrides={"tracker": "pid"})
+    sup = Supervisor(cfg, vp, nmpc=tr)
+    sup.on_odometry(State.from_euler([0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.05, 0.0, 0.0]), 0.0)
+    r = sup.tick(0.0)
+    assert r.mode == "hold" and r.command.is_finite()
+    assert abs(r.command.thrust - vp.hover_thrust) < 0.5 and r.command.rates[0] < 0.0  # levels the roll

@@ -9,7 +9,7 @@ from seal_controller.core.ocp import euler_rate_box
 from seal_controller.core.reference import HorizonReference
 from seal_msgs_py.frames import body_rates_to_euler_rates, euler_rates_matrix
 from seal_msgs_py.types import Disturbance, State, Trajectory
-from seal_msgs_py.vehicle import load_vehicle, nominal_dynamics
+from seal_msgs_py.vehicle import load_vehicle, nominal_dynamics, rate_lag_dynamics
 
 VP = load_vehicle()
 
@@ -27,20 +27,31 @@ def rti():
 
 
 def simulate_nominal(nmpc, traj, x0, T, force=(0.0, 0.0, 0.0), dist=None, dt=0.01):
-    """Closed loop on the nominal model (Euler rates recovered from the body-rate command)."""
-    x = np.array(x0, float)
+    """Closed loop on the NMPC's own model: the rate-lag model (body rates lag the command, 12 states) or,
+    for ``model: euler_rates``, the paper's model (Euler rates recovered from the body-rate command)."""
+    lag = nmpc.ocp.rate_states
+    x = np.zeros(12 if lag else 9)
+    x[:len(x0)] = x0
     nmpc.reset()
     xs = []
     for k in range(int(round(T / dt))):
         t = k * dt
-        s = State.from_euler(x[:3], x[3:6], x[6:9], t=t)
+        s = State.from_euler(x[:3], x[3:6], x[6:9], w=x[9:12] if lag else (0.0, 0.0, 0.0), t=t)
         c = nmpc.solve(s, traj, t, dist)
         assert np.isfinite(c.thrust) and np.all(np.isfinite(c.rates))
-        u = np.r_[c.thrust, body_rates_to_euler_rates(x[6:9], c.rates)]
-        for _ in range(5):
-            x = x + dt / 5 * nominal_dynamics(x, u, force, VP)
+        if lag:
+            u = np.r_[c.thrust, c.rates]
+            for _ in range(10):
+                x = x + dt / 10 * rate_lag_dynamics(x, u, force, VP)
+        else:
+            u = np.r_[c.thrust, body_rates_to_euler_rates(x[6:9], c.rates)]
+            for _ in range(5):
+                x = x + dt / 5 * nominal_dynamics(x, u, force, VP)
         xs.append(x.copy())
     return np.array(xs)
+
+
+EULER_MODEL = {"model": "euler_rates", "integrator": "euler"}
 
 
 def test_config_loads_and_rejects_bad_values(tmp_path):
@@ -65,16 +76,18 @@ def test_hover_with_zero_error_gives_hover_thrust(rti):
     assert c.thrust == pytest.approx(VP.mass * VP.gravity, rel=1e-6)
     assert np.max(np.abs(c.rates)) < 1e-6
     X, U = rti.last_prediction
-    assert X.shape == (21, 9) and U.shape == (20, 4)
+    assert rti.ocp.nx == 12 and X.shape == (21, 12) and U.shape == (20, 4)
     assert np.max(np.abs(X[:, :3] - [1.0, -2.0, 3.0])) < 1e-6
 
 
 def test_rti_converges_to_the_converged_solution():
-    """Repeated RTI steps at a fixed time and state are SQP iterations: they reach the ipopt optimum."""
+    """Repeated RTI steps at a fixed time and state are Gauss-Newton SQP iterations on the lagged model:
+    they reach the ipopt optimum (linear convergence: ~1e-7 after 15 steps from a cold start)."""
     traj = line()
-    s = State.from_euler([0.3, -0.2, 1.2], [0.5, 0.2, -0.1], [0.05, -0.05, 0.1], t=0.7)
+    s = State.from_euler([0.3, -0.2, 1.2], [0.5, 0.2, -0.1], [0.05, -0.05, 0.1], w=[0.2, -0.1, 0.05], t=0.7)
     rti = Nmpc(load_nmpc_config(), VP)
-    for _ in range(8):
+    assert rti.ocp.rate_states
+    for _ in range(15):
         c_rti = rti.solve(s, traj, 0.7)
     ref = Nmpc(load_nmpc_config(overrides={"solver": "ipopt"}), VP)
     c_ref = ref.solve(s, traj, 0.7)
@@ -103,14 +116,30 @@ def test_first_rti_step_is_close_to_optimum_on_a_good_warm_start(rti):
     assert np.max(np.abs(c1.rates - c2.rates)) < 0.02
 
 
-def test_command_rates_are_W_times_euler_rates(rti):
+def test_command_rates_are_W_times_euler_rates_in_the_euler_model():
+    nmpc = Nmpc(load_nmpc_config(overrides=EULER_MODEL), VP)
     traj = line()
     e0 = np.array([0.2, -0.15, 0.4])
     s = State.from_euler([0, 0, 1], [1, 0.5, 0], e0, t=0.0)
+    c = nmpc.solve(s, traj, 0.0)
+    X, U = nmpc.last_prediction
+    assert X.shape == (21, 9)
+    np.testing.assert_allclose(c.rates, euler_rates_matrix(e0[0], e0[1]) @ U[0, 1:], atol=1e-9)
+
+
+def test_rate_lag_model_starts_from_the_measured_rates_and_commands_rates(rti):
+    traj = line()
+    w0 = np.array([0.4, -0.3, 0.1])
+    s = State.from_euler([0, 0, 1], [1, 0.5, 0], [0.05, 0.0, 0.0], w=w0, t=0.0)
     rti.reset()
     c = rti.solve(s, traj, 0.0)
-    U = rti.last_prediction[1]
-    np.testing.assert_allclose(c.rates, euler_rates_matrix(e0[0], e0[1]) @ U[0, 1:], atol=1e-9)
+    X, U = rti.last_prediction
+    np.testing.assert_allclose(X[0, 9:12], w0, atol=1e-9)
+    np.testing.assert_allclose(c.rates, U[0, 1:], atol=1e-9)
+    # the prediction obeys the lag: w_1 is between w_0 and the command
+    tau = VP.rate_time_constant
+    ww = w0 + (U[0, 1:] - w0) * (1.0 - np.exp(-rti.dt / tau))
+    np.testing.assert_allclose(X[1, 9:12], ww, atol=0.05 * np.max(np.abs(U[0, 1:] - w0)) + 1e-6)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -265,15 +294,32 @@ def test_exact_body_rate_constraints_variant():
     traj = line()
     rmax = np.asarray(VP.body_rate_max)
     s = State.from_euler([5, -5, 3], [-3, 3, 1], [0.5, -0.4, 1.0], t=0.0)
-    nmpc = Nmpc(load_nmpc_config(overrides={"rate_bounds": "body_exact"}), VP)
+    nmpc = Nmpc(load_nmpc_config(overrides={"rate_bounds": "body_exact", **EULER_MODEL}), VP)
     for k in range(5):
         c = nmpc.solve(s, traj, 0.01 * k)
         assert nmpc.last_stats["status"] == "ok"
         assert np.all(np.abs(c.rates) <= rmax + 1e-6)
-    conv = Nmpc(load_nmpc_config(overrides={"rate_bounds": "body_exact", "solver": "ipopt"}), VP)
+    conv = Nmpc(load_nmpc_config(overrides={"rate_bounds": "body_exact", "solver": "ipopt", **EULER_MODEL}), VP)
     conv.solve(s, traj, 0.0)
     X, U = conv.last_prediction
     W = euler_rates_matrix(X[:-1, 6], X[:-1, 7])
     wb = np.abs(np.einsum("kij,kj->ki", W, U[:, 1:]))
     assert np.all(wb <= rmax + 1e-6)
     assert np.any(wb > 0.999 * rmax)  # the limit is active somewhere: the test exercises it
+
+
+def test_rate_reference_columns_are_body_rates_and_lead_commands():
+    from experiment_ablation import figure_eight
+
+    traj = figure_eight(laps=0.5)
+    ref = HorizonReference(20, 0.05, VP, [15.0] * 3, 0.5, refresh=0.1, rate_states=True)
+    plain = HorizonReference(20, 0.05, VP, [15.0] * 3, 0.5, refresh=0.1)
+    xr, ur, _ = (a.copy() for a in ref.compute(traj, 5.0, None))
+    xp, up, _ = plain.compute(traj, 5.0, None)
+    np.testing.assert_allclose(xr[:, :9], xp)
+    w = np.einsum("kij,kj->ki", euler_rates_matrix(xp[:-1, 6], xp[:-1, 7]), up[:, 1:])
+    np.testing.assert_allclose(xr[:-1, 9:12], w, atol=1e-9)
+    # the commands lead the rates by the lag: w_cmd - w ~ tau dw/dt
+    dw = np.gradient(xr[:, 9:12], 0.05, axis=0)[:-1]
+    np.testing.assert_allclose(ur[:, 1:] - xr[:-1, 9:12], VP.rate_time_constant * dw, atol=0.02)
+    np.testing.assert_allclose(ur[:, 0], up[:, 0])

@@ -3,6 +3,7 @@
 # seal_msgs_py/config/vehicle.yaml; this file holds the NMPC and node settings only.
 /controller_node:
   ros__parameters:
+    tracker: nmpc                  # nmpc (disturbance-aware NMPC) | se3 (geometric SE(3) tracker, no estimate)
     rate_hz: 100.0                 # [Hz] command timer (node clock: simulated time works)
     odom_timeout: 0.1              # [s] older odometry -> level hover command + warning
     disturbance_timeout: 0.2       # [s] older disturbance estimate -> dropped (baseline NMPC)
@@ -11,6 +12,10 @@
     nmpc:
       horizon_steps: 20            # N shooting intervals
       dt: 0.05                     # [s] shooting interval (horizon N*dt = 1 s)
+      model: rate_lag              # rate_lag (body rates lag the command, vehicle rate_time_constant) | euler_rates (paper)
+      integrator: rk4              # rk4 | euler (per shooting interval)
+      substeps: 1                  # integrator steps per interval (rk4 + rate_lag: at least dt / (2 tau))
+      codegen: cached              # none (CasADi VM) | jit (CasADi JIT per start) | cached (gcc once, ~/.cache/seal_py/casadi)
       solver: rti                  # rti (1 SQP iteration, hpipm) | sqp (converged, hpipm) | ipopt (converged)
       hpipm_mode: speed_abs        # hpipm IPM preset: speed_abs | speed | balance | robust
       hpipm_tol: 0.0               # hpipm residual tolerances res_{g,b,d,m}_max; 0 = the preset's
@@ -32,3 +37,7 @@
         thrust: 0.02                   # [1/N^2] G_u, collective thrust
         rates: [0.4, 0.4, 0.4]         # [s^2/rad^2] G_u, Euler-angle rates
         terminal_scale: 4.0            # G_N = terminal_scale * G_p
+    se3:                           # geometric SE(3) tracker (tracker: se3)
+      position_gain: [6.0, 6.0, 8.0]   # [1/s^2] K_p
+      velocity_gain: [4.0, 4.0, 5.0]   # [1/s] K_v
+      attitude_gain: [8.0, 8.0, 3.0]   # [1/s] K_R (attitude error -> body rate)

@@ -11,6 +11,15 @@ Nominal model (controller, observer, reachable set):
 * disturbance ``F`` (3,) [N, world]: the force not explained by thrust, gravity and rotor drag
 * ``D = diag(drag)`` [N s/m] in the body frame (first-order rotor drag, ref. [19] of the paper).
 
+Rate-lag model (the NMPC's default prediction model): the body rates become states that follow
+the commanded body rates through the vehicle's rate loop, a first-order lag with
+``rate_time_constant`` ``tau_w`` (a real rate loop is not instantaneous)::
+
+    p_dot = v,  v_dot as above,  euler_dot = W(phi, theta)^-1 w,  w_dot = (w_cmd - w) / tau_w
+
+* state ``x = [p, v, euler, w (3, rad/s, body FLU)]`` (12,), input ``u = [T, w_cmd (3, rad/s FLU)]`` (4,)
+  (:func:`rate_lag_dynamics`, :func:`rate_lag_dynamics_casadi`).
+
 The same expression serves numpy (:func:`nominal_dynamics`, batched over leading axes),
 CasADi symbols (:func:`nominal_dynamics_casadi`) and the analytic Jacobians of the
 reachable-set linearisation (:func:`nominal_jacobians`). :func:`flat_reference` is the
@@ -36,6 +45,7 @@ from .params import load_config, package_config, param
 
 GRAVITY = 9.81  #: [m/s^2]
 NX, NU, NF = 9, 4, 3  #: nominal state, input and disturbance sizes
+NX_RATE = 12  #: state size of the rate-lag model (p, v, euler, body rates)
 
 
 @dataclass(kw_only=True)
@@ -113,6 +123,41 @@ def nominal_dynamics_casadi(vp: VehicleParams, name: str = "seal_nominal"):
     acc = _acceleration(cs.sin, cs.cos, [x[3], x[4], x[5]], [x[6], x[7], x[8]], u[0],
                         [force[0], force[1], force[2]], vp.mass, vp.drag, vp.gravity)
     xdot = cs.vertcat(x[3], x[4], x[5], *acc, u[1], u[2], u[3])
+    return cs.Function(name, [x, u, force], [xdot], ["x", "u", "F"], ["x_dot"])
+
+
+def _euler_kinematics(sin, cos, euler, w):
+    """Euler-angle rates (list of 3) ``W(phi, theta)^-1 w`` from body rates w (FLU); numpy or CasADi scalars."""
+    sr, cr, st, ct = sin(euler[0]), cos(euler[0]), sin(euler[1]), cos(euler[1])
+    a = sr * w[1] + cr * w[2]
+    return [w[0] + st / ct * a, cr * w[1] - sr * w[2], a / ct]
+
+
+def rate_lag_dynamics(x, u, force, vp: VehicleParams) -> np.ndarray:
+    """x_dot (..., 12) of the rate-lag model; x (..., 12) p v euler w, u (..., 4) T w_cmd, force (..., 3) [N, world]."""
+    x, u, force = np.asarray(x, float), np.asarray(u, float), np.asarray(force, float)
+    v = [x[..., 3], x[..., 4], x[..., 5]]
+    e = [x[..., 6], x[..., 7], x[..., 8]]
+    w = [x[..., 9], x[..., 10], x[..., 11]]
+    f = [force[..., 0], force[..., 1], force[..., 2]]
+    acc = _acceleration(np.sin, np.cos, v, e, u[..., 0], f, vp.mass, vp.drag, vp.gravity)
+    tau = vp.rate_time_constant
+    parts = v + acc + _euler_kinematics(np.sin, np.cos, e, w) + [(u[..., 1 + i] - w[i]) / tau for i in range(3)]
+    return np.stack(np.broadcast_arrays(*parts), axis=-1)
+
+
+def rate_lag_dynamics_casadi(vp: VehicleParams, name: str = "seal_rate_lag"):
+    """CasADi ``Function(name, [x(12), u(4), F(3)], [x_dot(12)])`` of the rate-lag model (SX)."""
+    import casadi as cs
+
+    x, u, force = cs.SX.sym("x", NX_RATE), cs.SX.sym("u", NU), cs.SX.sym("F", NF)
+    e = [x[6], x[7], x[8]]
+    w = [x[9], x[10], x[11]]
+    acc = _acceleration(cs.sin, cs.cos, [x[3], x[4], x[5]], e, u[0], [force[0], force[1], force[2]], vp.mass, vp.drag,
+                        vp.gravity)
+    tau = vp.rate_time_constant
+    xdot = cs.vertcat(x[3], x[4], x[5], *acc, *_euler_kinematics(cs.sin, cs.cos, e, w),
+                      *[(u[1 + i] - w[i]) / tau for i in range(3)])
     return cs.Function(name, [x, u, force], [xdot], ["x", "u", "F"], ["x_dot"])
 
 

@@ -21,15 +21,18 @@ class NmpcWeights:
     velocity: list[float] = param([6.0, 6.0, 8.0], unit="s^2/m^2", length=3, lo=0.0, hi=1e4, doc="G_p velocity block")
     attitude: list[float] = param([1.0, 1.0, 2.0], unit="1/rad^2", length=3, lo=0.0, hi=1e4, doc="G_p Euler angles phi theta psi")
     thrust: float = param(0.02, unit="1/N^2", gt=0.0, hi=1e4, doc="G_u collective thrust")
-    rates: list[float] = param([0.4, 0.4, 0.4], unit="s^2/rad^2", length=3, gt=0.0, hi=1e4, doc="G_u Euler-angle rates")
+    rates: list[float] = param([0.4, 0.4, 0.4], unit="s^2/rad^2", length=3, gt=0.0, hi=1e4,
+                               doc="G_u rate inputs: body-rate commands (model rate_lag) or Euler-angle rates (euler_rates)")
+    body_rates: list[float] = param([0.05, 0.05, 0.05], unit="s^2/rad^2", length=3, lo=0.0, hi=1e4,
+                                    doc="G_p body-rate states (model rate_lag only)")
     terminal_scale: float = param(4.0, unit="", lo=0.0, hi=1e3, doc="G_N = terminal_scale * G_p")
 
-    def state_diag(self) -> list[float]:
-        """Diagonal of G_p (9,) in state order p, v, euler."""
-        return [*self.position, *self.velocity, *self.attitude]
+    def state_diag(self, rate_states: bool = False) -> list[float]:
+        """Diagonal of G_p in state order p, v, euler (9,), then the body rates (12,) if ``rate_states``."""
+        return [*self.position, *self.velocity, *self.attitude] + (list(self.body_rates) if rate_states else [])
 
     def input_diag(self) -> list[float]:
-        """Diagonal of G_u (4,) in input order T, phi_dot, theta_dot, psi_dot."""
+        """Diagonal of G_u (4,) in input order T, then the three rate inputs."""
         return [self.thrust, *self.rates]
 
 
@@ -39,6 +42,14 @@ class NmpcConfig:
 
     horizon_steps: int = param(20, lo=2, hi=200, doc="number of shooting intervals N")
     dt: float = param(0.05, unit="s", gt=0.0, hi=0.5, doc="shooting interval")
+    model: str = param("rate_lag", choices=("rate_lag", "euler_rates"),
+                       doc="rate_lag: body rates as states lagging the commanded rates (vehicle rate_time_constant); "
+                           "euler_rates: the paper's model, Euler rates as instantaneous inputs")
+    integrator: str = param("rk4", choices=("rk4", "euler"), doc="discretisation of each shooting interval")
+    substeps: int = param(1, lo=1, hi=20, doc="integrator steps per shooting interval (rk4 + rate_lag: at least dt / (2 tau))")
+    codegen: str = param("none", choices=("none", "jit", "cached"),
+                         doc="none: CasADi's VM; jit: CasADi JIT-compiles the NLP functions per construction; "
+                             "cached: generated C compiled once with gcc and cached on disk (ocp.py)")
     solver: str = param("rti", choices=("rti", "sqp", "ipopt"),
                         doc="rti: one Gauss-Newton SQP iteration per call (hpipm); sqp/ipopt: converged solves")
     hpipm_mode: str = param("speed_abs", choices=("speed_abs", "speed", "balance", "robust"), doc="hpipm IPM preset")
@@ -70,15 +81,27 @@ class NmpcConfig:
 
 
 @dataclass(kw_only=True)
+class Se3Config:
+    """Gains of the geometric SE(3) tracker (``seal_controller.core.se3``)."""
+
+    position_gain: list[float] = param([6.0, 6.0, 8.0], unit="1/s^2", length=3, lo=0.0, hi=1000.0, doc="K_p: acceleration per m of error")
+    velocity_gain: list[float] = param([4.0, 4.0, 5.0], unit="1/s", length=3, lo=0.0, hi=1000.0, doc="K_v: acceleration per m/s of error")
+    attitude_gain: list[float] = param([8.0, 8.0, 3.0], unit="1/s", length=3, lo=0.0, hi=1000.0, doc="K_R: body rate per rad of attitude error")
+
+
+@dataclass(kw_only=True)
 class ControllerConfig:
     """Everything under ``/controller_node: ros__parameters:``."""
 
+    tracker: str = param("nmpc", choices=("nmpc", "se3"),
+                         doc="nmpc: disturbance-aware NMPC; se3: geometric SE(3) tracker (no disturbance estimate)")
     rate_hz: float = param(100.0, unit="Hz", gt=0.0, hi=1000.0, doc="command rate")
     odom_timeout: float = param(0.1, unit="s", gt=0.0, hi=10.0, doc="odometry older than this -> level hover")
     disturbance_timeout: float = param(0.2, unit="s", gt=0.0, hi=10.0, doc="disturbance older than this is dropped")
     trajectory_frame: str = param("world", doc="frame id trajectories must be expressed in")
     horizon_viz_every: int = param(5, lo=0, hi=1000, doc="publish the predicted horizon every n-th tick while it has subscribers (0: never)")
     nmpc: NmpcConfig = field(default_factory=NmpcConfig)
+    se3: Se3Config = field(default_factory=Se3Config)
 
 
 def default_config_path():

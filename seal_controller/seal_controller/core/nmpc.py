@@ -32,7 +32,7 @@ import time
 import numpy as np
 from seal_msgs_py.frames import euler_rates_to_body_rates
 from seal_msgs_py.types import Command, Disturbance, State, Trajectory
-from seal_msgs_py.vehicle import NU, NX, VehicleParams, flat_reference, load_vehicle
+from seal_msgs_py.vehicle import NU, VehicleParams, flat_reference, load_vehicle
 
 from .config import NmpcConfig, NmpcWeights, load_nmpc_config
 from .ocp import Ocp
@@ -48,8 +48,9 @@ _OK_STATUS = frozenset({"rti_step", "Solve_Succeeded", "Maximum_Iterations_Excee
 class Nmpc:
     """NMPC tracker. ``Nmpc(config, vehicle=None)``; vehicle defaults to ``load_vehicle()``.
 
-    After each :meth:`solve`: ``last_prediction = (states (N+1, 9), inputs (N, 4))`` (the
-    solution the command came from: p v euler / T euler_dot, world ENU), ``last_reference``
+    After each :meth:`solve`: ``last_prediction = (states (N+1, nx), inputs (N, 4))`` (the
+    solution the command came from: p v euler [w] / T and the rate inputs, world ENU; nx = 12
+    with the ``rate_lag`` model, 9 with ``euler_rates``), ``last_reference``
     the same shapes for the reference, and ``last_stats`` (dict: ``solve_ms``, ``status`` in
     ``ok | fallback_shifted | fallback_hover``, ``solver_status``, ``iterations``, ``cost``,
     ``reference_recomputed``, ``failures`` (consecutive), ``nlp_ms`` (the CasADi call alone),
@@ -64,8 +65,9 @@ class Nmpc:
         self.solver = self.ocp.make_solver()
         self.reference = HorizonReference(self.N, self.dt, self.vp, self.cfg.force_max, self.cfg.force_rate_horizon,
                                           self.cfg.reference_refresh, self.cfg.reference_force_tol,
-                                          self.cfg.flatness_iterations)
+                                          self.cfg.flatness_iterations, rate_states=self.ocp.rate_states)
         o = self.ocp
+        NX = self.nx = o.nx
         self._args = {
             "x0": np.zeros(o.nw), "p": np.zeros(o.np), "lbx": o.lbx.copy(), "ubx": o.ubx.copy(),
             "lbg": o.lbg.copy(), "ubg": o.ubg.copy(), "lam_x0": np.zeros(o.nw), "lam_g0": np.zeros(o.ng),
@@ -137,7 +139,8 @@ class Nmpc:
         if disturbance is not None and not math.isfinite(float(np.sum(disturbance.force) + np.sum(disturbance.force_rate))):
             disturbance.check_finite()
         euler0 = state.euler
-        x0 = np.concatenate([state.p, state.v, euler0])
+        NX = self.nx
+        x0 = np.concatenate([state.p, state.v, euler0, state.w] if self.ocp.rate_states else [state.p, state.v, euler0])
         o, a = self.ocp, self._args
         recomputed = self.reference.recomputed
         xref, uref, force = self.reference.compute(reference, t, disturbance, yaw_now=float(euler0[2]))
@@ -223,7 +226,7 @@ class Nmpc:
         buf = self._viol
         if float(np.subtract(a["lbx"], w, out=buf).max()) > 1e-6 or float(np.subtract(w, a["ubx"], out=buf).max()) > 1e-6:
             return False
-        gaps = self._res["g"].reshape(self.N, self.ocp.ng_stage)[:, :NX]
+        gaps = self._res["g"].reshape(self.N, self.ocp.ng_stage)[:, :self.nx]
         gmax = float(np.max(np.abs(gaps)))
         return math.isfinite(gmax) and gmax <= self.cfg.gap_tol
 
@@ -243,6 +246,7 @@ class Nmpc:
         _, i0, i1, fr = self._shift_cache
         P = self._pad
         P[:self.N] = self._prev_w[:self.N * self.ocp.stride].reshape(self.N, self.ocp.stride)
+        NX = self.nx
         P[self.N, :NX] = self._prev_w[self.N * self.ocp.stride:]
         P[self.N, NX:] = P[self.N - 1, NX:]
         S = P[i0] * (1.0 - fr) + P[i1] * fr
@@ -262,8 +266,10 @@ class Nmpc:
         X[0] = x0
         self.ocp.join(X, U, out=self._args["x0"])
 
-    def _command(self, thrust, euler_dot, euler0, t) -> Command | None:
-        rates = euler_rates_to_body_rates(euler0, euler_dot)
+    def _command(self, thrust, rate_input, euler0, t) -> Command | None:
+        """Command from the first input: the body-rate command itself (rate_lag) or the Euler rates
+        converted at the measured attitude (euler_rates)."""
+        rates = np.array(rate_input, float) if self.ocp.rate_states else euler_rates_to_body_rates(euler0, rate_input)
         thrust = min(max(float(thrust), self.vp.thrust_min), self.vp.thrust_max)
         np.minimum(np.maximum(rates, -self._rate_max, out=rates), self._rate_max, out=rates)
         if not math.isfinite(thrust + float(rates.sum())):  # NaN survives min/max: caught here

@@ -1,15 +1,28 @@
 """The NMPC's optimal control problem (paper eqs. 25-26) transcribed for CasADi, built once.
 
-Transcription: forward-Euler multiple shooting (eq. 26b) of the shared nominal model
-``seal_msgs_py.vehicle.nominal_dynamics_casadi``, ``x_{k+1} = x_k + dt f(x_k, u_k, F_k)``.
+Model (``model``), both written once in ``seal_msgs_py.vehicle``:
+
+* ``rate_lag`` (default): ``rate_lag_dynamics_casadi``, x (12,) = p v euler w (body rates FLU),
+  u (4,) = T, commanded body rates; the rates follow the command with the vehicle's
+  ``rate_time_constant`` (the rate loop's lag). The measured rates start the prediction.
+* ``euler_rates``: the paper's ``nominal_dynamics_casadi``, x (9,) = p v euler, u (4,) = T, Euler
+  rates as instantaneous inputs.
+
+Transcription: multiple shooting (eq. 26b), ``x_{k+1} = Phi(x_k, u_k, F_k)`` with ``Phi`` =
+``substeps`` classical RK4 steps over ``dt`` (``integrator: rk4``, default; for ``rate_lag`` at
+least ``ceil(dt / (2 tau))`` steps so the lag stays inside RK4's stability region) or forward
+Euler ``x + dt f`` (``integrator: euler``). The 50 ms Euler step alone cost ~1.5 cm of tracking
+on the figure-eight; RK4 removes that at the price of a longer expression (CasADi evaluates
+it as compiled SX either way).
 
 Decision vector (stage-interleaved so hpipm sees the OCP structure), length
 ``nw = N (nx + nu) + nx``::
 
-    w = [x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N]     x: (9,) p v euler, u: (4,) T euler_dot
+    w = [x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N]
 
-Constraints ``g`` per stage k: the gap ``x_k + dt f(x_k, u_k, F_k) - x_{k+1} = 0``
-(hpipm's sign convention, DESIGN.md section 6). Rate limits, by ``rate_bounds``:
+Constraints ``g`` per stage k: the gap ``Phi(x_k, u_k, F_k) - x_{k+1} = 0``
+(hpipm's sign convention). Rate limits: ``rate_lag`` bounds the commanded body rates by
+``body_rate_max`` directly (simple bounds). ``euler_rates``, by ``rate_bounds``:
 
 * ``euler_box`` (default): simple bounds on the Euler-angle rates, derived from the
   body-rate limits so that ``|W(phi, theta) euler_dot| <= body_rate_max`` holds for *every*
@@ -21,7 +34,7 @@ Simple bounds: ``x_0`` fixed to the measured state, thrust in ``[thrust_min, thr
 roll and pitch of ``x_1..x_N`` in ``[-tilt_max, tilt_max]`` (relaxed per tick when the
 measured tilt is already beyond it, see :meth:`Ocp.tilt_bounds`).
 
-Parameter vector ``p = [x_ref (N+1, 9) row-major, u_ref (N, 4), F (N, 3) [N, world]]``.
+Parameter vector ``p = [x_ref (N+1, nx) row-major, u_ref (N, 4), F (N, 3) [N, world]]``.
 
 Cost (eq. 25, diagonal weights): ``sum_k 1/2 |x_k - x_ref,k|^2_Gp + 1/2 |u_k - u_ref,k|^2_Gu
 + 1/2 |x_N - x_ref,N|^2_GN``. It is a linear least-squares cost, so the Gauss-Newton
@@ -30,9 +43,11 @@ sqpmethod gets it as ``hess_lag``.
 """
 from __future__ import annotations
 
+import math
+
 import casadi as cs
 import numpy as np
-from seal_msgs_py.vehicle import NF, NU, NX, VehicleParams, nominal_dynamics_casadi
+from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, VehicleParams, nominal_dynamics_casadi, rate_lag_dynamics_casadi
 
 from .config import NmpcConfig
 
@@ -64,46 +79,24 @@ class Ocp:
         self.cfg, self.vp = cfg, vp
         N, dt = cfg.horizon_steps, cfg.dt
         self.N, self.dt = N, dt
-        self.stride = NX + NU
-        self.nw = N * self.stride + NX
-        self.exact_rates = cfg.rate_bounds == "body_exact"
-        self.ng_stage = NX + (3 if self.exact_rates else 0)
+        self.rate_states = cfg.model == "rate_lag"
+        self.nx = nx = NX_RATE if self.rate_states else NX
+        self.nu = NU
+        self.stride = nx + NU
+        self.nw = N * self.stride + nx
+        self.exact_rates = cfg.rate_bounds == "body_exact" and not self.rate_states
+        self.ng_stage = nx + (3 if self.exact_rates else 0)
         self.ng = N * self.ng_stage
-        self.np = (N + 1) * NX + N * NU + N * NF
-        f = nominal_dynamics_casadi(vp)
-
-        w = cs.SX.sym("w", self.nw)
-        p = cs.SX.sym("p", self.np)
-        xr = p[0:(N + 1) * NX]
-        ur = p[(N + 1) * NX:(N + 1) * NX + N * NU]
-        Fp = p[(N + 1) * NX + N * NU:]
-        q = np.asarray(cfg.weights.state_diag(), float)
-        r = np.asarray(cfg.weights.input_diag(), float)
-        qn = cfg.weights.terminal_scale * q
-        J = 0
-        g = []
-        hdiag = np.zeros(self.nw)
-        for k in range(N):
-            xk = w[self.ix(k)]
-            uk = w[self.iu(k)]
-            xn = w[self.ix(k + 1)]
-            ex = xk - xr[k * NX:(k + 1) * NX]
-            eu = uk - ur[k * NU:(k + 1) * NU]
-            J += 0.5 * cs.dot(q * ex, ex) + 0.5 * cs.dot(r * eu, eu)
-            g.append(xk + dt * f(xk, uk, Fp[k * NF:(k + 1) * NF]) - xn)
-            phi, th = xk[6], xk[7]
-            if self.exact_rates:
-                g.append(cs.vertcat(uk[1] - cs.sin(th) * uk[3],
-                                cs.cos(phi) * uk[2] + cs.sin(phi) * cs.cos(th) * uk[3],
-                                -cs.sin(phi) * uk[2] + cs.cos(phi) * cs.cos(th) * uk[3]))  # noqa: E128
-            hdiag[self.ix(k)] = q
-            hdiag[self.iu(k)] = r
-        ex = w[self.ix(N)] - xr[N * NX:]
-        J += 0.5 * cs.dot(qn * ex, ex)
-        hdiag[self.ix(N)] = qn
-        self.hess_diag = hdiag
-        self.nlp = {"x": w, "p": p, "f": J, "g": cs.vertcat(*g)}
-
+        self.np = (N + 1) * nx + N * NU + N * NF
+        f = rate_lag_dynamics_casadi(vp) if self.rate_states else nominal_dynamics_casadi(vp)
+        self.substeps = cfg.substeps
+        if self.rate_states and cfg.integrator == "rk4":
+            self.substeps = max(self.substeps, math.ceil(dt / (2.0 * vp.rate_time_constant) - 1e-9))
+        self.step_fn = self._discretise(f, nx)  #: CasADi Function (x, u, F) -> x_next over one shooting interval
+        self.hess_diag = np.zeros(self.nw)
+        self.nlp = self._transcribe(cs.SX)
+        w, p = self.nlp["x"], self.nlp["p"]
+        hdiag = self.hess_diag
         lam_f = cs.SX.sym("lam_f")
         lam_g = cs.SX.sym("lam_g", self.ng)
         hess = cs.SX(cs.Sparsity.diag(self.nw))
@@ -116,7 +109,48 @@ class Ocp:
         big = np.inf
         self.lbx = np.full(self.nw, -big)
         self.ubx = np.full(self.nw, big)
-        self.rate_box = np.asarray(vp.body_rate_max, float) if self.exact_rates else euler_rate_box(vp)
+        self.rate_box = (np.asarray(vp.body_rate_max, float) if self.exact_rates or self.rate_states
+                         else euler_rate_box(vp))
+        self._bounds(N, nx, vp)
+
+    def _transcribe(self, sym):
+        """The NLP dict ``{x, p, f, g}`` in ``sym`` (``cs.SX``: one flat expression, fast in CasADi's VM;
+        ``cs.MX``: calls of the one shooting Function per stage, small generated C); fills ``hess_diag``."""
+        cfg, N, nx, NU_ = self.cfg, self.N, self.nx, NU
+        w = sym.sym("w", self.nw)
+        p = sym.sym("p", self.np)
+        xr = p[0:(N + 1) * nx]
+        ur = p[(N + 1) * nx:(N + 1) * nx + N * NU_]
+        Fp = p[(N + 1) * nx + N * NU_:]
+        q = np.asarray(cfg.weights.state_diag(self.rate_states), float)
+        r = np.asarray(cfg.weights.input_diag(), float)
+        qn = cfg.weights.terminal_scale * q
+        qd, rd, qnd = cs.DM(q), cs.DM(r), cs.DM(qn)
+        J = 0
+        g = []
+        hdiag = self.hess_diag
+        for k in range(N):
+            xk = w[self.ix(k)]
+            uk = w[self.iu(k)]
+            xn = w[self.ix(k + 1)]
+            ex = xk - xr[k * nx:(k + 1) * nx]
+            eu = uk - ur[k * NU:(k + 1) * NU]
+            J += 0.5 * cs.dot(qd * ex, ex) + 0.5 * cs.dot(rd * eu, eu)
+            g.append(self.step_fn(xk, uk, Fp[k * NF:(k + 1) * NF]) - xn)
+            phi, th = xk[6], xk[7]
+            if self.exact_rates:
+                g.append(cs.vertcat(uk[1] - cs.sin(th) * uk[3],
+                                cs.cos(phi) * uk[2] + cs.sin(phi) * cs.cos(th) * uk[3],
+                                -cs.sin(phi) * uk[2] + cs.cos(phi) * cs.cos(th) * uk[3]))  # noqa: E128
+            hdiag[self.ix(k)] = q
+            hdiag[self.iu(k)] = r
+        ex = w[self.ix(N)] - xr[N * nx:]
+        J += 0.5 * cs.dot(qnd * ex, ex)
+        hdiag[self.ix(N)] = qn
+        return {"x": w, "p": p, "f": J, "g": cs.vertcat(*g)}
+
+    def _bounds(self, N, nx, vp):
+        """Default simple bounds (thrust, rate inputs, tilt) and constraint bounds (gaps 0, exact rate rows)."""
         for k in range(N):
             iu = self.iu(k)
             self.lbx[iu.start] = vp.thrust_min
@@ -132,31 +166,47 @@ class Ocp:
         self.lbg = np.zeros(self.ng)
         self.ubg = np.zeros(self.ng)
         for k in range(N if self.exact_rates else 0):
-            o = k * self.ng_stage + NX
+            o = k * self.ng_stage + nx
             self.lbg[o:o + 3] = -wmax
             self.ubg[o:o + 3] = wmax
+
+    def _discretise(self, f, nx: int):
+        """One shooting interval of ``f``: ``substeps`` RK4 steps (or one forward-Euler step) as a CasADi Function."""
+        x, u, F = cs.SX.sym("x", nx), cs.SX.sym("u", NU), cs.SX.sym("F", NF)
+        if self.cfg.integrator == "euler":
+            xn = x + self.dt * f(x, u, F)
+        else:
+            h = self.dt / self.substeps
+            xn = x
+            for _ in range(self.substeps):
+                k1 = f(xn, u, F)
+                k2 = f(xn + 0.5 * h * k1, u, F)
+                k3 = f(xn + 0.5 * h * k2, u, F)
+                k4 = f(xn + h * k3, u, F)
+                xn = xn + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return cs.Function("seal_shoot", [x, u, F], [xn], ["x", "u", "F"], ["x_next"])
 
     # ------------------------------------------------------------------ layout
     def ix(self, k: int) -> slice:
         """Slice of x_k in w."""
-        return slice(k * self.stride, k * self.stride + NX)
+        return slice(k * self.stride, k * self.stride + self.nx)
 
     def iu(self, k: int) -> slice:
         """Slice of u_k in w (k < N)."""
-        return slice(k * self.stride + NX, (k + 1) * self.stride)
+        return slice(k * self.stride + self.nx, (k + 1) * self.stride)
 
     def split(self, wv: np.ndarray):
-        """``(states (N+1, 9), inputs (N, 4))`` views of a decision vector."""
+        """``(states (N+1, nx), inputs (N, 4))`` views of a decision vector."""
         body = wv[:self.N * self.stride].reshape(self.N, self.stride)
-        X = np.vstack([body[:, :NX], wv[None, self.N * self.stride:]])
-        return X, body[:, NX:]
+        X = np.vstack([body[:, :self.nx], wv[None, self.N * self.stride:]])
+        return X, body[:, self.nx:]
 
     def join(self, X: np.ndarray, U: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Decision vector from states (N+1, 9) and inputs (N, 4) (written into ``out`` if given)."""
+        """Decision vector from states (N+1, nx) and inputs (N, 4) (written into ``out`` if given)."""
         out = np.empty(self.nw) if out is None else out
         body = out[:self.N * self.stride].reshape(self.N, self.stride)
-        body[:, :NX] = X[:self.N]
-        body[:, NX:] = U
+        body[:, :self.nx] = X[:self.N]
+        body[:, self.nx:] = U
         out[self.N * self.stride:] = X[self.N]
         return out
 
@@ -187,6 +237,51 @@ class Ocp:
         self._tilt_relaxed = True
 
     # ------------------------------------------------------------------ solvers
+    def _jit_options(self) -> dict:
+        """CasADi's own JIT (``codegen: jit``): the NLP's functions compiled with gcc on every construction."""
+        if self.cfg.codegen != "jit":
+            return {}
+        return {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
+
+    def _compiled_solver(self, name: str, opts: dict):
+        """``codegen: cached``: sqpmethod over the NLP's functions generated as C (the MX transcription: one
+        shooting Function and its Jacobian, called per stage) and compiled once with gcc into
+        ``SEAL_CASADI_CACHE`` (default ``~/.cache/seal_py/casadi``), keyed by a hash of the generated code,
+        so a second process with the same problem loads the library in milliseconds. Without gcc, or if
+        compiling fails, the uncompiled SX solver is returned (a warning says why)."""
+        import hashlib
+        import os
+        import subprocess
+        import tempfile
+        import warnings
+        from pathlib import Path
+
+        cache = Path(os.environ.get("SEAL_CASADI_CACHE", Path.home() / ".cache" / "seal_py" / "casadi"))
+        flags = ["-fPIC", "-shared", "-O1"]
+        try:
+            cache.mkdir(parents=True, exist_ok=True)
+            base = cs.nlpsol(name, "sqpmethod", self._transcribe(cs.MX), opts)
+            with tempfile.TemporaryDirectory(dir=cache) as tmp:
+                src = Path(tmp) / "seal_nlp.c"
+                here = os.getcwd()
+                os.chdir(tmp)  # CasADi writes the file under a bare name into the working directory
+                try:
+                    base.generate_dependencies(src.name)
+                finally:
+                    os.chdir(here)
+                code = src.read_bytes()
+                digest = hashlib.sha256(code + " ".join(flags).encode() + cs.__version__.encode()).hexdigest()[:20]
+                lib = cache / f"seal_nlp_{digest}.so"
+                if not lib.is_file():
+                    part = Path(tmp) / "seal_nlp.so"
+                    subprocess.run(["gcc", *flags, str(src), "-o", str(part)], check=True, capture_output=True, timeout=900)
+                    os.replace(part, lib)  # atomic: a concurrent process sees the whole library or none
+            return cs.nlpsol(name, "sqpmethod", str(lib), opts)
+        except (OSError, subprocess.SubprocessError, RuntimeError) as e:
+            warnings.warn(f"NMPC code generation failed ({type(e).__name__}: {str(e)[:200]}); using the uncompiled solver",
+                          RuntimeWarning, stacklevel=2)
+            return cs.nlpsol(name, "sqpmethod", self.nlp, opts)
+
     def make_solver(self, kind: str | None = None):
         """CasADi nlpsol for ``kind`` in ``rti`` | ``sqp`` | ``ipopt`` (default: the config's)."""
         kind = kind or self.cfg.solver
@@ -196,7 +291,7 @@ class Ocp:
             if self.cfg.hpipm_tol > 0.0:
                 hp.update({k: self.cfg.hpipm_tol for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")})
             qp_opts = {"error_on_fail": False, "print_time": False, "hpipm": hp}
-            opts = dict(quiet, qpsol="hpipm", qpsol_options=qp_opts, hess_lag=self.hess_lag,
+            opts = dict(quiet, qpsol="hpipm", qpsol_options=qp_opts, hess_lag=self.hess_lag, **self._jit_options(),
                         hessian_approximation="exact", print_header=False, print_iteration=False,
                         print_status=False, error_on_fail=False)
             if kind == "rti":
@@ -205,6 +300,8 @@ class Ocp:
                 opts.update(max_iter=1, max_iter_ls=0, calc_lam_p=False, calc_lam_x=False, bound_consistency=False)
             else:
                 opts.update(max_iter=self.cfg.sqp_max_iter, tol_pr=1e-8, tol_du=1e-8)
+            if self.cfg.codegen == "cached":
+                return self._compiled_solver("seal_nmpc_" + kind, opts)
             return cs.nlpsol("seal_nmpc_" + kind, "sqpmethod", self.nlp, opts)
         if kind == "ipopt":
             opts = dict(quiet, error_on_fail=False,

@@ -27,12 +27,18 @@ trajectory changes, when it no longer covers the horizon, when it is older than
 model disturbance ``F_k`` of the prediction is always the fresh one: the cached part
 only shapes the cost (the attitude and input references). ``reference_refresh = 0``
 evaluates everything exactly at the nodes on every call.
+
+Rate states (``rate_states=True``, the NMPC's ``rate_lag`` model): the reference state gets the
+body rates ``w_ref = W(euler_ref) euler_dot_ref`` and the rate inputs become the commands that
+make the lagged rates follow them, ``w_cmd,ref = w_ref + tau dw_ref/dt`` (``tau`` the vehicle's
+``rate_time_constant``; the derivative by central differences on the grid, one-sided at its ends).
 """
 from __future__ import annotations
 
 import numpy as np
+from seal_msgs_py.frames import euler_rates_to_body_rates
 from seal_msgs_py.types import Disturbance, Trajectory
-from seal_msgs_py.vehicle import NF, NU, NX, VehicleParams, flat_reference
+from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, VehicleParams, flat_reference
 
 
 def predict_disturbance(dist: Disturbance | None, times: np.ndarray, force_max, rate_horizon: float, with_rate: bool = True):
@@ -61,11 +67,19 @@ def flat_at(traj: Trajectory, times: np.ndarray, dist: Disturbance | None, vp: V
     return P, V, np.asarray(euler, float), np.asarray(u, float)
 
 
+def rate_columns(euler: np.ndarray, u: np.ndarray, h: float, tau: float) -> np.ndarray:
+    """``[w_ref (K, 3), w_cmd,ref (K, 3)]`` (K, 6) from Euler angles (K, 3) and inputs (K, 4) sampled every h [s]
+    (module docstring)."""
+    w = euler_rates_to_body_rates(euler, u[:, 1:4])
+    wd = np.gradient(w, h, axis=0) if w.shape[0] > 1 else np.zeros_like(w)
+    return np.concatenate([w, w + tau * wd], axis=1)
+
+
 class HorizonReference:
-    """Reference states (N+1, 9), inputs (N, 4) and model disturbance (N, 3) for the horizon."""
+    """Reference states (N+1, 9 or 12), inputs (N, 4) and model disturbance (N, 3) for the horizon."""
 
     def __init__(self, N: int, dt: float, vp: VehicleParams, force_max, rate_horizon: float,
-                 refresh: float = 0.05, force_tol: float = 0.3, iterations: int = 3):
+                 refresh: float = 0.05, force_tol: float = 0.3, iterations: int = 3, rate_states: bool = False):
         self.N, self.dt, self.vp = N, dt, vp
         self.force_max = np.asarray(force_max, float)
         self.rate_horizon = float(rate_horizon)
@@ -74,7 +88,8 @@ class HorizonReference:
         self.h = dt / 5.0
         self.M = int(np.ceil((N * dt + refresh) / self.h)) + 2
         self.offsets = dt * np.arange(N + 1)
-        self.xref = np.zeros((N + 1, NX))
+        self.rate_states = bool(rate_states)
+        self.xref = np.zeros((N + 1, NX_RATE if rate_states else NX))
         self.uref = np.zeros((N, NU))
         self.force = np.zeros((N, NF))
         self.recomputed = 0  #: grid evaluations so far (statistics)
@@ -96,21 +111,27 @@ class HorizonReference:
         return dist is not None and float(np.max(np.abs(dist.force - self._f_grid))) > self.force_tol
 
     def compute(self, traj: Trajectory, t: float, dist: Disturbance | None, yaw_now: float = 0.0):
-        """Fill and return ``(xref (N+1, 9), uref (N, 4), force (N, 3))`` for the horizon starting at ``t`` [s].
+        """Fill and return ``(xref (N+1, 9 or 12), uref (N, 4), force (N, 3))`` for the horizon starting at ``t`` [s].
 
         The returned arrays are this object's buffers (overwritten by the next call).
         """
         times = t + self.offsets
         F, _ = predict_disturbance(dist, times[:self.N], self.force_max, self.rate_horizon, with_rate=False)
         self.force[:] = F
+        tau = self.vp.rate_time_constant
         if self.refresh <= 0.0:
             P, V, euler, u = flat_at(traj, times, dist, self.vp, self.force_max, self.rate_horizon, self.iterations)
             self.xref[:, 0:3] = P
             self.xref[:, 3:6] = V
+            if self.rate_states:
+                rc = rate_columns(euler, u, self.dt, tau)
         else:
             if self._stale(traj, t, times[-1], dist):
                 gt = t + self.h * np.arange(self.M + 1)
-                self._grid = np.concatenate(flat_at(traj, gt, dist, self.vp, self.force_max, self.rate_horizon, self.iterations), axis=1)
+                cols = flat_at(traj, gt, dist, self.vp, self.force_max, self.rate_horizon, self.iterations)
+                if self.rate_states:
+                    cols = cols + (rate_columns(cols[2], cols[3], self.h, tau),)
+                self._grid = np.concatenate(cols, axis=1)
                 self._t_grid, self._traj = t, traj
                 self._f_grid = None if dist is None else dist.force.copy()
                 self.recomputed += 1
@@ -123,11 +144,16 @@ class HorizonReference:
             val = G[i0:stop:5] * (1.0 - fr) + G[i0 + 1:stop + 1:5] * fr
             self.xref[:, 0:6] = val[:, 0:6]
             euler, u = val[:, 6:9], val[:, 9:13]
+            if self.rate_states:
+                rc = val[:, 13:19]
         self.xref[:, 6:9] = euler
         shift = 2.0 * np.pi * np.round((yaw_now - euler[0, 2]) / (2.0 * np.pi))
         if shift != 0.0:
             self.xref[:, 8] += shift
         self.uref[:] = u[:self.N]
+        if self.rate_states:
+            self.xref[:, 9:12] = rc[:, 0:3]
+            self.uref[:, 1:4] = rc[:self.N, 3:6]
         T = self.uref[:, 0]
         np.minimum(np.maximum(T, self.vp.thrust_min, out=T), self.vp.thrust_max, out=T)
         return self.xref, self.uref, self.force
