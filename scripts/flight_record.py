@@ -334,9 +334,9 @@ def from_graph(scenario, monitor, t0: float | None, mcap_path=None, bridge: bool
     for tr in trajectories:
         p = by_t0.get(round(float(tr.t0), 4))
         radii.append(None if p is None or p.get("frs_radii") is None else np.asarray(p["frs_radii"], float))
-    rec.plans = [{"t": float(tr.t0) - t0, "why": reasons.get(round(float(tr.t0), 4), "plan"),
+    rec.plans = [{"t": float(tr.t0) - t0, "why": reasons.get(round(float(tr.t0), 4), "not from the planner"),
                   "frs": r is not None and bool(rec.limits.get("frs", True))}
-                 for tr, r in zip(trajectories, radii)]
+                 for tr, r in zip(trajectories, radii) if t0 <= tr.t0 <= t_end]  # (bridge mode: the take-off is before)
     rec.trajectories = trajectories
     for e in getattr(monitor, "events", []):
         ts = e.get("stamp", e.get("t"))
