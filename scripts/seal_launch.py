@@ -29,6 +29,7 @@ import json
 import os
 import random
 import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -276,6 +277,28 @@ def _progress(msg: str, quiet: bool):
         print(f"[seal_launch] {msg}", file=sys.stderr, flush=True)
 
 
+def warm_numba_cache(quiet: bool = False) -> None:
+    """Compile every numba kernel in one process before the nodes start, if the cache is cold.
+
+    Nodes started together on a cold cache would each compile the same kernels at once (slower on
+    few cores, and racing on the cache files; ``seal_msgs_py.warmup``). A warm cache is detected
+    from file stamps alone, so this costs nothing on later runs. A failure is reported and the
+    launch goes on: every node warms up its own kernels again at start and reports what fails.
+    """
+    from seal_msgs_py import warmup
+
+    if warmup.cache_is_warm():
+        return
+    _progress("numba cache is cold (first run or changed sources): compiling every kernel once "
+              "before the nodes start (about a minute on 2 cores)", quiet)
+    r = subprocess.run([sys.executable, "-m", "seal_msgs_py.warmup"], capture_output=True, text=True)
+    if r.returncode != 0:
+        tail = "\n    ".join((r.stderr or r.stdout).strip().splitlines()[-6:])
+        _progress(f"warm-up failed (exit {r.returncode}); the nodes will compile their own kernels:\n    {tail}", quiet)
+    else:
+        _progress(r.stdout.strip().splitlines()[-1] if r.stdout.strip() else "numba kernels ready", quiet)
+
+
 MAX_DOMAIN_ID = 232  # largest ROS_DOMAIN_ID on Linux (DDS port arithmetic); 0..101 avoids ephemeral ports
 
 
@@ -356,6 +379,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     own_cpus = os.sched_getaffinity(0) if layout else None
     if layout.get("launcher"):
         os.sched_setaffinity(0, layout["launcher"])  # restored when the run ends
+    warm_numba_cache(quiet)
     procs = {name: NodeProcess(name, argv, run_dir / "logs", env, layout.get(name)) for name, argv in commands.items()}
     outcome, reason, died = "failed", "", []
     landed_disarmed, landing = None, ""

@@ -28,7 +28,9 @@ setup(
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [
+            "seal_warmup = seal_msgs_py.warmup:main",
             "seal_topics = seal_msgs_py.topics:main",
         ],
+        "seal_py.warmup": ["seal_msgs_py = seal_msgs_py.warmup:warm_up"],
     },
 )

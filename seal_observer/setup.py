@@ -30,5 +30,6 @@ setup(
         "console_scripts": [
             "observer_node = seal_observer.observer_node:main",
         ],
+        "seal_py.warmup": ["seal_observer = seal_observer.warmup:warm_up"],
     },
 )

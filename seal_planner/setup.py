@@ -30,5 +30,6 @@ setup(
         "console_scripts": [
             "planner_node = seal_planner.planner_node:main",
         ],
+        "seal_py.warmup": ["seal_planner = seal_planner.warmup:warm_up"],
     },
 )

@@ -33,5 +33,6 @@ setup(
             "map_publisher_node = seal_sim.map_publisher_node:main",
             "sim_node = seal_sim.sim_node:main",
         ],
+        "seal_py.warmup": ["seal_sim = seal_sim.warmup:warm_up"],
     },
 )

@@ -2,6 +2,7 @@
 from ``install/<pkg>/lib/<pkg>/<exe>`` (the path ``ros2 run <pkg> <exe>`` executes) after
 ``source install/setup.bash``."""
 import ast
+import os
 import shutil
 import signal
 import subprocess
@@ -14,6 +15,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ["seal_msgs_py", "seal_sim", "seal_observer", "seal_controller", "seal_planner"]
 COLCON = Path(sys.executable).parent / "colcon"
+#: executables that are one-shot tools run to completion by their own test, not started with the nodes
+TOOLS = {"seal_warmup"}
 
 
 def declared_scripts(pkg):
@@ -38,15 +41,50 @@ def workspace(tmp_path_factory):
     return ws
 
 
+def _warm(workspace, env, *args):
+    exe = workspace / "install" / "seal_msgs_py" / "lib" / "seal_msgs_py" / "seal_warmup"
+    assert exe.is_file(), f"{exe} missing"
+    return subprocess.run(["bash", "-c", f"source install/setup.bash && exec {exe} {' '.join(args)}"], cwd=workspace,
+                          env=env, capture_output=True, text=True, timeout=900)
+
+
+@pytest.fixture(scope="module")
+def warmed(workspace):
+    """The documented step after ``colcon build``: ``ros2 run seal_msgs_py seal_warmup`` (one
+    process compiles every kernel into the install's empty cache)."""
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
+    return _warm(workspace, env)
+
+
 @pytest.mark.slow
 @pytest.mark.ros
-def test_colcon_build_and_every_executable_starts(workspace, ros_env):
+def test_colcon_install_warms_up_every_kernel_in_one_process(workspace, warmed, ros_env):
+    """``seal_warmup`` on the fresh install compiles every package's kernels (found through the
+    ``seal_py.warmup`` entry points of the installed packages) and leaves the stamp that
+    ``--if-cold`` (the launcher's check) recognises."""
+    r = warmed
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    assert "every compiled kernel ready" in r.stdout
+    for pkg in PACKAGES:
+        if pkg != "seal_controller":  # no kernels of its own (it uses seal_msgs_py's)
+            assert f"{pkg} " in r.stdout, f"{pkg} was not warmed up: {r.stdout}"
+    r = _warm(workspace, ros_env, "--if-cold")
+    assert r.returncode == 0 and "cache is warm" in r.stdout, r.stdout + r.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+def test_colcon_build_and_every_executable_starts(workspace, warmed, ros_env):
+    """Every executable of the warmed-up install starts at once and stops cleanly on SIGINT
+    (nodes starting together on an *empty* cache: tests/test_warmup.py)."""
     procs = {}
     for pkg in PACKAGES:
         assert (workspace / "install" / pkg / "share" / pkg / "package.xml").is_file()
         assert (workspace / "install" / "share" / "ament_index").exists() or \
             (workspace / "install" / pkg / "share" / "ament_index" / "resource_index" / "packages" / pkg).is_file()
         for exe in declared_scripts(pkg):
+            if exe in TOOLS:
+                continue
             path = workspace / "install" / pkg / "lib" / pkg / exe
             assert path.is_file(), f"{path} missing: ros2 run {pkg} {exe} would fail"
             cmd = f"source install/setup.bash && exec {path}"
@@ -72,3 +110,4 @@ def test_colcon_build_and_every_executable_starts(workspace, ros_env):
         for p in procs.values():
             if p.poll() is None:
                 p.kill()
+

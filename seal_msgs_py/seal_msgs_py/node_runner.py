@@ -75,18 +75,24 @@ def unknown_parameters(node) -> list[str]:
 
 
 def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Callable[[object], None] | None = None,
-             executor: str | None = None) -> int:
+             executor: str | None = None, warm: tuple[str, ...] = ()) -> int:
     """Create the node with ``factory()`` and spin it until shutdown; returns the exit code.
 
     ``on_exit(node)`` runs before the node is destroyed (stop threads, close links).
+    ``warm``: the packages whose numba kernels the node calls (seal_msgs_py's always): they are
+    compiled or loaded from the cache before ``factory()``, so no callback ever compiles, and a
+    concurrent first start retries instead of dying (:mod:`seal_msgs_py.warmup`).
     """
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
+    from .warmup import warm_up_packages
+
     node = None
     ex = None
     try:
+        warm_up_packages(warm, log=lambda m: print(f"{name}: {m}", file=sys.stderr, flush=True))
         rclpy.init(args=args)
         try:
             node = factory()

@@ -151,7 +151,7 @@ class ObserverNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(ObserverNode, "observer_node", args)
+    return run_node(ObserverNode, "observer_node", args, warm=("seal_observer",))
 
 
 if __name__ == "__main__":

@@ -17,9 +17,7 @@ planner then uses no estimate, as without the observer).
 from __future__ import annotations
 
 import json
-import time
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
@@ -73,11 +71,9 @@ class PlannerNode(Node):
         self.create_timer(1.0, self.publish_state)
 
     def warm_up(self):
-        """One plan on a tiny empty map so the compiled kernels are loaded before the first goal."""
-        t = time.perf_counter()
-        esdf = Esdf.from_points(np.zeros((0, 3)), [0.0, 0.0, 0.0], [4.0, 2.0, 2.0], 0.1)
-        self.planner.plan(np.array([[0.5, 1.0, 1.0], [0.0] * 3, [0.0] * 3]), np.array([3.5, 1.0, 1.0]), 0.0, esdf)
-        self.get_logger().info(f"planner ready (kernels loaded in {time.perf_counter() - t:.1f} s)")
+        """Log that the kernels are ready: ``run_node`` compiled or loaded them before this node
+        was built (``seal_planner.warmup``), and the planner's constructor ran each one."""
+        self.get_logger().info("planner ready (kernels loaded)")
 
     # ------------------------------------------------------------------ inputs
     def now(self) -> float:
@@ -192,7 +188,7 @@ class PlannerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(PlannerNode, "planner_node", args)
+    return run_node(PlannerNode, "planner_node", args, warm=("seal_planner",))
 
 
 if __name__ == "__main__":

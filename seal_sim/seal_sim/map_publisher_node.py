@@ -158,7 +158,7 @@ class MapPublisherNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(MapPublisherNode, "map_publisher_node", args)
+    return run_node(MapPublisherNode, "map_publisher_node", args, warm=("seal_sim",))
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ import sys
 import time
 
 import yaml
+from seal_msgs_py.warmup import warm_up_packages
 
 from .core.px4_endpoint import load_endpoint_config, make_endpoint
 
@@ -99,6 +100,10 @@ def main(argv=None) -> int:
     ap.add_argument("--set", dest="set_values", action="append", metavar="KEY=VALUE", help="override a config field")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
+    try:
+        warm_up_packages(("seal_sim",))  # before the link opens: no compile inside its loop
+    except KeyboardInterrupt:
+        return 0  # Ctrl-C while the kernels load: nothing has started yet
     try:
         st = run(a.config, a.url, a.scenario, a.seed, a.duration, a.time_origin, a.set_values, a.quiet)
     except ValueError as e:

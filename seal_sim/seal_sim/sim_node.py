@@ -190,7 +190,7 @@ class SimNode(Node):
 def main(args=None) -> int:
     if _INTERRUPTED:  # Ctrl-C arrived while the module was loading
         return 0
-    return run_node(SimNode, "sim_node", args)
+    return run_node(SimNode, "sim_node", args, warm=("seal_sim",))
 
 
 if __name__ == "__main__":
