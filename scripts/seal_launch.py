@@ -102,7 +102,8 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
         sx, sy, sz = (float(v) for v in sc.start.position)
         gz = float(sc.plant_params.ground_z)  # PX4 boots on the ground: its local origin is the start on the ground
         cmds["bridge"] = [_executable("mavlink_bridge_node"), "--ros-args", "-p", f"url:={url}", "-p", "takeoff_via:=trajectory",
-                          "-p", f"takeoff_altitude:={sz - gz!r}", "-p", f"world_offset:={_ros_list([sx, sy, gz])}"]
+                          "-p", f"takeoff_altitude:={sz - gz!r}", "-p", f"world_offset:={_ros_list([sx, sy, gz])}",
+                          "-p", "takeoff_turn:=true", "-p", f"takeoff_yaw:={float(sc.start.yaw)!r}"]
         if px4_params:
             cmds["bridge"] += ["-p", f"px4_params:={px4_params}"]
         for kv in bridge_params:

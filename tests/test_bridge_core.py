@@ -331,12 +331,18 @@ def test_garbage_bad_crc_and_nan_telemetry_are_counted_and_ignored(rig_factory):
     bad_crc[-1] ^= 0xFF
     nan_odom = _frame(lambda m: m.odometry_encode(0, 1, 12, math.nan, 0, 0, [1, 0, 0, 0], 0, 0, 0, 0, 0, 0,
                                                   [math.nan] * 21, [math.nan] * 21))
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # a stranger's port: dropped unparsed
         for _ in range(20):
             s.sendto(rng.integers(0, 256, int(rng.integers(1, 300)), dtype=np.uint8).tobytes(), ("127.0.0.1", port))
             s.sendto(bytes(bad_crc), ("127.0.0.1", port))
             s.sendto(nan_odom, ("127.0.0.1", port))
             r.run(0.05)
+    assert r.br.link.rx_foreign >= 60 and r.br.link.peer_changes == 0
+    for _ in range(20):  # the same from the vehicle's own address: parsed, counted, ignored
+        r.ep.link.send_raw(rng.integers(0, 256, int(rng.integers(1, 300)), dtype=np.uint8).tobytes())
+        r.ep.link.send_raw(bytes(bad_crc))
+        r.ep.link.send_raw(nan_odom)
+        r.run(0.05)
     st = r.br.status(r.t)
     assert st["counters"]["rx_bad_data"] >= 20 and st["counters"]["invalid"] >= 20
     assert r.br.mode_name == "OFFBOARD"  # the corrupted AUTO.LAND heartbeat was not believed
@@ -346,6 +352,40 @@ def test_garbage_bad_crc_and_nan_telemetry_are_counted_and_ignored(rig_factory):
     r.run(1.0)
     assert r.ep.counters["bad_data"] >= 1 and r.ep.mode == MODES["OFFBOARD"]
     assert abs(r.ep.plant.state.p[2] - 1.5) < 0.2
+
+
+def test_udp_link_locks_onto_the_vehicle_and_ignores_many_source_ports(rig_factory):
+    """1-byte datagrams and valid heartbeats from 300 other source ports (3000 datagrams in 1 s): the bridge keeps one peer (the vehicle),
+    sends nothing to the strangers and its setpoint stream keeps its rate (pymavlink's UDP server would have
+    kept every address and sent every frame to all of them)."""
+    r = rig_factory()
+    r.fly_to_hover()
+    port = r.br.link.url.port
+    hb = _frame(lambda m: m.heartbeat_encode(2, 12, 129, custom_mode(*MODES["AUTO.LAND"]), 4))
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(300)]
+    try:
+        for sk in socks:
+            sk.setblocking(False)
+        n0, tx0 = r.ep.setpoint_count, r.br.link.tx_messages
+        for k in range(100):  # 1 s: 30 strangers per 10 ms tick, each from a new port (300 sockets x 10 rounds)
+            for sk in socks[(k % 10) * 30:(k % 10) * 30 + 30]:
+                sk.sendto(b"\x00" if k % 2 else hb, ("127.0.0.1", port))
+            r.run(0.01)
+        got = 0
+        for sk in socks:  # nothing came back to any stranger
+            try:
+                while sk.recv(4096):
+                    got += 1
+            except BlockingIOError:
+                pass
+        assert got == 0
+        assert r.br.link.peer_changes == 0 and r.br.link.rx_foreign >= 3000
+        assert r.ep.setpoint_count - n0 >= 95  # the 100 Hz command stream was not thinned
+        assert r.br.link.tx_messages - tx0 < 200 and r.br.mode_name == "OFFBOARD"
+        assert abs(r.ep.plant.state.p[2] - 1.5) < 0.2
+    finally:
+        for sk in socks:
+            sk.close()
 
 
 def test_signing_right_key_works_wrong_key_and_unsigned_are_rejected(rig_factory, tmp_path, monkeypatch):
@@ -361,7 +401,8 @@ def test_signing_right_key_works_wrong_key_and_unsigned_are_rejected(rig_factory
 
     wrong = rig_factory(ep_over={"signing_key_file": str(key_file)}, br_over={"signing_key_env": "SEAL_WRONG_KEY"})
     assert not wrong.run(3.0, lambda: wrong.br.link_ok)
-    assert wrong.br.link.rx_bad_signature > 0 and wrong.ep.link.rx_bad_signature > 0
+    assert wrong.br.link.rx_bad_signature > 0
+    assert wrong.br.link.peer is None  # no authenticated frame: no peer, nothing sent to the stranger
     assert wrong.ep.setpoint_count == 0 and not wrong.br.request_arm(wrong.t)[0]
 
     unsigned = rig_factory(br_over={"signing_key_file": str(key_file)})

@@ -37,4 +37,6 @@
     world_offset: [0.0, 0.0, 0.0]    # [m] world ENU position of the ground point under the vehicle at arming
     auto_arm: false                  # arm in OFFBOARD and take off by itself once the link is up and /seal/cmd flows (once)
     takeoff_altitude: 1.5            # [m] above the ground at arming
+    takeoff_turn: false              # turn to takeoff_yaw while climbing (false: keep the current heading)
+    takeoff_yaw: 0.0                 # [rad] ENU heading of the take-off with takeoff_turn
     takeoff_via: "goal"              # goal (/goal_pose, planner) | trajectory (/seal/trajectory hold, NMPC only)

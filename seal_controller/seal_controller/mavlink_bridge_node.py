@@ -69,6 +69,7 @@ class MavlinkBridgeNode(Node):
         # MAVLink I/O runs in its own thread so a slow ROS callback can never starve the setpoint
         # stream (PX4 leaves offboard after COM_OF_LOSS_T without setpoints); a lock guards the core
         self.lock, self.stop, self.takeoff_pending = threading.Lock(), threading.Event(), False
+        self.liftoff_pending = False
         self.io = threading.Thread(target=self.io_loop, name="mavlink_io", daemon=True)
         self.create_timer(0.02, self.housekeeping)
         self.create_timer(1.0, self.publish_status)
@@ -129,6 +130,9 @@ class MavlinkBridgeNode(Node):
         if self.takeoff_pending:  # before the status that makes the controller active: it has the reference then
             self.takeoff_pending = False
             self.publish_takeoff(self.now())
+        if self.liftoff_pending:
+            self.liftoff_pending = False
+            self.publish_takeoff(self.now(), liftoff=True)
         now = self.now()
         with self.lock:
             vs = self.core.vehicle_status(now)
@@ -148,8 +152,12 @@ class MavlinkBridgeNode(Node):
                 self._warn_once("odom", f"dropping odometry: {e}")
         if out.takeoff:
             self.takeoff_pending = True  # published from the executor, off the I/O thread
+        if out.liftoff:
+            self.liftoff_pending = True
 
-    def publish_takeoff(self, now: float):
+    def publish_takeoff(self, now: float, liftoff: bool = False):
+        """Take-off reference from the last state; ``liftoff``: the re-timed one once airborne (climbing already: the
+        reference starts at the airborne state and velocity, not at the ground position of the arming time)."""
         s = self.last_state
         if s is None:
             self.get_logger().error("take-off: no odometry from the vehicle yet, no reference published")
@@ -158,14 +166,15 @@ class MavlinkBridgeNode(Node):
             return
         with self.lock:
             climb = self.core.takeoff_height(s, self.takeoff_height)
-        goal, traj = takeoff_reference(s, climb, now)
+        goal, traj = takeoff_reference(s, climb, now, from_velocity=liftoff, yaw=self.cfg.takeoff_yaw if self.cfg.takeoff_turn else None)
         if self.cfg.takeoff_via == "goal":
             self.pub_goal.publish(convert.pose_stamped(goal, now, float(s.euler[2])))
         else:  # straight to the NMPC (no planner in the graph)
             self.pub_traj.publish(convert.trajectory_to_msg(traj))
         with self.lock:
             self.core.takeoff_reference_sent()
-        self.get_logger().info(f"take-off reference: {goal.round(2).tolist()} via {self.cfg.takeoff_via}")
+        self.get_logger().info(f"take-off reference{' (re-timed at lift-off)' if liftoff else ''}: "
+                               f"{goal.round(2).tolist()} via {self.cfg.takeoff_via}")
 
     def publish_status(self):
         with self.lock:

@@ -3,8 +3,15 @@ connection URLs, byte I/O, parsing, signing (no ROS; needs pymavlink).
 
 URLs
 ----
-* ``udpin:HOST:PORT``   listen on HOST:PORT (PX4 SITL's offboard link sends to 14540); replies go to
-  whoever sent to us last (pymavlink's UDP server behaviour).
+* ``udpin:HOST:PORT``   listen on HOST:PORT (PX4 SITL's offboard link sends to 14540). The link locks
+  onto one peer, as PX4 does: the source address of the first datagram that holds a valid MAVLink
+  frame (CRC, and signature when signing is on). Replies go to that peer only; datagrams from any
+  other address are dropped unparsed (``rx_foreign``) while the peer is alive. A peer silent for
+  :data:`PEER_TIMEOUT_S` may be replaced by the next address that sends a valid frame
+  (``peer_changes``; a restarted vehicle comes back from a new port). One address is kept, never a
+  table: pymavlink's UDP server keeps every source address forever and sends each frame to all of
+  them, so 1-byte datagrams from thousands of ports multiplied the bridge's sends and starved the
+  setpoint stream.
 * ``udpout:HOST:PORT``  send to HOST:PORT from an ephemeral local port.
 * ``tcp:HOST:PORT``     TCP client (e.g. PX4 SITL's TCP port, a telemetry radio bridge).
 * ``serial:/dev/ttyACM0:921600`` or ``/dev/ttyACM0:921600``  serial port at a baud rate (hardware;
@@ -149,6 +156,8 @@ def load_signing_key(key_file: str = "", key_env: str = "") -> bytes | None:
 _EPOCH_2015 = 1420070400
 
 TCP_CONNECT_TIMEOUT_S = 1.0
+PEER_TIMEOUT_S = 5.0
+"""udpin: a locked peer silent for this long [s] may be replaced by another address sending valid MAVLink."""
 """Longest wait [s] of one TCP connect in :meth:`MavlinkLink.open` (the caller's loop waits with it)."""
 
 
@@ -224,6 +233,32 @@ class _TcpClient(_StreamWrite, mavutil.mavtcp):
         return self.port.send(data, getattr(socket, "MSG_NOSIGNAL", 0))
 
 
+class _UdpServer(mavutil.mavudp):
+    """pymavlink's UDP server socket with one peer instead of an address table (module doc, ``udpin``).
+
+    :meth:`recv` only reads (``last_addr`` = the datagram's source); :meth:`write` sends to ``peer``
+    (None: nothing is sent); :class:`MavlinkLink` decides the peer."""
+
+    peer = None
+    last_addr = None
+
+    def recv(self, n=None):
+        try:
+            data, self.last_addr = self.port.recvfrom(mavutil.UDP_MAX_PACKET_LEN)
+        except OSError as e:
+            if e.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                return b""
+            raise
+        return data
+
+    def write(self, buf):
+        if self.peer is not None:
+            try:
+                self.port.sendto(buf, self.peer)
+            except OSError:
+                pass
+
+
 class MavlinkLink:
     """One MAVLink 2 connection: open/close, non-blocking :meth:`poll`, :meth:`send`.
 
@@ -246,6 +281,9 @@ class MavlinkLink:
         self.mav: mavlink2.MAVLink | None = None
         self.rx_bytes = self.rx_messages = self.rx_bad_data = self.rx_bad_signature = 0
         self.tx_messages = self.tx_errors = 0
+        self.rx_foreign = self.peer_changes = 0  # udpin: datagrams from other addresses dropped; peer replacements
+        self.peer: tuple | None = None
+        self._peer_rx = -1e18
         self.last_error = ""
 
     @property
@@ -274,8 +312,12 @@ class MavlinkLink:
         elif u.kind == "tcp":
             conn = _TcpClient(f"{u.host}:{u.port}", source_system=self.source_system,
                               source_component=self.source_component, retries=0)
+        elif u.kind == "udpin":
+            conn = _UdpServer(f"{u.host}:{u.port}", input=True, source_system=self.source_system,
+                              source_component=self.source_component)
+            self.peer = None
         else:
-            conn = mavutil.mavudp(f"{u.host}:{u.port}", input=(u.kind == "udpin"),
+            conn = mavutil.mavudp(f"{u.host}:{u.port}", input=False,
                                   source_system=self.source_system, source_component=self.source_component)
         mav = mavlink2.MAVLink(conn, srcSystem=self.source_system, srcComponent=self.source_component)
         mav.robust_parsing = True
@@ -324,7 +366,27 @@ class MavlinkLink:
             if not data:
                 break
             self.rx_bytes += len(data)
+            server = isinstance(self.conn, _UdpServer)
+            if server:
+                addr, now = self.conn.last_addr, time.monotonic()
+                if self.peer is not None and addr != self.peer and now - self._peer_rx <= PEER_TIMEOUT_S:
+                    self.rx_foreign += 1  # not our peer: dropped unparsed
+                    continue
             msgs = self.mav.parse_buffer(bytearray(data) if not isinstance(data, bytearray) else data)
+            if server:
+                valid = any(m.get_type() != "BAD_DATA" and not m.get_type().startswith("UNKNOWN") for m in msgs or ())
+                if addr != self.peer:
+                    if not valid:  # garbage from a stranger before any peer (or a silent peer's replacement candidate)
+                        self.rx_foreign += 1
+                        for m in msgs or ():
+                            self._count(m)  # bad CRC / bad signature are still counted
+                        self._reset_parser()
+                        continue
+                    if self.peer is not None:
+                        self.peer_changes += 1
+                    self.peer = self.conn.peer = addr
+                if valid:
+                    self._peer_rx = now
             for m in msgs or ():
                 self._count(m)
                 out.append(m)
@@ -332,11 +394,14 @@ class MavlinkLink:
                 # a MAVLink frame never spans UDP datagrams: drop the unfinished tail so a garbage
                 # datagram cannot swallow the next (valid) one
                 self.rx_bad_data += 1
-                self.mav.buf = bytearray()
-                self.mav.buf_index = 0
-                self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
-                self.mav.have_prefix_error = False
+                self._reset_parser()
         return out
+
+    def _reset_parser(self) -> None:
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        self.mav.have_prefix_error = False
 
     def _count(self, m) -> None:
         if m.get_type() == "BAD_DATA":

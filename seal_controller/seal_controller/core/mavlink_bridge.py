@@ -192,18 +192,26 @@ def param_from_wire(value: float, ptype: int) -> int | float:
     return float(value)
 
 
-def takeoff_reference(s: State, height: float, now: float, climb_rate: float = 0.75):
+def takeoff_reference(s: State, height: float, now: float, climb_rate: float = 0.75, from_velocity: bool = False,
+                      yaw: float | None = None):
     """Take-off reference ``height`` [m] above state s: (goal (3,) world ENU, Trajectory).
 
     The trajectory is a minimum-jerk climb (peak rate ``climb_rate`` [m/s], at least 2 s) at the
-    current heading, then a 5 s hold at the goal, starting at ``now`` [s].
+    current heading, then a 5 s hold at the goal, starting at ``now`` [s]. ``from_velocity``: start
+    with the vehicle's vertical velocity (the re-timed reference at lift-off, when the vehicle is
+    already climbing), else at rest. ``yaw`` [rad, ENU]: turn to this heading during the climb (the
+    scenario's start heading, so the first plan does not begin with a large yaw turn), else keep the
+    current one.
     """
     goal = s.p + np.array([0.0, 0.0, float(height)])
-    yaw = float(s.euler[2])
-    T = max(2.0, 1.875 * height / climb_rate)  # a quintic's peak rate is 1.875 h / T
-    z3 = np.zeros((3, 3))
-    traj = Trajectory.from_hermite([now, now + T, now + T + 5.0], [s.p, goal, goal], z3, z3,
-                                   yaw=[yaw] * 3, yaw_rate=[0.0] * 3)
+    yaw0 = float(s.euler[2])
+    yaw1 = yaw0 if yaw is None or not math.isfinite(yaw) else yaw0 + math.remainder(float(yaw) - yaw0, 2 * math.pi)
+    T = max(2.0, 1.875 * abs(height) / climb_rate)  # a quintic's peak rate is 1.875 h / T
+    v = np.zeros((3, 3))
+    if from_velocity:
+        v[0, 2] = float(np.clip(s.v[2], -climb_rate, 2.0 * climb_rate))
+    traj = Trajectory.from_hermite([now, now + T, now + T + 5.0], [s.p, goal, goal], v, np.zeros((3, 3)),
+                                   yaw=[yaw0, yaw1, yaw1], yaw_rate=[0.0] * 3)
     return goal, traj
 
 
@@ -263,6 +271,8 @@ class BridgeConfig:
     auto_arm: bool = param(False, doc="run the offboard + arm + take-off sequence once the link is up and /seal/cmd flows")
     takeoff_altitude: float = param(1.5, unit="m", gt=0.0, hi=100.0,
                                     doc="take-off height above the ground at arming (ground_anchor), else above the current position")
+    takeoff_turn: bool = param(False, doc="turn to takeoff_yaw during the take-off climb (false: keep the current heading)")
+    takeoff_yaw: float = param(0.0, unit="rad", lo=-6.2832, hi=6.2832, doc="heading (ENU) of the take-off with takeoff_turn")
     takeoff_via: str = param("goal", choices=("goal", "trajectory"),
                              doc="take-off reference: a /goal_pose for the planner, or a /seal/trajectory hold for the NMPC")
 
@@ -314,6 +324,7 @@ class BridgeOutput:
     odometry: list = field(default_factory=list)
     events: list = field(default_factory=list)
     takeoff: bool = False
+    liftoff: bool = False  # airborne after this bridge's take-off: re-time the reference from the airborne state
 
 
 class MavlinkBridge:
@@ -367,6 +378,7 @@ class MavlinkBridge:
         self._yaw = 0.0
         self._events: list[str] = []  # collected between updates (requests come from other callbacks)
         self._takeoff_signal = False
+        self._liftoff_signal = False
         self._offset = np.asarray(cfg.world_offset, float)
         self._auto_armed = False
         self._out = BridgeOutput()
@@ -423,6 +435,8 @@ class MavlinkBridge:
         elif (not self._airborne and self.landed_state in (M.MAV_LANDED_STATE_IN_AIR, M.MAV_LANDED_STATE_LANDING)
               and (height is None or height >= self.cfg.liftoff_height)):
             self._airborne = True
+            if self.takeoff_ref_sent and self.phase == "offboard":
+                self._liftoff_signal = True  # the node re-times the take-off reference from the airborne state
 
     @property
     def ground_z(self) -> float | None:
@@ -572,6 +586,7 @@ class MavlinkBridge:
         out, self._out = self._out, BridgeOutput()
         out.events, self._events = self._events, []
         out.takeoff, self._takeoff_signal = self._takeoff_signal, False
+        out.liftoff, self._liftoff_signal = self._liftoff_signal, False
         return out
 
     # ------------------------------------------------------------------ incoming
