@@ -121,6 +121,9 @@ def test_goal_near_a_wall_in_wind_is_accepted_by_both_and_flown_degraded(planner
     rp = Replanner(planner.config.replan, planner, R_EGO, planner.config.d_s)
     ok, why = rp.set_goal(goal, esdf)
     assert ok and "accepted" in why
+    rp.update(0.0, State(p=np.array([2.0, 0.0, 1.5])), esdf, [], wind(2.5))  # the node's state reports it
+    st = rp.status()
+    assert rp.mode == Mode.EXECUTE and st["degraded"] and st["clearance_cap"] == pytest.approx(0.62, abs=0.02)
     res = planner.plan(head([2.0, 0.0, 1.5]), goal, 0.0, esdf, [], wind(2.5))
     assert res.success, (res.status, res.message)
     assert res.frs_clearance > 0.65  # more than the goal has

@@ -404,12 +404,18 @@ class Replanner:
         return self.trajectory
 
     def status(self) -> dict:
-        """JSON-able state for ``/seal/planner/state``."""
+        """JSON-able state for ``/seal/planner/state``; with the last plan's degradation report
+        (``degraded``, ``clearance_cap`` [m] or None, ``disturbance_clipped``)."""
+        res = self.last_result
+        cap = getattr(res, "clearance_cap", np.inf)
         return {"mode": self.mode.value, "message": self.message, "goal": None if self.goal is None else self.goal.tolist(),
                 "stop_code": self.stop_code,
                 "replans": self.replans, "failures": self.failures, "braking": self.braking,
                 "check_margin": None if self.last_check is None or not np.isfinite(self.last_check.margin)
-                else round(self.last_check.margin, 3)}
+                else round(self.last_check.margin, 3),
+                "degraded": bool(getattr(res, "degraded", False)),
+                "clearance_cap": round(float(cap), 3) if np.isfinite(cap) else None,
+                "disturbance_clipped": bool(getattr(res, "disturbance_clipped", False))}
 
 
 def conservative_obstacles(obstacles: list[Obstacle], t: float, timeout: float) -> list[Obstacle]:
