@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -130,12 +131,14 @@ def _package_dir(name: str) -> Path | None:
 
 
 def cache_fingerprint(names) -> str:
-    """A hash of every source file of the packages ``names`` (path, size, mtime) and numba's version.
+    """A hash of every source file of the packages ``names`` (path, size, mtime), numba's version,
+    Python's and ``$NUMBA_CACHE_DIR`` (another cache directory is another cache).
 
     numba keys its cache on the same file stamps, so an unchanged fingerprint means the cache
     written by the last complete warm-up is still valid. Reads file metadata only (no imports).
     """
     h = hashlib.sha256()
+    h.update(os.environ.get("NUMBA_CACHE_DIR", "").encode())
     try:
         h.update(metadata.version("numba").encode())
     except metadata.PackageNotFoundError:
