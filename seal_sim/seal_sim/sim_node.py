@@ -6,8 +6,8 @@ Publishes /clock (every tick), /seal/odom (measured), /seal/obstacles, /seal/map
 (transient-local, once), /seal/viz/obstacles, /seal/viz/wind_zones, /seal/events (JSON),
 /diagnostics (1 Hz: odometry -> command latency of the loop, ``core.loop_latency``) and, with
 ``publish_truth``, /seal/sim/odom_true, /seal/sim/wind, /seal/sim/disturbance_true.
-Subscribes /seal/cmd; a command older than ``cmd_timeout`` (simulated) means hover thrust and
-zero rates (warned once per episode); before the first command of an episode the plant is held
+Subscribes /seal/cmd; a command older than ``cmd_timeout`` (simulated) starts a PX4-like failsafe
+(level and hold, then land; warned once per episode; ``core.command_hold``); before the first command of an episode the plant is held
 at its start pose and the episode clock waits (/clock runs on; ``core.command_hold``). Service /seal/sim/reset (std_srvs/Trigger) restarts the
 episode; /clock stays monotonic (ROS time = episode offset + episode time; events carry both).
 """
@@ -71,7 +71,9 @@ class SimNode(Node):
         self.sim = Simulator(load_scenario(c.scenario, json.loads(c.overrides) if c.overrides else None),
                              seed=None if c.seed < 0 else c.seed)
         self.dt = self.sim.scenario.dt
-        self.hold = CommandHold(self.sim.params.vehicle.hover_thrust, c.cmd_timeout)
+        pp = self.sim.params
+        self.hold = CommandHold(pp.vehicle.hover_thrust, c.cmd_timeout, vehicle=pp.vehicle, hold_s=c.failsafe_hold_s,
+                                land_speed=c.failsafe_land_speed, ground_z=pp.ground_z)
         q = convert.qos_profile
         pub = self.create_publisher
         self.p_clock = pub(ClockMsg, topics.CLOCK_TOPIC, q(topics.CLOCK))
@@ -145,7 +147,7 @@ class SimNode(Node):
                 self.pacer.skip(self.dt)
                 self._publish()
                 continue
-            cmd, warn = self.hold.select(self.sim.t)
+            cmd, warn = self.hold.select(self.sim.t, self.odom)
             if warn:
                 self.get_logger().warning(warn)
             try:
