@@ -100,10 +100,27 @@ def loop_latency_ms(diagnostics, window=None) -> np.ndarray:
     for d in diagnostics:
         if d.get("name") != LOOP_DIAGNOSTIC or not d.get("latency_us"):
             continue
-        if window is not None and d.get("t_first") and (float(d["t_last"]) < window[0] or float(d["t_first"]) > window[1]):
+        try:  # a batch that does not parse is skipped (diagnostics are text from another process)
+            if window is not None and d.get("t_first") and (float(d["t_last"]) < window[0] or float(d["t_first"]) > window[1]):
+                continue
+            vals = [int(x) * 1e-3 for x in d["latency_us"].split(",")]
+        except (KeyError, TypeError, ValueError):
             continue
-        out.extend(int(x) * 1e-3 for x in d["latency_us"].split(","))
+        out.extend(v for v in vals if 0.0 <= v < 1e6)
     return np.asarray(out, dtype=float)
+
+
+def diagnostic_values(diagnostics, key: str) -> list[float]:
+    """The finite numbers under ``key`` in ``/diagnostics`` key-values (text that does not parse is skipped)."""
+    out = []
+    for d in diagnostics:
+        try:
+            v = float(d[key])
+        except (KeyError, TypeError, ValueError):
+            continue
+        if np.isfinite(v):
+            out.append(v)
+    return out
 
 
 def event_of(events, kind):

@@ -62,7 +62,8 @@ class GraphMonitor(Node):
         self.vehicle_status: dict | None = None  # bridge mode: the last /seal/vehicle_status (armed, landed_state, active, mode)
         self.vehicle_status_wall = 0.0  # time.time() of its receipt
         self.first_seen: dict[str, float] = {}
-        self.bad_messages = 0
+        self.bad_messages = 0  #: messages that could not be decoded or made no sense (counted, never fatal)
+        self.bad_message_examples: dict[str, str] = {}  # topic -> the first error seen on it
         self.goal_pub = self.create_publisher(convert.message_class("geometry_msgs/msg/PoseStamped"), topics.GOAL,
                                               convert.qos_profile(topics.RELIABLE))
         for name, (typ, spec, _flow) in topics.TOPICS.items():
@@ -105,16 +106,20 @@ class GraphMonitor(Node):
         if name in DECODED:
             try:
                 msg = deserialize_message(data, self.msg_classes[name])
-            except Exception:  # noqa: BLE001 - a bad message is counted, never fatal
-                self.bad_messages += 1
+            except Exception as e:  # noqa: BLE001 - a bad message is counted, never fatal
+                self._bad(name, e)
                 return
         if self.log is not None:
             self.log.write(name, self.types[name], data, now_wall, stamp_ns)
         if name in DECODED:
             try:
                 self._decode(name, msg, t_sim)
-            except (ValueError, KeyError, TypeError):
-                self.bad_messages += 1
+            except Exception as e:  # noqa: BLE001 - every handler is total: one odd message must not end the run
+                self._bad(name, e)
+
+    def _bad(self, name: str, e: Exception):
+        self.bad_messages += 1
+        self.bad_message_examples.setdefault(name, f"{type(e).__name__}: {e}"[:200])
 
     def _decode(self, name, msg, t_sim):
         if name == topics.EVENTS:
