@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 KEYS = ("success", "collision", "reached_goal", "time_s", "min_clearance_m", "tracking_err_avg_m", "tracking_err_max_m",
         "frs_coverage", "replans", "planner", "observer", "plan_ms_p50", "plan_ms_p99", "real_time_factor", "wall_s",
-        "planner_message")
+        "planner_message", "reason")
 
 
 def run(scenario: str = "default", planner: str = "seal", no_observer: bool = False, seed: int | None = None,
