@@ -192,8 +192,19 @@ def take_off(monitor, sc, timeout: float = 40.0):
     while time.time() < end:
         monitor.spin_for(0.1)
         if monitor.odom and monitor.odom[-1][1][2] > z_need:
+            break
+    else:
+        raise RuntimeError(f"take-off: not above {z_need:.2f} m after {timeout:.0f} s")
+    # the climb (and its turn to the start heading) ends in a hold: the first plan starts from a calm vehicle
+    import numpy as np
+
+    calm_end = time.time() + 10.0
+    while time.time() < calm_end:
+        monitor.spin_for(0.1)
+        (t0, p0), (t1, p1) = monitor.odom[max(0, len(monitor.odom) - 20)], monitor.odom[-1]
+        speed = float(np.linalg.norm(p1 - p0) / max(t1 - t0, 1e-3))
+        if t1 - t0 > 0.1 and speed < 0.25 and abs(p1[2] - float(sc.start.position[2])) < 0.15:
             return
-    raise RuntimeError(f"take-off: not above {z_need:.2f} m after {timeout:.0f} s")
 
 
 ODOM_LOSS_S = 1.5  # bridge mode: no odometry for this long (wall) ends the run ("link lost")
@@ -542,6 +553,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     if wall_goal is not None and summary["window_s"]:  # simulated / wall seconds from the first goal to the end
         summary["real_time_factor"] = summary["window_s"] / max(wall_end - wall_goal, 1e-9)
     summary["domain_id"] = domain_id
+    summary["ended_unix"] = wall_end  # wall time the run's end was decided (before landing and stopping the nodes)
     if bridge:
         summary["landed_disarmed"] = landed_disarmed
         summary["landing"] = landing

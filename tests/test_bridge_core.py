@@ -497,3 +497,76 @@ def test_takeoff_request_while_already_armed_in_offboard_signals_takeoff(rig_fac
     assert ok and "already armed" in msg
     r.run(0.02)
     assert r.goal is not None  # the take-off signal reached the node side
+
+
+def test_px4_sih_imperfections_ground_anchor_early_in_air_and_rate_mode_fallback(rig_factory):
+    """The endpoint with PX4 v1.14 SIH's imperfections (estimate offset and drift on the ground, velocity estimate
+    reading 0.3 m/s on the ground, in_air reported while standing, 0.4 s rate -> attitude switch): the bridge's
+    odometry starts at world_offset, it does not call a standing vehicle airborne, and its stale-command fallback
+    stays in body-rate mode (the switch PX4 would fly blind through never happens)."""
+    from seal_sim.core.px4_endpoint import PX4_SIH_IMPERFECTIONS
+
+    r = rig_factory(ep_over={"realism": "px4_sih"}, br_over={"world_offset": [1.0, 2.0, 0.0]})
+    assert r.run(3.0, lambda: r.br.link_ok and r.odom is not None), r.text()
+    r.run(1.0)
+    assert np.allclose(r.odom.p, [1.0, 2.0, 0.0], atol=0.01)  # PX4's estimate is 0.7 m off; the anchor hides it
+    assert np.linalg.norm(r.odom.v) > 0.2  # ... but not the ground velocity drift: only the take-off ramp copes with it
+    assert r.ep.setpoint["thrust"] == 0.0 and np.allclose(r.ep.setpoint["rates_frd"], 0.0)  # idle while disarmed
+    assert r.br.vehicle_status(r.t).active is False
+    assert r.br.request_takeoff(r.t)[0]
+    assert r.run(6.0, lambda: r.br.phase == "offboard" and r.goal is not None), r.text()
+    assert r.br.active and not r.br.airborne
+    for _ in range(30):  # 0.3 s at 0.8 m g: the vehicle stands, PX4 says in_air
+        r.br.set_command(Command(thrust=0.8 * VP.hover_thrust), r.t)
+        r.run(0.01)
+    assert r.ep.plant.landed and r.br.landed_state == mavlink2.MAV_LANDED_STATE_IN_AIR
+    assert not r.br.airborne and not r.br.vehicle_status(r.t).airborne  # not until it rose liftoff_height
+    r.control = True
+    assert r.run(8.0, lambda: r.ep.plant.state.p[2] > 1.3), r.text()
+    assert r.br.airborne and r.br.vehicle_status(r.t).airborne
+    assert abs(r.odom.p[2] - r.ep.plant.state.p[2] - PX4_SIH_IMPERFECTIONS["air_height_error"]) < 0.05
+    r.control = False  # the controller stops: levelling in body-rate mode, no attitude setpoint ever
+    assert r.run(1.0, lambda: "levelling through body rates" in r.text())
+    r.run(0.5)
+    assert r.ep.setpoint["type_mask"] & ATTITUDE_IGNORE and r.ep._rate_hold is None
+
+
+def test_endpoint_runs_the_last_rate_setpoint_through_a_rate_to_attitude_switch():
+    """PX4 v1.14: a switch from body-rate to attitude setpoints leaves the last rate setpoint in force ~0.4 s."""
+    cfg = load_endpoint_config(overrides={"url": f"udpout:127.0.0.1:{free_port()}", "realism": "px4_sih"})
+    pp = load_plant_params()
+    ep = Px4Endpoint(cfg, Plant(pp), pp.vehicle)
+    ep.mode, ep.armed = MODES["OFFBOARD"], True
+    mav = mavlink2.MAVLink(None, 1, 191)
+    ep._on_attitude_target(mav.set_attitude_target_encode(0, 1, 1, ATTITUDE_IGNORE, [1, 0, 0, 0], 2.0, 0.0, 0.0, 0.5))
+    assert ep._control().rates[0] == pytest.approx(2.0)
+    ep._on_attitude_target(mav.set_attitude_target_encode(0, 1, 1, 0, [1, 0, 0, 0], 0.0, 0.0, 0.0, 0.5))
+    assert ep._control().rates[0] == pytest.approx(2.0)  # still the old rate setpoint
+    ep.t += 0.41
+    assert ep._control().rates[0] != pytest.approx(2.0)  # attitude control from now on
+    ep.close()
+
+
+def test_a_restarted_bridge_never_sends_low_thrust_to_a_flying_vehicle(rig_factory):
+    """The bridge process dies in flight and a new one starts (``--respawn``): it sends nothing before PX4's first
+    heartbeat, then treats the armed vehicle of unknown landed state as flying (level setpoints at hover thrust or
+    the controller's commands), waits for PX4's home before publishing odometry, and the vehicle keeps its height."""
+    r = rig_factory()
+    r.fly_to_hover()
+    z0 = r.ep.plant.state.p[2]
+    cfg = r.br.cfg
+    r.br.close()
+    r.br = MavlinkBridge(cfg, VP)
+    r.br.open()
+    r.odom = None  # the test's hold controller only acts on the new bridge's odometry
+    thrusts, n, zmin = [], r.ep.setpoint_count, z0
+    for _ in range(300):
+        r.run(0.01)
+        if r.ep.setpoint_count != n:
+            n = r.ep.setpoint_count
+            thrusts.append(r.ep.setpoint["thrust"])
+        zmin = min(zmin, r.ep.plant.state.p[2])
+    assert r.br.link_ok and r.br.anchor_source == "home" and r.odom is not None, r.text()
+    assert thrusts and min(thrusts) >= 0.8 * VP.hover_throttle, min(thrusts)  # never idle / zero thrust in the air
+    assert z0 - zmin < 0.3 and not r.ep.plant.crashed
+    assert abs(r.odom.p[2] - r.ep.plant.state.p[2]) < 0.2  # heights from PX4's home: still above the same ground

@@ -10,3 +10,5 @@ COM_OBL_RC_ACT: 4       # offboard loss action: 4 = Land (default 0 = Position m
 COM_FAIL_ACT_T: 1.0     # [s] Hold before the failsafe action (default 5)
 COM_DISARM_LAND: 2.0    # [s] auto-disarm after landing (the launcher waits for the disarm)
 COM_DISARM_PRFLT: 10.0  # [s] auto-disarm when armed but not taking off (the bridge's takeoff_timeout is 5 s)
+MC_ROLLRATE_P: 0.3      # rate-loop P twice PX4's generic 0.15: with 0.15 the SIH quad answers a body-rate step
+MC_PITCHRATE_P: 0.3     #     ~140 ms late, far from the NMPC's 45 ms rate model (the flights oscillated and flipped)

@@ -368,7 +368,8 @@ class MavlinkBridge:
         self._airborne = False
         self.last_error = ""
         self.statustexts: deque = deque(maxlen=20)
-        self.counters = dict(setpoints=0, commands=0, other_system=0, invalid=0, ignored=0, link_losses=0)
+        self.counters = dict(setpoints=0, commands=0, other_system=0, invalid=0, ignored=0, link_losses=0,
+                             odometry_before_anchor=0)
         self._next_sp = -math.inf
         self._next_hb = -math.inf
         self._next_open = -math.inf
@@ -452,6 +453,14 @@ class MavlinkBridge:
         if self.cfg.ground_anchor and self.anchor is not None:
             return p_local_enu - self.anchor + self._offset
         return p_local_enu + self._offset
+
+    def _waiting_for_anchor(self) -> bool:
+        """A bridge started with the vehicle armed publishes no odometry until PX4's home gives the ground anchor
+        (requested at link-up; published positions would jump by the anchor otherwise). Counted."""
+        if self.cfg.ground_anchor and self.anchor is None and self.armed:
+            self.counters["odometry_before_anchor"] += 1
+            return True
+        return False
 
     def _update_anchor(self, p_local_enu: np.ndarray | None = None, home: np.ndarray | None = None) -> None:
         """Ground anchor rules (module doc): the estimate while disarmed on the ground, frozen at arming;
@@ -663,6 +672,8 @@ class MavlinkBridge:
             t = self._tm.map(m.time_boot_ms * 1e-3, now)
             p_local = frames.ned_to_enu(p)
             self._update_anchor(p_local)
+            if self._waiting_for_anchor():
+                return
             p_world = self._world(p_local)
             self._update_airborne(None if self.ground_z is None else float(p_world[2] - self.ground_z))
             self._out.odometry.append(State(p=p_world, v=frames.ned_to_enu(v), q=self._att[1], w=self._att[2], t=t))
@@ -716,6 +727,8 @@ class MavlinkBridge:
         t = self._tm.map(m.time_usec * 1e-6, now)
         p_local = frames.ned_to_enu(p)
         self._update_anchor(p_local)
+        if self._waiting_for_anchor():
+            return
         p_world = self._world(p_local)
         self._update_airborne(None if self.ground_z is None else float(p_world[2] - self.ground_z))
         self._out.odometry.append(State(p=p_world, v=v_enu, q=q_enu, w=frames.frd_to_flu(w), t=t))
@@ -749,6 +762,8 @@ class MavlinkBridge:
                 self.link.send(mav.command_long_encode(self.target, self.cfg.target_component,
                                                        M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, interval, 0, 0, 0, 0, 0))
         self.link.send(mav.param_request_read_encode(self.target, self.cfg.target_component, b"MPC_THR_HOVER", -1))
+        self.link.send(mav.command_long_encode(self.target, self.cfg.target_component, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                                               M.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0))
         self._write_params(now)
 
     def _write_params(self, now: float) -> None:

@@ -17,7 +17,8 @@ Inputs carry their *receipt* time on the node clock (simulated time under the si
   are computed afresh from the vehicle's state and not from a wound-up ground solution.
 * ``takeoff``: active but not airborne yet (bridge mode, armed for take-off; airborne = PX4's
   land detector says in_air and the vehicle rose ``liftoff_height`` above the ground, see the
-  bridge) -> a vertical thrust ramp from ``0.6 m g`` up to
+  bridge; a landed state PX4 has not reported yet counts as flying, never as a take-off)
+  -> a vertical thrust ramp from ``0.6 m g`` up to
   ``1.2 m g`` over 1.5 s with levelling rates, no NMPC: on the ground the estimate's velocity
   drifts (0.2-0.3 m/s on PX4 SIH) and a position controller would tilt a vehicle that stands on
   its legs. Once airborne the NMPC tracks the take-off reference from the airborne state.
@@ -112,7 +113,8 @@ class Supervisor:
             return self._result(Command(thrust=float(self.vp.thrust_min), rates=np.zeros(3), t=now), "held", warnings,
                                 f"{why}: idle command, NMPC held")
         vs = self.vehicle_status
-        if vs is not None and now - self.vehicle_status_rx <= STALE_S and not vs.airborne:
+        if (vs is not None and now - self.vehicle_status_rx <= STALE_S and not vs.airborne
+                and vs.landed_state in ("on_ground", "takeoff", "in_air")):  # "undefined" (e.g. a respawned bridge): flying
             if self._takeoff_t0 is None:  # the ramp starts when the vehicle becomes active (a stale-odometry tick keeps it)
                 self._takeoff_t0 = now
             ramp = min(1.0, max(0.0, (now - self._takeoff_t0) / 1.5))

@@ -54,6 +54,19 @@ without any extra message or signal, however long the ROS graph takes to start, 
 endpoint needs nothing: its scenario begins when someone flies it. ``clock_start: boot``: scenario
 time = boot time (``px4_endpoint --time-origin T`` boots at unix time T for a fixed shared origin).
 
+Imperfections of real PX4 (``realism: px4_sih``; ``ideal``, the default, has none), measured on PX4 v1.14
+SIH, the ones that hid bridge bugs (:data:`PX4_SIH_IMPERFECTIONS`):
+    * the position estimate is offset from the truth at boot and drifts while the vehicle stands on the
+      ground, and its velocity estimate reads a few tenths of m/s there; in flight the height estimate is off
+      by a constant error;
+    * switching from body-rate to attitude setpoints, PX4 stops taking rates at once but runs its attitude
+      controller only 0.35-0.45 s later: the last rate setpoint goes on meanwhile (``rate_to_attitude_delay``);
+    * the land detector reports in_air as soon as the armed vehicle's thrust passes ~0.65 of hover, while it
+      still stands on the ground;
+    * offboard loss: the last setpoint is executed for COM_OF_LOSS_T before the failsafe (also in ``ideal``).
+The scenario clock then starts on the *estimate's* height above the estimate at arming (what the bridge's
+ground anchor publishes).
+
 Not modelled: RC, GPS loss, geofence, missions, RTL, estimator resets, battery failsafe. MANUAL and
 POSCTL act like a position hold (no sticks are simulated).
 """
@@ -93,6 +106,16 @@ SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | 
            | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
            | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
            | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_SENSOR_BATTERY | M.MAV_SYS_STATUS_PREARM_CHECK)
+
+
+#: PX4 v1.14 SIH's imperfections (module doc), measured with the range-finder height source (EKF2_HGT_REF=2):
+#: estimate offset at boot [m, ENU], its drift on the ground [m/s], velocity estimate on the ground [m/s],
+#: height error in flight [m], rate -> attitude setpoint switch [s], in_air reported above this share of hover thrust
+PX4_SIH_IMPERFECTIONS = dict(estimate_offset=(-0.6, 0.3, 0.1), ground_drift=(0.02, -0.01, 0.01),
+                             ground_velocity=(-0.25, 0.15, 0.05), air_height_error=0.1, rate_to_attitude_delay=0.4,
+                             early_in_air_thrust=0.65)
+IDEAL = dict(estimate_offset=(0.0, 0.0, 0.0), ground_drift=(0.0, 0.0, 0.0), ground_velocity=(0.0, 0.0, 0.0),
+             air_height_error=0.0, rate_to_attitude_delay=0.0, early_in_air_thrust=0.0)
 
 
 def custom_mode(main: int, sub: int = 0) -> int:
@@ -153,6 +176,8 @@ class EndpointConfig:
     signing_key_env: str = param("", doc="environment variable holding the signing key")
     allow_unsigned: bool = param(False, doc="with signing on, still accept unsigned frames")
     gains: HoldGains = field(default_factory=HoldGains, metadata=dict(doc="hold controller gains"))
+    realism: str = param("ideal", choices=("ideal", "px4_sih"),
+                         doc="ideal: exact estimate and mode switches; px4_sih: PX4 v1.14 SIH's imperfections (module doc)")
     clock_start: str = param("takeoff", choices=("takeoff", "boot"),
                              doc="scenario time 0: the take-off (handshake with map_publisher_node) or boot")
     clock_start_height: float = param(0.3, unit="m", gt=0.0, hi=10.0,
@@ -230,6 +255,10 @@ class Px4Endpoint:
         self.clock_origin: float | None = 0.0 if cfg.clock_start == "boot" else None
         self._set_clock = getattr(plant, "set_clock", None)  # a scenario plant follows the scenario clock
         self.plant.reset(State.from_euler(self.home, [0, 0, 0], [0.0, 0.0, cfg.start_yaw]), thrust=vehicle.thrust_min)
+        self.imperfect = dict(PX4_SIH_IMPERFECTIONS if cfg.realism == "px4_sih" else IDEAL)
+        self._est_err = np.asarray(self.imperfect["estimate_offset"], float).copy()  # [m, ENU] estimate - truth
+        self._est_at_arm: float | None = None  # estimated height [m] above the local origin at arming
+        self._rate_hold: tuple | None = None  # (until [s], the last rate setpoint) during a rate -> attitude switch
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -250,8 +279,14 @@ class Px4Endpoint:
         return 0.0 if self.clock_origin is None else max(0.0, round(self.t - self.clock_origin, 9))
 
     def _check_clock_start(self, p_ned) -> None:
-        """Take-off rule on a position message about to be sent (its float32 z, as the bridge reads it)."""
-        h = -float(np.float32(p_ned[2])) + float(self.local_origin[2] - self.home[2])
+        """Take-off rule on a position message about to be sent (its float32 z, as the bridge reads it): height
+        above home, or with an imperfect estimate above the estimate at arming (the bridge's ground anchor)."""
+        if self.cfg.realism != "ideal":
+            if self._est_at_arm is None:
+                return
+            h = -float(np.float32(p_ned[2])) - self._est_at_arm
+        else:
+            h = -float(np.float32(p_ned[2])) + float(self.local_origin[2] - self.home[2])
         if h >= self.cfg.clock_start_height:
             self.clock_origin = self.t
             if self._set_clock is not None:
@@ -275,6 +310,10 @@ class Px4Endpoint:
         return bool(self.plant.landed or (s.p[2] - self.home[2] < 0.05 and abs(s.v[2]) < 0.1 and not self.took_off))
 
     def landed_state(self) -> int:
+        early = self.imperfect["early_in_air_thrust"]
+        if (early > 0 and self.armed and self.mode == MODES["OFFBOARD"]
+                and self._cmd.thrust > early * self.vp.hover_thrust):
+            return M.MAV_LANDED_STATE_IN_AIR  # PX4's land detector: in_air while the vehicle still stands
         if self.landed:
             return M.MAV_LANDED_STATE_ON_GROUND
         if self.mode == MODES["AUTO.LAND"]:
@@ -341,6 +380,8 @@ class Px4Endpoint:
             self._cmd = self._control()
             self.plant.step(self._cmd, self._wind, self.dt)
             self._state = None
+            if self.landed:
+                self._est_err += np.asarray(self.imperfect["ground_drift"], float) * self.dt
             self.t = round(self.t + self.dt, 9)
             sync(self.scenario_time)
             if self.armed:
@@ -379,6 +420,8 @@ class Px4Endpoint:
             return idle
         if self.mode == MODES["OFFBOARD"] and self.setpoint is not None:
             sp = self.setpoint
+            if self._rate_hold is not None and self.t < self._rate_hold[0] and not sp["type_mask"] & ATTITUDE_IGNORE:
+                sp = self._rate_hold[1]
             thrust = self._cmd.thrust if sp["type_mask"] & THROTTLE_IGNORE else \
                 throttle_to_thrust(sp["thrust"], vp, self.hover_throttle)
             rates_flu = frames.frd_to_flu(sp["rates_frd"])
@@ -440,8 +483,13 @@ class Px4Endpoint:
             q_flu_enu = frames.quat_ned_frd_to_enu_flu(np.r_[q_wxyz[1:], q_wxyz[0]])
         else:
             q_flu_enu = np.array([0.0, 0.0, 0.0, 1.0])
-        self.setpoint = dict(type_mask=int(m.type_mask), thrust=float(m.thrust), q_flu_enu=q_flu_enu,
-                             rates_frd=np.array(vals[1:], float))
+        new = dict(type_mask=int(m.type_mask), thrust=float(m.thrust), q_flu_enu=q_flu_enu, rates_frd=np.array(vals[1:], float))
+        old = self.setpoint
+        delay = self.imperfect["rate_to_attitude_delay"]
+        if (delay > 0 and old is not None and old["type_mask"] & ATTITUDE_IGNORE and not new["type_mask"] & ATTITUDE_IGNORE
+                and (self._rate_hold is None or self.t >= self._rate_hold[0])):
+            self._rate_hold = (self.t + delay, old)  # PX4 v1.14: the old rate setpoint runs until attitude control is up
+        self.setpoint = new
         self.setpoint_t = max(self._rx_t, self.t)
         self.setpoint_count += 1
         self.counters["setpoints"] += 1
@@ -488,6 +536,7 @@ class Px4Endpoint:
                     return
                 if not self.armed:
                     self.armed, self.armed_t, self.took_off = True, self.t, False
+                    self._est_at_arm = float((self.state.p + self._est_err - self.local_origin)[2])  # the bridge's ground anchor
                     self.hold_p = self.plant.state.p.copy()
                     self.statustext(M.MAV_SEVERITY_INFO, "Armed by external command")
                 self._ack(m, cmd, A)
@@ -593,7 +642,12 @@ class Px4Endpoint:
         R_nf = frames.rot_enu_flu_to_ned_frd(s.R)
         q_nf = frames.rot_to_quat(R_nf)  # (x, y, z, w)
         q_wxyz = [float(q_nf[3]), float(q_nf[0]), float(q_nf[1]), float(q_nf[2])]
-        return R_nf, q_wxyz, frames.flu_to_frd(s.w), frames.enu_to_ned(s.p - self.local_origin), frames.enu_to_ned(s.v)
+        p, v = s.p + self._est_err, s.v
+        if self.landed:
+            v = v + np.asarray(self.imperfect["ground_velocity"], float)
+        else:
+            p = p + np.array([0.0, 0.0, self.imperfect["air_height_error"]])
+        return R_nf, q_wxyz, frames.flu_to_frd(s.w), frames.enu_to_ned(p - self.local_origin), frames.enu_to_ned(v)
 
     def _send(self, name: str, snap: tuple | None = None) -> None:
         mav = self.link.mav
