@@ -52,6 +52,10 @@ from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, VehicleParams, nominal_dyn
 from .config import NmpcConfig
 
 
+#: gcc flags of ``codegen: cached`` (part of the cache key)
+CODEGEN_FLAGS = ("-fPIC", "-shared", "-O1")
+
+
 def euler_rate_box(vp: VehicleParams) -> np.ndarray:
     """Euler-rate bounds b (3,) [rad/s] with ``|W euler_dot| <= body_rate_max`` whenever
     ``|euler_dot_i| <= b_i`` and ``|phi|, |theta| <= tilt_max``.
@@ -257,7 +261,7 @@ class Ocp:
         from pathlib import Path
 
         cache = Path(os.environ.get("SEAL_CASADI_CACHE", Path.home() / ".cache" / "seal_py" / "casadi"))
-        flags = ["-fPIC", "-shared", "-O1"]
+        flags = list(CODEGEN_FLAGS)
         try:
             cache.mkdir(parents=True, exist_ok=True)
             base = cs.nlpsol(name, "sqpmethod", self._transcribe(cs.MX), opts)
