@@ -148,6 +148,28 @@ def test_trajectory_message_rejected_when_bad():
         convert.msg_to_trajectory(m)
 
 
+def test_trajectory_message_outside_the_plausibility_limits_is_rejected_early():
+    tr = Trajectory.hold([0, 0, 1], t0=1.0, duration=2.0)
+    m = convert.trajectory_to_msg(tr, dt=0.05)
+    pt = m.points[0]
+    m.points = [pt] * (convert.TRAJECTORY_MAX_POINTS + 45_000)  # the 50,000-point flood
+    with pytest.raises(ValueError, match="more than the 5000"):  # the count is checked before any per-point work
+        convert.msg_to_trajectory(m)
+    m = convert.trajectory_to_msg(tr, dt=0.05)
+    m.points[1].time_from_start.sec = m.points[0].time_from_start.sec
+    m.points[1].time_from_start.nanosec = m.points[0].time_from_start.nanosec + 1  # a 1-ns piece
+    with pytest.raises(ValueError, match="apart"):
+        convert.msg_to_trajectory(m)
+    m = convert.trajectory_to_msg(tr, dt=0.05)
+    m.points[-1].time_from_start.sec = 10_000
+    with pytest.raises(ValueError, match="lasts"):
+        convert.msg_to_trajectory(m)
+    m = convert.trajectory_to_msg(tr, dt=0.05)
+    m.points[3].velocities[0].linear.x = 1e4
+    with pytest.raises(ValueError, match="beyond what a quadrotor flies"):
+        convert.msg_to_trajectory(m)
+
+
 def test_goal_pose_and_path():
     m = convert.pose_stamped([1, 2, 3], 5.0, yaw=0.7)
     p, yaw, t = convert.pose_stamped_to_goal(m)

@@ -416,12 +416,28 @@ def trajectory_to_msg(traj: Trajectory, dt: float = 0.05, joint_name: str = FRAM
     return m
 
 
+#: plausibility limits of a received trajectory (a quadrotor's plan, not any polynomial): at most this many
+#: points (the planner sends one per 0.05 s: 5000 points = 250 s; converting 50,000 stalled a controller tick for
+#: ~4 s), at least this spacing [s] between points, at most this long [s], speeds and accelerations below these.
+TRAJECTORY_MAX_POINTS = 5000
+TRAJECTORY_MIN_SPACING = 1e-3
+TRAJECTORY_MAX_DURATION = 3600.0
+TRAJECTORY_MAX_SPEED = 100.0  # [m/s]
+TRAJECTORY_MAX_ACCEL = 200.0  # [m/s^2]
+
+
 def msg_to_trajectory(m: MultiDOFJointTrajectory) -> Trajectory:
-    """Rebuild a :class:`Trajectory` by quintic Hermite interpolation (p, v, a continuous)."""
+    """Rebuild a :class:`Trajectory` by quintic Hermite interpolation (p, v, a continuous).
+
+    Raises ValueError for a trajectory outside the plausibility limits ``TRAJECTORY_*`` (checked
+    before any per-point work), non-finite values, times that do not increase or a bad frame.
+    """
     _check_frame(m.header.frame_id, FRAME_WORLD, "trajectory")
     K = len(m.points)
     if K < 2:
         raise ValueError(f"trajectory needs >= 2 points, got {K}")
+    if K > TRAJECTORY_MAX_POINTS:
+        raise ValueError(f"trajectory has {K} points, more than the {TRAJECTORY_MAX_POINTS} a plan can have")
     t0 = time_from_msg(m.header.stamp)
     # one pass of plain attribute reads, then array maths: the controller converts every replan
     # (~100 points) between two 10 ms ticks (per-point numpy calls took ~8 ms, now ~1 ms)
@@ -447,8 +463,17 @@ def msg_to_trajectory(m: MultiDOFJointTrajectory) -> Trajectory:
             k = int(np.nonzero(given)[0][bad[0]])
             raise ValueError(f"trajectory point {k} rotation is not a unit quaternion (norm {n[bad[0]]:.4g})")
         Y[given] = frames.quat_to_euler(Q[given] / n[:, None])[:, 2]
-    if np.any(np.diff(ts) <= 0):
+    gaps = np.diff(R[:, 0])
+    if np.any(gaps <= 0):
         raise ValueError("trajectory time_from_start must be strictly increasing")
+    if gaps.min() < TRAJECTORY_MIN_SPACING:
+        raise ValueError(f"trajectory points {gaps.min():.3g} s apart (< {TRAJECTORY_MIN_SPACING} s)")
+    if R[-1, 0] - R[0, 0] > TRAJECTORY_MAX_DURATION:
+        raise ValueError(f"trajectory lasts {R[-1, 0] - R[0, 0]:.4g} s (> {TRAJECTORY_MAX_DURATION} s)")
+    vmax, amax = float(np.max(np.linalg.norm(V, axis=1))), float(np.max(np.linalg.norm(A, axis=1)))
+    if vmax > TRAJECTORY_MAX_SPEED or amax > TRAJECTORY_MAX_ACCEL:
+        raise ValueError(f"trajectory speed {vmax:.4g} m/s / acceleration {amax:.4g} m/s^2 beyond what a quadrotor flies "
+                         f"(limits {TRAJECTORY_MAX_SPEED} m/s, {TRAJECTORY_MAX_ACCEL} m/s^2)")
     return Trajectory.from_hermite(ts, P, V, A, yaw=Y, yaw_rate=YR)
 
 
