@@ -46,6 +46,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+from run_records import execute, load_records  # noqa: E402
 
 WINDS = (0.0, 3.0, 5.0, 6.5)
 CONTROLLERS = ("seal", "seal_no_observer", "se3")
@@ -135,20 +136,6 @@ def run_flight(spec: dict) -> dict:
 
 def _key(rec) -> tuple:
     return (rec["plant"], float(rec["wind"]), rec["controller"], int(rec["seed"]), float(rec["laps"]))
-
-
-def _execute(specs, jobs: int):
-    """Yield flight records as they finish (``jobs`` > 1: spawned processes)."""
-    if jobs <= 1:
-        for s in specs:
-            yield run_flight(s)
-        return
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
-    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as ex:
-        for f in cf.as_completed([ex.submit(run_flight, s) for s in specs]):
-            yield f.result()
 
 
 def cells(records: list[dict]) -> list[dict]:
@@ -273,14 +260,7 @@ def run(quick: bool = False, jobs: int = 1, seeds: int = 3, laps: float = 1.0, w
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
     jsonl = outp / "robustness_runs.jsonl"
-    done = {}
-    if jsonl.is_file():
-        for line in jsonl.read_text().splitlines():
-            try:
-                rec = json.loads(line)
-                done[_key(rec)] = rec
-            except (json.JSONDecodeError, KeyError):
-                continue  # a line cut by an interruption: that flight runs again
+    done = load_records(jsonl, _key)
     specs = [{"plant": p, "overrides": grid[p], "wind": w, "controller": c, "seed": s, "laps": float(laps), "ramp": ramp}
              for p in names for w in winds for s in range(seeds) for c in CONTROLLERS]
     todo = [s for s in specs if _key(s) not in done]
@@ -289,7 +269,7 @@ def run(quick: bool = False, jobs: int = 1, seeds: int = 3, laps: float = 1.0, w
           f"{len(CONTROLLERS)} controllers), {n_done} already in {jsonl}, jobs={jobs}", file=sys.stderr, flush=True)
     t0 = time.time()
     with open(jsonl, "a") as f:
-        for rec in _execute(todo, jobs):
+        for rec in execute(run_flight, todo, jobs):
             f.write(json.dumps(rec) + "\n")
             f.flush()
             done[_key(rec)] = rec
