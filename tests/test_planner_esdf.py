@@ -172,3 +172,10 @@ def test_bad_input_is_rejected_with_clear_errors():
     # a completely occupied map: finite and negative everywhere
     full = Esdf.from_occupancy(np.ones((4, 4, 4), bool), [0, 0, 0], 0.1)
     assert np.all(np.isfinite(full.grid)) and np.all(full.grid < 0)
+
+
+def test_from_points_does_not_lose_a_voxel_to_rounding():
+    """A point exactly on a voxel face ((2.1 + 6) / 0.1 = 80.999...) goes to the voxel above the face."""
+    esdf = Esdf.from_points(np.array([[1.05, 2.1, 1.05]]), [0.0, -6.0, 0.0], [3.0, 6.0, 3.0], 0.1, ground_z=None)
+    occ = esdf.occupancy
+    assert occ.sum() == 1 and occ[10, 81, 10]

@@ -300,7 +300,8 @@ class Esdf:
 
         The map box starts at ``bounds_min`` and has ``ceil((bounds_max - bounds_min) / resolution)``
         voxels per axis (so ``bounds_max`` is rounded up to a whole voxel). Every voxel containing
-        a point is occupied; points outside the box and non-finite points are ignored.
+        a point is occupied (a point on a voxel face, up to 1e-6 voxel of rounding, belongs to the
+        voxel above it, as in ``floor``); points outside the box and non-finite points are ignored.
         """
         bmin = np.asarray(bounds_min, dtype=np.float64).reshape(-1)
         bmax = np.asarray(bounds_max, dtype=np.float64).reshape(-1)
@@ -317,7 +318,8 @@ class Esdf:
         if pts.size:
             pts = pts.reshape(-1, 3)
             pts = pts[np.all(np.isfinite(pts), axis=1)]
-            idx = np.floor((pts - bmin) / resolution).astype(np.int64)
+            # a point within 1e-6 voxel of a voxel face belongs to the voxel above it ((2.1 + 6) / 0.1 = 80.999...)
+            idx = np.floor((pts - bmin) / resolution + 1e-6).astype(np.int64)
             ok = np.all((idx >= 0) & (idx < shape), axis=1)
             idx = idx[ok]
             occ[idx[:, 0], idx[:, 1], idx[:, 2]] = True
