@@ -34,7 +34,7 @@ TS = settling_time(LAM, 0.02)
 
 
 def control(s: State, p_ref, v_ref=(0.0, 0.0, 0.0), kp=4.0, kd=3.2, katt=8.0) -> Command:
-    """PD on position -> thrust vector (the flatness map of DESIGN.md 6 without F_hat) -> roll/pitch
+    """PD on position -> thrust vector (the flatness map of seal_msgs_py.vehicle without F_hat) -> roll/pitch
     (yaw 0) -> Euler-rate P loop -> body rates."""
     R = s.R
     acc = kp * (np.asarray(p_ref) - s.p) + kd * (np.asarray(v_ref) - s.v)

@@ -1,4 +1,4 @@
-"""Topic names, message types and QoS of the SEAL-py graph (DESIGN.md section 8).
+"""Topic names, message types and QoS of the SEAL-py graph (``seal_topics`` prints every topic with its type and QoS).
 
 QoS is described by :class:`QosSpec` (pure Python); ``seal_msgs_py.convert.qos_profile``
 turns a spec into an ``rclpy.qos.QoSProfile``. Rules: sensor-like streams are

@@ -1,4 +1,4 @@
-"""Disturbance-aware NMPC tracker (paper eqs. 25-26, DESIGN.md section 6).
+"""Disturbance-aware NMPC tracker (paper eqs. 25-26).
 
 ``Nmpc.solve(state, reference, t, disturbance) -> Command`` runs one real-time iteration
 (RTI): a single Gauss-Newton SQP step of CasADi ``sqpmethod`` with the structure-exploiting

@@ -3,7 +3,7 @@
 For the node times ``t_k = t + k dt`` (k = 0..N) the trajectory gives p, v, a, jerk [world,
 SI] and yaw, yaw rate; ``seal_msgs_py.vehicle.flat_reference`` maps them, with the
 disturbance predicted at ``t_k``, to the nominal Euler angles and inputs
-``u = [T, phi_dot, theta_dot, psi_dot]`` (DESIGN.md section 6). The reference yaw is
+``u = [T, phi_dot, theta_dot, psi_dot]`` (the NMPC's input, paper eq. 26). The reference yaw is
 shifted by a multiple of 2 pi to lie within pi of the measured yaw, so the Euler-angle
 error the NMPC sees is never a full turn.
 

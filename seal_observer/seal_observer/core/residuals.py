@@ -9,7 +9,7 @@ preallocated ring buffer) -- the rows of :attr:`ResidualStats.stats` (5, 3):
     RMS_RATE    RMS of F_hat_dot                                  [N/s]
     MAX_RATE    max |F_hat_dot|                                   [N/s]
 
-Bound rule (:func:`disturbance_bound`; DESIGN.md section 7), per axis i, on the
+Bound rule (:func:`disturbance_bound`; the planner's reachable set uses it, seal_planner/README.md), per axis i, on the
 *uncompensated* disturbance ``|F_i - F_hat_i|`` that the planner's reachable set assumes:
 
     b_i = b_floor                                  floor (numerical / unmodelled residue)

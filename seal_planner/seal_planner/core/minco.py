@@ -1,6 +1,6 @@
 """MINCO with s = 3 (minimum jerk, quintic pieces): the map ``(q, T) -> c`` and its adjoint.
 
-Paper eqs. 9-11, DESIGN.md §7. An ``M``-piece trajectory has coefficients ``c`` (6M, 3):
+Paper eqs. 9-11. An ``M``-piece trajectory has coefficients ``c`` (6M, 3):
 row ``6 i + k`` is the ``t^k`` coefficient of piece ``i`` (ascending powers, local time
 ``t in [0, T_i]``, world ENU [m]), exactly ``Trajectory.coeffs.reshape(6M, 3)``.
 Given the head and tail states ``head``/``tail`` (3, 3) (rows p [m], v [m/s], a [m/s^2]),
@@ -39,7 +39,7 @@ Jerk energy per piece (``c_k`` = row of the ``t^k`` coefficient)::
 and ``dJ_i/dT_i`` at fixed ``c`` is ``|jerk_i(T_i)|^2``.
 
 Time variables: the optimiser works on unconstrained ``tau`` mapped to durations by a C^2
-diffeomorphism: ``"rational"`` (DESIGN.md) ``T = tau^2/2 + tau + 1`` (tau > 0),
+diffeomorphism: ``"rational"`` ``T = tau^2/2 + tau + 1`` (tau > 0),
 ``T = 2 / (tau^2 - 2 tau + 2)`` (tau <= 0), range (0, inf); or ``"bounded"``
 ``T = lo + (hi - lo) (1 + tau / sqrt(1 + tau^2)) / 2``, range (lo, hi) per piece (C^inf).
 

@@ -5,7 +5,7 @@ Per constraint sample ``k`` (spaced ``delta`` [s] from the trajectory start) the
 system ``e_dot = Phi^k e + D w`` (eq. 3) with ``|w_i| <= b_bar_i`` [N] per world axis, and the set
 of reachable errors is bounded by the ellipsoid ``{e : e^T Q^-1 e <= 1}`` (shape matrix ``Q``).
 
-Linearisation (DESIGN.md §7)
+Linearisation
     The nominal state and input at each sample come from differential flatness
     (:func:`seal_msgs_py.vehicle.flat_reference`) of the planned velocity, acceleration, jerk
     and yaw *with the disturbance estimate* ``F_hat = disturbance.force`` included (the wind
@@ -23,7 +23,7 @@ Closed-loop surrogate of the NMPC: ``Phi^k = A^k + B^k K^k``
     sample (tilt, thrust, drag, wind), so the closed loop sees the wind; solving a Riccati
     equation per sample would cost ~0.2 ms each and is not done.
 
-Per-channel sets (eq. 5, as resolved in DESIGN.md §7)
+Per-channel sets (eq. 5, resolved as below)
     ``X_i = int_0^delta e^{-Phi s} N_i e^{-Phi^T s} ds`` with ``N_i = delta b_bar_i^2 D_i D_i^T``
     (the solution of ``Phi X + X Phi^T = N_i - e^{-Phi delta} N_i e^{-Phi^T delta}``), and
     ``Q_i = X_i + epsilon delta^2 I``. ``D_i = e_{3+i} / m``, so ``N_i`` has rank one and
