@@ -114,8 +114,9 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
 
         truth_url = (sih_truth_url(url) if truth == "auto" and bridge != "endpoint" else None) if truth in ("auto", "none") else truth
         cmds["map_publisher"] = [_executable("map_publisher_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
-                                 "-p", f"publish_viz:={viz}", "-p", "clock_start:=takeoff", "-p", "time_origin:=0.0",
-                                 "-p", f"truth_url:={truth_url or ''}"]
+                                 "-p", f"publish_viz:={viz}", "-p", "clock_start:=takeoff", "-p", "time_origin:=0.0"]
+        if truth_url:  # (an empty "-p name:=" is refused by rcl)
+            cmds["map_publisher"] += ["-p", f"truth_url:={truth_url}"]
     else:
         timed = ["-p", "use_sim_time:=true"]
         cmds["sim"] = [_executable("sim_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
@@ -168,6 +169,14 @@ def wait_settled(monitor, quiet: bool, timeout: float = 10.0) -> bool:
     return False
 
 
+def _takeoff_events(monitor) -> None:
+    """A crash or leaving the map during the take-off ends it (RuntimeError with what the referee saw)."""
+    for ev in monitor.events:
+        if ev.get("type") in ("collision", "out_of_bounds"):
+            what = "left the map" if ev["type"] == "out_of_bounds" else f"collision ({ev.get('details', {}).get('obstacle')})"
+            raise RuntimeError(f"take-off failed: {what} at {ev.get('position')}")
+
+
 def take_off(monitor, sc, timeout: float = 40.0):
     """Bridge mode: ask the bridge to take off (NMPC climb) and wait until near the start height."""
     from std_srvs.srv import Trigger
@@ -191,6 +200,7 @@ def take_off(monitor, sc, timeout: float = 40.0):
     z_need = float(sc.start.position[2]) - 0.2
     while time.time() < end:
         monitor.spin_for(0.1)
+        _takeoff_events(monitor)
         if monitor.odom and monitor.odom[-1][1][2] > z_need:
             break
     else:
@@ -201,6 +211,7 @@ def take_off(monitor, sc, timeout: float = 40.0):
     calm_end = time.time() + 10.0
     while time.time() < calm_end:
         monitor.spin_for(0.1)
+        _takeoff_events(monitor)
         (t0, p0), (t1, p1) = monitor.odom[max(0, len(monitor.odom) - 20)], monitor.odom[-1]
         speed = float(np.linalg.norm(p1 - p0) / max(t1 - t0, 1e-3))
         if t1 - t0 > 0.1 and speed < 0.25 and abs(p1[2] - float(sc.start.position[2])) < 0.15:

@@ -669,14 +669,8 @@ class MavlinkBridge:
             if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
                 self.counters["invalid"] += 1
                 return
-            t = self._tm.map(m.time_boot_ms * 1e-3, now)
-            p_local = frames.ned_to_enu(p)
-            self._update_anchor(p_local)
-            if self._waiting_for_anchor():
-                return
-            p_world = self._world(p_local)
-            self._update_airborne(None if self.ground_z is None else float(p_world[2] - self.ground_z))
-            self._out.odometry.append(State(p=p_world, v=frames.ned_to_enu(v), q=self._att[1], w=self._att[2], t=t))
+            self._emit_odometry(frames.ned_to_enu(p), frames.ned_to_enu(v), self._att[1], self._att[2],
+                                self._tm.map(m.time_boot_ms * 1e-3, now))
         elif typ == "HOME_POSITION":
             h = np.array([m.x, m.y, m.z], float)
             if np.all(np.isfinite(h)):
@@ -724,14 +718,16 @@ class MavlinkBridge:
         self._last_odom_rx = now
         self._q = q_enu
         self._yaw = float(frames.quat_to_euler(q_enu)[2])
-        t = self._tm.map(m.time_usec * 1e-6, now)
-        p_local = frames.ned_to_enu(p)
+        self._emit_odometry(frames.ned_to_enu(p), v_enu, q_enu, frames.frd_to_flu(w), self._tm.map(m.time_usec * 1e-6, now))
+
+    def _emit_odometry(self, p_local, v, q, w, t: float) -> None:
+        """One odometry sample (local ENU position) -> ground anchor, airborne latch, world position, out."""
         self._update_anchor(p_local)
         if self._waiting_for_anchor():
             return
         p_world = self._world(p_local)
         self._update_airborne(None if self.ground_z is None else float(p_world[2] - self.ground_z))
-        self._out.odometry.append(State(p=p_world, v=v_enu, q=q_enu, w=frames.frd_to_flu(w), t=t))
+        self._out.odometry.append(State(p=p_world, v=v, q=q, w=w, t=t))
 
     def _recent_text(self, now: float, window: float) -> str:
         txt = [t for (ts, _sev, t) in self.statustexts if now - ts <= window]
