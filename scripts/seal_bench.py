@@ -9,7 +9,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cli import dispatch  # noqa: E402
 
-BENCHMARKS = {name: f"bench_{name}" for name in ("sim", "observer", "nmpc", "planner", "graph", "px4", "soak")}
+BENCHMARKS = {name: f"bench_{name}" for name in ("sim", "observer", "nmpc", "planner", "graph", "px4", "soak", "faults")}
 
 if __name__ == "__main__":
     raise SystemExit(dispatch(__doc__, BENCHMARKS))

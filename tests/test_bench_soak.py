@@ -9,6 +9,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 
 import bench_soak  # noqa: E402
+import live_graph  # noqa: E402
 
 
 def test_soak_scenario_alternates_start_and_goal_and_loads(tmp_path):
@@ -29,9 +30,9 @@ def test_rss_slope_ignores_the_start_up_and_fits_the_growth():
 
 
 def test_process_tree_finds_this_process():
-    tree = bench_soak._process_tree(os.getpid())
+    tree = live_graph.process_tree(os.getpid())
     assert os.getpid() in tree
-    assert bench_soak._rss_kb(os.getpid()) > 0
+    assert live_graph.rss_kb(os.getpid()) > 0
 
 
 def test_bad_options_are_value_errors():
