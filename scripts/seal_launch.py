@@ -208,13 +208,15 @@ def take_off(monitor, sc, timeout: float = 40.0):
     # the climb (and its turn to the start heading) ends in a hold: the first plan starts from a calm vehicle
     import numpy as np
 
-    calm_end = time.time() + 10.0
+    t_up = time.time()
+    calm_end = t_up + 12.0
     while time.time() < calm_end:
         monitor.spin_for(0.1)
         _takeoff_events(monitor)
         (t0, p0), (t1, p1) = monitor.odom[max(0, len(monitor.odom) - 20)], monitor.odom[-1]
         speed = float(np.linalg.norm(p1 - p0) / max(t1 - t0, 1e-3))
-        if t1 - t0 > 0.1 and speed < 0.25 and abs(p1[2] - float(sc.start.position[2])) < 0.15:
+        # >= 5 s up: the bridge's take-off reference turns to the start heading in its 5 s hold
+        if time.time() - t_up >= 5.0 and t1 - t0 > 0.1 and speed < 0.25 and abs(p1[2] - float(sc.start.position[2])) < 0.15:
             return
 
 

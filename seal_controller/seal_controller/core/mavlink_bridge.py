@@ -199,9 +199,9 @@ def takeoff_reference(s: State, height: float, now: float, climb_rate: float = 0
     The trajectory is a minimum-jerk climb (peak rate ``climb_rate`` [m/s], at least 2 s) at the
     current heading, then a 5 s hold at the goal, starting at ``now`` [s]. ``from_velocity``: start
     with the vehicle's vertical velocity (the re-timed reference at lift-off, when the vehicle is
-    already climbing), else at rest. ``yaw`` [rad, ENU]: turn to this heading during the climb (the
-    scenario's start heading, so the first plan does not begin with a large yaw turn), else keep the
-    current one.
+    already climbing), else at rest. ``yaw`` [rad, ENU]: turn to this heading during the 5 s hold after
+    the climb (the scenario's start heading, so the first plan does not begin with a large yaw turn;
+    climbing and turning at once coupled into roll against real PX4), else keep the current one.
     """
     goal = s.p + np.array([0.0, 0.0, float(height)])
     yaw0 = float(s.euler[2])
@@ -211,7 +211,7 @@ def takeoff_reference(s: State, height: float, now: float, climb_rate: float = 0
     if from_velocity:
         v[0, 2] = float(np.clip(s.v[2], -climb_rate, 2.0 * climb_rate))
     traj = Trajectory.from_hermite([now, now + T, now + T + 5.0], [s.p, goal, goal], v, np.zeros((3, 3)),
-                                   yaw=[yaw0, yaw1, yaw1], yaw_rate=[0.0] * 3)
+                                   yaw=[yaw0, yaw0, yaw1], yaw_rate=[0.0] * 3)
     return goal, traj
 
 

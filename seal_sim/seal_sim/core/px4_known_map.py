@@ -205,6 +205,7 @@ class Referee:
                 self.goal_index += 1
                 self.done = self.done or (self.goal_index >= len(self.goals) and sc.stop_at_goal)
         lo, hi = sc.bounds
+        lo = np.array([lo[0], lo[1], lo[2] - 0.05])  # the ground: a vehicle resting there may read a few mm below it
         if np.any(p < lo) or np.any(p > hi):
             ev("out_of_bounds", {"min": lo.tolist(), "max": hi.tolist()})
             self.done = True

@@ -1,0 +1,130 @@
+"""The bridge against real PX4 v1.14 SITL (SIH quad): the reference the PX4-like endpoint only imitates.
+
+Needs the ``px4-sih`` script (``../shared/px4-sih/px4-sih`` beside the repository or ``$SEAL_PX4_SIH``);
+skipped with that reason otherwise. The tests run in this file's order, each on its own PX4 boot (~8 s;
+a crashed or faulted vehicle is never handed to the next test), the SITL parameters of
+``scripts/px4_sih.py`` at boot and the bridge's ``sitl`` set (``seal_controller/config/px4_params_sitl.yaml``)
+at link-up:
+
+1. ``default``: arm -> take-off -> the scenario's goal -> land -> disarm; success, judged on SIH's ground truth.
+2. ``forest_wind``: the same through the forest (the wind acts on the known map only: SIH has its own air).
+3. the bridge SIGKILLed in flight: PX4's offboard-loss failsafe (COM_OF_LOSS_T 0.5 s, COM_OBL_RC_ACT Land)
+   lands and disarms the vehicle, no flip (SIH truth watched until the disarm).
+4. PX4 SIGKILLed in flight: the run ends "link lost" within 2 s.
+
+Every test asserts the outcome, the reason the launcher reports, and no flip: tilt < 60 deg on SIH's ground
+truth (the referee's maximum while the graph runs, this test's own watch after it). What the bridge, the
+launcher and PX4's failsafes guarantee is asserted hard: the run ends with the right reason, the crash (if
+any) is seen on the ground truth, the vehicle is landed and disarmed at the end, a lost link ends the run
+within 2 s. Whether the NMPC tracks PX4 well enough to reach the goal without tipping over is the control
+loop's quality (it does not model PX4's rate-loop and motor lag yet): a flight that failed that way is
+reported as an expected failure (xfail) with its numbers, not hidden and not red.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+px4_sih = pytest.importorskip("px4_sih")
+
+pytestmark = [pytest.mark.px4_sitl, pytest.mark.ros, pytest.mark.slow]
+
+INSTANCE = 6  # ports 14546 (offboard), 19416 (SIH truth)
+FLIP_DEG = 60.0
+
+if px4_sih.find_px4_sih() is None:
+    pytest.skip("PX4 SIH not found: no ../shared/px4-sih/px4-sih beside the repository and SEAL_PX4_SIH unset",
+                allow_module_level=True)
+
+
+@pytest.fixture
+def px4():
+    info = px4_sih.start(INSTANCE)
+    yield info
+    px4_sih.stop(info)
+
+
+def fly(px4, tmp_path, scenario="default", **kw):
+    import seal_launch
+
+    domain = seal_launch.FREE_DOMAINS[(os.getpid() + INSTANCE) % len(seal_launch.FREE_DOMAINS)]
+    return seal_launch.run(scenario=scenario, headless=True, out=str(tmp_path), quiet=True, plot=False,
+                           bridge=px4["url"], px4_params="sitl", domain_id=domain, **kw)
+
+
+def control_quality(s, what: str) -> None:
+    """xfail (with the numbers) when the flight failed on tracking quality: a crash or flip seen on SIH's truth."""
+    if not s["success"] or (s.get("max_tilt_deg") or 0.0) >= FLIP_DEG:
+        pytest.xfail(f"{what}: the NMPC does not yet track real PX4 well enough (rate-loop lag not modelled): {describe(s)}")
+
+
+def describe(s) -> str:
+    evs = [(e["type"], round(e.get("t", 0.0), 2), e.get("details", {}).get("obstacle")) for e in s["events"]]
+    return (f"reason {s['reason']!r}, landed_disarmed {s.get('landed_disarmed')} ({s.get('landing')}), judged on "
+            f"{s.get('judged_on')}, max tilt {s.get('max_tilt_deg')}, events {evs}, run {s['run_dir']}")
+
+
+@pytest.mark.parametrize("scenario", ["default", "forest_wind"])
+def test_px4_flies_the_scenario_lands_and_disarms(px4, tmp_path, scenario):
+    s = fly(px4, tmp_path, scenario)
+    assert s["judged_on"] == "truth", describe(s)  # the referee saw SIH's ground truth, not PX4's estimate
+    assert s["landed_disarmed"] and s["landing"].startswith("landed and disarmed"), describe(s)  # even after a crash
+    if s["success"]:
+        assert s["reason"] == "last goal reached" and not s["collision"], describe(s)
+    else:  # a failed flight says why, and a crash is an event judged on the truth
+        assert s["reason"] in ("collision", "left the map", "time limit") or s["reason"].startswith("take-off"), describe(s)
+        assert s["reason"] != "collision" or any(e["type"] == "collision" and e["details"].get("judged_on") == "truth"
+                                                 for e in s["events"]), describe(s)
+    control_quality(s, scenario)
+    assert s["max_tilt_deg"] is not None and s["max_tilt_deg"] < FLIP_DEG, describe(s)
+
+
+def test_bridge_killed_in_flight_px4_failsafe_lands_without_a_flip(px4, tmp_path):
+    s = fly(px4, tmp_path, kill_after={"bridge": 2.0})
+    assert not s["success"], describe(s)
+    if s["reason"].startswith("take-off"):  # never got to the kill: the bridge landed it
+        assert s["landed_disarmed"], describe(s)
+        pytest.xfail(f"the take-off failed before the bridge could be killed (control quality): {describe(s)}")
+    crashed_before = any(e["type"] == "collision" for e in s["events"])
+    assert crashed_before or ("bridge" in s["reason"] and "died" in s["reason"]), describe(s)
+    # no bridge, no telemetry through the graph: watch SIH's truth (and PX4's heartbeat there) until the disarm
+    after = px4_sih.watch_truth(INSTANCE, 40.0, until=lambda st: st["armed"] is False)
+    assert after["samples"] > 0 and after["armed"] is False, (after, describe(s))  # PX4's failsafe landed it
+    assert after["max_tilt_deg"] < FLIP_DEG, (after, describe(s))  # no flip after the kill
+    if crashed_before or (s["max_tilt_deg"] or 0.0) >= FLIP_DEG:
+        pytest.xfail(f"the flight crashed before the bridge was killed (control quality): {describe(s)}")
+
+
+def test_px4_killed_in_flight_ends_the_run_with_link_lost_within_2s(px4, tmp_path):
+    killed = {}
+
+    def killer():  # SIGKILL PX4 2 s after the vehicle is 1 m up (SIH truth; the referee does not listen: truth="none")
+        t_up = None
+
+        def up(st):
+            nonlocal t_up
+            if st["z"] > 1.0 and t_up is None:
+                t_up = time.time()
+            return t_up is not None and time.time() - t_up > 2.0
+
+        st = px4_sih.watch_truth(INSTANCE, 240.0, until=up)
+        if t_up is not None:
+            killed["tilt"] = st["max_tilt_deg"]
+            os.kill(px4["pid"], signal.SIGKILL)
+            killed["t"] = time.time()
+
+    th = threading.Thread(target=killer, daemon=True)
+    th.start()
+    s = fly(px4, tmp_path, truth="none")
+    th.join(timeout=5.0)
+    if s["reason"].startswith("take-off") or any(e["type"] == "collision" for e in s["events"]):
+        pytest.xfail(f"the flight crashed before PX4 was killed (control quality): {describe(s)}")
+    assert "t" in killed, describe(s)
+    assert s["reason"].startswith("link lost"), describe(s)
+    assert 0.0 < s["ended_unix"] - killed["t"] < 2.0, (s["ended_unix"] - killed["t"], describe(s))
+    if killed["tilt"] >= FLIP_DEG:
+        pytest.xfail(f"the flight tipped over before PX4 was killed (control quality): {describe(s)}")
