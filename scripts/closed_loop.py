@@ -23,7 +23,11 @@ Metrics (returned dict): ``success`` (last goal reached, no collision), ``collis
 ``tracking_err_avg_m``/``max`` (true position vs the reference in force, per control tick),
 ``frs_coverage`` (fraction of ticks with an FRS radius at which the true tracking error is
 within ``d_q - r_ego``, the error part of the radius the planner used), ``replans``,
-``reason`` (why the episode ended: ``goal_reached``, ``collision``, ``no_path``, ``time_limit``, ...).
+``reason`` (why the episode ended: ``goal_reached``, ``collision``, ``no_path``, ``time_limit``, ...),
+``path_length_m`` (true flown path), ``plans_after_settled`` / ``zero_bound_plans`` (planner runs
+after the observer's ``settled``, and those of them given no estimate or one whose bound
+``b_bar`` is zero on every axis: the FRS then shrinks to the fixed clearance; both None
+without the observer).
 
 Budgets: the planner runs with ``deterministic: true`` (A* expansions and L-BFGS iterations,
 no wall-clock budgets), so a run gives the same result on any machine. An unreachable goal
@@ -100,6 +104,7 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     thrust = vehicle.hover_thrust
     next_plan = 0.0
     errs, covered, with_radius, plan_ms = [], 0, 0, []
+    settled_plans, zero_bound_plans, path_len, p_prev = 0, 0, 0.0, None
     trace = {k: [] for k in TRACE_KEYS} if keep_trace else None
     trajectories, plans = [], []  # plans: per new trajectory, when and why it was planned and its FRS radii
     wall0 = time.time()
@@ -112,8 +117,12 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
         if t >= next_plan - 1e-9:
             next_plan = t + planner_period
             t_p = time.perf_counter()
+            last = rp.last_result
             new = rp.update(t, s, esdf, sim.moving_obstacles(t), dist)
             plan_ms.append((time.perf_counter() - t_p) * 1e3)
+            if use_observer and rp.last_result is not last and obs.settled:  # the planner ran on this estimate
+                settled_plans += 1
+                zero_bound_plans += dist is None or not np.any(np.asarray(dist.bound) > 0)
             if rp.mode == Mode.EMERGENCY_STOP and rp.stop_code == "no_path":
                 break  # the goal is proven unreachable: the episode ends (reason "no_path")
             if new is not None:
@@ -132,6 +141,9 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
         ts = sim.true_state
         e = float(np.linalg.norm(ts.p - active.position(t)))
         errs.append(e)
+        if p_prev is not None:
+            path_len += float(np.linalg.norm(ts.p - p_prev))
+        p_prev = ts.p.copy()
         radius = None
         if rp.radii is not None and active is rp.trajectory:
             k = int(round((t - active.t0) / pcfg.delta))
@@ -165,6 +177,9 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
         "tracking_err_max_m": float(np.max(errs)) if errs else None,
         "frs_coverage": (covered / with_radius) if with_radius else None,
         "replans": max(rp.replans - 1, 0),
+        "path_length_m": path_len,
+        "plans_after_settled": settled_plans if use_observer else None,
+        "zero_bound_plans": zero_bound_plans if use_observer else None,
         "planner": planner,
         "observer": use_observer,
         "plan_ms_p50": float(np.percentile(plan_ms, 50)) if plan_ms else None,
