@@ -358,3 +358,47 @@ def test_known_map_clock_holds_obstacles_and_time_limit_until_the_takeoff():
     assert ns.on_tick(42.0) and ns.origin == 42.0 and not ns.on_odometry(1.0, 50.0)
     fixed = ScenarioClock(KnownMapConfig(time_origin=1234.0), 0.0)
     assert fixed.mode == "fixed" and fixed.origin == 1234.0 and not fixed.on_odometry(1.0, 50.0)
+
+
+def test_referee_sees_flips_and_ground_strikes_and_ignores_the_ground_phase():
+    """Bridge-mode crashes are events: a tilt past 60 deg (flip) or reaching the ground faster than 1 m/s; before
+    the take-off (scenario clock not started) nothing is judged, not even a position below the ground."""
+    from seal_sim.core.px4_known_map import KnownMap, KnownMapConfig, Referee
+
+    km = KnownMap(KnownMapConfig())
+    sc = km.scenario
+    start = np.asarray(sc.start.position, float)
+    r = Referee(km, 0.25, ground_z=0.0)
+    assert r.update(start - [0.0, 0.0, 0.8], 10.0, None, v=[0, 0, -3.0], tilt_deg=90.0) == []  # on the ground, not started
+    origin = 20.0
+    assert r.update(start, origin + 1.0, origin, v=[0, 0, 0], tilt_deg=10.0, source="truth") == []
+    evs = r.update(start, origin + 1.1, origin, v=[0, 0, 0], tilt_deg=75.0, source="truth")
+    assert [e["type"] for e in evs] == ["collision"] and evs[0]["details"]["obstacle"]["kind"] == "flip"
+    assert evs[0]["details"]["judged_on"] == "truth" and r.max_tilt_deg == 75.0
+    r2 = Referee(km, 0.25, ground_z=0.0)
+    ground = np.array([start[0], start[1], 0.01])
+    assert r2.update(ground, origin + 1.0, origin, v=[0, 0, -0.5], tilt_deg=3.0) == []  # a landing is no crash
+    assert r2.update(ground - [0, 0, 0.03], origin + 1.2, origin, v=[0, 0, 0.0], tilt_deg=3.0) == []  # nor resting on it
+    evs = r2.update(ground, origin + 1.5, origin, v=[0, 0, -2.0], tilt_deg=3.0)
+    assert [e["type"] for e in evs] == ["collision"] and evs[0]["details"]["obstacle"]["kind"] == "ground"
+    assert evs[0]["details"]["judged_on"] == "estimate"
+
+
+def test_sih_truth_places_the_first_sample_at_the_start_and_converts_frames():
+    from seal_sim.core.sih_truth import SihTruth, sih_truth_url
+
+    assert sih_truth_url("udpin:127.0.0.1:14543") == "udpin:127.0.0.1:19413"
+    assert sih_truth_url("udpin:127.0.0.1:15000") is None and sih_truth_url("serial:/dev/ttyACM0:921600") is None
+    tr = SihTruth("udpin:127.0.0.1:19419", [1.5, 0.0, 0.0])  # not opened: conversion only
+    mav = M.MAVLink(None, 1, 1)
+    lat0, lon0 = 454671160, -737578370
+    m0 = mav.hil_state_quaternion_encode(0, [1, 0, 0, 0], 0, 0, 0, lat0, lon0, 32339, 0, 0, 0, 0, 0, 0, 0, 0)
+    s0 = tr.convert(m0, 0.0)
+    assert np.allclose(s0.p, [1.5, 0.0, 0.0]) and s0.tilt_deg == pytest.approx(0.0)
+    # 1 m north (ENU +y), 2 m up, moving east at 1 m/s, rolled 90 deg about the body x axis
+    dlat = int(round(math.degrees(1.0 / 6_371_000.0) * 1e7))
+    q_roll = [math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0]
+    m1 = mav.hil_state_quaternion_encode(0, q_roll, 0, 0, 0, lat0 + dlat, lon0, 32339 + 2000, 0, 100, 0, 0, 0, 0, 0, 0)
+    s1 = tr.convert(m1, 1.0)
+    assert np.allclose(s1.p, [1.5, 1.0, 2.0], atol=0.02) and np.allclose(s1.v, [1.0, 0.0, 0.0])
+    assert s1.tilt_deg == pytest.approx(90.0, abs=1e-6)
