@@ -17,6 +17,7 @@ same object). Targets (issue): 5/5, tracking <= 0.10 m, >= 90 commands/s, < 5 % 
 from __future__ import annotations
 
 import json
+import random
 import sys
 import tempfile
 from pathlib import Path
@@ -26,8 +27,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
-def flight_metrics(run_dir: Path) -> dict:
-    """Tracking error and command statistics of one bridge-mode flight from its ``flight.mcap``."""
+def flight_metrics(run_dir: Path, t_end: float | None = None) -> dict:
+    """Tracking error and command statistics of one bridge-mode flight from its ``flight.mcap``, from the first
+    goal to ``t_end`` (unix time the run's end was decided: the landing after it is not the flight)."""
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
     from seal_msgs_py.vehicle import load_vehicle
@@ -46,7 +48,7 @@ def flight_metrics(run_dir: Path) -> dict:
     rmax = np.asarray(vp.body_rate_max, float)
     errs, cmds, traj = [], [], None
     for t, top, m in rows:
-        if t_goal is None or t < t_goal:
+        if t_goal is None or t < t_goal or (t_end is not None and t > t_end):
             continue
         if top == "/seal/trajectory":
             traj = convert.msg_to_trajectory(m)
@@ -78,8 +80,8 @@ def run(flights: int = 5, scenario: str = "default", instance: int = 7, quick: b
             with tempfile.TemporaryDirectory() as d:
                 s = seal_launch.run(scenario=scenario, headless=True, out=d, quiet=True, plot=False,
                                     bridge=info["url"], px4_params="sitl",
-                                    domain_id=seal_launch.FREE_DOMAINS[(instance * 7 + k) % len(seal_launch.FREE_DOMAINS)])
-                m = flight_metrics(Path(s["run_dir"]))
+                                    domain_id=random.choice(seal_launch.FREE_DOMAINS))
+                m = flight_metrics(Path(s["run_dir"]), s.get("ended_unix"))
         finally:
             px4_sih.stop(info)
         row = {"success": s["success"], "reason": s["reason"], "landed_disarmed": bool(s.get("landed_disarmed")),

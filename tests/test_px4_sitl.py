@@ -23,6 +23,7 @@ reported as an expected failure (xfail) with its numbers, not hidden and not red
 from __future__ import annotations
 
 import os
+import random
 import signal
 import threading
 import time
@@ -51,7 +52,7 @@ def px4():
 def fly(px4, tmp_path, scenario="default", **kw):
     import seal_launch
 
-    domain = seal_launch.FREE_DOMAINS[(os.getpid() + INSTANCE) % len(seal_launch.FREE_DOMAINS)]
+    domain = random.SystemRandom().choice(seal_launch.FREE_DOMAINS)  # avoids PX4's ports; random: other runs
     return seal_launch.run(scenario=scenario, headless=True, out=str(tmp_path), quiet=True, plot=False,
                            bridge=px4["url"], px4_params="sitl", domain_id=domain, **kw)
 
