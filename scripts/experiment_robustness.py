@@ -31,7 +31,8 @@ Last stdout line (``--json``): ``{"cells", "seal": {"diverged", "avg_err_m_max_a
 0 m/s; a windy cell counts for SEAL when its average is below SE3's and it did not diverge).
 Every flight is appended to ``<out>/robustness_runs.jsonl`` (a rerun with the same ``--out``
 resumes); ``robustness.png`` is a heat map of the average error per cell and controller.
-``--quick`` (CI): plants ``first_order`` and ``px4_r150_m50``, winds 0 and 5 m/s, 1 seed, a third
+``--variation-seeds K`` flies the six mass/drag/hover variations with K seeds only (a stated
+subset when the whole grid does not fit the time). ``--quick`` (CI): plants ``first_order`` and ``px4_r150_m50``, winds 0 and 5 m/s, 1 seed, a third
 of a lap after 2 s ramps.
 """
 from __future__ import annotations
@@ -245,7 +246,7 @@ def plot_heatmap(cell_list: list[dict], plants, winds, path: Path) -> str:
 
 
 def run(quick: bool = False, jobs: int = 1, seeds: int = 3, laps: float = 1.0, winds=WINDS, plants: str | None = None,
-        out: str = "runs/robustness", no_plot: bool = False) -> dict:
+        out: str = "runs/robustness", no_plot: bool = False, variation_seeds: int | None = None) -> dict:
     """Run (or resume) the grid; returns the summary (keys of the module docstring)."""
     grid = plant_grid()
     ramp = 3.0
@@ -261,11 +262,15 @@ def run(quick: bool = False, jobs: int = 1, seeds: int = 3, laps: float = 1.0, w
     outp.mkdir(parents=True, exist_ok=True)
     jsonl = outp / "robustness_runs.jsonl"
     done = load_records(jsonl, _key)
+    def n_seeds(p):  # the one-at-a-time mass/drag/hover variations may fly fewer seeds (a stated subset)
+        return seeds if variation_seeds is None or not p.startswith("px4_r100_m50_") else variation_seeds
+
     specs = [{"plant": p, "overrides": grid[p], "wind": w, "controller": c, "seed": s, "laps": float(laps), "ramp": ramp}
-             for p in names for w in winds for s in range(seeds) for c in CONTROLLERS]
+             for p in names for w in winds for s in range(n_seeds(p)) for c in CONTROLLERS]
     todo = [s for s in specs if _key(s) not in done]
     n_total, n_done = len(specs), len(specs) - len(todo)
-    print(f"[robustness] {n_total} flights ({len(names)} plants x {len(winds)} winds x {seeds} seeds x "
+    print(f"[robustness] {n_total} flights ({len(names)} plants x {len(winds)} winds x {seeds} seeds"
+          f"{'' if variation_seeds is None else f' ({variation_seeds} for the variations)'} x "
           f"{len(CONTROLLERS)} controllers), {n_done} already in {jsonl}, jobs={jobs}", file=sys.stderr, flush=True)
     t0 = time.time()
     with open(jsonl, "a") as f:
@@ -282,7 +287,8 @@ def run(quick: bool = False, jobs: int = 1, seeds: int = 3, laps: float = 1.0, w
     print_table(cell_list, names, winds)
     (outp / "robustness.json").write_text(json.dumps({"summary": _json_safe(summary), "cells": cell_list,
                                                       "plants": {p: grid[p] for p in names}, "winds": list(winds),
-                                                      "seeds": seeds, "laps": laps}, indent=2))
+                                                      "seeds": seeds, "variation_seeds": variation_seeds, "laps": laps},
+                                                     indent=2))
     if not no_plot:
         try:
             summary_plot = plot_heatmap(cell_list, names, winds, outp / "robustness.png")
@@ -299,5 +305,7 @@ def add_arguments(p):
     p.add_argument("--laps", type=float, default=1.0, help="laps of the figure-eight at top speed")
     p.add_argument("--winds", type=float, nargs="+", default=list(WINDS), help="mean wind speeds along +y [m/s]")
     p.add_argument("--plants", default=None, help="comma-separated subset of the plant grid (default: all 13)")
+    p.add_argument("--variation-seeds", type=int, default=None,
+                   help="seeds of the mass/drag/hover-thrust variation plants (default: --seeds)")
     p.add_argument("--out", default="runs/robustness", help="folder for the JSONL, JSON and heat map")
     p.add_argument("--no-plot", action="store_true")
