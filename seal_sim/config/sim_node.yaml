@@ -11,7 +11,7 @@
     markers_rate: 5.0          # [Hz]
     map_resolution: 0.1        # [m] voxel size of /seal/map/cloud
     cmd_timeout: 0.1           # [s] simulated: then the PX4-like failsafe (warned once per episode)
-    failsafe_hold_s: 5.0       # [s] failsafe: level and hold the position this long, then land
+    failsafe_hold_s: 15.0      # [s] failsafe: level and hold the position this long, then land
     failsafe_land_speed: 0.7   # [m/s] failsafe landing descent rate
     publish_viz: true          # markers on /seal/viz/obstacles and /seal/viz/wind_zones
     publish_truth: true        # /seal/sim/odom_true, /seal/sim/wind, /seal/sim/disturbance_true

@@ -8,7 +8,8 @@ the plant gets then depends on what the watchdog knows:
   then Land): **level, brake and hold** (the hold controller of :mod:`.px4_control` on the
   measured state: the attitude error is corrected first; the vehicle brakes to a stop with a
   zero velocity demand and then holds the position where it stopped, as PX4's Hold does, against
-  the wind) for ``hold_s`` seconds, then
+  the wind) for ``hold_s`` seconds (default 15 s: long enough for a respawned controller, which
+  needs 5-10 s to start, to take over in the air), then
   **land** straight down at ``land_speed``, slowing to 0.3 m/s for the last metre (as PX4 does
   below ``MPC_LAND_ALT2``; the plant counts a touch-down faster than its ``land_speed_max``,
   0.5 m/s by default, as a crash) and, once on the ground (within 5 cm of ``ground_z``, slower
@@ -51,7 +52,7 @@ class CommandHold:
     """
 
     def __init__(self, hover_thrust: float, timeout: float = 0.1, vehicle: VehicleParams | None = None,
-                 hold_s: float = 5.0, land_speed: float = 0.7, ground_z: float = 0.0, gains: HoldGains | None = None):
+                 hold_s: float = 15.0, land_speed: float = 0.7, ground_z: float = 0.0, gains: HoldGains | None = None):
         if not (timeout > 0 and math.isfinite(timeout)):
             raise ValueError(f"cmd_timeout must be finite and > 0, got {timeout}")
         if not (hold_s >= 0 and math.isfinite(hold_s)):

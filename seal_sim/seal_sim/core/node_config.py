@@ -17,7 +17,7 @@ class SimNodeConfig:
     markers_rate: float = param(5.0, unit="Hz", gt=0.0, hi=100.0, doc="marker publish rate")
     map_resolution: float = param(0.1, unit="m", lo=0.02, hi=5.0, doc="voxel size of /seal/map/cloud")
     cmd_timeout: float = param(0.1, unit="s", gt=0.0, hi=10.0, doc="older commands are lost -> PX4-like failsafe (level, hold, land)")
-    failsafe_hold_s: float = param(5.0, unit="s", lo=0.0, hi=600.0, doc="lost commands: hold the position this long, then land")
+    failsafe_hold_s: float = param(15.0, unit="s", lo=0.0, hi=600.0, doc="lost commands: hold the position this long, then land")
     failsafe_land_speed: float = param(0.7, unit="m/s", gt=0.0, hi=5.0, doc="lost commands: descent rate of the failsafe landing")
     publish_viz: bool = param(True, doc="publish the obstacle and wind-zone markers on /seal/viz/*")
     publish_truth: bool = param(True, doc="also publish the true odometry, wind and disturbance force (/seal/sim/*)")

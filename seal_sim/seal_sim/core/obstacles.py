@@ -75,6 +75,9 @@ class MovingCylinderSpec:
         return float(np.sum(np.linalg.norm(np.diff(w, axis=0), axis=1)))
 
 
+MAX_RANDOM_OBSTACLES = 20000  # largest count a RandomObstacles spec may ask for (density x region area)
+
+
 @dataclass(kw_only=True)
 class RandomObstacles:
     """Seeded generator of a forest of cylinders and boxes (see :func:`generate_obstacles`)."""
@@ -94,6 +97,9 @@ class RandomObstacles:
     def __post_init__(self):
         if any(a >= b for a, b in zip(self.region_min, self.region_max)):
             raise ValueError(f"region_min {self.region_min} must be below region_max {self.region_max}")
+        n = self.density * math.prod(b - a for a, b in zip(self.region_min, self.region_max))
+        if n > MAX_RANDOM_OBSTACLES:
+            raise ValueError(f"density x region area asks for {n:.3g} obstacles, more than {MAX_RANDOM_OBSTACLES}")
         for name in ("radius", "box_size", "height"):
             lo, hi = getattr(self, name)
             if lo > hi:
@@ -124,10 +130,12 @@ def generate_obstacles(spec: RandomObstacles, keep_points=(), rng=None):
     lo, hi = np.asarray(spec.region_min, float), np.asarray(spec.region_max, float)
     n_target = int(round(spec.density * float(np.prod(hi - lo))))
     keep = np.asarray([np.asarray(p, float)[:2] for p in keep_points]).reshape(-1, 2)
-    placed: list[tuple[np.ndarray, float]] = []  # bounding circles
+    placed_c = np.empty((min(n_target, spec.max_tries), 2))  # bounding circles: centres, radii
+    placed_r = np.empty(placed_c.shape[0])
+    n = 0
     boxes, cyls = [], []
     tries = 0
-    while len(placed) < n_target and tries < spec.max_tries:
+    while n < n_target and tries < spec.max_tries:
         tries += 1
         is_box = rng.random() < spec.box_fraction
         h = rng.uniform(*spec.height)
@@ -140,9 +148,11 @@ def generate_obstacles(spec: RandomObstacles, keep_points=(), rng=None):
         c = rng.uniform(lo + r_bound, hi - r_bound) if np.all(hi - lo > 2 * r_bound) else rng.uniform(lo, hi)
         if keep.size and np.min(np.linalg.norm(keep - c, axis=1)) < spec.keep_clear + r_bound:
             continue
-        if any(np.linalg.norm(c - pc) < pr + r_bound + spec.min_gap for pc, pr in placed):
+        d = placed_c[:n] - c  # one vector test against all placed (a Python loop made this quadratic in time)
+        if np.any(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) < placed_r[:n] + r_bound + spec.min_gap):
             continue
-        placed.append((c, r_bound))
+        placed_c[n], placed_r[n] = c, r_bound
+        n += 1
         if is_box:
             boxes.append(BoxSpec(min=[c[0] - sx / 2, c[1] - sy / 2, 0.0], max=[c[0] + sx / 2, c[1] + sy / 2, h]))
         else:
