@@ -304,3 +304,18 @@ def test_px4_endpoint_rejects_non_finite_duration(capsys, opt):
 
     assert main([*opt, "--quiet"]) == 2
     assert "px4_endpoint: --" in capsys.readouterr().err
+
+
+def test_random_obstacle_generation_is_bounded_in_count_and_time():
+    """The largest accepted request finishes (tries are vector tests against all placed obstacles)."""
+    import time
+
+    from seal_sim.core.obstacles import RandomObstacles, generate_obstacles
+
+    with pytest.raises(ValueError, match="asks for 2e\\+05 obstacles, more than 20000"):
+        RandomObstacles(region_min=[0, 0], region_max=[1000, 1000], density=0.2)
+    spec = RandomObstacles(region_min=[0, 0], region_max=[60, 60], density=2.0, max_tries=20_000)  # far too full: every try is made
+    t = time.process_time()
+    boxes, cyls = generate_obstacles(spec)
+    assert 0 < len(boxes) + len(cyls) < 7200
+    assert time.process_time() - t < 60.0  # CPU time, generous (the version with a Python loop per try took minutes)

@@ -92,7 +92,7 @@ class RandomObstacles:
     height: list[float] = param([3.0, 4.0], unit="m", length=2, gt=0.0, hi=1000.0, doc="obstacle height range (from z = 0)")
     min_gap: float = param(1.2, unit="m", lo=0.0, hi=100.0, doc="smallest free gap between two obstacles")
     keep_clear: float = param(1.5, unit="m", lo=0.0, hi=100.0, doc="free radius around the start and the goals")
-    max_tries: int = param(20000, gt=0, hi=200_000, doc="rejection-sampling attempts")
+    max_tries: int = param(20000, gt=0, hi=50_000, doc="rejection-sampling attempts (50000 take ~2-7 s)")
 
     def __post_init__(self):
         if any(a >= b for a, b in zip(self.region_min, self.region_max)):
