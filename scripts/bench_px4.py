@@ -9,7 +9,8 @@ Per flight, from ``summary.json`` and ``flight.mcap``: success (goal reached, no
 ground truth), landed and disarmed at the end, max tilt [deg] (SIH truth, the referee's), commands per
 second over the flight, the share of commands at a limit (thrust at ``thrust_min`` / ``thrust_max`` or a
 body rate at ``body_rate_max``, within 1 %), and the tracking error [m]: |odometry - the planner's
-trajectory in force| from the first goal on (the take-off reference excluded). Last stdout line with
+trajectory in force| from the first goal on (the take-off reference excluded), both while the vehicle is
+active and airborne (``/seal/vehicle_status``; a vehicle that fell stands on the ground with idle commands). Last stdout line with
 ``--json``: ``{"flights": N, "succeeded": k, "tracking_err_avg_m": .., "cmd_rate_hz_p50": ..,
 "commands_at_limit_pct": .., "landed_disarmed": k, "max_tilt_deg": ..}`` (``per_flight`` follows in the
 same object). Targets (issue): 5/5, tracking <= 0.10 m, >= 90 commands/s, < 5 % at a limit, tilt < 35 deg.
@@ -37,7 +38,8 @@ def flight_metrics(run_dir: Path, t_end: float | None = None) -> dict:
     from seal_msgs_py import convert
 
     types = {"/goal_pose": "geometry_msgs/msg/PoseStamped", "/seal/trajectory": "trajectory_msgs/msg/MultiDOFJointTrajectory",
-             "/seal/odom": "nav_msgs/msg/Odometry", "/seal/cmd": "geometry_msgs/msg/TwistStamped"}
+             "/seal/odom": "nav_msgs/msg/Odometry", "/seal/cmd": "geometry_msgs/msg/TwistStamped",
+             "/seal/vehicle_status": "std_msgs/msg/String"}
     rows = []
     with open(run_dir / "flight.mcap", "rb") as f:
         for _s, ch, msg in make_reader(f).iter_messages(topics=list(types)):
@@ -46,9 +48,12 @@ def flight_metrics(run_dir: Path, t_end: float | None = None) -> dict:
     t_goal = next((t for t, top, _m in rows if top == "/goal_pose"), None)
     vp = load_vehicle()
     rmax = np.asarray(vp.body_rate_max, float)
-    errs, cmds, traj = [], [], None
+    errs, cmds, traj, flying = [], [], None, True
     for t, top, m in rows:
-        if t_goal is None or t < t_goal or (t_end is not None and t > t_end):
+        if top == "/seal/vehicle_status":  # only what the NMPC flew counts (not idle commands on the ground)
+            vs = json.loads(m.data)
+            flying = bool(vs.get("active")) and bool(vs.get("airborne"))
+        if t_goal is None or t < t_goal or (t_end is not None and t > t_end) or not flying:
             continue
         if top == "/seal/trajectory":
             traj = convert.msg_to_trajectory(m)

@@ -509,6 +509,10 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             if fr.event_of(evs, "out_of_bounds"):
                 reason = "left the map"
                 break
+            vs = monitor.vehicle_status
+            if bridge and vs is not None and vs["landed_state"] == "on_ground" and time.time() - monitor.vehicle_status_wall < 2.0:
+                reason = f"back on the ground before the goal (PX4 landed state on_ground, {vs['mode']})"
+                break
             if bridge and odometry_age(monitor) > ODOM_LOSS_S:
                 if "bridge" in procs and not procs["bridge"].alive():
                     reason = f"node(s) {died or ['bridge']} died"

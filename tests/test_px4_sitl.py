@@ -77,7 +77,8 @@ def test_px4_flies_the_scenario_lands_and_disarms(px4, tmp_path, scenario):
     if s["success"]:
         assert s["reason"] == "last goal reached" and not s["collision"], describe(s)
     else:  # a failed flight says why, and a crash is an event judged on the truth
-        assert s["reason"] in ("collision", "left the map", "time limit") or s["reason"].startswith("take-off"), describe(s)
+        assert (s["reason"] in ("collision", "left the map", "time limit")
+                or s["reason"].startswith(("take-off", "back on the ground"))), describe(s)
         assert s["reason"] != "collision" or any(e["type"] == "collision" and e["details"].get("judged_on") == "truth"
                                                  for e in s["events"]), describe(s)
     control_quality(s, scenario)
@@ -87,7 +88,7 @@ def test_px4_flies_the_scenario_lands_and_disarms(px4, tmp_path, scenario):
 def test_bridge_killed_in_flight_px4_failsafe_lands_without_a_flip(px4, tmp_path):
     s = fly(px4, tmp_path, kill_after={"bridge": 2.0})
     assert not s["success"], describe(s)
-    if s["reason"].startswith("take-off"):  # never got to the kill: the bridge landed it
+    if s["reason"].startswith(("take-off", "back on the ground")):  # never got to the kill: the bridge landed it
         assert s["landed_disarmed"], describe(s)
         pytest.xfail(f"the take-off failed before the bridge could be killed (control quality): {describe(s)}")
     crashed_before = any(e["type"] == "collision" for e in s["events"])
@@ -122,7 +123,7 @@ def test_px4_killed_in_flight_ends_the_run_with_link_lost_within_2s(px4, tmp_pat
     th.start()
     s = fly(px4, tmp_path, truth="none")
     th.join(timeout=5.0)
-    if s["reason"].startswith("take-off") or any(e["type"] == "collision" for e in s["events"]):
+    if s["reason"].startswith(("take-off", "back on the ground")) or any(e["type"] == "collision" for e in s["events"]):
         pytest.xfail(f"the flight crashed before PX4 was killed (control quality): {describe(s)}")
     assert "t" in killed, describe(s)
     assert s["reason"].startswith("link lost"), describe(s)

@@ -12,9 +12,9 @@ at 5 Hz, ``seal_msgs_py.vehicle_status``), ``/seal/bridge/status`` (std_msgs/Str
 Services (std_srvs/Trigger): ``~/arm``, ``~/disarm``, ``~/takeoff``, ``~/land``.
 The vehicle runs in real time: do not run this node with ``use_sim_time`` against PX4.
 
-The take-off reference is built with the compiled trajectory kernels; the node runs them once at
-construction, so their first use (numba compilation or cache load, 0.3-2 s) never stalls the executor
-in the middle of a take-off.
+The take-off reference is built with seal_msgs_py's compiled trajectory kernels; ``run_node`` warms
+them up before the node spins (``seal_msgs_py.warmup``), so their first use (numba compilation or cache
+load, 0.3-2 s) never stalls the executor in the middle of a take-off.
 """
 from __future__ import annotations
 
@@ -30,7 +30,6 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from seal_msgs_py.node_runner import run_node
 from seal_msgs_py.params import declare_node_config, package_config
-from seal_msgs_py.types import State
 from seal_msgs_py.vehicle import load_vehicle
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
@@ -64,7 +63,6 @@ class MavlinkBridgeNode(Node):
         self.takeoff_height = self.cfg.takeoff_altitude
         self.last_state = None
         self._last_vstatus, self._vstatus_t = None, -1e9
-        self._warm_up()
         self._warned: set[str] = set()
         # MAVLink I/O runs in its own thread so a slow ROS callback can never starve the setpoint
         # stream (PX4 leaves offboard after COM_OF_LOSS_T without setpoints); a lock guards the core
@@ -75,12 +73,6 @@ class MavlinkBridgeNode(Node):
         self.create_timer(1.0, self.publish_status)
         self.io.start()
         self.get_logger().info(f"MAVLink bridge on {self.core.link.url} (signing {'on' if self.core.link.signing else 'off'})")
-
-    def _warm_up(self) -> None:
-        """Build and convert one take-off reference now (the kernels' first use; see the module doc)."""
-        s = State(p=np.zeros(3), v=np.zeros(3), q=np.array([0.0, 0.0, 0.0, 1.0]), w=np.zeros(3), t=0.0)
-        _goal, traj = takeoff_reference(s, 1.0, 0.0)
-        convert.trajectory_to_msg(traj)
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
