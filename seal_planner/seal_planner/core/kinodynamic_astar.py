@@ -516,6 +516,13 @@ def _primitive_min_distance(grid, origin, res, p, v, a, tau, speed_max, floor, p
     step = prm[_P_STEP]
     vobs = prm[_P_VOBS]
     nobs = obs.shape[0]
+    if nobs > 0:
+        # every mover farther than the relative motion within tau can cover: no sample can come
+        # below the full dynamic clearance, skip the per-sample checks (the floor stays exact)
+        dd0 = _moving_distance(obs, otmax, p[0], p[1], p[2], t_node)
+        if dd0 - (speed_max + vobs) * tau > max(prm[_P_DYN], dfloor):
+            nobs = 0
+            ddmin = prm[_P_DYN]
     t = 0.0
     while True:
         x = p[0] + v[0] * t + 0.5 * a[0] * t * t
