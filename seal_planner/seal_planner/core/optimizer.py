@@ -185,6 +185,7 @@ class Planner:
         mover = (np.array([[1.0, 0.2, 1.0, 0.0, 0.3, 0.0, 0.1, 0.5]]), np.ones(1))
         self.astar.search(np.array([0.5, 0.5, 1.0]), np.zeros(3), np.zeros(3), np.array([1.5, 1.5, 1.0]), free, 0.2,
                           mover, 0.2)
+        self.astar.warm_up()  # the guide and its reachability test (called from Python) as well
 
     # ------------------------------------------------------------------ public API
     def plan(self, start, goal, t0: float, esdf: Esdf, obstacles=(), disturbance: Disturbance | None = None,
