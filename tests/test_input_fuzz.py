@@ -345,3 +345,25 @@ def test_nmpc_any_state_and_disturbance(nmpc, x, dist, t):
     except ValueError:
         return
     assert cmd.is_finite()
+
+
+@pytest.fixture(scope="module")
+def simulator():
+    from seal_sim.core.scenario import load_scenario
+    from seal_sim.core.simulator import Simulator
+
+    return Simulator(load_scenario("default"), seed=0)
+
+
+@settings(FUZZ, max_examples=60)
+@given(st.lists(st.tuples(FLOATS, st.lists(FLOATS, min_size=3, max_size=3), FLOATS), min_size=1, max_size=4))
+def test_simulator_step_any_command_and_dt(simulator, cmds):
+    from seal_msgs_py.types import Command
+
+    simulator.reset()
+    for thrust, rates, dt in cmds:
+        try:
+            s = simulator.step(Command(thrust=thrust, rates=rates), dt)
+        except ValueError:
+            continue
+        assert s.is_finite() and simulator.true_state.is_finite()

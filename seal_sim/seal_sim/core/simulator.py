@@ -114,11 +114,11 @@ class Simulator:
     def step(self, cmd: Command, dt: float = 0.01) -> State:
         """Advance dt [s] with the command held; returns the measured odometry.
 
-        A non-finite command or dt raises ValueError before anything changes. After a
-        collision with ``stop_on_collision`` the vehicle stays frozen (time still advances).
+        A non-finite command or a dt outside (0, 1] s raises ValueError before anything changes.
+        After a collision with ``stop_on_collision`` the vehicle stays frozen (time still advances).
         """
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be finite and > 0, got {dt}")
+        if not 0.0 < dt <= 1.0:  # (NaN fails too; a huge dt would overflow the substep count)
+            raise ValueError(f"dt must be in (0, 1] s, got {dt}")
         r = cmd.rates
         if not math.isfinite(cmd.thrust + r[0] + r[1] + r[2]):
             raise ValueError(f"command is not finite: thrust {cmd.thrust}, rates {cmd.rates}")
