@@ -15,7 +15,6 @@ trial's ``--seed`` and its ``--overrides`` (e.g. the wind of a ``planning`` cond
 """
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -30,9 +29,10 @@ def run(scenario: str = "default", planner: str = "seal", no_observer: bool = Fa
         overrides: str | dict | None = None, plot: str | None = None) -> dict:
     """Fly ``scenario``; ``overrides`` is a dict or a JSON string of scenario overrides."""
     import closed_loop
+    from seal_msgs_py.params import parse_overrides
 
     if isinstance(overrides, str):
-        overrides = json.loads(overrides) if overrides else None
+        overrides = parse_overrides(overrides, "--overrides")
     progress = lambda t, T: print(f"\r[run] t = {t:5.1f} / {T:.0f} s", end="", file=sys.stderr, flush=True)  # noqa: E731
     r = closed_loop.fly(scenario, planner=planner, use_observer=not no_observer, seed=seed, overrides=overrides,
                         keep_trace=bool(plot), progress=progress)

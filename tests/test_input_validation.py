@@ -192,7 +192,30 @@ def test_cli_empty_goal_list_is_a_field_error():
 def test_cli_bad_overrides_json():
     r = run_cli("run", "default", "--overrides", "[1]")
     assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert "overrides: expected a mapping" in r.stderr
+    assert "--overrides: expected a JSON mapping of field -> value, got list [1]" in r.stderr
+    r = run_cli("run", "default", "--overrides", "{wind: 1}")
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "--overrides: not JSON" in r.stderr
+
+
+def test_parse_overrides_names_its_source():
+    from seal_msgs_py.params import parse_overrides
+
+    assert parse_overrides("", "x") is None
+    assert parse_overrides('{"wind.mean": [0, 5, 0]}', "x") == {"wind.mean": [0, 5, 0]}
+    with pytest.raises(ValueError, match=r"^parameter 'overrides': expected a JSON mapping .* got list \[1\]"):
+        parse_overrides("[1]", "parameter 'overrides'")
+    with pytest.raises(ValueError, match=r"^parameter 'overrides': not JSON"):
+        parse_overrides("{", "parameter 'overrides'")
+
+
+@pytest.mark.ros
+def test_sim_node_overrides_not_a_mapping_is_one_line(ros_env, capfd):
+    from seal_msgs_py.node_runner import run_node
+    from seal_sim.sim_node import SimNode
+
+    assert run_node(SimNode, "sim_node", args=["--ros-args", "-p", "overrides:='[1]'"]) == 2
+    err = capfd.readouterr().err
+    assert "sim_node: parameter 'overrides': expected a JSON mapping" in err and "Traceback" not in err
 
 
 # ------------------------------------------------------------------ core entry points

@@ -352,6 +352,24 @@ def load_config(cls, path, node_name: str | None = None, section: str | None = "
     return config_from_dict(cls, data, source)
 
 
+def parse_overrides(text: str, source: str = "overrides") -> dict | None:
+    """A JSON mapping of config overrides (``'{"wind.mean": [0, 5, 0]}'``); "" gives None.
+
+    Bad JSON or JSON that is not a mapping is a ValueError naming ``source`` (the parameter
+    or option it came from)."""
+    import json
+
+    if not text:
+        return None
+    try:
+        val = json.loads(text)
+    except ValueError as e:
+        raise ValueError(f"{source}: not JSON ({e}): {_short(text)}") from None
+    if not isinstance(val, dict):
+        raise ValueError(f"{source}: expected a JSON mapping of field -> value, got {type(val).__name__} {_short(val)}")
+    return val
+
+
 def merge(base: dict, over: dict) -> dict:
     """Recursive merge of nested mappings; values of ``over`` win."""
     out = dict(base)

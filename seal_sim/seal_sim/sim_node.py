@@ -38,7 +38,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from seal_msgs_py.node_runner import run_node
-from seal_msgs_py.params import declare_node_config, package_config
+from seal_msgs_py.params import declare_node_config, package_config, parse_overrides
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -68,7 +68,7 @@ class SimNode(Node):
     def __init__(self):
         super().__init__("sim_node")
         self.cfg = c = declare_node_config(self, SimNodeConfig, package_config("seal_sim", "sim_node.yaml"), node_name="sim_node")
-        self.sim = Simulator(load_scenario(c.scenario, json.loads(c.overrides) if c.overrides else None),
+        self.sim = Simulator(load_scenario(c.scenario, parse_overrides(c.overrides, "parameter 'overrides'")),
                              seed=None if c.seed < 0 else c.seed)
         self.dt = self.sim.scenario.dt
         pp = self.sim.params

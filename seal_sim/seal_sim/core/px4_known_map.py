@@ -28,11 +28,10 @@ is known. :class:`ScenarioClock` decides the origin:
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 
 import numpy as np
-from seal_msgs_py.params import param
+from seal_msgs_py.params import param, parse_overrides
 from seal_msgs_py.types import Obstacle
 
 from . import obstacles as obs
@@ -69,7 +68,7 @@ class KnownMap:
 
     def __init__(self, cfg: KnownMapConfig):
         self.cfg = cfg
-        self.scenario = load_scenario(cfg.scenario, json.loads(cfg.overrides) if cfg.overrides else None)
+        self.scenario = load_scenario(cfg.scenario, parse_overrides(cfg.overrides, "parameter 'overrides'"))
         self.arrays = self.scenario.arrays()
 
     def static_points(self) -> np.ndarray:
