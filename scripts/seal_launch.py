@@ -411,6 +411,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     t_goal_sent = t_goal_done = None
     wall0 = time.time()
     wall_goal = cpu_goal = None
+    killed_unix: dict[str, float] = {}
     try:
         for p in procs.values():
             p.start()
@@ -466,6 +467,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                     _progress(f"fault injection: killing {name}", quiet)
                     os.killpg(procs[name].pid, 9)
                     killed.add(name)
+                    killed_unix[name] = time.time()
             new_dead = [k for k, p in procs.items() if not p.alive() and k not in died]
             for k in new_dead:
                 died.append(k)
@@ -571,6 +573,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         summary["real_time_factor"] = summary["window_s"] / max(wall_end - wall_goal, 1e-9)
     summary["domain_id"] = domain_id
     summary["ended_unix"] = wall_end  # wall time the run's end was decided (before landing and stopping the nodes)
+    summary["killed_unix"] = killed_unix  # fault injection (kill_after): wall time of each kill
     if bridge:
         summary["landed_disarmed"] = landed_disarmed
         summary["landing"] = landing

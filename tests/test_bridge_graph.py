@@ -147,3 +147,16 @@ def test_graph_flies_the_default_scenario_through_mavlink(ros_env, tmp_path):
           f"{scen['min_clearance']:.2f} m, tracking error mean {errs.mean():.3f} m, max {errs.max():.3f} m, n {errs.size}")
     assert errs.size > 100
     assert errs.mean() < MEAN_TRACKING_BOUND and errs.max() < MAX_TRACKING_BOUND, (errs.mean(), errs.max())
+
+
+def test_launcher_ends_a_bridge_run_within_2s_of_losing_the_vehicle(ros_env, tmp_path):
+    """The vehicle (here the PX4-like endpoint) dies 1 s after the goal: odometry stops and the launcher ends the
+    run "link lost" within 2 s (it had waited 137 s for its wall-clock guard against real PX4); no landing is tried."""
+    import seal_launch
+
+    s = seal_launch.run(scenario="default", bridge="endpoint", headless=True, record=False, plot=False, out=str(tmp_path),
+                        quiet=True, kill_after={"endpoint": 1.0})
+    assert "endpoint" in s["killed_unix"], s["reason"]
+    assert s["reason"].startswith("link lost: no odometry"), s["reason"]
+    assert 0.0 < s["ended_unix"] - s["killed_unix"]["endpoint"] < 2.0, (s["ended_unix"] - s["killed_unix"]["endpoint"], s["reason"])
+    assert not s["landed_disarmed"]  # nothing could be landed over a dead link
