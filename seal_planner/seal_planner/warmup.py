@@ -12,8 +12,12 @@ from seal_msgs_py.types import Disturbance, Obstacle
 
 def warm_up() -> None:
     from .core.esdf import Esdf
+    from .core.minco import solve_coeffs
     from .core.optimizer import Planner
 
+    head = np.array([[0.0, 0.0, 1.0], [0.0] * 3, [0.0] * 3])
+    tail = np.array([[2.0, 0.0, 1.0], [0.0] * 3, [0.0] * 3])
+    solve_coeffs(np.array([[1.0, 0.0, 1.0]]), np.array([1.0, 1.0]), head, tail)  # the optimiser calls it from Python too
     planner = Planner()
     wall = np.array([[2.0, y, z] for y in np.arange(0.0, 1.2, 0.1) for z in np.arange(0.0, 2.0, 0.1)])
     esdf = Esdf.from_points(wall, [0.0, 0.0, 0.0], [4.0, 2.0, 2.0], 0.1)
