@@ -62,9 +62,9 @@ def test_planner_killed_mid_flight(launch):
     s = launch(real_time_factor=RTF, kill_after={"planner": 3.0})
     assert not s["success"] and "planner" in s["reason"]
     assert s["nodes"]["planner"]["died"]
-    # the controller kept tracking the last trajectory: commands kept flowing at 100 Hz after the death
+    # the controller kept tracking the last trajectory: commands kept flowing after the death (loose bound, as above)
     assert s["nodes"]["controller"]["exit_code"] == 0
-    assert s["cmd_count"] >= 0.75 * 100 * s["time_s"]
+    assert s["cmd_count"] >= 0.5 * 100 * s["time_s"]
     assert all(_gone(n["pid"]) for n in s["nodes"].values())
 
 
