@@ -80,15 +80,15 @@ def run(flights: int = 5, scenario: str = "default", instance: int = 7, quick: b
         flights = min(flights, 1)
     per = []
     for k in range(flights):
-        info = px4_sih.start(instance)
-        try:
-            with tempfile.TemporaryDirectory() as d:
+        with tempfile.TemporaryDirectory() as d:
+            info = px4_sih.start(instance, workdir=str(Path(d) / "px4"))
+            try:
                 s = seal_launch.run(scenario=scenario, headless=True, out=d, quiet=True, plot=False,
                                     bridge=info["url"], px4_params="sitl",
                                     domain_id=random.choice(seal_launch.FREE_DOMAINS))
                 m = flight_metrics(Path(s["run_dir"]), s.get("ended_unix"))
-        finally:
-            px4_sih.stop(info)
+            finally:
+                px4_sih.stop(info)
         row = {"success": s["success"], "reason": s["reason"], "landed_disarmed": bool(s.get("landed_disarmed")),
                "max_tilt_deg": s.get("max_tilt_deg"), "judged_on": s.get("judged_on"), "cmd_rate_hz": s["cmd_rate_hz"],
                "time_s": s["time_s"], **m}

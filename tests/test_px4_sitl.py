@@ -44,8 +44,8 @@ if px4_sih.find_px4_sih() is None:
 
 
 @pytest.fixture
-def px4():
-    info = px4_sih.start(INSTANCE)
+def px4(tmp_path):
+    info = px4_sih.start(INSTANCE, workdir=str(tmp_path / "px4"))  # its ULog stays with the test's files
     yield info
     px4_sih.stop(info)
 
