@@ -51,7 +51,6 @@ from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, VehicleParams, nominal_dyn
 
 from .config import NmpcConfig
 
-
 #: gcc flags of ``codegen: cached`` (part of the cache key)
 CODEGEN_FLAGS = ("-fPIC", "-shared", "-O1")
 
