@@ -61,9 +61,14 @@ def _end_reason(events, rp, reached: bool) -> str:
 
 
 def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | None = None, overrides: dict | None = None,
-        planner_period: float = 0.1, keep_trace: bool = False, progress=None) -> dict:
-    """Fly one scenario (path or shipped name) headless; see the module docstring."""
-    from seal_controller.core.nmpc import Nmpc, load_nmpc_config
+        planner_period: float = 0.1, keep_trace: bool = False, progress=None, tracker: str = "nmpc") -> dict:
+    """Fly one scenario (path or shipped name) headless; see the module docstring.
+
+    tracker: ``nmpc`` (the disturbance-aware NMPC) or ``se3`` (the geometric SE(3) peer, which
+    ignores the estimate); the plant is the scenario's (``plant_overrides``, e.g.
+    ``{"plant_overrides": {"rate_loop": "px4_pid"}}``)."""
+    from seal_controller.core.config import load_controller_config
+    from seal_controller.core.se3 import make_tracker
     from seal_msgs_py.params import config_from_dict, to_dict
     from seal_msgs_py.types import Trajectory
     from seal_observer.core.config import load_observer_config
@@ -89,7 +94,7 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     esdf = Esdf.from_points(sim.occupied_points(res), lo, hi, res)
     rp = Replanner(pcfg.replan, plan, r_ego=vehicle.radius, d_s=pcfg.d_s)
     obs = Gpio(load_observer_config(), vehicle)
-    nmpc = Nmpc(load_nmpc_config(), vehicle)
+    nmpc = make_tracker(load_controller_config(overrides={"tracker": tracker}), vehicle)
 
     s = sim.reset()
     active = Trajectory.hold(s.p, 0.0, yaw=float(s.euler[2]))

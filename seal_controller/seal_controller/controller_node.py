@@ -33,6 +33,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from seal_msgs_py import convert, params, topics, vehicle
 
 from .core.config import NODE_NAME, ControllerConfig, default_config_path
+from .core.se3 import make_tracker
 from .core.supervisor import Supervisor
 
 _LEVEL = {"track": DiagnosticStatus.OK, "hold": DiagnosticStatus.OK, "no_odometry": DiagnosticStatus.WARN,
@@ -44,7 +45,8 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self.cfg = params.declare_node_config(self, ControllerConfig, default_config_path())
-        self.sup = Supervisor(self.cfg, vehicle.load_vehicle())
+        vp = vehicle.load_vehicle()
+        self.sup = Supervisor(self.cfg, vp, nmpc=make_tracker(self.cfg, vp))  # tracker: nmpc | se3
         q = convert.qos_profile
         self.pub_cmd = self.create_publisher(TwistStamped, topics.CMD, q(topics.COMMAND))
         self.pub_path = self.create_publisher(Path, topics.viz("nmpc_horizon"), q(topics.RELIABLE))
