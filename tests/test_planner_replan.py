@@ -37,7 +37,7 @@ class LinePlanner:
         self.fail = fail
         self.starts = []
 
-    def plan(self, start, goal, t0, esdf, obstacles, disturbance):
+    def plan(self, start, goal, t0, esdf, obstacles, disturbance, initial_error=0.0):
         self.starts.append((t0, np.array(start)))
         if self.fail:
             return Result(False, None, None, "no_path", "forced failure")

@@ -50,6 +50,8 @@ class PlannerConfig:
                                          doc="plausibility limit per axis of the force estimate (clipped beyond, reported)")
     max_disturbance_bound: float = param(10.0, unit="N", gt=0.0, hi=1e4,
                                          doc="plausibility limit per axis of the estimate's bound (clipped beyond, reported)")
+    max_initial_error: float = param(1.0, unit="m | m/s", gt=0.0, hi=10.0,
+                                     doc="cap of the tracking error a plan's FRS starts from (Planner.plan initial_error)")
     # ---- seeding from the front end
     segment_length: float = param(1.5, unit="m", gt=0.1, hi=100.0, doc="arc length of the front-end path per MINCO piece")
     max_pieces: int = param(40, gt=0, hi=1000, doc="at most this many pieces (longer paths get longer pieces)")

@@ -189,24 +189,31 @@ class Planner:
 
     # ------------------------------------------------------------------ public API
     def plan(self, start, goal, t0: float, esdf: Esdf, obstacles=(), disturbance: Disturbance | None = None,
-             yaw: float | None = None) -> PlanResult:
+             yaw: float | None = None, initial_error: float = 0.0) -> PlanResult:
         """Plan from ``start`` to ``goal`` starting at absolute time ``t0`` [s].
 
         start: ``State`` (acceleration taken as 0) or array (3, 3) rows p [m], v [m/s], a [m/s^2]
         (world ENU); goal (3,) [m]; esdf: the static map; obstacles: iterable of ``Obstacle``
         (moving cylinders, predicted with constant velocity); disturbance: the observer's
-        estimate (None = no disturbance). Never raises on bad input: returns a failed result.
+        estimate (None = no disturbance); initial_error [m, m/s]: the tracking error the vehicle
+        already has at the start (the FRS starts from a ball of this radius instead of from zero: the
+        error does not reset when a new trajectory starts). Never raises on bad input: returns a
+        failed result.
         """
         t_start = time.perf_counter()
         try:
-            return self._plan(start, goal, t0, esdf, obstacles, disturbance, yaw, t_start)
+            return self._plan(start, goal, t0, esdf, obstacles, disturbance, yaw, t_start, initial_error)
         except Exception as e:  # noqa: BLE001 - plan never raises; the node keeps its current trajectory
             return PlanResult(None, "planner_error", False, message=f"{type(e).__name__}: {e}",
                               total_ms=1e3 * (time.perf_counter() - t_start))
 
-    def _plan(self, start, goal, t0, esdf, obstacles, disturbance, yaw, t_start) -> PlanResult:
+    def _plan(self, start, goal, t0, esdf, obstacles, disturbance, yaw, t_start, initial_error=0.0) -> PlanResult:
         cfg = self.config
         try:
+            initial_error = float(initial_error)
+            if not (math.isfinite(initial_error) and initial_error >= 0.0):
+                raise ValueError(f"initial_error must be finite and >= 0, got {initial_error}")
+            initial_error = min(initial_error, cfg.max_initial_error)
             head, yaw_val = self._parse_start(start, yaw)
             goal = np.asarray(goal, float).reshape(-1)
             if goal.shape != (3,) or not np.all(np.isfinite(goal)):
@@ -269,7 +276,7 @@ class Planner:
             why = (f"the goal is {d_goal:.2f} m from obstacles" if c1 < c_frs - 1e-9 and c >= c1 - 1e-9
                    else "no path with it")
         res = self.optimize_path(head, ar.positions, ar.times, float(t0), esdf, obs, dist, yaw_val,
-                                 radius_cap=cap - cfg.d_s)
+                                 radius_cap=cap - cfg.d_s, initial_error=initial_error)
         if (not res.success and res.status == "clearance_violated" and cfg.frs and not math.isfinite(cap)
                 and res.frs_radii is not None):
             # the radius at speed does not fit where the seed passes: degrade to what the seed has
@@ -278,7 +285,7 @@ class Planner:
             if cap < c_top - 1e-9:
                 why = "the optimised trajectory's FRS clearance does not fit along the path"
                 res = self.optimize_path(head, ar.positions, ar.times, float(t0), esdf, obs, dist, yaw_val,
-                                         radius_cap=cap - cfg.d_s)
+                                         radius_cap=cap - cfg.d_s, initial_error=initial_error)
         if math.isfinite(cap):
             res.degraded = True
             res.clearance_cap = cap
@@ -302,12 +309,14 @@ class Planner:
         return float(np.clip(np.min(esdf.distance(np.asarray(path, float).reshape(-1, 3))), c_lo, c_hi))
 
     def optimize_path(self, head, path, path_times, t0: float, esdf: Esdf | None, obstacles=(),
-                      disturbance: Disturbance | None = None, yaw: float = 0.0, radius_cap: float = math.inf) -> PlanResult:
+                      disturbance: Disturbance | None = None, yaw: float = 0.0, radius_cap: float = math.inf,
+                      initial_error: float = 0.0) -> PlanResult:
         """The back end alone: seed from a path (N, 3) [m] with times (N,) [s from the start].
 
         head (3, 3) start p, v, a; obstacles: list of ``Obstacle`` or the packed arrays of
         :meth:`_obstacle_arrays`; the trajectory ends at rest at ``path[-1]``. radius_cap [m]:
-        the FRS radii are capped at this (never below ``r_ego``; a degraded plan).
+        the FRS radii are capped at this (never below ``r_ego``; a degraded plan); initial_error
+        [m, m/s]: radius of the FRS's initial error ball (see :meth:`plan`).
         """
         t_start = time.perf_counter()
         cfg = self.config
@@ -330,7 +339,7 @@ class Planner:
             tk = t0 + cfg.delta * np.arange(K)
             if cfg.frs:
                 (v, a, j), _ = traj.sample(tk, orders=(1, 2, 3), yaw_orders=())
-                dq = np.minimum(self.frs.radii(v, a, j, np.full(K, yaw), disturbance),
+                dq = np.minimum(self.frs.radii(v, a, j, np.full(K, yaw), disturbance, q0=initial_error),
                                 max(radius_cap, self.vehicle.radius))
             else:
                 dq = np.full(K, self.vehicle.radius)

@@ -414,15 +414,19 @@ class ReachableSet:
         return arrs[0], arrs[1], arrs[2], yaw
 
     # ------------------------------------------------------------------ main entry
-    def radii(self, vel, acc, jerk, yaw, disturbance: Disturbance) -> np.ndarray:
+    def radii(self, vel, acc, jerk, yaw, disturbance: Disturbance, q0: float | None = None) -> np.ndarray:
         """FRS radius d_q^k [m] (K,) including ``vehicle.radius``, one per sample at ``k delta``.
 
         vel, acc, jerk: (K, 3) world [m/s, m/s^2, m/s^3] of the planned trajectory at the samples;
         yaw: (K,) [rad]; disturbance: ``force`` (F_hat, used in the linearisation) and ``bound``
-        (b_bar, the FRS input) [N]. Disabled -> ``vehicle.radius`` everywhere.
+        (b_bar, the FRS input) [N]; q0: radius of the initial error ball ``Q(0) = q0^2 I`` for this
+        call (the tracking error the vehicle already has when the trajectory starts; never below
+        the configured ``q0``). Disabled -> ``vehicle.radius`` everywhere.
         Raises ValueError on bad shapes or non-finite input.
         """
         vel, acc, jerk, yaw = self._check(vel, acc, jerk, yaw, disturbance)
+        if q0 is not None and not (math.isfinite(q0) and q0 >= 0.0):
+            raise ValueError(f"ReachableSet: q0 must be finite and >= 0, got {q0}")
         Kn = yaw.shape[0]
         r_ego = self.vehicle.radius
         if Kn == 0:
@@ -438,7 +442,8 @@ class ReachableSet:
         shapes = np.empty((Kn, 3, 3))
         full = np.empty((Kn, NX, NX))
         bound = np.ascontiguousarray(disturbance.bound, dtype=float)
-        propagate_frs(Phi, dcols, bound, cfg.delta, cfg.epsilon, cfg.q0, _GL_NODES, _GL_WEIGHTS, shapes, full)
+        q_init = cfg.q0 if q0 is None else max(cfg.q0, float(q0))
+        propagate_frs(Phi, dcols, bound, cfg.delta, cfg.epsilon, q_init, _GL_NODES, _GL_WEIGHTS, shapes, full)
         self.last_shapes = shapes
         self.last_full = full
         lam = np.linalg.eigvalsh(shapes)[:, -1]

@@ -52,6 +52,7 @@ check (``switch_gain``); and a goal in collision never causes an infinite replan
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,6 +92,8 @@ class ReplanConfig:
     goal_search_radius: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="how far a goal in an obstacle may be moved")
     switch_gain: float = param(0.95, unit="", gt=0.0, hi=1.0,
                                doc="a periodic replan replaces a valid trajectory only if its remaining time is below this fraction")
+    frs_from_tracking_error: bool = param(True, doc="a new trajectory's FRS starts from the vehicle's current tracking error "
+                                          "(max of |p - p_ref| [m] and |v - v_ref| [m/s]) instead of from zero")
 
 
 @dataclass
@@ -309,6 +312,17 @@ class Replanner:
             return np.stack([self.trajectory.position(self.trajectory.t_end), np.zeros(3), np.zeros(3)])
         return np.stack([state.p, state.v, np.zeros(3)])
 
+    def tracking_error(self, t_now: float, state: State) -> float:
+        """The vehicle's tracking error now, max(|p - p_ref| [m], |v - v_ref| [m/s]) against the trajectory in
+        force (0 without one, or with ``frs_from_tracking_error`` off): the next trajectory starts from the
+        reference, so this error is where its reachable set starts (the paper's Q_0^k = the previous error set)."""
+        tr = self.trajectory
+        if not self.cfg.frs_from_tracking_error or tr is None:
+            return 0.0
+        t = min(max(t_now, tr.t0), tr.t_end)
+        e = max(float(np.linalg.norm(state.p - tr.position(t))), float(np.linalg.norm(state.v - tr.velocity(t))))
+        return e if math.isfinite(e) else 0.0
+
     def check(self, t_now: float, esdf, obstacles) -> CheckResult:
         if self.trajectory is None:
             return CheckResult(True, np.inf)
@@ -353,7 +367,8 @@ class Replanner:
         if self.mode not in (Mode.EMERGENCY_STOP,):
             self.mode = Mode.PLAN if self.trajectory is None else Mode.REPLAN
         self.last_plan_t = t_now
-        res = self.planner.plan(start, self.goal, t0, esdf, obstacles, disturbance or Disturbance(t=t_now))
+        res = self.planner.plan(start, self.goal, t0, esdf, obstacles, disturbance or Disturbance(t=t_now),
+                                initial_error=self.tracking_error(t_now, state))
         self.last_result = res
         self._new_goal = False
         if res.success:
