@@ -170,7 +170,10 @@ def wait_settled(monitor, quiet: bool, timeout: float = 10.0) -> bool:
 
 
 def _takeoff_events(monitor) -> None:
-    """A crash or leaving the map during the take-off ends it (RuntimeError with what the referee saw)."""
+    """A crash or leaving the map during the take-off ends it (RuntimeError with what the referee saw), and so does
+    the vehicle's odometry stopping (the link-loss rule of the flight holds from the take-off on)."""
+    if monitor.odom_wall and odometry_age(monitor) > ODOM_LOSS_S:
+        raise RuntimeError(f"link lost: no odometry from the vehicle for {odometry_age(monitor):.1f} s (during the take-off)")
     for ev in monitor.events:
         if ev.get("type") in ("collision", "out_of_bounds"):
             what = "left the map" if ev["type"] == "out_of_bounds" else f"collision ({ev.get('details', {}).get('obstacle')})"
