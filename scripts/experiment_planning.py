@@ -1,24 +1,42 @@
-"""Planning comparison (paper Table I): SEAL (FRS on) vs the fixed-clearance baseline in wind.
+"""Planning comparison (paper Table I): SEAL vs two fixed-clearance baselines in wind, on a PX4-like plant.
 
-The baseline is the same planner with the FRS off (fixed clearance r_ego + d_s): it stands
-in for EGO-Planner-v2, which is C++/ROS 1 and not run here. Both fly with the NMPC and the
-GPIO observer, as in the paper.
+Three methods fly the same trials (same map, same wind realisation, same noise):
+
+* ``seal``: the FRS planner (clearance from the reachable set of the tracking error under the
+  estimated disturbance) + the NMPC + the GPIO observer;
+* ``paper_baseline``: fixed clearance ``r_ego + d_s`` (the rule EGO-Planner-v2 uses; the same
+  planner with ``frs: false``, EGO-Planner-v2 itself is C++/ROS 1 and not run) + the geometric
+  SE(3) tracker without any disturbance estimate (``tracker: se3``), a conventional position
+  controller;
+* ``fixed_clearance_nmpc``: the ablation, fixed clearance + the NMPC + the observer (the set-up
+  the paper's text describes for its baseline: both planners flew with the NMPC and the observer).
+
+Plant: seal_sim ``rate_loop: px4_pid`` (PX4-style body-rate PID + mixer + rotor saturation)
+with a 100 ms rate response and 50 ms rotor lag, the centre plant of ``seal_experiment.py
+robustness`` (``BASE_PX4`` there); the flight stack keeps its nominal vehicle model.
 
 Set-up (fixed from first principles, not tuned toward the paper's numbers): the
 ``forest_wind`` scenario of seal_sim (30 m x 16 m, seeded random boxes and cylinders, start
 and goal 27 m apart, 60 s limit), a wind field over the whole map along +y with mean 3.5,
 5 and 6.5 m/s and per-axis turbulence variance 1 m^2/s^2 (Gauss-Markov, tau 1 s). Trial i
 of every condition uses map seed 100 + i and run seed i (turbulence, odometry noise), so
-both methods meet the same maps and the same wind realisations. Success = goal reached
+all methods meet the same maps and the same wind realisations. Success = goal reached
 without collision within the time limit; a timeout is a run that neither collided nor
-arrived.
+arrived. Per method and condition: success / collision rate, flight time and average speed
+(path length / flight time) over the successful trials, 5th percentile of the per-trial
+minimum clearance, mean tracking error, mean ``frs_coverage`` (for the fixed-clearance methods
+the planner's radius is the bare ``r_ego``, so any tracking error counts as uncovered) and
+``zero_bound_plans``: planner runs after the observer settled that got an all-zero
+disturbance bound (``scripts/closed_loop.py``; null for ``paper_baseline``, which has no
+observer).
 
 Each finished trial is appended to ``<out>/planning_trials.jsonl``; a rerun with the same
-``--out`` skips the trials already there (resume after an interruption). ``--jobs N`` runs
-trials in N processes; ``--backend ray [--address ADDR]`` runs them as Ray tasks (Ray is an
-optional extra: ``pip install 'ray[default]'``). Prints the table; ``--json`` prints the
-summary object last; writes ``planning.json`` and ``planning.png`` (success bars + one
-6.5 m/s flight of each method in XY, like the paper's Fig. 7).
+``--out`` skips the trials already there (resume after an interruption; records of another
+plant or of unknown methods are ignored). ``--jobs N`` runs trials in N processes; ``--backend
+ray [--address ADDR]`` runs them as Ray tasks (Ray is an optional extra: ``pip install
+'ray[default]'``). ``--quick`` (CI): 2 trials at 6.5 m/s. Prints the table; ``--json`` prints
+the summary object last; writes ``planning.json`` and ``planning.png`` (success bars + one
+6.5 m/s flight of SEAL and of the paper baseline in XY, like the paper's Fig. 7).
 """
 from __future__ import annotations
 
@@ -33,12 +51,29 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 WINDS = (3.5, 5.0, 6.5)
-METHODS = ("seal", "baseline")
-TRIAL_KEYS = ("success", "collision", "reached_goal", "time_s", "min_clearance_m", "tracking_err_avg_m", "frs_coverage", "replans")
+#: method -> closed_loop.fly options (planner seal = FRS on, baseline = fixed clearance r_ego + d_s)
+METHODS = {
+    "seal": {"planner": "seal", "tracker": "nmpc", "use_observer": True},
+    "paper_baseline": {"planner": "baseline", "tracker": "se3", "use_observer": False},
+    "fixed_clearance_nmpc": {"planner": "baseline", "tracker": "nmpc", "use_observer": True},
+}
+LABELS = {"seal": "SEAL (FRS + NMPC + observer)", "paper_baseline": "fixed clearance + SE3 (paper kind)",
+          "fixed_clearance_nmpc": "fixed clearance + NMPC + observer"}
+PLANT_NAME = "px4_r100_m50"
+TRIAL_KEYS = ("success", "collision", "reached_goal", "time_s", "min_clearance_m", "tracking_err_avg_m", "frs_coverage",
+              "replans", "path_length_m", "plans_after_settled", "zero_bound_plans", "reason")
+
+
+def plant_overrides() -> dict:
+    """seal_sim plant fields of the comparison: the robustness experiment's centre px4_pid plant."""
+    from experiment_robustness import BASE_PX4
+
+    return dict(BASE_PX4)
 
 
 def trial_overrides(wind: float, sigma2: float, i: int) -> dict:
-    return {"wind.mean": [0.0, float(wind), 0.0], "wind.sigma2": float(sigma2), "obstacles.random.seed": 100 + i}
+    return {"wind.mean": [0.0, float(wind), 0.0], "wind.sigma2": float(sigma2), "obstacles.random.seed": 100 + i,
+            "plant_overrides": plant_overrides()}
 
 
 def run_trial(spec: dict) -> dict:
@@ -46,9 +81,9 @@ def run_trial(spec: dict) -> dict:
     sys.path.insert(0, str(HERE))
     import closed_loop
 
-    r = closed_loop.fly(spec["scenario"], planner=spec["method"], use_observer=True, seed=spec["trial"],
-                        overrides=trial_overrides(spec["wind"], spec["sigma2"], spec["trial"]))
-    rec = {k: spec[k] for k in ("scenario", "wind", "sigma2", "method", "trial")}
+    r = closed_loop.fly(spec["scenario"], seed=spec["trial"], overrides=trial_overrides(spec["wind"], spec["sigma2"], spec["trial"]),
+                        **METHODS[spec["method"]])
+    rec = {k: spec[k] for k in ("scenario", "plant", "wind", "sigma2", "method", "trial")}
     rec.update({k: r[k] for k in TRIAL_KEYS})
     rec["timeout"] = not r["collision"] and not r["reached_goal"]
     rec["wall_s"] = r["wall_s"]
@@ -57,22 +92,15 @@ def run_trial(spec: dict) -> dict:
 
 
 def _key(rec) -> tuple:
-    return (rec["scenario"], float(rec["wind"]), float(rec["sigma2"]), rec["method"], int(rec["trial"]))
+    return (rec["scenario"], rec["plant"], float(rec["wind"]), float(rec["sigma2"]), rec["method"], int(rec["trial"]))
 
 
 def load_done(path: Path) -> dict:
-    done = {}
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                rec = json.loads(line)
-                done[_key(rec)] = rec
-            except (json.JSONDecodeError, KeyError):
-                continue  # a line cut by an interruption: that trial runs again
-    return done
+    """{key: record} of the trials in ``path`` (a line cut by an interruption, or a record of another
+    plant or of an earlier method set, is left out: that trial runs again)."""
+    from run_records import load_records
+
+    return load_records(path, _key)
 
 
 def _execute(specs, jobs: int, backend: str, address: str | None):
@@ -96,17 +124,34 @@ def _execute(specs, jobs: int, backend: str, address: str | None):
         finally:
             if started_here:
                 ray.shutdown()
-    elif jobs > 1:
-        import concurrent.futures as cf
-        import multiprocessing as mp
-
-        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as ex:
-            futs = [ex.submit(run_trial, s) for s in specs]
-            for f in cf.as_completed(futs):
-                yield f.result()
     else:
-        for s in specs:
-            yield run_trial(s)
+        from run_records import execute
+
+        yield from execute(run_trial, specs, jobs)
+
+
+def _method_stats(rs: list[dict]) -> dict:
+    n = len(rs)
+    ok = [r for r in rs if r["success"]]
+    clear = [r["min_clearance_m"] for r in rs if r["min_clearance_m"] is not None]
+    trk = [r["tracking_err_avg_m"] for r in rs if r["tracking_err_avg_m"] is not None]
+    cov = [r["frs_coverage"] for r in rs if r["frs_coverage"] is not None]
+    zb = [r["zero_bound_plans"] for r in rs if r.get("zero_bound_plans") is not None]
+    return {
+        "trials": n,
+        "success_rate": (len(ok) / n) if n else None,
+        "collision_rate": (sum(r["collision"] for r in rs) / n) if n else None,
+        "collisions": sum(r["collision"] for r in rs),
+        "timeouts": sum(r["timeout"] for r in rs),
+        "time_s_avg": float(np.mean([r["time_s"] for r in ok])) if ok else None,
+        "speed_mps_avg": float(np.mean([r["path_length_m"] / r["time_s"] for r in ok])) if ok else None,
+        "min_clearance_m_p5": float(np.percentile(clear, 5)) if clear else None,
+        "tracking_err_avg_m": float(np.mean(trk)) if trk else None,
+        "frs_coverage": float(np.mean(cov)) if cov else None,
+        "zero_bound_plans": int(sum(zb)) if zb else None,
+        "plans_after_settled": int(sum(r["plans_after_settled"] for r in rs if r.get("plans_after_settled") is not None))
+        if zb else None,
+    }
 
 
 def aggregate(records: list[dict], winds, sigma2: float, trials: int) -> dict:
@@ -114,36 +159,29 @@ def aggregate(records: list[dict], winds, sigma2: float, trials: int) -> dict:
     for w in winds:
         c = {"wind_mps": float(w), "sigma2": float(sigma2)}
         for m in METHODS:
-            rs = [r for r in records if float(r["wind"]) == float(w) and r["method"] == m]
-            n = len(rs)
-            clear = [r["min_clearance_m"] for r in rs if r["min_clearance_m"] is not None]
-            trk = [r["tracking_err_avg_m"] for r in rs if r["tracking_err_avg_m"] is not None]
-            cov = [r["frs_coverage"] for r in rs if r["frs_coverage"] is not None]
-            c[m] = {
-                "trials": n,
-                "success_rate": (sum(r["success"] for r in rs) / n) if n else None,
-                "collisions": sum(r["collision"] for r in rs),
-                "timeouts": sum(r["timeout"] for r in rs),
-                "min_clearance_m_p5": float(np.percentile(clear, 5)) if clear else None,
-                "tracking_err_avg_m": float(np.mean(trk)) if trk else None,
-                "frs_coverage": float(np.mean(cov)) if cov else None,
-                "time_s_avg": float(np.mean([r["time_s"] for r in rs if r["success"]])) if any(r["success"] for r in rs) else None,
-            }
+            c[m] = _method_stats([r for r in records if float(r["wind"]) == float(w) and r["method"] == m])
         conds.append(c)
-    return {"trials_per_condition": trials, "baseline_note": "baseline = same planner with FRS off (fixed clearance r_ego + d_s), "
-            "standing in for EGO-Planner-v2 (C++/ROS 1, not run here)", "conditions": conds}
+    return {"trials_per_condition": trials, "scenario": records[0]["scenario"] if records else None,
+            "plant": {"name": PLANT_NAME, **plant_overrides()},
+            "methods": {m: LABELS[m] for m in METHODS},
+            "baseline_note": "fixed clearance = the same planner with the FRS off (r_ego + d_s, the EGO-Planner-v2 rule; "
+            "EGO-Planner-v2 itself is C++/ROS 1 and not run here)", "conditions": conds}
 
 
 def print_table(summary: dict):
-    print("\nPlanning comparison (Table I style). Baseline = FRS off, stands in for EGO-Planner-v2.")
-    print(f"{'wind m/s':>8} {'method':>9} {'succ':>6} {'coll':>5} {'tout':>5} {'clear p5 m':>10} {'track m':>8} {'FRS cov':>8} {'time s':>7}")
-    f = lambda v, spec: "   n/a" if v is None else format(v, spec)  # noqa: E731
+    p = summary["plant"]
+    print(f"\nPlanning comparison (paper Table I columns), plant {p['name']} (rate_loop {p['rate_loop']}, rate response "
+          f"{p['rate_response'] * 1e3:.0f} ms, rotor lag {p['motor_tau'] * 1e3:.0f} ms), {summary['trials_per_condition']} trials")
+    print(f"{'wind m/s':>8} {'method':>20} {'n':>3} {'succ':>5} {'coll':>5} {'tout':>4} {'time s':>6} {'speed':>5} "
+          f"{'clear p5 m':>10} {'track m':>7} {'FRS cov':>7} {'zero-b':>6}")
+    f = lambda v, spec: format("n/a", ">" + spec.split(".")[0].rstrip("d")) if v is None else format(v, spec)  # noqa: E731
     for c in summary["conditions"]:
         for m in METHODS:
             r = c[m]
-            print(f"{c['wind_mps']:>8.1f} {m:>9} {f(r['success_rate'], '6.2f')} {r['collisions']:>5} {r['timeouts']:>5} "
-                  f"{f(r['min_clearance_m_p5'], '10.3f')} {f(r['tracking_err_avg_m'], '8.3f')} {f(r['frs_coverage'], '8.2f')} "
-                  f"{f(r['time_s_avg'], '7.1f')}")
+            print(f"{c['wind_mps']:>8.1f} {m:>20} {r['trials']:>3} {f(r['success_rate'], '5.2f')} {f(r['collision_rate'], '5.2f')} "
+                  f"{r['timeouts']:>4} {f(r['time_s_avg'], '6.1f')} {f(r['speed_mps_avg'], '5.2f')} "
+                  f"{f(r['min_clearance_m_p5'], '10.3f')} {f(r['tracking_err_avg_m'], '7.3f')} {f(r['frs_coverage'], '7.2f')} "
+                  f"{f(r['zero_bound_plans'], '6d')}")
 
 
 def plot(summary: dict, out: Path, scenario: str, sigma2: float, wind_plot: float):
@@ -159,14 +197,14 @@ def plot(summary: dict, out: Path, scenario: str, sigma2: float, wind_plot: floa
     x = np.arange(len(winds))
     for j, m in enumerate(METHODS):
         vals = [c[m]["success_rate"] or 0.0 for c in summary["conditions"]]
-        axes[0].bar(x + (j - 0.5) * 0.38, vals, 0.38, label="SEAL (FRS)" if m == "seal" else "baseline (FRS off; for EGO-Planner-v2)")
+        axes[0].bar(x + (j - 1) * 0.27, vals, 0.27, label=LABELS[m])
     axes[0].set_xticks(x, [f"{w:g} m/s" for w in winds])
     axes[0].set_ylim(0, 1.05)
     axes[0].set_ylabel("success rate")
     axes[0].legend(fontsize=7, loc="lower left")
     axes[0].set_title(f"success, sigma^2 = {sigma2:g} m^2/s^2")
-    for ax, m in zip(axes[1:], METHODS):
-        r = closed_loop.fly(scenario, planner=m, seed=0, overrides=trial_overrides(wind_plot, sigma2, 0), keep_trace=True)
+    for ax, m in zip(axes[1:], ("seal", "paper_baseline")):
+        r = closed_loop.fly(scenario, seed=0, overrides=trial_overrides(wind_plot, sigma2, 0), keep_trace=True, **METHODS[m])
         path = out / f"_flight_{m}.png"
         flight_report.plot_flight(path, r["scenario"], list(zip(r["trace"]["t"], r["trace"]["p"])), r["trajectories"][-1:],
                                   {}, r["events"])
@@ -192,7 +230,7 @@ def run(trials: int = 30, winds=WINDS, sigma2: float = 1.0, scenario: str = "for
     outp.mkdir(parents=True, exist_ok=True)
     jsonl = outp / "planning_trials.jsonl"
     done = load_done(jsonl)
-    specs = [{"scenario": scenario, "wind": w, "sigma2": float(sigma2), "method": m, "trial": i}
+    specs = [{"scenario": scenario, "plant": PLANT_NAME, "wind": w, "sigma2": float(sigma2), "method": m, "trial": i}
              for w in winds for i in range(trials) for m in METHODS]
     todo = [s for s in specs if _key(s) not in done]
     t0 = time.time()
@@ -207,7 +245,7 @@ def run(trials: int = 30, winds=WINDS, sigma2: float = 1.0, scenario: str = "for
             n_done += 1
             el = time.time() - t0
             bar = "#" * int(30 * n_done / n_total)
-            print(f"\r[planning] [{bar:<30}] {n_done}/{n_total}  {rec['method']:>8} wind {rec['wind']:.1f} trial {rec['trial']:>2}: "
+            print(f"\r[planning] [{bar:<30}] {n_done}/{n_total}  {rec['method']:>20} wind {rec['wind']:.1f} trial {rec['trial']:>2}: "
                   f"{'ok ' if rec['success'] else 'FAIL'}  {el:.0f} s", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
     records = [done[_key(s)] for s in specs]

@@ -1,4 +1,4 @@
-"""Issue 7: headless closed loop (one scenario), the Table I experiment in quick mode, resume and Ray."""
+"""Headless closed loop (one scenario), the Table I experiment (three methods) in quick mode, resume and Ray."""
 import json
 
 import pytest
@@ -27,15 +27,27 @@ def test_quick_planning_experiment_and_resume(tmp_path, monkeypatch):
 
     s = ep.run(quick=True, out=str(tmp_path), no_plot=True)
     assert s["trials_per_condition"] == 2 and len(s["conditions"]) == 1
+    assert s["plant"]["rate_loop"] == "px4_pid"
     c = s["conditions"][0]
     assert c["wind_mps"] == 6.5 and c["sigma2"] == 1.0
-    for m in ("seal", "baseline"):
-        for k in ("success_rate", "collisions", "timeouts", "min_clearance_m_p5", "tracking_err_avg_m", "frs_coverage"):
+    methods = ("seal", "paper_baseline", "fixed_clearance_nmpc")
+    for m in methods:
+        for k in ("success_rate", "collision_rate", "frs_coverage", "min_clearance_m_p5", "tracking_err_avg_m",
+                  "zero_bound_plans", "time_s_avg", "speed_mps_avg", "timeouts"):
             assert k in c[m]
         assert c[m]["trials"] == 2
-    assert c["seal"]["success_rate"] >= c["baseline"]["success_rate"]
+        assert 0.0 <= c[m]["success_rate"] <= 1.0 and 0.0 <= c[m]["collision_rate"] <= 1.0
+    # the observer's bound reaches every plan SEAL makes after it settled
+    assert c["seal"]["zero_bound_plans"] == 0 and c["seal"]["plans_after_settled"] > 0
+    assert c["paper_baseline"]["zero_bound_plans"] is None  # no observer at all
+    assert c["seal"]["success_rate"] == 1.0
+    # the fixed-clearance planner assumes zero tracking error: only the FRS planner's radius can cover it
+    assert c["seal"]["frs_coverage"] > c["fixed_clearance_nmpc"]["frs_coverage"]
+    # the SE3 tracker without a disturbance estimate tracks far worse in 6.5 m/s wind than the NMPC + observer
+    assert c["paper_baseline"]["tracking_err_avg_m"] > 3 * c["seal"]["tracking_err_avg_m"]
     lines = (tmp_path / "planning_trials.jsonl").read_text().splitlines()
-    assert len(lines) == 4
+    assert len(lines) == 6
+    assert {json.loads(x)["method"] for x in lines} == set(methods)
 
     # resume: nothing runs again
     def boom(spec):
@@ -45,9 +57,9 @@ def test_quick_planning_experiment_and_resume(tmp_path, monkeypatch):
     s2 = ep.run(quick=True, out=str(tmp_path), no_plot=True)
     assert s2 == s
     # an interrupted run: drop one record (and leave a torn line): exactly that trial runs again
-    (tmp_path / "planning_trials.jsonl").write_text("\n".join(lines[:3]) + '\n{"scenario": "forest_w')
+    (tmp_path / "planning_trials.jsonl").write_text("\n".join(lines[:5]) + '\n{"scenario": "forest_w')
     ran = []
-    monkeypatch.setattr(ep, "run_trial", lambda spec: ran.append(spec) or json.loads(lines[3]))
+    monkeypatch.setattr(ep, "run_trial", lambda spec: ran.append(spec) or json.loads(lines[5]))
     ep.run(quick=True, out=str(tmp_path), no_plot=True)
     assert len(ran) == 1
 
@@ -58,6 +70,6 @@ def test_planning_trials_on_a_local_ray_instance(tmp_path):
 
     s = ep.run(trials=1, winds=(3.5,), out=str(tmp_path), backend="ray", jobs=2, no_plot=True)
     c = s["conditions"][0]
-    assert c["seal"]["trials"] == 1 and c["baseline"]["trials"] == 1
+    assert all(c[m]["trials"] == 1 for m in ep.METHODS)
     recs = [json.loads(x) for x in (tmp_path / "planning_trials.jsonl").read_text().splitlines()]
-    assert {r["method"] for r in recs} == {"seal", "baseline"}
+    assert {r["method"] for r in recs} == set(ep.METHODS)
