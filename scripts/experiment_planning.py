@@ -219,11 +219,15 @@ def plot(summary: dict, out: Path, scenario: str, sigma2: float, wind_plot: floa
 
 
 def run(trials: int = 30, winds=WINDS, sigma2: float = 1.0, scenario: str = "forest_wind", out: str = "runs/planning",
-        jobs: int = 1, backend: str = "local", address: str | None = None, quick: bool = False, no_plot: bool = False) -> dict:
+        jobs: int = 1, backend: str = "local", address: str | None = None, quick: bool = False, no_plot: bool = False,
+        methods=tuple(METHODS)) -> dict:
     """Run (or resume) the comparison; returns the summary (keys of the issue)."""
     if quick:
         trials, winds = min(trials, 2), (6.5,)
     winds = tuple(float(w) for w in winds)
+    methods = tuple(methods)
+    if not methods or any(m not in METHODS for m in methods):
+        raise ValueError(f"methods must be a non-empty subset of {list(METHODS)}, got {list(methods)}")
     if backend not in ("local", "ray"):
         raise ValueError("backend must be 'local' or 'ray'")
     outp = Path(out)
@@ -231,7 +235,7 @@ def run(trials: int = 30, winds=WINDS, sigma2: float = 1.0, scenario: str = "for
     jsonl = outp / "planning_trials.jsonl"
     done = load_done(jsonl)
     specs = [{"scenario": scenario, "plant": PLANT_NAME, "wind": w, "sigma2": float(sigma2), "method": m, "trial": i}
-             for w in winds for i in range(trials) for m in METHODS]
+             for w in winds for i in range(trials) for m in METHODS if m in methods]
     todo = [s for s in specs if _key(s) not in done]
     t0 = time.time()
     n_total, n_done = len(specs), len(specs) - len(todo)
@@ -248,7 +252,8 @@ def run(trials: int = 30, winds=WINDS, sigma2: float = 1.0, scenario: str = "for
             print(f"\r[planning] [{bar:<30}] {n_done}/{n_total}  {rec['method']:>20} wind {rec['wind']:.1f} trial {rec['trial']:>2}: "
                   f"{'ok ' if rec['success'] else 'FAIL'}  {el:.0f} s", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
-    records = [done[_key(s)] for s in specs]
+    every = [{**s, "method": m} for s in specs if s["method"] == methods[0] for m in METHODS]
+    records = [done[_key(s)] for s in every if _key(s) in done]
     summary = aggregate(records, winds, sigma2, trials)
     (outp / "planning.json").write_text(json.dumps(summary, indent=2))
     print_table(summary)
@@ -272,3 +277,5 @@ def add_arguments(p):
     p.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     p.add_argument("--quick", action="store_true", help="CI-sized: 2 trials at 6.5 m/s")
     p.add_argument("--no-plot", action="store_true")
+    p.add_argument("--methods", nargs="+", choices=tuple(METHODS), default=list(METHODS),
+                   help="fly only these methods (the others are reported from the trials already in --out, if any)")

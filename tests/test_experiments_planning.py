@@ -56,6 +56,10 @@ def test_quick_planning_experiment_and_resume(tmp_path, monkeypatch):
     monkeypatch.setattr(ep, "run_trial", boom)
     s2 = ep.run(quick=True, out=str(tmp_path), no_plot=True)
     assert s2 == s
+    # a subset of methods flies only those; the others are reported from the records already there
+    assert ep.run(quick=True, out=str(tmp_path), no_plot=True, methods=("seal",)) == s
+    with pytest.raises(ValueError, match="methods"):
+        ep.run(quick=True, out=str(tmp_path), no_plot=True, methods=("ego_planner",))
     # an interrupted run: drop one record (and leave a torn line): exactly that trial runs again
     (tmp_path / "planning_trials.jsonl").write_text("\n".join(lines[:5]) + '\n{"scenario": "forest_w')
     ran = []
