@@ -31,5 +31,6 @@ setup(
             "controller_node = seal_controller.controller_node:main",
             "mavlink_bridge_node = seal_controller.mavlink_bridge_node:main",
         ],
+        "seal_py.warmup": ["seal_controller = seal_controller.warmup:warm_up"],
     },
 )

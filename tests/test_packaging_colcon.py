@@ -66,8 +66,7 @@ def test_colcon_install_warms_up_every_kernel_in_one_process(workspace, warmed, 
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     assert "every compiled kernel ready" in r.stdout
     for pkg in PACKAGES:
-        if pkg != "seal_controller":  # no kernels of its own (it uses seal_msgs_py's)
-            assert f"{pkg} " in r.stdout, f"{pkg} was not warmed up: {r.stdout}"
+        assert f"{pkg} " in r.stdout, f"{pkg} was not warmed up: {r.stdout}"
     r = _warm(workspace, ros_env, "--if-cold")
     assert r.returncode == 0 and "cache is warm" in r.stdout, r.stdout + r.stderr
 

@@ -50,7 +50,7 @@ def test_run_guarded_propagates_a_second_race_and_other_errors():
 def test_every_package_with_kernels_registers_a_warm_up():
     funcs = warmup.warm_up_functions()
     assert list(funcs)[0] == "seal_msgs_py"
-    for pkg in ("seal_sim", "seal_observer", "seal_planner"):
+    for pkg in ("seal_sim", "seal_observer", "seal_planner", "seal_controller"):
         assert pkg in funcs, f"{pkg}: no '{warmup.ENTRY_POINT_GROUP}' entry point (setup.py; re-run make setup)"
     with pytest.raises(ValueError, match="no warm-up registered"):
         warmup.warm_up_packages(("no_such_package",))

@@ -155,7 +155,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(ControllerNode, "controller_node", args if args is not None else sys.argv)
+    return run_node(ControllerNode, "controller_node", args if args is not None else sys.argv, warm=("seal_controller",))
 
 
 if __name__ == "__main__":
