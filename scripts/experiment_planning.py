@@ -32,7 +32,8 @@ observer).
 
 Each finished trial is appended to ``<out>/planning_trials.jsonl``; a rerun with the same
 ``--out`` skips the trials already there (resume after an interruption; records of another
-plant or of unknown methods are ignored). ``--jobs N`` runs trials in N processes; ``--backend
+plant or of unknown methods are ignored). ``--methods M ...`` flies only those methods (the others
+are reported from the trials already in ``--out``). ``--jobs N`` runs trials in N processes; ``--backend
 ray [--address ADDR]`` runs them as Ray tasks (Ray is an optional extra: ``pip install
 'ray[default]'``). ``--quick`` (CI): 2 trials at 6.5 m/s. Prints the table; ``--json`` prints
 the summary object last; writes ``planning.json`` and ``planning.png`` (success bars + one
