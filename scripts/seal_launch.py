@@ -29,6 +29,7 @@ import json
 import os
 import random
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -300,6 +301,10 @@ def _self_cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def _progress(msg: str, quiet: bool):
     if not quiet:
         print(f"[seal_launch] {msg}", file=sys.stderr, flush=True)
@@ -396,10 +401,16 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     import rclpy
     from graph_monitor import GraphMonitor
     from mcap_log import McapLog
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
     from seal_msgs_py import topics
 
-    rclpy.init()
+    # the launcher owns SIGINT/SIGTERM (no rclpy handler: it would shut the context down under the
+    # monitor and lose the run): both raise KeyboardInterrupt, and the run ends through the normal
+    # path, landing (bridge mode), stopping every node and writing summary.json, plot and MCAP
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    prev_sigterm = signal.signal(signal.SIGTERM, _raise_interrupt)
     log = McapLog(run_dir / "flight.mcap", metadata={"scenario": path, "domain_id": domain_id}) if record else None
     monitor = GraphMonitor(log=log, use_sim_time=not bridge)
     commands = node_commands(path, sc, real_time_factor, headless, bridge, bridge_params, px4_params, truth)
@@ -534,8 +545,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             if kill_after and died and now - wall0 > 0 and monitor.sim_time() - t_goal_sent > max(kill_after.values()) + 8.0:
                 reason = f"node(s) {died} died"
                 break
-    except KeyboardInterrupt:
-        reason = "interrupted (Ctrl-C)"
+    except (KeyboardInterrupt, ExternalShutdownException):
+        reason = "interrupted (Ctrl-C or SIGTERM)"
     except RuntimeError as e:
         reason = str(e)
         print(f"[seal_launch] {e}", file=sys.stderr)
@@ -562,6 +573,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         monitor.spin_for(0.2)
         monitor.close()
         rclpy.try_shutdown()
+        signal.signal(signal.SIGTERM, prev_sigterm)
         if own_cpus:
             os.sched_setaffinity(0, own_cpus)
         if log is not None:
@@ -582,7 +594,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         summary["landing"] = landing
         ref = [d for d in monitor.diagnostics if d.get("name") == "seal_sim: referee"]
         summary["judged_on"] = ref[-1].get("judged_on") if ref else None
-        summary["max_tilt_deg"] = float(ref[-1]["max_tilt_deg"]) if ref and "max_tilt_deg" in ref[-1] else None
+        tilt = fr.diagnostic_values(ref[-1:], "max_tilt_deg")
+        summary["max_tilt_deg"] = tilt[0] if tilt else None
     summary["cpu_layout"] = {k: sorted(v) for k, v in layout.items()}
     summary["launcher_cpu_flight_s"] = round(cpu_end - cpu_goal, 3) if cpu_goal is not None else None
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -609,7 +622,7 @@ def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end
     n_cmd = int(np.sum(fr.in_window(monitor.cmd_times, window)))
     loop = fr.loop_latency_ms(monitor.diagnostics, window)
     plan_ms = [st["plan_ms"] for st in monitor.planner_states if st.get("plan_ms") is not None]
-    solve = [float(d["solve_ms"]) for d in monitor.diagnostics if "solve_ms" in d]
+    solve = fr.diagnostic_values(monitor.diagnostics, "solve_ms")
     return {
         "success": bool(success),
         "reason": reason,

@@ -49,3 +49,37 @@ def test_graph_monitor_counts_bad_messages_and_keeps_going():
         mon.close()
     finally:
         rclpy.shutdown()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_launcher_interrupted_mid_flight_still_writes_its_summary(tmp_path, ros_env, sig):
+    """Ctrl-C or SIGTERM during the flight: the launcher stops every node and writes summary.json
+    (rclpy's own SIGINT handler used to shut the context down under the monitor: traceback, no summary)."""
+    import signal
+    import time
+
+    from live_graph import LauncherRun, Probe
+
+    from seal_msgs_py import topics
+
+    run = LauncherRun("default", tmp_path, ["--real-time-factor", "0.5"])
+    probe = Probe(run.domain_id, "interrupt_probe")
+    seen = []
+    probe.subscribe(topics.TRAJECTORY, lambda m: seen.append(1))
+    try:
+        deadline = time.monotonic() + 300
+        while run.alive() and not seen and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert seen, "the flight never started:\n" + "\n".join(run.log_tail())
+        time.sleep(1.0)
+        run.proc.send_signal(getattr(signal, sig))
+        code = run.wait(120)
+    finally:
+        probe.close()
+    s = run.summary()
+    assert s is not None, "no summary.json:\n" + "\n".join(run.log_tail())
+    assert "interrupted" in s["reason"] and code == 1
+    assert all(not n["died"] for n in s["nodes"].values())
+    assert (Path(s["run_dir"]) / "flight.png").is_file()
