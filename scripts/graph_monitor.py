@@ -62,6 +62,7 @@ class GraphMonitor(Node):
         self.vehicle_status: dict | None = None  # bridge mode: the last /seal/vehicle_status (armed, landed_state, active, mode)
         self.vehicle_status_wall = 0.0  # time.time() of its receipt
         self.first_seen: dict[str, float] = {}
+        self.interrupted = False  #: set by the launcher's signal handler; spin_for then raises KeyboardInterrupt
         self.bad_messages = 0  #: messages that could not be decoded or made no sense (counted, never fatal)
         self.bad_message_examples: dict[str, str] = {}  # topic -> the first error seen on it
         self.goal_pub = self.create_publisher(convert.message_class("geometry_msgs/msg/PoseStamped"), topics.GOAL,
@@ -174,6 +175,8 @@ class GraphMonitor(Node):
         end = time.time() + seconds
         while time.time() < end and rclpy.ok():
             self._executor.spin_once(timeout_sec=min(0.05, max(end - time.time(), 0.0)))
+            if self.interrupted:  # Ctrl-C / SIGTERM arrived while a callback ran (the executor may swallow it)
+                raise KeyboardInterrupt("stop requested")
 
     def close(self):
         """Detach from the executor and destroy the node."""

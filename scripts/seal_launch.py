@@ -301,10 +301,6 @@ def _self_cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt(f"signal {signum}")
-
-
 def _progress(msg: str, quiet: bool):
     if not quiet:
         print(f"[seal_launch] {msg}", file=sys.stderr, flush=True)
@@ -410,9 +406,14 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     # monitor and lose the run): both raise KeyboardInterrupt, and the run ends through the normal
     # path, landing (bridge mode), stopping every node and writing summary.json, plot and MCAP
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    prev_sigterm = signal.signal(signal.SIGTERM, _raise_interrupt)
     log = McapLog(run_dir / "flight.mcap", metadata={"scenario": path, "domain_id": domain_id}) if record else None
     monitor = GraphMonitor(log=log, use_sim_time=not bridge)
+
+    def on_signal(signum, frame):  # also remembered on the monitor: an interrupt raised inside a callback is re-raised
+        monitor.interrupted = True
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    prev_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     commands = node_commands(path, sc, real_time_factor, headless, bridge, bridge_params, px4_params, truth)
     layout = cpu_layout(list(commands), cpu_layout_mode)
     own_cpus = os.sched_getaffinity(0) if layout else None
@@ -547,6 +548,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                 break
     except (KeyboardInterrupt, ExternalShutdownException):
         reason = "interrupted (Ctrl-C or SIGTERM)"
+        monitor.interrupted = False  # the landing and stopping below spin the monitor again
     except RuntimeError as e:
         reason = str(e)
         print(f"[seal_launch] {e}", file=sys.stderr)
@@ -573,7 +575,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         monitor.spin_for(0.2)
         monitor.close()
         rclpy.try_shutdown()
-        signal.signal(signal.SIGTERM, prev_sigterm)
+        for sig, h in prev_handlers.items():
+            signal.signal(sig, h)
         if own_cpus:
             os.sched_setaffinity(0, own_cpus)
         if log is not None:
