@@ -43,13 +43,17 @@ def percentile(values, q):
     return float(np.percentile(v, q)) if v else None
 
 
-def tracking_errors(odom, trajectories) -> np.ndarray:
-    """Per-odometry-sample distance to the reference in force; (K,) [m]."""
+def tracking_errors(odom, trajectories, window=None) -> np.ndarray:
+    """Per-odometry-sample distance to the reference in force; (K,) [m]. ``window = (t0, t1)`` [s]:
+    only samples stamped inside it (the flight: in bridge mode the landing after the run's end is not
+    tracking)."""
     if not odom or not trajectories:
         return np.zeros(0)
     errs = []
     starts = np.array([tr.t0 for tr in trajectories])
     for t, p in odom:
+        if window is not None and not (window[0] <= t <= window[1]):
+            continue
         idx = np.nonzero(starts <= t)[0]
         if idx.size == 0:
             continue

@@ -619,8 +619,8 @@ def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end
     import flight_report as fr
     import numpy as np
 
-    errs = fr.tracking_errors(monitor.odom, monitor.trajectories)
     window = (t_goal_sent, t_end) if t_goal_sent is not None else None
+    errs = fr.tracking_errors(monitor.odom, monitor.trajectories, window)
     lat = fr.odom_to_cmd_ms(monitor.odom_wall, monitor.cmd_wall, monitor.cmd_times, window)
     n_cmd = int(np.sum(fr.in_window(monitor.cmd_times, window)))
     loop = fr.loop_latency_ms(monitor.diagnostics, window)

@@ -136,12 +136,34 @@ def test_time_mapper_finds_the_least_delayed_offset_and_resets_on_reboot():
     rng = np.random.default_rng(3)
     tm = TimeMapper()
     offset = 1000.0
+    errs = []
     for k in range(300):
         t_px4 = 0.02 * k
         mapped = tm.map(t_px4, t_px4 + offset + 0.001 + rng.exponential(0.005))
-    assert mapped == pytest.approx(t_px4 + offset, abs=2e-3)
+        errs.append(mapped - (t_px4 + offset))
+    # within a few ms of the true offset (the leak allows up to 5 % skew: <= 1 ms rise per 20 ms sample)
+    assert np.median(np.abs(errs[100:])) < 5e-3 and max(np.abs(errs[100:])) < 12e-3
     m2 = tm.map(0.1, 5000.0)  # PX4 rebooted: its clock restarted
     assert tm.resets == 1 and m2 == pytest.approx(5000.0)
+
+
+@pytest.mark.parametrize("skew", [-0.03, 0.0, 0.02, 0.04])
+def test_time_mapper_follows_a_skewed_remote_clock(skew):
+    """PX4 SITL's clock ran 2 % slow against wall time: the mapped stamp must stay within a few ms of
+    the true instant (a windowed minimum lagged by skew x window, 40 ms), and never go backwards."""
+    rng = np.random.default_rng(7)
+    tm = TimeMapper()
+    errs, last = [], -np.inf
+    for k in range(2000):  # 100 Hz for 20 s
+        t_true = 0.01 * k  # local time of the measurement
+        t_px4 = t_true * (1.0 - skew)  # the remote clock runs at (1 - skew)
+        mapped = tm.map(t_px4, t_true + 0.001 + rng.exponential(0.004))
+        assert mapped >= last
+        last = mapped
+        if k > 200:
+            errs.append(mapped - t_true)
+    errs = np.abs(errs)
+    assert np.percentile(errs, 50) < 0.004 and errs.max() < 0.010
 
 
 def test_url_parsing_and_localhost_default():

@@ -58,7 +58,8 @@ class ControllerNode(Node):
         self.create_subscription(String, topics.VEHICLE_STATUS, self.on_vehicle_status, q(topics.RELIABLE))
         self.joiner = convert.DisturbanceJoiner()  # force + rate/bound pairs, either arrival order
         self.ticks = 0
-        self.last_tick = -1.0  # node-clock time of the last tick [s]
+        self.last_tick = -1.0  # node-clock time [s] at which the last tick ran (watchdog)
+        self.last_odom_tick = -1.0  # measurement time [s] of the last odometry-triggered tick
         self.period = 1.0 / self.cfg.rate_hz
         self.bad_input_logged: set[str] = set()
         self.timer = self.create_timer(1.0 / self.cfg.rate_hz, self.on_timer)
@@ -83,7 +84,10 @@ class ControllerNode(Node):
             self._bad("odometry", e)
             return
         t = self.sup.measurement_time(state.t, now)
-        if t - self.last_tick >= 0.5 * self.period:
+        # one tick per fresh odometry sample: compared in the odometry's own time base, never with the
+        # node-clock time of a watchdog tick (a stamp that lags the node clock would then suppress ticks)
+        if t - self.last_odom_tick >= 0.5 * self.period or t < self.last_odom_tick - 1.0:  # (or the clock went back)
+            self.last_odom_tick = t
             self.tick(t)
 
     def on_traj(self, msg: MultiDOFJointTrajectory):
@@ -122,8 +126,8 @@ class ControllerNode(Node):
             self.tick()  # odometry is late: the watchdog keeps the command stream going
 
     def tick(self, now: float | None = None):
-        now = self.now() if now is None else now
-        self.last_tick = now
+        self.last_tick = self.now()
+        now = self.last_tick if now is None else now
         res = self.sup.tick(now)
         for w in res.warnings:
             self.get_logger().warning(w)

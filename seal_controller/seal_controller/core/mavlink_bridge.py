@@ -55,7 +55,7 @@ Telemetry
     ODOMETRY (preferred; velocity read in its ``child_frame_id``: BODY_FRD or LOCAL_NED) or
     LOCAL_POSITION_NED + the latest ATTITUDE_QUATERNION, converted with ``seal_msgs_py.frames``
     (NED->ENU, FRD->FLU). PX4 times (``time_usec``/``time_boot_ms``) are mapped to the caller's
-    clock by :class:`TimeMapper` (offset = least-delayed recent sample).
+    clock by :class:`TimeMapper` (offset = leaky minimum of the samples' offsets: follows clock skew).
 
 Link supervision
     no PX4 heartbeat for ``link_timeout`` -> "link_lost": pending mode/arm commands are dropped and
@@ -283,26 +283,44 @@ def load_bridge_config(path=None, overrides: dict | None = None) -> BridgeConfig
 
 
 class TimeMapper:
-    """Maps a remote clock (PX4 boot time, s) to the local clock (s).
+    """Maps a remote clock (PX4 boot time, s) to the local clock (s), following clock skew.
 
-    offset = min over the last ``window`` samples of (local receive time - remote time): the
-    least-delayed sample bounds the transport latency best and follows slow drift. A remote clock
-    that jumps back by more than ``reset_jump`` (reboot) restarts the estimate.
+    The offset (local receive time - remote time) of a sample is the true clock offset plus its
+    transport delay, so the least-delayed samples bound the offset best. The estimate is a *leaky
+    minimum*: each sample pulls it down to its own offset, and between samples it rises at
+    ``max_skew`` seconds per second. A remote clock that runs slow (PX4 SITL under load ran 2 %
+    slow: +20 ms of offset per second) is followed within about ``max_skew`` x sample period of
+    the lower envelope; a plain minimum over a window of samples lagged it by skew x window
+    (40 ms at 2 % over 2 s), which made every odometry stamp 40 ms too old. A remote clock that
+    jumps back by more than ``reset_jump`` (reboot) restarts the estimate. Mapped times never go
+    backwards (a late sample gets the last mapped time).
     """
 
-    def __init__(self, window: int = 200, reset_jump: float = 0.5):
-        self._off: deque = deque(maxlen=window)
-        self._last_remote: float | None = None
+    def __init__(self, max_skew: float = 0.05, reset_jump: float = 0.5):
+        if not (0.0 < max_skew < 1.0):
+            raise ValueError(f"max_skew must be in (0, 1), got {max_skew}")
+        self.max_skew = float(max_skew)
         self.reset_jump = reset_jump
+        self._offset: float | None = None
+        self._last_local: float | None = None
+        self._last_remote: float | None = None
+        self._last_mapped = -math.inf
         self.resets = 0
 
     def map(self, t_remote: float, t_local_rx: float) -> float:
         if self._last_remote is not None and t_remote < self._last_remote - self.reset_jump:
-            self._off.clear()
+            self._offset = None
+            self._last_mapped = -math.inf
             self.resets += 1
-        self._last_remote = t_remote
-        self._off.append(t_local_rx - t_remote)
-        return t_remote + min(self._off)
+        sample = t_local_rx - t_remote
+        if self._offset is None:
+            self._offset = sample
+        else:
+            leak = self.max_skew * max(0.0, t_local_rx - self._last_local)
+            self._offset = min(self._offset + leak, sample)
+        self._last_remote, self._last_local = t_remote, t_local_rx
+        self._last_mapped = max(self._last_mapped, t_remote + self._offset)
+        return self._last_mapped
 
 
 @dataclass
