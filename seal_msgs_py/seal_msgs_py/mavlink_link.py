@@ -11,7 +11,10 @@ URLs
   (``peer_changes``; a restarted vehicle comes back from a new port). One address is kept, never a
   table: pymavlink's UDP server keeps every source address forever and sends each frame to all of
   them, so 1-byte datagrams from thousands of ports multiplied the bridge's sends and starved the
-  setpoint stream.
+  setpoint stream. The port is the link's alone: a port another socket holds (a second bridge, a
+  ground station) makes :meth:`MavlinkLink.open` raise :class:`PortInUseError` with a one-line reason,
+  and once open no later socket can share it (pymavlink binds with ``SO_REUSEADDR``, with which Linux
+  lets two UDP sockets bind one port and hands the vehicle's datagrams to the newer one).
 * ``udpout:HOST:PORT``  send to HOST:PORT from an ephemeral local port.
 * ``tcp:HOST:PORT``     TCP client (e.g. PX4 SITL's TCP port, a telemetry radio bridge).
 * ``serial:/dev/ttyACM0:921600`` or ``/dev/ttyACM0:921600``  serial port at a baud rate (hardware;
@@ -66,7 +69,8 @@ from pathlib import Path
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
-__all__ = ["LinkUrl", "parse_url", "load_signing_key", "MavlinkLink", "mavlink2", "TCP_CONNECT_TIMEOUT_S"]
+__all__ = ["LinkUrl", "parse_url", "load_signing_key", "MavlinkLink", "PortInUseError", "mavlink2",
+           "TCP_CONNECT_TIMEOUT_S"]
 
 
 @dataclass(frozen=True)
@@ -233,6 +237,27 @@ class _TcpClient(_StreamWrite, mavutil.mavtcp):
         return self.port.send(data, getattr(socket, "MSG_NOSIGNAL", 0))
 
 
+class PortInUseError(OSError):
+    """``udpin``: the UDP port is already bound by another socket (errno ``EADDRINUSE``)."""
+
+
+def _check_udp_port_free(host: str, port: int) -> None:
+    """Raise :class:`PortInUseError` if ``host:port`` is bound by any other UDP socket.
+
+    The probe binds without ``SO_REUSEADDR``, so Linux refuses it whether the holder set that option
+    or not; it is closed again at once (the link then binds and clears the option, see ``open``)."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.bind((host, int(port)))
+    except OSError as e:
+        if e.errno == errno.EADDRINUSE:
+            raise PortInUseError(errno.EADDRINUSE, f"UDP port {host}:{port} is already in use by another process "
+                                 "(a second bridge or a ground station on the vehicle's port)") from None
+        raise
+    finally:
+        probe.close()
+
+
 class _UdpServer(mavutil.mavudp):
     """pymavlink's UDP server socket with one peer instead of an address table (module doc, ``udpin``).
 
@@ -313,8 +338,10 @@ class MavlinkLink:
             conn = _TcpClient(f"{u.host}:{u.port}", source_system=self.source_system,
                               source_component=self.source_component, retries=0)
         elif u.kind == "udpin":
+            _check_udp_port_free(u.host, u.port)
             conn = _UdpServer(f"{u.host}:{u.port}", input=True, source_system=self.source_system,
                               source_component=self.source_component)
+            conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 0)  # bound: no later socket may share the port
             self.peer = None
         else:
             conn = mavutil.mavudp(f"{u.host}:{u.port}", input=False,
