@@ -41,6 +41,47 @@ _LEVEL = {"track": DiagnosticStatus.OK, "hold": DiagnosticStatus.OK, "no_odometr
           "takeoff": DiagnosticStatus.OK}
 
 
+class RejectLog:
+    """Rate-limited log of rejected input (a stream of bad odometry must not flood the log at 100 Hz).
+
+    The first rejection of a kind is logged at once; later ones of that kind at most once per
+    ``period_s`` [s, monotonic wall clock], as one line that counts the rejections since the last line
+    and gives the latest reason. :meth:`flush` writes the pending counts whose period has passed (the
+    node calls it from its timer), so no rejection goes unreported."""
+
+    def __init__(self, log, period_s: float = 1.0, clock=time.monotonic):
+        self._log, self.period_s, self._clock = log, float(period_s), clock
+        self._last: dict[str, float] = {}  # kind -> time of its last line
+        self._pending: dict[str, tuple[int, str]] = {}  # kind -> (rejections not yet logged, latest reason)
+
+    @property
+    def pending(self) -> bool:
+        return bool(self._pending)
+
+    def reject(self, kind: str, err) -> None:
+        now = self._clock()
+        n = self._pending.get(kind, (0, ""))[0] + 1
+        last = self._last.get(kind)
+        if last is None or (n == 1 and now - last >= self.period_s):  # the first after a quiet period: as it is
+            self._log(f"rejected {kind}: {err}")
+            self._last[kind] = now
+        elif now - last >= self.period_s:
+            self._write(kind, n, str(err), now)
+        else:
+            self._pending[kind] = (n, str(err))
+
+    def flush(self) -> None:
+        now = self._clock()
+        for kind, (n, err) in list(self._pending.items()):
+            if now - self._last[kind] >= self.period_s:
+                self._write(kind, n, err, now)
+
+    def _write(self, kind: str, n: int, err: str, now: float) -> None:
+        self._log(f"rejected {n} {kind} message(s) in the last {now - self._last[kind]:.1f} s; latest: {err}")
+        self._last[kind] = now
+        self._pending.pop(kind, None)
+
+
 class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
@@ -61,7 +102,7 @@ class ControllerNode(Node):
         self.last_tick = -1.0  # node-clock time [s] at which the last tick ran (watchdog)
         self.last_odom_tick = -1.0  # measurement time [s] of the last odometry-triggered tick
         self.period = 1.0 / self.cfg.rate_hz
-        self.bad_input_logged: set[str] = set()
+        self.rejects = RejectLog(self.get_logger().warning)  # rejected input: at most one line per kind per second
         self.timer = self.create_timer(1.0 / self.cfg.rate_hz, self.on_timer)
         self.get_logger().info(f"NMPC ready: N={self.cfg.nmpc.horizon_steps}, dt={self.cfg.nmpc.dt} s, "
                                f"solver={self.cfg.nmpc.solver}, {self.cfg.rate_hz:.0f} Hz")
@@ -70,16 +111,13 @@ class ControllerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _bad(self, what: str, err: Exception):
-        if what not in self.bad_input_logged:  # log once per kind until a good one arrives
-            self.bad_input_logged.add(what)
-            self.get_logger().warning(f"rejected {what}: {err}")
+        self.rejects.reject(what, err)
 
     def on_odom(self, msg: Odometry):
         now = self.now()
         try:
             state = convert.odometry_to_state(msg)
             self.sup.on_odometry(state, now)
-            self.bad_input_logged.discard("odometry")
         except ValueError as e:
             self._bad("odometry", e)
             return
@@ -94,15 +132,13 @@ class ControllerNode(Node):
         tic = time.perf_counter()
         try:
             self.sup.on_trajectory(convert.msg_to_trajectory(msg), msg.header.frame_id)
-            self.bad_input_logged.discard("trajectory")
             self.get_logger().info(f"trajectory accepted: {len(msg.points)} points ({(time.perf_counter() - tic) * 1e3:.1f} ms)")
         except ValueError as e:
-            self.get_logger().warning(f"rejected trajectory: {e}")
+            self._bad("trajectory", e)
 
     def on_vehicle_status(self, msg: String):
         try:
             self.sup.on_vehicle_status(VehicleStatus.from_json(msg.data), self.now())
-            self.bad_input_logged.discard("vehicle status")
         except ValueError as e:
             self._bad("vehicle status", e)
 
@@ -117,11 +153,12 @@ class ControllerNode(Node):
             d = join(msg)
             if d is not None:
                 self.sup.on_disturbance(d, self.now())
-            self.bad_input_logged.discard("disturbance")
         except ValueError as e:
             self._bad("disturbance", e)
 
     def on_timer(self):
+        if self.rejects.pending:
+            self.rejects.flush()
         if self.now() - self.last_tick >= 1.5 * self.period:
             self.tick()  # odometry is late: the watchdog keeps the command stream going
 
