@@ -1,27 +1,56 @@
-"""Headless closed loop: the same cores as the node graph, in one process, in lockstep.
+"""Headless closed loop: the nodes' loop classes, in one process, in lockstep.
+
+Every flight-stack core is driven through the class its node drives, with what the node would
+receive (each value through its message converter in ``seal_msgs_py.convert``):
 
 * plant + wind + obstacle events: ``seal_sim`` ``Simulator`` (RK4 at the plant rate >= 500 Hz,
-  stepped in 10 ms control ticks);
-* observer and NMPC: every 10 ms tick, on the *measured* odometry (noise/latency of the
-  scenario), the observer seeing the previously applied thrust;
-* planner: the ``Replanner`` state machine every ``planner_period`` (default 0.1 s) of
-  simulated time; it replans on its own period, on short remaining trajectories and when
-  its collision check fails.
+  stepped in 10 ms control ticks; ``sim_node`` steps the same simulator);
+* observer: ``Gpio`` as ``observer_node`` drives it: each odometry updates it with the last
+  command received (none before the first command: no update), and each update gives the two
+  disturbance messages, joined by a ``DisturbanceJoiner`` into complete estimates;
+* controller: ``seal_controller.core.supervisor.Supervisor`` (what ``controller_node`` does each tick:
+  odometry and disturbance staleness, hold, hover fallback, the NMPC or SE3 tracker), ticked at the
+  odometry's stamp (``Supervisor.measurement_time``); commands go to the plant through
+  ``command_to_msg`` / ``msg_to_command``;
+* planner: ``seal_planner.core.planner_loop.PlannerLoop`` (what ``planner_node`` does: odometry,
+  obstacle and disturbance staleness, the goal inbox and rate limit, goal validation, the
+  ``Replanner`` state machine), ticked every ``planner_period`` (default ``1 / update_rate`` of the
+  planner config, the node's timer); the map and the moving obstacles go through their point clouds
+  (float32, as ``sim_node`` publishes them), obstacles once per planner tick; trajectories through
+  ``trajectory_to_msg`` / ``msg_to_trajectory`` (the controller tracks what ``controller_node``
+  would receive).
+
+Order within a tick (the graph has no fixed order; this one is documented and fixed): odometry ->
+observer -> disturbance to controller and planner -> goal (see below) -> planner tick -> trajectory
+delivery -> controller tick -> plant step.
+
+Start (as ``seal_launch.py``): the vehicle holds its start position (controller ``hold``) until the
+observer reports its estimate settled (``Gpio.settled``; the launcher waits for the observer's
+"settled" diagnostic, at most 10 s), then the first goal is sent; without the observer it is
+sent at t = 0; if the observer has not settled after ``settle_timeout`` s of simulated time it
+is sent anyway. Later goals are sent when the planner reports the previous one reached.
 
 Planner latency: simulated time is frozen while the planner computes; a new trajectory
-starts ``latency`` seconds (``replan.latency``, default 0.05 s) after the request, from the
-reference state at that time, and the controller keeps tracking the previous trajectory
-until then. So a plan's effect is delayed by a fixed, documented latency rather than by this
-machine's compute time (which would make results depend on the machine); the measured plan
-times are reported (``plan_ms_p50``/``plan_ms_p99``) so the assumption can be checked.
+is delivered to the controller at its start ``t0 = t + latency`` (``replan.latency``, default
+0.05 s, after the request), starting from the reference state at that time, and the controller
+keeps tracking the previous trajectory until then. So a plan's effect is delayed by a fixed,
+documented latency rather than by this machine's compute time (which would make results depend
+on the machine); the measured plan times are reported (``plan_ms_p50``/``plan_ms_p99``) so the
+assumption can be checked.
 
 Without the observer (``use_observer=False``) neither the controller nor the planner gets a
 disturbance estimate (the planner's FRS then only has its epsilon/initial-set terms).
 
-Metrics (returned dict): ``success`` (last goal reached, no collision), ``collision``,
-``reached_goal``, ``time_s`` (simulated), ``min_clearance_m`` (exact, from the simulator),
-``tracking_err_avg_m``/``max`` (true position vs the reference in force, per control tick),
-``frs_coverage`` (fraction of ticks with an FRS radius at which the true tracking error is
+Vehicle: the flight stack's nominal parameters come from the scenario's vehicle file
+(``seal_sim.core.scenario.vehicle_file``, what the nodes take as ``vehicle_config``); the plant
+is the scenario's (its ``plant_overrides`` and per-seed variations are the plant's alone).
+
+Metrics (returned dict), counted from the first goal on (the hover before it is not the flight):
+``success`` (last goal reached, no collision), ``collision``, ``reached_goal``, ``time_s`` (simulated
+time from the first goal to the end, as the launcher's summary), ``t_goal_s`` (when the first goal
+was sent, scenario time), ``min_clearance_m`` (exact, from the simulator, whole episode),
+``tracking_err_avg_m``/``max`` (true position vs the controller's reference in force, per control
+tick), ``frs_coverage`` (fraction of ticks with an FRS radius at which the true tracking error is
 within ``d_q - r_ego``, the error part of the radius the planner used), ``replans``,
 ``reason`` (why the episode ended: ``goal_reached``, ``collision``, ``no_path``, ``time_limit``, ...),
 ``path_length_m`` (true flown path), ``plans_after_settled`` / ``zero_bound_plans`` (planner runs
@@ -40,10 +69,13 @@ import time
 import numpy as np
 
 CONTROL_DT = 0.01
+#: simulated seconds the start waits at most for the observer's "settled" (the launcher waits 10 s)
+SETTLE_TIMEOUT = 10.0
 #: per-tick series of ``keep_trace``: t [s]; p, p_ref [m] (true / reference position); radius [m] (FRS d_q in force,
 #: NaN without); v [m/s] true velocity (world); thrust [N], rates [rad/s, FLU] the command; F_hat, bound [N] the
-#: observer's estimate and b_bar (NaN before it is initialised); F_true [N] the simulator's disturbance force.
-TRACE_KEYS = ("t", "p", "p_ref", "radius", "v", "thrust", "rates", "F_hat", "bound", "F_true")
+#: observer's estimate and b_bar (NaN before it is initialised); F_true [N] the simulator's disturbance force;
+#: mode: the controller's mode (``Supervisor``: hold, track, ...).
+TRACE_KEYS = ("t", "p", "p_ref", "radius", "v", "thrust", "rates", "F_hat", "bound", "F_true", "mode")
 
 
 def _end_reason(events, rp, reached: bool) -> str:
@@ -60,106 +92,152 @@ def _end_reason(events, rp, reached: bool) -> str:
     return f"{end} ({rp.stop_reason})" if rp.stop_reason else end
 
 
+def flight_stack(sc, planner: str = "seal", tracker: str = "nmpc"):
+    """The loop classes the nodes build for scenario ``sc`` (a loaded ``Scenario``), configured as the
+    launcher configures the nodes: ``(vehicle, planner config, PlannerLoop, Gpio, Supervisor)``.
+
+    planner: ``seal`` (FRS clearance) or ``baseline`` (``frs: false``); the planner's map box is the
+    scenario's bounds and its budgets are deterministic (lockstep); tracker: ``nmpc`` | ``se3``."""
+    from seal_controller.core.config import load_controller_config
+    from seal_controller.core.se3 import make_tracker
+    from seal_controller.core.supervisor import Supervisor
+    from seal_msgs_py.params import config_from_dict, to_dict
+    from seal_msgs_py.vehicle import load_vehicle
+    from seal_observer.core.config import load_observer_config
+    from seal_observer.core.gpio import Gpio
+    from seal_planner.core.config import load_planner_config
+    from seal_planner.core.planner_loop import PlannerLoop
+    from seal_sim.core.scenario import vehicle_file
+
+    if planner not in ("seal", "baseline"):
+        raise ValueError(f"planner must be 'seal' or 'baseline', got {planner!r}")
+    vfile = vehicle_file(sc)
+    vehicle = load_vehicle(vfile or None)
+    lo, hi = sc.bounds
+    pcfg = load_planner_config()
+    # lockstep: budgets count A* expansions and L-BFGS iterations, never wall time (same result on any machine)
+    pcfg = config_from_dict(type(pcfg), {**to_dict(pcfg), "deterministic": True, "vehicle_config": vfile,
+                                         "map_min": [float(x) for x in lo], "map_max": [float(x) for x in hi],
+                                         **({"frs": False} if planner == "baseline" else {})})
+    ccfg = load_controller_config(overrides={"tracker": tracker})
+    return (vehicle, pcfg, PlannerLoop(pcfg, vehicle), Gpio(load_observer_config(), vehicle),
+            Supervisor(ccfg, vehicle, nmpc=make_tracker(ccfg, vehicle)))
+
+
 def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | None = None, overrides: dict | None = None,
-        planner_period: float = 0.1, keep_trace: bool = False, progress=None, tracker: str = "nmpc") -> dict:
+        planner_period: float | None = None, keep_trace: bool = False, progress=None, tracker: str = "nmpc",
+        settle_timeout: float = SETTLE_TIMEOUT, max_ticks: int | None = None) -> dict:
     """Fly one scenario (path or shipped name) headless; see the module docstring.
 
     tracker: ``nmpc`` (the disturbance-aware NMPC) or ``se3`` (the geometric SE(3) peer, which
     ignores the estimate); the plant is the scenario's (``plant_overrides``, e.g.
-    ``{"plant_overrides": {"rate_loop": "px4_pid"}}``)."""
-    from seal_controller.core.config import load_controller_config
-    from seal_controller.core.se3 import make_tracker
-    from seal_msgs_py.params import config_from_dict, to_dict
-    from seal_msgs_py.types import Trajectory
-    from seal_observer.core.config import load_observer_config
-    from seal_observer.core.gpio import Gpio
-    from seal_planner.core.config import load_planner_config
-    from seal_planner.core.esdf import Esdf
-    from seal_planner.core.optimizer import Planner
-    from seal_planner.core.replan import Mode, Replanner
+    ``{"plant_overrides": {"rate_loop": "px4_pid"}}``). planner_period [s]: the planner's timer
+    (None: ``1 / update_rate`` of the planner config, as ``planner_node``). max_ticks: stop after
+    this many control ticks (None: when the episode ends). ``keep_trace`` also returns ``commands``:
+    per tick ``(t, thrust, rates)`` exactly as sent to the plant."""
+    from seal_msgs_py.types import Command
+    from seal_planner.core.replan import Mode
     from seal_sim.core.scenario import load_scenario
     from seal_sim.core.simulator import Simulator
 
-    if planner not in ("seal", "baseline"):
-        raise ValueError(f"planner must be 'seal' or 'baseline', got {planner!r}")
-    sc = load_scenario(scenario, overrides=overrides)
-    sim = Simulator(sc, seed=seed)
-    vehicle = sc.plant_params.vehicle  # the scenario's vehicle file (nominal parameters of the flight stack)
-    pcfg = load_planner_config()
-    # lockstep: budgets count A* expansions and L-BFGS iterations, never wall time (same result on any machine)
-    pcfg = config_from_dict(type(pcfg), {**to_dict(pcfg), "deterministic": True, **({"frs": False} if planner == "baseline" else {})})
-    plan = Planner(pcfg, vehicle)
-    lo, hi = sc.bounds
-    res = pcfg.map_resolution
-    esdf = Esdf.from_points(sim.occupied_points(res), lo, hi, res)
-    rp = Replanner(pcfg.replan, plan, r_ego=vehicle.radius, d_s=pcfg.d_s)
-    obs = Gpio(load_observer_config(), vehicle)
-    nmpc = make_tracker(load_controller_config(overrides={"tracker": tracker}), vehicle)
+    from seal_msgs_py import convert
 
-    s = sim.reset()
-    active = Trajectory.hold(s.p, 0.0, yaw=float(s.euler[2]))
-    pending = None
+    sc = load_scenario(scenario, overrides=overrides)
     goals = [np.asarray(g, float) for g in sc.goals]
     if not goals:
         raise ValueError(f"{sc.source}: field 'goals': a closed-loop flight needs at least one goal")
-    goal_i = 0
-    ok, why = rp.set_goal(goals[0], esdf)
-    if not ok:
-        raise ValueError(f"{sc.source}: goal rejected: {why}")
-    thrust = vehicle.hover_thrust
+    vehicle, pcfg, loop, obs, sup = flight_stack(sc, planner, tracker)
+    rp = loop.rp
+    period = 1.0 / pcfg.update_rate if planner_period is None else float(planner_period)
+    sim = Simulator(sc, seed=seed)
+    s = sim.reset()
+    loop.on_map(convert.cloud_to_points(convert.points_to_cloud(sim.occupied_points(pcfg.map_resolution), 0.0)))
+    joiner = convert.DisturbanceJoiner()
+    cmd_rx: Command | None = None  # the last command the observer received
+    cmd = Command(thrust=vehicle.hover_thrust, t=0.0)
+    pending: list = []  # (t0, message, planner trajectory) published, not yet delivered
+    delivered = None  # the planner trajectory whose message the controller tracks
+    goal_i, t_goal = -1, None
     next_plan = 0.0
     errs, covered, with_radius, plan_ms = [], 0, 0, []
     settled_plans, zero_bound_plans, path_len, p_prev = 0, 0, 0.0, None
     trace = {k: [] for k in TRACE_KEYS} if keep_trace else None
+    commands = []
     trajectories, plans = [], []  # plans: per new trajectory, when and why it was planned and its FRS radii
+    ticks = 0
     wall0 = time.time()
-    while not sim.done:
+    while not sim.done and (max_ticks is None or ticks < max_ticks):
         t = sim.t
-        dist = None
-        if use_observer:
-            obs.update_state(s, thrust)
-            dist = obs.disturbance() if obs.initialised else None
+        state = convert.odometry_to_state(convert.state_to_odometry(s))  # what every node receives
+        # ---- observer_node
+        if use_observer and cmd_rx is not None and obs.update_state(state, cmd_rx.thrust) >= 0:
+            for m, half in zip(convert.disturbance_to_msgs(obs.disturbance()), (joiner.force, joiner.rate_bound)):
+                half(m)
+        dist = joiner.latest()
+        # ---- controller_node and planner_node inputs
+        sup.on_odometry(state, t)
+        loop.on_odometry(state)
+        if dist is not None:
+            sup.on_disturbance(dist, t)
+            loop.on_disturbance(dist)
+        # ---- goals (the launcher): the first once the observer settled, the next when the planner reached one
+        if goal_i < 0 and (not use_observer or obs.settled or t >= settle_timeout - 1e-9):
+            goal_i, t_goal = 0, t
+            loop.on_goal(convert.pose_stamped_to_goal(convert.pose_stamped(goals[0], t))[0])
+        elif 0 <= goal_i < len(goals) - 1 and rp.mode == Mode.GOAL_REACHED and sim.goal_index > goal_i:
+            goal_i += 1
+            loop.on_goal(convert.pose_stamped_to_goal(convert.pose_stamped(goals[goal_i], t))[0])
+        # ---- planner_node timer
         if t >= next_plan - 1e-9:
-            next_plan = t + planner_period
+            next_plan = t + period
+            loop.on_obstacles(convert.cloud_to_obstacles(convert.obstacles_to_cloud(sim.moving_obstacles(t), t)))
             t_p = time.perf_counter()
-            last = rp.last_result
-            new = rp.update(t, s, esdf, sim.moving_obstacles(t), dist)
-            plan_ms.append((time.perf_counter() - t_p) * 1e3)
-            if use_observer and rp.last_result is not last and obs.settled:  # the planner ran on this estimate
+            res = loop.tick(t)
+            if res.ran:
+                plan_ms.append((time.perf_counter() - t_p) * 1e3)
+            rejected = [text for level, text in res.logs if level == "error" and "rejected" in text]
+            if rejected:
+                raise ValueError(f"{sc.source}: {rejected[0]}")
+            if use_observer and res.planned and obs.settled:  # the planner ran on this estimate
                 settled_plans += 1
-                zero_bound_plans += dist is None or not np.any(np.asarray(dist.bound) > 0)
+                zero_bound_plans += res.disturbance is None or not np.any(np.asarray(res.disturbance.bound) > 0)
             if rp.mode == Mode.EMERGENCY_STOP and rp.stop_code == "no_path":
                 break  # the goal is proven unreachable: the episode ends (reason "no_path")
+            new = res.trajectory
             if new is not None:
-                pending = new
+                pending.append((new.t0, convert.trajectory_to_msg(new), new))
                 trajectories.append(new)
                 if keep_trace:
                     plans.append({"t": t, "t0": new.t0, "message": rp.message,
                                   "frs_radii": None if rp.radii is None else np.array(rp.radii)})
-        if pending is not None and t >= pending.t0 - 1e-9:
-            active, pending = pending, None
-        if rp.mode == Mode.GOAL_REACHED and goal_i + 1 < len(goals) and sim.goal_index > goal_i:
-            goal_i += 1
-            rp.set_goal(goals[goal_i], esdf)
-        cmd = nmpc.solve(s, active, t, dist)
-        thrust = cmd.thrust
+        # ---- trajectory delivery (latency model), controller_node tick
+        while pending and t >= pending[0][0] - 1e-9:
+            _, msg, delivered = pending.pop(0)
+            sup.on_trajectory(convert.msg_to_trajectory(msg), msg.header.frame_id)
+        out = sup.tick(sup.measurement_time(state.t, t))
+        if out.command is not None and out.command.is_finite():  # the node publishes nothing else
+            cmd = convert.msg_to_command(convert.command_to_msg(out.command))
+            cmd_rx = cmd
+        ref = sup.trajectory if sup.trajectory is not None else sup.hold
         ts = sim.true_state
-        e = float(np.linalg.norm(ts.p - active.position(t)))
-        errs.append(e)
-        if p_prev is not None:
-            path_len += float(np.linalg.norm(ts.p - p_prev))
-        p_prev = ts.p.copy()
         radius = None
-        if rp.radii is not None and active is rp.trajectory:
-            k = int(round((t - active.t0) / pcfg.delta))
-            if 0 <= k < len(rp.radii):
-                radius = float(rp.radii[k])
-                with_radius += 1
-                covered += e <= radius - vehicle.radius + 1e-9
+        if t_goal is not None:
+            e = float(np.linalg.norm(ts.p - ref.position(t))) if ref is not None else 0.0
+            errs.append(e)
+            if p_prev is not None:
+                path_len += float(np.linalg.norm(ts.p - p_prev))
+            p_prev = ts.p.copy()
+            if rp.radii is not None and delivered is not None and delivered is rp.trajectory:
+                k = int(round((t - delivered.t0) / pcfg.delta))
+                if 0 <= k < len(rp.radii):
+                    radius = float(rp.radii[k])
+                    with_radius += 1
+                    covered += e <= radius - vehicle.radius + 1e-9
         if keep_trace:
+            commands.append((t, cmd.thrust, np.array(cmd.rates)))
             trace["t"].append(t)
             trace["p"].append(ts.p.copy())
-            trace["p_ref"].append(active.position(t))
+            trace["p_ref"].append(ref.position(t) if ref is not None else ts.p.copy())
             trace["radius"].append(np.nan if radius is None else radius)
             trace["v"].append(ts.v.copy())
             trace["thrust"].append(cmd.thrust)
@@ -167,8 +245,10 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
             trace["F_hat"].append(dist.force.copy() if dist is not None else np.full(3, np.nan))
             trace["bound"].append(dist.bound.copy() if dist is not None else np.full(3, np.nan))
             trace["F_true"].append(sim.disturbance_force)
+            trace["mode"].append(out.mode)
         s = sim.step(cmd, CONTROL_DT)
-        if progress is not None and len(errs) % 500 == 0:
+        ticks += 1
+        if progress is not None and ticks % 500 == 0:
             progress(sim.t, sc.time_limit)
     summary = sim.summary()
     ev = summary["events"]
@@ -176,7 +256,8 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
         "success": bool(summary["success"]),
         "collision": any(e["type"] == "collision" for e in ev),
         "reached_goal": summary["goals_reached"] >= len(goals),
-        "time_s": float(sim.t),
+        "time_s": float(sim.t - (t_goal if t_goal is not None else sim.t)),
+        "t_goal_s": t_goal,
         "min_clearance_m": float(summary["min_clearance"]),
         "tracking_err_avg_m": float(np.mean(errs)) if errs else None,
         "tracking_err_max_m": float(np.max(errs)) if errs else None,
@@ -195,9 +276,10 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
         "events": ev,
         "wall_s": time.time() - wall0,
     }
-    out["real_time_factor"] = out["time_s"] / max(out["wall_s"], 1e-9)
+    out["real_time_factor"] = float(sim.t) / max(out["wall_s"], 1e-9)
     if keep_trace:
         out["trace"] = {k: np.asarray(v) for k, v in trace.items()}
+        out["commands"] = commands
         out["trajectories"] = trajectories
         out["plans"] = plans
         out["scenario"] = sc

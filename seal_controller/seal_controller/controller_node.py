@@ -14,7 +14,8 @@ up to one timer period) and command stamps follow the odometry's 10 ms grid. The
 is the watchdog: when odometry is late by more than half a period it ticks on its own, so
 commands keep flowing (hover on stale odometry) whatever the odometry does.
 Modes and staleness rules: :mod:`seal_controller.core.supervisor`. Parameters:
-``config/controller.yaml`` (every key is a ROS parameter, e.g. ``-p nmpc.dt:=0.04``).
+``config/controller.yaml`` (every key is a ROS parameter, e.g. ``-p nmpc.dt:=0.04``), and
+``vehicle_config``: the vehicle YAML (empty: ``seal_msgs_py/config/vehicle.yaml``).
 """
 from __future__ import annotations
 
@@ -85,8 +86,9 @@ class RejectLog:
 class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        self.declare_parameter("vehicle_config", "")  # vehicle YAML ("" = seal_msgs_py/config/vehicle.yaml)
         self.cfg = params.declare_node_config(self, ControllerConfig, default_config_path())
-        vp = vehicle.load_vehicle()
+        vp = vehicle.load_vehicle(self.get_parameter("vehicle_config").value or None)
         self.sup = Supervisor(self.cfg, vp, nmpc=make_tracker(self.cfg, vp))  # tracker: nmpc | se3
         q = convert.qos_profile
         self.pub_cmd = self.create_publisher(TwistStamped, topics.CMD, q(topics.COMMAND))

@@ -57,4 +57,6 @@
     odom_timeout: 0.5           # [s]
     obstacle_timeout: 1.0       # [s]
     disturbance_timeout: 1.0    # [s]
+    goal_min_interval: 0.2      # [s] goal-rate limit: one new goal per 0.2 s at most, the newest waiting one wins
+    vehicle_config: ""          # vehicle YAML ("" = seal_msgs_py/config/vehicle.yaml)
     publish_viz: true

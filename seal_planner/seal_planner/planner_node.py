@@ -7,12 +7,14 @@ new map arrives), ``/seal/obstacles``, ``/seal/disturbance`` (+ ``/rate_bound``)
 (MarkerArray: FRS spheres, front-end path, predicted obstacles). The state machine runs on
 a timer of ``update_rate`` on the node clock (simulated time works).
 
-Stale inputs (documented decisions): no map -> goals are held until one arrives; odometry
-older than ``odom_timeout`` -> no planning (the controller holds); obstacles are
-extrapolated with constant velocity for at most ``obstacle_timeout`` after their stamp,
-after that they are kept where last predicted with their radius grown by ``speed * age``
-(conservative); a disturbance estimate older than ``disturbance_timeout`` is dropped (the
-planner then uses no estimate, as without the observer).
+Everything between a message and the state machine (odometry, obstacle and disturbance
+staleness, the goal inbox and its rate limit, goal validation) is
+:class:`seal_planner.core.planner_loop.PlannerLoop`, which the headless runner
+(``scripts/closed_loop.py``) uses too; this node converts messages (``seal_msgs_py.convert``; the
+two disturbance halves through ``DisturbanceJoiner``, which hands out only complete estimates),
+feeds the loop, calls its ``tick`` on the timer and publishes what it returns. Parameters:
+``config/planner.yaml`` (every key is a ROS parameter; ``vehicle_config`` names the vehicle YAML,
+``goal_min_interval`` the goal-rate limit).
 """
 from __future__ import annotations
 
@@ -23,7 +25,6 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from seal_msgs_py.node_runner import run_node
 from seal_msgs_py.params import declare_node_config, package_config
-from seal_msgs_py.types import Obstacle
 from seal_msgs_py.vehicle import load_vehicle
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
@@ -32,28 +33,22 @@ from visualization_msgs.msg import MarkerArray
 
 from seal_msgs_py import convert, topics
 from seal_planner.core.config import PlannerConfig
-from seal_planner.core.esdf import Esdf
-from seal_planner.core.optimizer import Planner
-from seal_planner.core.replan import Replanner, conservative_obstacles
+from seal_planner.core.planner_loop import PlannerLoop
 from seal_planner.markers import planner_markers
 
 
 class PlannerNode(Node):
-    def __init__(self):
-        super().__init__("planner_node")
+    def __init__(self, **kwargs):
+        super().__init__("planner_node", **kwargs)
         self.declare_parameter("config", "")
         path = self.get_parameter("config").value or str(package_config("seal_planner", "planner.yaml"))
         self.cfg: PlannerConfig = declare_node_config(self, PlannerConfig, path)
-        self.vehicle = load_vehicle()
-        self.planner = Planner(self.cfg, self.vehicle)
-        self.rp = Replanner(self.cfg.replan, self.planner, r_ego=self.vehicle.radius, d_s=self.cfg.d_s)
+        self.vehicle = load_vehicle(self.cfg.vehicle_config or None)
+        self.loop = PlannerLoop(self.cfg, self.vehicle)
+        self.rp = self.loop.rp
         self.warm_up()
-        self.esdf = None
-        self.state = None
         self.odom_msg = None
-        self.obstacles: list[Obstacle] = []
-        self.joiner = convert.DisturbanceJoiner()  # force + rate/bound pairs, either arrival order
-        self.pending_goal = None
+        self.joiner = convert.DisturbanceJoiner()  # force + rate/bound of one stamp, either arrival order
         self.warned = set()
         q = convert.qos_profile
         self.create_subscription(Odometry, topics.ODOM, self.on_odom, q(topics.SENSOR))
@@ -95,96 +90,67 @@ class PlannerNode(Node):
         self.odom_msg = msg  # converted when a tick needs it (100 Hz in, update_rate used)
 
     def latest_state(self):
-        """The newest odometry as a State (the last good one if the newest is bad)."""
+        """Hand the newest odometry to the loop (the last good one stays if the newest is bad)."""
         if self.odom_msg is not None:
             s = self._convert(convert.odometry_to_state, self.odom_msg, "odometry")
             self.odom_msg = None
             if s is not None:
-                self.state = s
-        return self.state
+                self.loop.on_odometry(s)
+        return self.loop.state
 
     def on_map(self, msg):
         pts = self._convert(convert.cloud_to_points, msg, "map cloud")
-        if pts is None:
-            return
-        self.esdf = Esdf.from_points(pts, self.cfg.map_min, self.cfg.map_max, self.cfg.map_resolution)
-        self.get_logger().info(f"map: {len(pts)} occupied voxels, ESDF {self.esdf.shape.tolist()} at {self.cfg.map_resolution} m")
-        if self.pending_goal is not None:
-            self.accept_goal(self.pending_goal)
+        if pts is not None:
+            self.get_logger().info(self.loop.on_map(pts))
 
     def on_obstacles(self, msg):
         obs = self._convert(convert.cloud_to_obstacles, msg, "obstacles")
         if obs is not None:
-            self.obstacles = obs
+            self.loop.on_obstacles(obs)
 
     def on_dist(self, msg):
-        self._convert(self.joiner.force, msg, "disturbance")
+        self.loop.on_disturbance(self._convert(self.joiner.force, msg, "disturbance"))
 
     def on_dist_rb(self, msg):
-        self._convert(self.joiner.rate_bound, msg, "disturbance rate/bound")
+        self.loop.on_disturbance(self._convert(self.joiner.rate_bound, msg, "disturbance rate/bound"))
 
     def on_goal(self, msg):
         g = self._convert(convert.pose_stamped_to_goal, msg, "goal")
-        if g is None:
-            return
-        if self.esdf is None:
-            self.pending_goal = g[0]
-            self.get_logger().info("goal received, waiting for the map")
-            return
-        self.accept_goal(g[0])
-
-    def accept_goal(self, p):
-        self.pending_goal = None
-        ok, why = self.rp.set_goal(p, self.esdf)
-        if ok:
-            self.get_logger().info(why)
-        else:
-            self.get_logger().error(why)
-        self.publish_state()
+        if g is not None:
+            self.loop.on_goal(g[0])  # O(1): validated and taken on the next tick (rate limit: core.planner_loop)
+            self._log(self.loop.take_logs())
 
     # ------------------------------------------------------------------ the state machine
-    def current_disturbance(self, t: float):
-        d = self.joiner.latest()
-        if d is None:
-            return None
-        if t - d.t > self.cfg.disturbance_timeout:
-            self.warn_once("stale disturbance", "disturbance estimate is stale: planning without it")
-            return None
-        return d
+    def _log(self, logs):
+        log = self.get_logger()
+        for level, text in logs:  # one call site per severity (rclpy refuses one site at two severities)
+            if level == "error":
+                log.error(text)
+            elif level == "warning":
+                log.warning(text)
+            else:
+                log.info(text)
 
     def tick(self):
-        if self.esdf is None or self.latest_state() is None or self.rp.goal is None:
-            return
+        self.latest_state()
         t = self.now()
-        if t - self.state.t > self.cfg.odom_timeout:
-            self.warn_once("stale odom", f"odometry is {t - self.state.t:.2f} s old: not planning")
-            return
-        obstacles = conservative_obstacles(self.obstacles, t, self.cfg.obstacle_timeout)
-        traj = self.rp.update(t, self.state, self.esdf, obstacles, self.current_disturbance(t))
+        res = self.loop.tick(t)
+        self._log(res.logs)
+        traj = res.trajectory
         if traj is None:
+            if res.goal_taken:
+                self.publish_state()
             return
         self.pub_traj.publish(convert.trajectory_to_msg(traj))
-        res = self.rp.last_result
-        self.get_logger().info(f"{self.rp.message}; {res.status if res else ''} "
-                               f"{'' if res is None else f'{res.total_ms:.1f} ms'}")
         if self.cfg.publish_viz:
             self.pub_path.publish(convert.trajectory_to_path(traj))
-            self.pub_markers.publish(planner_markers(traj, self.rp.radii, self.cfg.delta, res, obstacles, t))
+            self.pub_markers.publish(planner_markers(traj, self.rp.radii, self.cfg.delta, self.rp.last_result,
+                                                     res.obstacles, t))
         self.publish_state(plan=traj)
 
     def publish_state(self, plan=None):
-        """The state JSON; after a new trajectory ``plan`` it also carries that plan's clearance
-        terms (``"plan"``: its start ``t0`` [s], the FRS radii d_q^k [m] every ``delta`` from t0,
-        null for a braking trajectory, ``d_s``/``d_c``/``r_ego`` [m]) for the flight report."""
-        st = self.rp.status()
-        res = self.rp.last_result
-        if res is not None:
-            st.update({"status": res.status, "plan_ms": round(res.total_ms, 3)})
-        if plan is not None:
-            radii = None if self.rp.radii is None else [round(float(r), 4) for r in self.rp.radii]
-            st["plan"] = {"t0": plan.t0, "delta": self.cfg.delta, "frs_radii": radii, "frs": self.cfg.frs,
-                          "d_s": self.cfg.d_s, "d_c": self.cfg.d_c, "r_ego": self.vehicle.radius, "v_max": self.cfg.v_max}
-        self.pub_state.publish(String(data=json.dumps(st)))
+        """The state JSON (:meth:`PlannerLoop.status`; after a new trajectory ``plan`` with its clearance terms)."""
+        self.pub_state.publish(String(data=json.dumps(self.loop.status(plan))))
 
 
 def main(args=None) -> int:

@@ -91,6 +91,10 @@ class PlannerConfig:
     odom_timeout: float = param(0.5, unit="s", gt=0.0, hi=10.0, doc="older odometry: no planning")
     obstacle_timeout: float = param(1.0, unit="s", gt=0.0, hi=10.0, doc="extrapolate moving obstacles at most this long")
     disturbance_timeout: float = param(1.0, unit="s", gt=0.0, hi=10.0, doc="older disturbance estimates are dropped")
+    goal_min_interval: float = param(0.2, unit="s", lo=0.0, hi=60.0,
+                                     doc="goal-rate limit: at most one new goal per this interval, the newest waiting one "
+                                     "wins (core.planner_loop)")
+    vehicle_config: str = param("", doc="vehicle YAML; empty = seal_msgs_py/config/vehicle.yaml")
     publish_viz: bool = param(True, doc="publish RViz/Foxglove markers")
 
     def __post_init__(self):

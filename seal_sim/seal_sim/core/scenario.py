@@ -135,6 +135,14 @@ def _resolve(base: Path, s: str) -> Path | None:
     return p if p.is_absolute() else base / p
 
 
+def vehicle_file(sc: Scenario) -> str:
+    """The vehicle YAML a loaded scenario flies, as the flight stack's nodes take it (``vehicle_config``):
+    the scenario's ``vehicle`` field resolved against the scenario file, "" for seal_msgs_py's
+    ``vehicle.yaml``. (A plant file's own ``vehicle`` entry is the plant's, unknown to the flight stack.)"""
+    p = _resolve(Path(sc.source).parent, sc.vehicle)
+    return "" if p is None else str(p)
+
+
 def load_scenario(path, overrides: dict | None = None) -> Scenario:
     """Load and validate a scenario (a path, or a shipped name like "default").
 
