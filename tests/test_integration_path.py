@@ -279,6 +279,9 @@ def test_disturbance_newest_complete_estimate_and_timeout():
     loop.on_odometry(State(p=[1.0, 0.0, 1.5], t=t))
     res = loop.tick(t)
     assert res.ran and res.disturbance is None and any("disturbance estimate is" in tx for _, tx in res.logs)
+    st = loop.status()  # the state JSON counts planner runs without a usable bound (the graph's zero-bound count)
+    assert st["plans"] == 1 + res.planned and st["plans_zero_bound"] == int(res.planned)
+    assert st["plan_bound"] == ([0.3, 0.3, 0.3] if not res.planned else None)
     # a clock jump back by more than 1 s (episode restart) starts over from the new estimate
     d_new = Disturbance(force=[0.0, 1.0, 0.0], bound=[0.2, 0.2, 0.2], t=0.5)
     assert loop.on_disturbance(d_new) and loop.disturbance is d_new

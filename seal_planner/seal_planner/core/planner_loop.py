@@ -105,6 +105,9 @@ class PlannerLoop:
         self.goals_received = 0
         self.goals_superseded = 0
         self.goals_rejected = 0
+        self.plans = 0  #: planner runs
+        self.plans_zero_bound = 0  #: planner runs given no estimate or one whose bound b_bar is zero on every axis
+        self.plan_bound: list[float] | None = None  #: b_bar [N] (3,) of the last planner run (None: no estimate)
         self._stale: set[str] = set()
         self._logs: list[tuple[str, str]] = []
 
@@ -178,6 +181,11 @@ class PlannerLoop:
             self._logs.append(("error", f"planner step failed at t = {now:.3f} s: {e}"))
             out.trajectory = None
         out.planned = self.rp.last_result is not last
+        if out.planned:
+            d = out.disturbance
+            self.plans += 1
+            self.plans_zero_bound += d is None or not bool(np.any(d.bound > 0))
+            self.plan_bound = None if d is None else [float(b) for b in d.bound]
         if out.trajectory is not None:
             res = self.rp.last_result
             self._logs.append(("info", f"{self.rp.message}; {res.status if res else ''} "
@@ -205,7 +213,9 @@ class PlannerLoop:
     # ------------------------------------------------------------------ output
     def status(self, plan: Trajectory | None = None) -> dict:
         """The ``/seal/planner/state`` JSON: the state machine's status, the last plan's status and
-        time, the goal counters (``goals_received``, ``goals_superseded``, ``goals_rejected``) and,
+        time, the goal counters (``goals_received``, ``goals_superseded``, ``goals_rejected``), the
+        planner runs (``plans``), those given no estimate or an all-zero bound (``plans_zero_bound``),
+        the bound b_bar [N] the last run was given (``plan_bound``, null without an estimate) and,
         after a new trajectory ``plan``, that plan's clearance terms (``"plan"``: its start ``t0``
         [s], the FRS radii d_q^k [m] every ``delta`` from t0, null for a braking trajectory,
         ``d_s``/``d_c``/``r_ego`` [m], ``v_max`` [m/s]) for the flight report."""
@@ -214,7 +224,8 @@ class PlannerLoop:
         if res is not None:
             st.update({"status": res.status, "plan_ms": round(res.total_ms, 3)})
         st.update({"goals_received": self.goals_received, "goals_superseded": self.goals_superseded,
-                   "goals_rejected": self.goals_rejected})
+                   "goals_rejected": self.goals_rejected, "plans": self.plans, "plans_zero_bound": self.plans_zero_bound,
+                   "plan_bound": None if self.plan_bound is None else [round(b, 4) for b in self.plan_bound]})
         if plan is not None:
             c = self.cfg
             radii = None if self.rp.radii is None else [round(float(r), 4) for r in self.rp.radii]
