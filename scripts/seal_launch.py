@@ -64,7 +64,7 @@ def free_udp_port() -> int:
 
 
 def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: str | None, bridge_params=(),
-                  px4_params: str | None = None, truth: str = "auto") -> dict[str, list[str]]:
+                  px4_params: str | None = None, truth: str = "auto", vehicle: str | None = None) -> dict[str, list[str]]:
     """name -> argv of every node of the graph (each node's own YAML plus these overrides).
 
     Simulator mode: ``sim_node`` owns ``/clock`` and every other node runs with ``use_sim_time``.
@@ -88,8 +88,18 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
     parameters at link-up; ``truth`` gives the referee ground truth: ``auto`` = PX4 SIH's display link
     when the bridge URL is SIH's offboard port (``udpin:127.0.0.1:14540+N`` -> ``19410+N``), ``none``,
     or a URL.
+
+    Vehicle: ``vehicle`` (a shipped name such as ``px4_sih`` or a YAML path, see
+    ``seal_msgs_py.vehicle.vehicle_file``; None: the scenario's ``vehicle`` field, else the default
+    ``vehicle.yaml``) is given as ``vehicle_config`` to every node of the flight stack (observer,
+    controller, planner, bridge), so all of them model the same vehicle. The simulator's plant keeps
+    its own parameters (the scenario's plant file).
     """
+    from seal_msgs_py.vehicle import vehicle_file
+
     viz = str(not headless).lower()
+    vfile = vehicle_file(vehicle) if vehicle else _scenario_vehicle(sc)
+    vparam = ["-p", f"vehicle_config:={vfile}"] if vfile else []
     lo, hi = sc.bounds
     cmds: dict[str, list[str]] = {}
     if bridge:
@@ -104,7 +114,7 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
         gz = float(sc.plant_params.ground_z)  # PX4 boots on the ground: its local origin is the start on the ground
         cmds["bridge"] = [_executable("mavlink_bridge_node"), "--ros-args", "-p", f"url:={url}", "-p", "takeoff_via:=trajectory",
                           "-p", f"takeoff_altitude:={sz - gz!r}", "-p", f"world_offset:={_ros_list([sx, sy, gz])}",
-                          "-p", "takeoff_turn:=true", "-p", f"takeoff_yaw:={float(sc.start.yaw)!r}"]
+                          "-p", "takeoff_turn:=true", "-p", f"takeoff_yaw:={float(sc.start.yaw)!r}", *vparam]
         if px4_params:
             cmds["bridge"] += ["-p", f"px4_params:={px4_params}"]
         for kv in bridge_params:
@@ -122,11 +132,18 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
         timed = ["-p", "use_sim_time:=true"]
         cmds["sim"] = [_executable("sim_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
                        "-p", f"real_time_factor:={rtf}", "-p", f"publish_viz:={viz}", "-p", f"publish_truth:={viz}"]
-    cmds["observer"] = [_executable("observer_node"), "--ros-args", *timed]
-    cmds["controller"] = [_executable("controller_node"), "--ros-args", *timed]
-    cmds["planner"] = [_executable("planner_node"), "--ros-args", *timed, "-p", f"publish_viz:={viz}",
+    cmds["observer"] = [_executable("observer_node"), "--ros-args", *timed, *vparam]
+    cmds["controller"] = [_executable("controller_node"), "--ros-args", *timed, *vparam]
+    cmds["planner"] = [_executable("planner_node"), "--ros-args", *timed, *vparam, "-p", f"publish_viz:={viz}",
                        "-p", f"map_min:={_ros_list(lo)}", "-p", f"map_max:={_ros_list(hi)}"]
     return cmds
+
+
+def _scenario_vehicle(sc) -> str:
+    """The scenario's own vehicle file for the flight stack ("" = the default vehicle.yaml)."""
+    from seal_sim.core.scenario import vehicle_file as scenario_vehicle_file
+
+    return scenario_vehicle_file(sc)
 
 
 def restart_episode(monitor, timeout: float = 20.0):
@@ -357,7 +374,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         out: str = "runs", bridge: str | None = None, domain_id: int | None = None, respawn: bool = False,
         startup_timeout: float = 180.0, cpu_layout_mode: str = "auto", quiet: bool = False, plot: bool = True, kill_after: dict | None = None,
         max_sim_time: float | None = None, hold_after_goal: bool = False, bridge_params=(), px4_params: str | None = None,
-        truth: str = "auto", land: bool = True) -> dict:
+        truth: str = "auto", land: bool = True, vehicle: str | None = None) -> dict:
     """Fly ``scenario`` through the node graph; returns the summary dict (also written to summary.json).
 
     kill_after: ``{"planner": 6.0}`` kills that node (SIGKILL) after so many simulated seconds
@@ -366,6 +383,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     unless the goal was reached before). hold_after_goal (with max_sim_time): after the last goal
     keep the graph running, holding there, until max_sim_time (the benchmark's fixed duration).
 
+    ``vehicle``: the flight stack's vehicle file, see :func:`node_commands`.
     Bridge mode: ``bridge_params``, ``px4_params``, ``truth`` see :func:`node_commands`. The run also ends
     within ``ODOM_LOSS_S`` of the vehicle's odometry stopping (reason "link lost: ..."); at the end
     (``land``, default) the launcher lands the vehicle through the bridge and waits for PX4's disarm
@@ -414,7 +432,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         raise KeyboardInterrupt(f"signal {signum}")
 
     prev_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    commands = node_commands(path, sc, real_time_factor, headless, bridge, bridge_params, px4_params, truth)
+    commands = node_commands(path, sc, real_time_factor, headless, bridge, bridge_params, px4_params, truth, vehicle)
     layout = cpu_layout(list(commands), cpu_layout_mode)
     own_cpus = os.sched_getaffinity(0) if layout else None
     if layout.get("launcher"):
@@ -684,6 +702,9 @@ def main(argv=None) -> int:
     ap.add_argument("--px4-params", default=None, metavar="SET",
                     help="PX4 parameters the bridge writes at link-up (disarmed): sitl, hardware or a YAML file "
                          "(seal_controller/config/px4_params_*.yaml)")
+    ap.add_argument("--vehicle", default=None, metavar="NAME|YAML",
+                    help="vehicle file every flight-stack node models: a shipped name (default, px4_sih) or a YAML path "
+                         "(default: the scenario's, else seal_msgs_py/config/vehicle.yaml); PX4 SIH: px4_sih")
     ap.add_argument("--truth", default="auto", metavar="auto|none|URL",
                     help="ground truth for the referee: auto = PX4 SIH's display link for an SIH offboard URL")
     ap.add_argument("--no-land", dest="land", action="store_false",
@@ -700,7 +721,7 @@ def main(argv=None) -> int:
         s = run(scenario=a.scenario, real_time_factor=a.real_time_factor, headless=a.headless, record=a.record,
                 out=a.out, bridge=a.bridge, domain_id=a.domain_id, respawn=a.respawn, quiet=a.quiet,
                 startup_timeout=a.startup_timeout, cpu_layout_mode=a.cpu_layout, bridge_params=a.bridge_param,
-                px4_params=a.px4_params, truth=a.truth, land=a.land)
+                px4_params=a.px4_params, truth=a.truth, land=a.land, vehicle=a.vehicle)
     except (ValueError, RuntimeError) as e:
         print(f"seal_launch: {e}", file=sys.stderr)
         return 2

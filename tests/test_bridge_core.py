@@ -316,12 +316,15 @@ def test_heartbeat_loss_link_lost_no_commands_then_recovery(rig_factory):
 
 
 def test_arm_refused_by_prearm_check_is_a_clear_error(rig_factory):
-    r = rig_factory(ep_over={"prearm_failure": "Accel #0 uncalibrated"})
+    r = rig_factory(ep_over={"prearm_failure": "Accel #0 uncalibrated"}, br_over={"busy_retry_window": 3.0})
     assert r.run(3.0, lambda: r.br.link_ok and r.br.prearm_ok is not None)
     assert r.br.prearm_ok is False
     ok, _ = r.br.request_arm(r.t)
     assert ok
-    assert r.run(6.0, lambda: "arm refused" in r.text()), r.text()
+    t_req = r.t
+    assert r.run(8.0, lambda: "arm refused" in r.text()), r.text()
+    assert r.t - t_req >= 2.0  # retried while PX4 said "temporarily" (window 3 s), then refused
+    assert "PX4 busy" in r.text()
     assert "warning: PX4 reports failing pre-arm checks" in r.text()  # said before trying
     line = next(e for _, e in r.events if "arm refused" in e)
     assert "arm refused: TEMPORARILY_REJECTED" in line and "Preflight Fail: Accel #0 uncalibrated" in line
@@ -592,3 +595,16 @@ def test_a_restarted_bridge_never_sends_low_thrust_to_a_flying_vehicle(rig_facto
     assert thrusts and min(thrusts) >= 0.8 * VP.hover_throttle, min(thrusts)  # never idle / zero thrust in the air
     assert z0 - zmin < 0.3 and not r.ep.plant.crashed
     assert abs(r.odom.p[2] - r.ep.plant.state.p[2]) < 0.2  # heights from PX4's home: still above the same ground
+
+
+def test_arm_rejected_while_px4_settles_is_retried_until_it_arms(rig_factory):
+    """Real PX4 SIH answered the first arm of a flight TEMPORARILY_REJECTED ('Preflight Fail: horizontal
+    velocity unstable' while EKF2 settled): the bridge retries instead of failing the flight."""
+    r = rig_factory(ep_over={"prearm_failure": "horizontal velocity unstable"})
+    assert r.run(3.0, lambda: r.br.link_ok)
+    ok, _ = r.br.request_arm(r.t)
+    assert ok
+    assert r.run(2.5, lambda: "PX4 busy" in r.text()), r.text()
+    r.ep.cfg.prearm_failure = ""  # the estimator settled
+    assert r.run(5.0, lambda: r.br.armed), r.text()
+    assert "arm refused" not in r.text() and r.ep.armed

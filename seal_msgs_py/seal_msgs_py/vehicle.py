@@ -13,7 +13,8 @@ Nominal model (controller, observer, reachable set):
 
 Rate-lag model (the NMPC's default prediction model): the body rates become states that follow
 the commanded body rates through the vehicle's rate loop, a first-order lag with
-``rate_time_constant`` ``tau_w`` (a real rate loop is not instantaneous)::
+``rate_time_constant`` ``tau_w`` (a real rate loop is not instantaneous), after a dead time
+``rate_delay`` (telemetry, transport, the autopilot's filters; the NMPC predicts across it)::
 
     p_dot = v,  v_dot as above,  euler_dot = W(phi, theta)^-1 w,  w_dot = (w_cmd - w) / tau_w
 
@@ -66,6 +67,10 @@ class VehicleParams:
                                  hi=10.0, doc="principal moments of inertia Jxx, Jyy, Jzz (body FLU)")
     rate_time_constant: float = param(0.045, unit="s", gt=0.0, hi=0.5,
                                       doc="first-order time constant of the body-rate response to a rate command (the rate loop)")
+    rate_delay: float = param(0.0, unit="s", lo=0.0, hi=0.2,
+                              doc="dead time from a command's stamp (the odometry it was computed from) to the body rates "
+                                  "starting to follow it: telemetry + transport + the autopilot's rate loop; the NMPC "
+                                  "predicts the state over it with the commands already sent (0: no compensation)")
     gravity: float = param(GRAVITY, unit="m/s^2", gt=0.0, hi=30.0, doc="gravitational acceleration")
 
     def __post_init__(self):
@@ -83,6 +88,25 @@ class VehicleParams:
     def drag_matrix(self) -> np.ndarray:
         """Body-frame drag matrix D (3, 3) [N s/m]."""
         return np.diag(self.drag)
+
+
+def vehicle_file(name_or_path: str | None) -> str:
+    """Path of a vehicle YAML: a shipped name (``default``, ``px4_sih``: ``seal_msgs_py/config/vehicle[_NAME].yaml``)
+    or a file path (returned absolute). Raises ValueError for a name that is neither."""
+    from pathlib import Path
+
+    if not name_or_path or name_or_path == "default":
+        return str(package_config("seal_msgs_py", "vehicle.yaml"))
+    p = Path(name_or_path).expanduser()
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        if not p.is_file():
+            raise ValueError(f"vehicle file {str(p)!r} does not exist")
+        return str(p.resolve())
+    shipped = Path(package_config("seal_msgs_py", "vehicle.yaml")).parent / f"vehicle_{name_or_path}.yaml"
+    if not shipped.is_file():
+        names = sorted(q.stem[len("vehicle_"):] for q in shipped.parent.glob("vehicle_*.yaml"))
+        raise ValueError(f"unknown vehicle {name_or_path!r}: a YAML file or one of default, {', '.join(names)}")
+    return str(shipped)
 
 
 def load_vehicle(path=None) -> VehicleParams:

@@ -254,6 +254,11 @@ class BridgeConfig:
     stream_before_offboard: float = param(1.2, unit="s", gt=1.0, hi=10.0, doc="setpoint streaming before the OFFBOARD request")
     command_timeout: float = param(1.0, unit="s", gt=0.0, hi=60.0, doc="wait for COMMAND_ACK / heartbeat confirmation")
     command_retries: int = param(3, lo=1, hi=10, doc="attempts per command before giving up")
+    busy_retry_window: float = param(20.0, unit="s", lo=0.0, hi=120.0,
+                                     doc="a command PX4 answers TEMPORARILY_REJECTED (e.g. arming while its estimator "
+                                         "settles: 'Preflight Fail: horizontal velocity unstable') is retried every "
+                                         "busy_retry_period for this long before it counts as refused")
+    busy_retry_period: float = param(1.0, unit="s", gt=0.0, hi=10.0, doc="retry period after TEMPORARILY_REJECTED")
     takeoff_timeout: float = param(5.0, unit="s", gt=0.0, hi=600.0, doc="armed for take-off but still on the ground -> disarm")
     idle_throttle: float = param(0.0, unit="", lo=0.0, hi=0.3, doc="normalised thrust while armed on the ground without commands")
     hover_throttle: float = param(-1.0, unit="", lt=1.0,
@@ -333,6 +338,8 @@ class _Pending:
     tries: int = 0
     acked: bool = False
     acked_t: float = 0.0
+    first_t: float | None = None  # first send [s]
+    retry_at: float | None = None  # TEMPORARILY_REJECTED: send again at this time [s]
 
 
 @dataclass
@@ -757,6 +764,13 @@ class MavlinkBridge:
             return
         if m.result == M.MAV_RESULT_IN_PROGRESS:
             return
+        if (m.result == M.MAV_RESULT_TEMPORARILY_REJECTED and p.first_t is not None
+                and now - p.first_t + self.cfg.busy_retry_period <= self.cfg.busy_retry_window):
+            if p.retry_at is None:
+                self._event(f"{p.name}: PX4 busy (TEMPORARILY_REJECTED{self._recent_text(now, 2.0)}), retrying every "
+                            f"{self.cfg.busy_retry_period:.1f} s for up to {self.cfg.busy_retry_window:.0f} s")
+            p.retry_at = now + self.cfg.busy_retry_period
+            return
         if m.result != M.MAV_RESULT_ACCEPTED:
             self._fail(f"{p.name} refused: {RESULT_NAMES.get(m.result, m.result)}" + self._recent_text(now, 2.0))
             return
@@ -822,6 +836,9 @@ class MavlinkBridge:
         p.tries += 1
         p.sent_t = now
         p.acked = False
+        p.retry_at = None
+        if p.first_t is None:
+            p.first_t = now
         self.counters["commands"] += 1
         self.link.send(self.link.mav.command_long_encode(self.target, self.cfg.target_component, p.command,
                                                          p.tries - 1, *[float(x) for x in p.params]))
@@ -849,6 +866,11 @@ class MavlinkBridge:
             self._write_params(now)
         p = self.pending
         if p is not None:
+            if p.retry_at is not None:  # PX4 was busy: wait, then send again (the try count starts afresh)
+                if now >= p.retry_at:
+                    p.tries = 0
+                    self._send_cmd(p, now)
+                return
             if p.acked and p.confirm():
                 self.pending = None
                 self._on_done(p, now)

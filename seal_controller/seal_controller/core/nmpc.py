@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 import numpy as np
 from seal_msgs_py.frames import euler_rates_to_body_rates
@@ -92,6 +93,10 @@ class Nmpc:
         self._pad = np.zeros((self.N + 1, NX + NU))  # previous solution, one row per node (u_N := u_{N-1})
         self._shift_cache = (None, None, None, None)
         self.last_stats: dict = {}
+        #: (stamp [s], [T, w_cmd]) of the commands returned over the last dead time (delay compensation)
+        self._sent: deque = deque(maxlen=max(8, int(4 * self.vp.rate_delay / 0.005) + 8))
+        if self.ocp.delay_fn is not None:
+            self._Ud = np.zeros((NU, self.ocp.delay_steps), order="F")
         z = np.zeros(3)
         flat_reference(z, z, z, 0.0, 0.0, z, z, self.vp, iterations=self.cfg.flatness_iterations)  # numba warm-up
 
@@ -116,6 +121,7 @@ class Nmpc:
         self._prev_w = None
         self._pred = None
         self._failures = 0
+        self._sent.clear()
         self.reference.invalidate()
 
     def solve(self, state: State, reference: Trajectory, t: float, disturbance: Disturbance | None = None) -> Command:
@@ -141,15 +147,20 @@ class Nmpc:
         euler0 = state.euler
         NX = self.nx
         x0 = np.concatenate([state.p, state.v, euler0, state.w] if self.ocp.rate_states else [state.p, state.v, euler0])
+        tp = t  # the time the OCP starts at: the measurement, or the end of the dead time
+        if self.ocp.delay_fn is not None:
+            x0 = self._predict_delay(x0, t, disturbance)
+            tp = t + self.vp.rate_delay
+            euler0 = x0[6:9]
         o, a = self.ocp, self._args
         recomputed = self.reference.recomputed
-        xref, uref, force = self.reference.compute(reference, t, disturbance, yaw_now=float(euler0[2]))
+        xref, uref, force = self.reference.compute(reference, tp, disturbance, yaw_now=float(euler0[2]))
         p = a["p"]
         n1, n2 = (self.N + 1) * NX, (self.N + 1) * NX + self.N * NU
         p[:n1] = xref.ravel()
         p[n1:n2] = uref.ravel()
         p[n2:] = force.ravel()
-        self._warm_start(t, x0, xref, uref)
+        self._warm_start(tp, x0, xref, uref)
         a["lbx"][:NX] = x0
         a["ubx"][:NX] = x0
         o.tilt_bounds(a["lbx"], a["ubx"], euler0)
@@ -165,12 +176,14 @@ class Nmpc:
             self._failures = 0
             np.copyto(self._prev_buf, w)
             self._prev_w = self._prev_buf
-            self._prev_t = t
+            self._prev_t = tp
             self._pred = ("w", self._prev_w)
             status = "ok"
         else:
             self._failures += 1
-            cmd, status = self._fallback(state, euler0, t)
+            cmd, status = self._fallback(state, euler0, t, tp)
+        if self.ocp.delay_fn is not None:
+            self._sent.append((t, np.array([cmd.thrust, *cmd.rates])))
         self.last_stats = {
             "solve_ms": (time.perf_counter() - tic) * 1e3, "status": status, "solver_status": solver_status,
             "iterations": iterations, "cost": float(self._res["f"][0]) if ok else float("nan"),
@@ -266,6 +279,32 @@ class Nmpc:
         X[0] = x0
         self.ocp.join(X, U, out=self._args["x0"])
 
+    def _predict_delay(self, x0: np.ndarray, t: float, disturbance: Disturbance | None) -> np.ndarray:
+        """The state (12,) at ``t + rate_delay`` from the measured ``x0`` at ``t``: the model driven over the
+        dead time by the commands stamped ``rate_delay`` earlier (zero-order hold on the stamps of
+        :attr:`_sent`; before the first one, hover thrust and the measured rates), force ``F_hat``."""
+        D, K = self.vp.rate_delay, self.ocp.delay_steps
+        U = self._Ud
+        sent = self._sent
+        while len(sent) > 1 and sent[1][0] <= t - D:  # the newest command at or before t - D stays first
+            sent.popleft()
+        h = D / K
+        j = 0
+        default = None
+        for k in range(K):
+            tau = t - D + (k + 0.5) * h  # the stamp of the command acting in the middle of step k
+            while j + 1 < len(sent) and sent[j + 1][0] <= tau:
+                j += 1
+            if sent and sent[j][0] <= tau:
+                U[:, k] = sent[j][1]
+            else:
+                if default is None:
+                    default = np.r_[self.vp.hover_thrust, x0[9:12]]
+                U[:, k] = default
+        F = disturbance.force if disturbance is not None else np.zeros(3)
+        xd = np.asarray(self.ocp.delay_fn(x0, U, F), float).ravel()
+        return xd if math.isfinite(float(xd.sum())) else x0
+
     def _command(self, thrust, rate_input, euler0, t) -> Command | None:
         """Command from the first input: the body-rate command itself (rate_lag) or the Euler rates
         converted at the measured attitude (euler_rates)."""
@@ -276,9 +315,9 @@ class Nmpc:
             return None
         return Command(thrust=thrust, rates=rates, t=t)
 
-    def _fallback(self, state, euler0, t):
+    def _fallback(self, state, euler0, t, tp):
         if self._failures <= self.cfg.fallback_ticks:
-            sh = self._shifted(t)
+            sh = self._shifted(tp)
             if sh is not None:
                 X, U = sh
                 cmd = self._command(U[0, 0], U[0, 1:], euler0, t)

@@ -8,6 +8,10 @@ Model (``model``), both written once in ``seal_msgs_py.vehicle``:
 * ``euler_rates``: the paper's ``nominal_dynamics_casadi``, x (9,) = p v euler, u (4,) = T, Euler
   rates as instantaneous inputs.
 
+Dead time (``rate_lag`` with the vehicle's ``rate_delay`` D > 0): the commands already sent keep
+acting for D after a measurement, so the OCP starts from the state predicted over D with them
+(``delay_fn``, built here; :class:`~seal_controller.core.nmpc.Nmpc` keeps the command history).
+
 Transcription: multiple shooting (eq. 26b), ``x_{k+1} = Phi(x_k, u_k, F_k)`` with ``Phi`` =
 ``substeps`` classical RK4 steps over ``dt`` (``integrator: rk4``, default; for ``rate_lag`` at
 least ``ceil(dt / (2 tau))`` steps so the lag stays inside RK4's stability region) or forward
@@ -96,6 +100,8 @@ class Ocp:
         if self.rate_states and cfg.integrator == "rk4":
             self.substeps = max(self.substeps, math.ceil(dt / (2.0 * vp.rate_time_constant) - 1e-9))
         self.step_fn = self._discretise(f, nx)  #: CasADi Function (x, u, F) -> x_next over one shooting interval
+        #: CasADi Function (x, U (NU, K), F) -> x after the vehicle's ``rate_delay`` (None without one), see delay_predictor
+        self.delay_fn, self.delay_steps = self.delay_predictor(f, nx) if self.rate_states and vp.rate_delay > 0 else (None, 0)
         self.hess_diag = np.zeros(self.nw)
         self.nlp = self._transcribe(cs.SX)
         w, p = self.nlp["x"], self.nlp["p"]
@@ -188,6 +194,24 @@ class Ocp:
                 k4 = f(xn + h * k3, u, F)
                 xn = xn + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         return cs.Function("seal_shoot", [x, u, F], [xn], ["x", "u", "F"], ["x_next"])
+
+    def delay_predictor(self, f, nx: int):
+        """The state after the dead time ``D = rate_delay``: ``K`` RK4 steps of ``D / K`` (at most 10 ms and at
+        most twice the rate time constant each), input ``U[:, j]`` held over step j (the command sent ``D``
+        earlier). Returns ``(Function (x, U (NU, K), F) -> x_D, K)``."""
+        D, tau = self.vp.rate_delay, self.vp.rate_time_constant
+        K = max(1, math.ceil(D / 0.01 - 1e-9), math.ceil(D / (2.0 * tau) - 1e-9))
+        h = D / K
+        x, U, F = cs.SX.sym("x", nx), cs.SX.sym("U", NU, K), cs.SX.sym("F", NF)
+        xn = x
+        for j in range(K):
+            u = U[:, j]
+            k1 = f(xn, u, F)
+            k2 = f(xn + 0.5 * h * k1, u, F)
+            k3 = f(xn + 0.5 * h * k2, u, F)
+            k4 = f(xn + h * k3, u, F)
+            xn = xn + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return cs.Function("seal_delay", [x, U, F], [xn], ["x", "U", "F"], ["x_delayed"]), K
 
     # ------------------------------------------------------------------ layout
     def ix(self, k: int) -> slice:

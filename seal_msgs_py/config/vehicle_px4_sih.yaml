@@ -1,0 +1,22 @@
+# PX4 v1.14 SIH quadrotor (airframe 10040 sihsim_quadx) as the flight stack should model it: give this file
+# to every node when flying the bridge against PX4 SIH (seal_launch.py --vehicle px4_sih). SI units.
+# From PX4's SIH parameters: SIH_MASS 1.0, SIH_IXX/IYY 0.025, SIH_IZZ 0.030, SIH_T_MAX 5 N per rotor,
+# SIH_L_ROLL 0.2 m, SIH_KDV 1.0 N s/m (isotropic linear drag); MPC_THR_HOVER 0.5; MC_ROLLRATE_MAX 220 deg/s.
+# Rate response (MC_ROLLRATE_P/MC_PITCHRATE_P 0.3 as in px4_params_sitl.yaml): body rates in the odometry
+# against the commands of flights through the bridge fit a dead time of 40-60 ms and then 10-20 ms of first
+# order. Modelled as a plain 45 ms first-order lag, see rate_time_constant.
+/**:
+  ros__parameters:
+    mass: 1.0                       # [kg] SIH_MASS
+    drag: [1.0, 1.0, 1.0]           # [N s/m] SIH_KDV (SIH applies it to the world velocity: isotropic)
+    thrust_min: 0.5                 # [N]
+    thrust_max: 19.0                # [N] 4 x SIH_T_MAX = 20 N; the bridge maps 0.5 throttle = m g linearly (19.6 N at 1.0)
+    body_rate_max: [3.8, 3.8, 2.0]  # [rad/s] MC_ROLLRATE_MAX / MC_PITCHRATE_MAX 220 deg/s; yaw kept slow
+    tilt_max: 0.7                   # [rad]
+    arm_length: 0.2                 # [m] SIH_L_ROLL
+    radius: 0.25                    # [m] collision sphere (SIH has no geometry: the same envelope as vehicle.yaml)
+    hover_throttle: 0.5             # [0..1] MPC_THR_HOVER
+    inertia: [0.025, 0.025, 0.030]  # [kg m^2] SIH_IXX, SIH_IYY, SIH_IZZ
+    rate_time_constant: 0.045       # [s] first-order lag of the rate response as the NMPC models it
+    rate_delay: 0.0                 # [s] dead time the NMPC predicts across (see the header)
+    gravity: 9.81                   # [m/s^2]
