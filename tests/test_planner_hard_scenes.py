@@ -129,7 +129,11 @@ def test_goal_near_a_wall_in_wind_is_accepted_by_both_and_flown_degraded(planner
     assert res.frs_clearance > 0.65  # more than the goal has
     assert res.degraded and res.clearance_cap == pytest.approx(0.62, abs=0.02)
     assert "largest clearance that fits" in res.message
-    assert np.all(res.frs_radii + planner.config.d_s <= res.clearance_cap + 1e-9)
+    # capped where the path is narrow (within 1 m of the goal), the full FRS radius elsewhere
+    tk = res.trajectory.t0 + planner.config.delta * np.arange(res.frs_radii.size)
+    near_goal = np.linalg.norm(res.trajectory.position(np.minimum(tk, res.trajectory.t_end)) - goal, axis=1) < 1.0
+    assert np.any(near_goal) and np.all(res.frs_radii[near_goal] + planner.config.d_s <= res.clearance_cap + 1e-9)
+    assert np.max(res.frs_radii) + planner.config.d_s > res.clearance_cap + 0.02
     assert res.reached_goal
     # the same rule rejects a goal closer than r_ego + d_s in both (the replanner moves it away)
     near = np.array([18.0, 2.5, 1.5])

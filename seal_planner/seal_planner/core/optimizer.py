@@ -79,6 +79,9 @@ from .objective import Objective, ObjectiveProblem
 from .reachable_set import ReachableSet
 from .replan import goal_accepted
 
+#: [m] a degraded plan's radius cap at a sample looks at the front-end path this far beyond its nearest point
+LOCAL_CAP_WINDOW = 1.0
+
 
 @dataclass
 class PlanResult:
@@ -189,7 +192,7 @@ class Planner:
 
     # ------------------------------------------------------------------ public API
     def plan(self, start, goal, t0: float, esdf: Esdf, obstacles=(), disturbance: Disturbance | None = None,
-             yaw: float | None = None, initial_error: float = 0.0) -> PlanResult:
+             yaw: float | None = None, initial_error: float = 0.0, error_lead: float | None = None) -> PlanResult:
         """Plan from ``start`` to ``goal`` starting at absolute time ``t0`` [s].
 
         start: ``State`` (acceleration taken as 0) or array (3, 3) rows p [m], v [m/s], a [m/s^2]
@@ -197,23 +200,29 @@ class Planner:
         (moving cylinders, predicted with constant velocity); disturbance: the observer's
         estimate (None = no disturbance); initial_error [m, m/s]: the tracking error the vehicle
         already has at the start (the FRS starts from a ball of this radius instead of from zero: the
-        error does not reset when a new trajectory starts). Never raises on bad input: returns a
-        failed result.
+        error does not reset when a new trajectory starts); error_lead [s]: that error was measured this
+        long before ``t0`` and the FRS propagates it over that time first (``ReachableSet.radii(lead=...)``);
+        None = ``replan.latency``, the time from the replanner's request to the start of its trajectory.
+        Never raises on bad input: returns a failed result.
         """
         t_start = time.perf_counter()
         try:
-            return self._plan(start, goal, t0, esdf, obstacles, disturbance, yaw, t_start, initial_error)
+            return self._plan(start, goal, t0, esdf, obstacles, disturbance, yaw, t_start, initial_error, error_lead)
         except Exception as e:  # noqa: BLE001 - plan never raises; the node keeps its current trajectory
             return PlanResult(None, "planner_error", False, message=f"{type(e).__name__}: {e}",
                               total_ms=1e3 * (time.perf_counter() - t_start))
 
-    def _plan(self, start, goal, t0, esdf, obstacles, disturbance, yaw, t_start, initial_error=0.0) -> PlanResult:
+    def _plan(self, start, goal, t0, esdf, obstacles, disturbance, yaw, t_start, initial_error=0.0,
+              error_lead=None) -> PlanResult:
         cfg = self.config
         try:
             initial_error = float(initial_error)
             if not (math.isfinite(initial_error) and initial_error >= 0.0):
                 raise ValueError(f"initial_error must be finite and >= 0, got {initial_error}")
             initial_error = min(initial_error, cfg.max_initial_error)
+            error_lead = float(cfg.replan.latency if error_lead is None else error_lead)
+            if not (math.isfinite(error_lead) and 0.0 <= error_lead <= 10.0):
+                raise ValueError(f"error_lead must be in [0, 10] s, got {error_lead}")
             head, yaw_val = self._parse_start(start, yaw)
             goal = np.asarray(goal, float).reshape(-1)
             if goal.shape != (3,) or not np.all(np.isfinite(goal)):
@@ -271,12 +280,15 @@ class Planner:
                           unreachable=bool(ar.unreachable and ar.status == "no_path"))
         cap = math.inf
         why = ""
+        local = None  # degraded: the FRS radius is capped where the path is narrow, not along the whole plan
         if c < c_frs - 1e-9:
             cap = self._fitting_clearance(ar.positions, esdf, c_base, c_frs)
+            local = self._path_clearance(ar.positions, esdf, c_base)
             why = (f"the goal is {d_goal:.2f} m from obstacles" if c1 < c_frs - 1e-9 and c >= c1 - 1e-9
                    else "no path with it")
         res = self.optimize_path(head, ar.positions, ar.times, float(t0), esdf, obs, dist, yaw_val,
-                                 radius_cap=cap - cfg.d_s, initial_error=initial_error)
+                                 radius_cap=math.inf if local else cap - cfg.d_s, radius_cap_path=local,
+                                 initial_error=initial_error, error_lead=error_lead)
         if (not res.success and res.status == "clearance_violated" and cfg.frs and not math.isfinite(cap)
                 and res.frs_radii is not None):
             # the radius at speed does not fit where the seed passes: degrade to what the seed has
@@ -285,7 +297,8 @@ class Planner:
             if cap < c_top - 1e-9:
                 why = "the optimised trajectory's FRS clearance does not fit along the path"
                 res = self.optimize_path(head, ar.positions, ar.times, float(t0), esdf, obs, dist, yaw_val,
-                                         radius_cap=cap - cfg.d_s, initial_error=initial_error)
+                                         radius_cap_path=self._path_clearance(ar.positions, esdf, c_base),
+                                         initial_error=initial_error, error_lead=error_lead)
         if math.isfinite(cap):
             res.degraded = True
             res.clearance_cap = cap
@@ -308,15 +321,39 @@ class Planner:
         """Largest clearance [m] that fits along a front-end path: its smallest ESDF distance, in [c_lo, c_hi]."""
         return float(np.clip(np.min(esdf.distance(np.asarray(path, float).reshape(-1, 3))), c_lo, c_hi))
 
+    @staticmethod
+    def _path_clearance(path, esdf, c_lo: float) -> tuple[np.ndarray, np.ndarray]:
+        """(points (N, 3) [m], clearance (N,) [m]) of a front-end path: its ESDF distance per point, at least c_lo."""
+        P = np.asarray(path, float).reshape(-1, 3)
+        return P, np.maximum(esdf.distance(P), c_lo)
+
+    @staticmethod
+    def local_radius_cap(samples, path_clearance, d_s: float, window: float = LOCAL_CAP_WINDOW) -> np.ndarray:
+        """Cap (K,) [m] of the FRS radius at sample positions (K, 3) [m] of a degraded plan.
+
+        The cap at a sample is the smallest clearance of the path points within ``window`` [m] beyond
+        the nearest one, minus d_s: where the path is narrow the radius shrinks to what fits there,
+        elsewhere the full FRS radius stays (a cap that bound along the whole plan left the true
+        tracking error outside the radius far from the narrow place).
+        """
+        P, c = path_clearance
+        X = np.asarray(samples, float).reshape(-1, 3)
+        D = np.linalg.norm(X[:, None, :] - P[None, :, :], axis=2)
+        near = D <= D.min(axis=1, keepdims=True) + window
+        return np.min(np.where(near, c[None, :], np.inf), axis=1) - d_s
+
     def optimize_path(self, head, path, path_times, t0: float, esdf: Esdf | None, obstacles=(),
                       disturbance: Disturbance | None = None, yaw: float = 0.0, radius_cap: float = math.inf,
-                      initial_error: float = 0.0) -> PlanResult:
+                      initial_error: float = 0.0, error_lead: float = 0.0, radius_cap_path=None) -> PlanResult:
         """The back end alone: seed from a path (N, 3) [m] with times (N,) [s from the start].
 
         head (3, 3) start p, v, a; obstacles: list of ``Obstacle`` or the packed arrays of
         :meth:`_obstacle_arrays`; the trajectory ends at rest at ``path[-1]``. radius_cap [m]:
         the FRS radii are capped at this (never below ``r_ego``; a degraded plan); initial_error
-        [m, m/s]: radius of the FRS's initial error ball (see :meth:`plan`).
+        [m, m/s], error_lead [s]: the FRS's initial error ball and how long before ``t0`` it was
+        measured (see :meth:`plan`). radius_cap_path: (points (N, 3), clearance (N,)) [m] of the front-end
+        path: cap each sample's radius at the clearance of the path near it (:meth:`local_radius_cap`)
+        instead of one cap for the whole plan.
         """
         t_start = time.perf_counter()
         cfg = self.config
@@ -338,9 +375,12 @@ class Planner:
             K = int(math.ceil(traj.duration / cfg.delta)) + n_extra
             tk = t0 + cfg.delta * np.arange(K)
             if cfg.frs:
-                (v, a, j), _ = traj.sample(tk, orders=(1, 2, 3), yaw_orders=())
-                dq = np.minimum(self.frs.radii(v, a, j, np.full(K, yaw), disturbance, q0=initial_error),
-                                max(radius_cap, self.vehicle.radius))
+                (p, v, a, j), _ = traj.sample(tk, orders=(0, 1, 2, 3), yaw_orders=())
+                cap = max(radius_cap, self.vehicle.radius)
+                if radius_cap_path is not None:
+                    cap = np.maximum(np.minimum(self.local_radius_cap(p, radius_cap_path, cfg.d_s), cap), self.vehicle.radius)
+                dq = np.minimum(self.frs.radii(v, a, j, np.full(K, yaw), disturbance, q0=initial_error, lead=error_lead,
+                                               window=self.frs.config.sample_window), cap)
             else:
                 dq = np.full(K, self.vehicle.radius)
             timing["frs"] += time.perf_counter() - tf

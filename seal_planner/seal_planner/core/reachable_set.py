@@ -42,7 +42,19 @@ Combination and propagation
     ``Q_0^k`` read as the previous error ellipsoid), with ``Q1 ⊕ Q2 = (1 + b/a) Q1 + (1 + a/b) Q2``,
     ``a = sqrt(tr Q1)``, ``b = sqrt(tr Q2)`` (eq. 7; an empty operand drops out).
     ``Q(0) = q0^2 I`` is the initial error (a ball of radius ``q0`` in the mixed units above).
-    Sample ``k`` is at time ``k delta``, so ``radii[0]`` is the initial error only.
+    Sample ``k`` is at time ``k delta``, so ``radii[0]`` is the initial error only, unless:
+
+    * ``lead`` [s] > 0 (``radii(lead=...)``): the initial error was measured that long before
+      sample 0 (the planner measures the tracking error when it is asked and its trajectory
+      starts ``replan.latency`` later); the ball is first propagated over ``lead`` with the
+      same step (eqs. 4-8 with ``delta`` replaced by ``lead``, ``Phi^0``).
+    * ``window`` (``radii(window=True)``, the planner's ``sample_window``): sample ``k`` stands
+      for the times within ``delta/2`` of it (a control tick is judged against its nearest
+      sample, and the constraint points are ``delta`` apart), so its radius is the largest of
+      the set at ``k delta`` and the sets half a step before and after it. The half-step sets
+      are branches (one step of ``delta/2`` from the sample before / this sample); the samples
+      themselves are propagated with full steps as without the window, so the eq. 7 sums are not
+      compounded more often.
 
 What the wind does
     The margin grows with the wind mainly through ``b_bar`` (the observer scales it with
@@ -85,6 +97,8 @@ class FrsConfig:
     epsilon: float = param(1e-4, unit="(state unit)^2/s^2", lo=0.0,
                            hi=1.0, doc="conservativeness: epsilon delta^2 I added to each active channel's shape (eq. 5)")
     q0: float = param(0.0, unit="m | m/s | rad", lo=0.0, hi=10.0, doc="radius of the initial error ball Q(0) = q0^2 I")
+    sample_window: bool = param(True, doc="the planner's radius of sample k bounds the set within delta/2 of it "
+                                "(ReachableSet.radii(window=True)): a control tick is judged against its nearest sample")
     weight_position: list[float] = param([60.0, 60.0, 80.0], unit="1/m^2", length=3, gt=0.0,
                                          hi=1e6, doc="LQR weight on the position error (x = y required)")
     weight_velocity: list[float] = param([6.0, 6.0, 8.0], unit="s^2/m^2", length=3, gt=0.0,
@@ -296,10 +310,53 @@ def channel_shapes(Phi, dcols, bound, delta, epsilon, nodes=None, weights=None):
 
 
 @njit(cache=True)
-def propagate_frs(Phi, dcols, bound, delta, epsilon, q0, nodes, weights, out_shapes, out_full):
-    """Propagate the error ellipsoid over the K samples of Phi (K, n, n).
+def _step_into(Qe, Phi, dcols, bound, h, epsilon, nodes, weights, out, Qc, E, Qd, S, T, work1, work2, U, Y):
+    """out = e^{Phi h} (Qe ⊕ Q_d(h)) e^{Phi^T h}: one step of eqs. 4-8 of length h [s] from the shape Qe (symmetrised).
 
-    Fills out_full (K, n, n) with Q(k delta) and out_shapes (K, 3, 3) with its position block.
+    ``out`` may alias ``Qe`` (it is read before it is written)."""
+    n = Phi.shape[0]
+    _channel_shapes_into(Phi, dcols, bound, h, epsilon, nodes, weights, Qc, E, work1, work2, U, Y)
+    # eq. 4: trace-optimal Minkowski sum over the channels (channels without disturbance drop out)
+    ssum = 0.0
+    for i in range(3):
+        ssum += math.sqrt(max(_trace(Qc[i]), 0.0))
+    Qd[:, :] = 0.0
+    if ssum > 0.0:
+        for i in range(3):
+            ti = math.sqrt(max(_trace(Qc[i]), 0.0))
+            if ti > 0.0:
+                Qd += Qc[i] * (ssum / ti)
+    # eq. 7: previous error (+) this step's disturbance set; an empty operand drops out
+    a = math.sqrt(max(_trace(Qe), 0.0))
+    b = math.sqrt(max(_trace(Qd), 0.0))
+    if a <= 0.0:
+        S[:, :] = Qd
+    elif b <= 0.0:
+        S[:, :] = Qe
+    else:
+        S[:, :] = (1.0 + b / a) * Qe + (1.0 + a / b) * Qd
+    # eq. 8: E S E^T (symmetrised)
+    _matmul(E, S, T)
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for q in range(n):
+                s += T[i, q] * E[j, q]
+            work1[i, j] = s
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.5 * (work1[i, j] + work1[j, i])
+
+
+@njit(cache=True)
+def _propagate(Phi, dcols, bound, delta, epsilon, q0, lead, half, nodes, weights, out_shapes, out_full, out_half):
+    """Kernel of :func:`propagate_frs` and :meth:`ReachableSet.radii`.
+
+    lead [s] > 0: the initial ball ``q0^2 I`` is the error ``lead`` seconds before sample 0 and is
+    propagated over it (one step of length ``lead`` with ``Phi[0]``). half: also fill
+    out_half (K, 3, 3) with the position block of the set half a step after each sample,
+    ``e^{Phi^k delta/2} (Q(k) ⊕ Q_d^k(delta/2)) e^{Phi^k,T delta/2}`` (a branch: the samples
+    themselves are propagated with full steps, as without it).
     """
     K = Phi.shape[0]
     n = Phi.shape[1]
@@ -309,46 +366,33 @@ def propagate_frs(Phi, dcols, bound, delta, epsilon, q0, nodes, weights, out_sha
     Qd = np.zeros((n, n))
     S = np.zeros((n, n))
     T = np.zeros((n, n))
+    H = np.zeros((n, n))
     work1 = np.zeros((n, n))
     work2 = np.zeros((n, n))
     U = np.zeros((n, 3))
     Y = np.zeros((nodes.shape[0], n, 3))
+    if lead > 0.0 and K > 0:
+        _step_into(Qe, Phi[0], dcols, bound, lead, epsilon, nodes, weights, Qe, Qc, E, Qd, S, T, work1, work2, U, Y)
     for k in range(K):
         out_full[k] = Qe
         out_shapes[k] = Qe[:3, :3]
+        if half:
+            _step_into(Qe, Phi[k], dcols, bound, 0.5 * delta, epsilon, nodes, weights, H, Qc, E, Qd, S, T, work1, work2,
+                       U, Y)
+            out_half[k] = H[:3, :3]
         if k == K - 1:
             break
-        _channel_shapes_into(Phi[k], dcols, bound, delta, epsilon, nodes, weights, Qc, E, work1, work2, U, Y)
-        # eq. 4: trace-optimal Minkowski sum over the channels (channels without disturbance drop out)
-        ssum = 0.0
-        for i in range(3):
-            ssum += math.sqrt(max(_trace(Qc[i]), 0.0))
-        Qd[:, :] = 0.0
-        if ssum > 0.0:
-            for i in range(3):
-                ti = math.sqrt(max(_trace(Qc[i]), 0.0))
-                if ti > 0.0:
-                    Qd += Qc[i] * (ssum / ti)
-        # eq. 7: previous error (+) this step's disturbance set; an empty operand drops out
-        a = math.sqrt(max(_trace(Qe), 0.0))
-        b = math.sqrt(max(_trace(Qd), 0.0))
-        if a <= 0.0:
-            S[:, :] = Qd
-        elif b <= 0.0:
-            S[:, :] = Qe
-        else:
-            S[:, :] = (1.0 + b / a) * Qe + (1.0 + a / b) * Qd
-        # eq. 8: Q <- E S E^T (symmetrised)
-        _matmul(E, S, T)
-        for i in range(n):
-            for j in range(n):
-                s = 0.0
-                for q in range(n):
-                    s += T[i, q] * E[j, q]
-                work1[i, j] = s
-        for i in range(n):
-            for j in range(n):
-                Qe[i, j] = 0.5 * (work1[i, j] + work1[j, i])
+        _step_into(Qe, Phi[k], dcols, bound, delta, epsilon, nodes, weights, Qe, Qc, E, Qd, S, T, work1, work2, U, Y)
+
+
+@njit(cache=True)
+def propagate_frs(Phi, dcols, bound, delta, epsilon, q0, nodes, weights, out_shapes, out_full):
+    """Propagate the error ellipsoid over the K samples of Phi (K, n, n).
+
+    Fills out_full (K, n, n) with Q(k delta) and out_shapes (K, 3, 3) with its position block.
+    """
+    _propagate(Phi, dcols, bound, delta, epsilon, q0, 0.0, False, nodes, weights, out_shapes, out_full,
+               np.zeros((1, 3, 3)))
 
 
 # --------------------------------------------------------------------------- public class
@@ -414,19 +458,27 @@ class ReachableSet:
         return arrs[0], arrs[1], arrs[2], yaw
 
     # ------------------------------------------------------------------ main entry
-    def radii(self, vel, acc, jerk, yaw, disturbance: Disturbance, q0: float | None = None) -> np.ndarray:
+    def radii(self, vel, acc, jerk, yaw, disturbance: Disturbance, q0: float | None = None, lead: float = 0.0,
+              window: bool = False) -> np.ndarray:
         """FRS radius d_q^k [m] (K,) including ``vehicle.radius``, one per sample at ``k delta``.
 
         vel, acc, jerk: (K, 3) world [m/s, m/s^2, m/s^3] of the planned trajectory at the samples;
         yaw: (K,) [rad]; disturbance: ``force`` (F_hat, used in the linearisation) and ``bound``
         (b_bar, the FRS input) [N]; q0: radius of the initial error ball ``Q(0) = q0^2 I`` for this
         call (the tracking error the vehicle already has when the trajectory starts; never below
-        the configured ``q0``). Disabled -> ``vehicle.radius`` everywhere.
-        Raises ValueError on bad shapes or non-finite input.
+        the configured ``q0``). lead [s] >= 0: that error was measured ``lead`` before sample 0
+        (the planner's latency): the ball is propagated over it first, so ``radii[0]`` includes
+        what the disturbance can add meanwhile. window: the radius of sample k bounds the set over
+        the half-steps around it, ``max(d_q(k delta - delta/2), d_q(k delta), d_q(k delta + delta/2))``
+        (``d_q(k delta + delta/2)`` from sample k with a half step; sample 0's window starts at the
+        sample): the tick a sample stands for is anywhere within ``delta/2`` of it. Disabled ->
+        ``vehicle.radius`` everywhere. Raises ValueError on bad shapes or non-finite input.
         """
         vel, acc, jerk, yaw = self._check(vel, acc, jerk, yaw, disturbance)
         if q0 is not None and not (math.isfinite(q0) and q0 >= 0.0):
             raise ValueError(f"ReachableSet: q0 must be finite and >= 0, got {q0}")
+        if not (math.isfinite(lead) and 0.0 <= lead <= 10.0):
+            raise ValueError(f"ReachableSet: lead must be in [0, 10] s, got {lead}")
         Kn = yaw.shape[0]
         r_ego = self.vehicle.radius
         if Kn == 0:
@@ -441,12 +493,18 @@ class ReachableSet:
         Phi, dcols = self.closed_loop(vel, acc, jerk, yaw, disturbance, _checked=True)
         shapes = np.empty((Kn, 3, 3))
         full = np.empty((Kn, NX, NX))
+        half = np.zeros((Kn if window else 1, 3, 3))
         bound = np.ascontiguousarray(disturbance.bound, dtype=float)
         q_init = cfg.q0 if q0 is None else max(cfg.q0, float(q0))
-        propagate_frs(Phi, dcols, bound, cfg.delta, cfg.epsilon, q_init, _GL_NODES, _GL_WEIGHTS, shapes, full)
+        _propagate(Phi, dcols, bound, cfg.delta, cfg.epsilon, q_init, float(lead), bool(window), _GL_NODES, _GL_WEIGHTS,
+                   shapes, full, half)
         self.last_shapes = shapes
         self.last_full = full
         lam = np.linalg.eigvalsh(shapes)[:, -1]
+        if window:
+            lam_h = np.linalg.eigvalsh(half)[:, -1]  # half a step after each sample
+            lam = np.maximum(lam, lam_h)
+            lam[1:] = np.maximum(lam[1:], lam_h[:-1])  # half a step before each sample but the first
         radii = np.sqrt(np.maximum(lam, 0.0)) + r_ego
         if not np.all(np.isfinite(radii)):
             raise ValueError("ReachableSet: non-finite radius (unstable linearisation?)")

@@ -14,7 +14,12 @@ timer, the headless loop every control tick):
   ``check_horizon`` ahead, with the FRS radius the planner used at each sample, against
   the ESDF and against the constant-velocity prediction of every moving obstacle *at the same
   time stamps*: a clearance below the trigger (``trigger_static`` / ``trigger_dynamic``
-  [m], beyond the FRS radius) fires a replan.
+  [m], beyond the FRS radius) fires a replan;
+* the **disturbance bound grew**: the observer's ``b_bar`` on some axis is above
+  ``(1 + bound_growth) b_plan + bound_growth_abs`` of the bound the trajectory in force was
+  planned with. Its FRS holds only while ``|F - F_hat| <= b_plan``; entering a wind zone the
+  observer raises ``b_bar`` within ~0.1 s, long before the next periodic replan, and the new
+  plan's FRS starts from the error the vehicle already has (``frs_from_tracking_error``).
 
 A new trajectory starts at ``t_now + latency`` from the **reference** state of the current
 trajectory at that time (p, v, a), so the controller's reference stays continuous; with no
@@ -92,6 +97,9 @@ class ReplanConfig:
     goal_search_radius: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="how far a goal in an obstacle may be moved")
     switch_gain: float = param(0.95, unit="", gt=0.0, hi=1.0,
                                doc="a periodic replan replaces a valid trajectory only if its remaining time is below this fraction")
+    bound_growth: float = param(0.5, unit="", lo=0.0, hi=100.0,
+                                doc="replan when b_bar exceeds (1 + this) x the bound the trajectory in force was planned with ...")
+    bound_growth_abs: float = param(0.1, unit="N", lo=0.0, hi=100.0, doc="... plus this (100 N: never)")
     frs_from_tracking_error: bool = param(True, doc="a new trajectory's FRS starts from the vehicle's current tracking error "
                                           "(max of |p - p_ref| [m] and |v - v_ref| [m/s]) instead of from zero")
 
@@ -242,6 +250,8 @@ class Replanner:
         self.goal: np.ndarray | None = None
         self.trajectory: Trajectory | None = None
         self.radii: np.ndarray | None = None
+        self.degraded = False  #: the trajectory in force is a degraded plan (its FRS radius capped where it did not fit)
+        self.plan_bound = np.zeros(3)  #: b_bar [N] the trajectory in force was planned with
         self.braking = False
         self.failures = 0
         self.last_plan_t = -np.inf
@@ -350,6 +360,8 @@ class Replanner:
             why = "new goal"
         elif not chk.ok:
             why = f"collision check ({chk.kind}, margin {chk.margin:.2f} m at t+{(chk.t or t_now) - t_now:.1f} s)"
+        elif self._bound_grew(disturbance):
+            why = "disturbance bound grew"
         elif self.braking or self.mode == Mode.EMERGENCY_STOP:
             why = "retry after failure" if t_now - self.last_plan_t >= min(self.cfg.period, 0.5) else None
         elif t_now - self.last_plan_t >= self.cfg.period:
@@ -360,6 +372,13 @@ class Replanner:
         if why is None:
             return None
         return self._plan(t_now, state, esdf, obstacles, disturbance, why, chk)
+
+    def _bound_grew(self, disturbance: Disturbance | None) -> bool:
+        """The estimate's bound is above what the FRS of the trajectory in force assumed (module docstring)."""
+        if disturbance is None or self.radii is None or self.braking:
+            return False
+        b = np.asarray(disturbance.bound, float)
+        return bool(np.any(b > (1.0 + self.cfg.bound_growth) * self.plan_bound + self.cfg.bound_growth_abs))
 
     def _plan(self, t_now, state, esdf, obstacles, disturbance, why, chk) -> Trajectory | None:
         t0 = t_now + self.cfg.latency
@@ -378,8 +397,15 @@ class Replanner:
                 self.mode = Mode.EXECUTE
                 self.message = "periodic replan kept the current trajectory (not better)"
                 return None
+            if periodic and getattr(res, "degraded", False) and not self.degraded \
+                    and np.linalg.norm(self.trajectory.position(self.trajectory.t_end) - self.goal) <= self.cfg.goal_tolerance:
+                self.mode = Mode.EXECUTE  # a shorter route whose FRS does not fit is not worth the margin
+                self.message = "periodic replan kept the current trajectory (the new one is degraded)"
+                return None
             self.trajectory = res.trajectory
             self.radii = None if res.frs_radii is None else np.asarray(res.frs_radii, float)
+            self.degraded = bool(getattr(res, "degraded", False))
+            self.plan_bound = np.zeros(3) if disturbance is None else np.asarray(disturbance.bound, float).copy()
             self.braking = False
             self.failures = 0
             self.replans += 1

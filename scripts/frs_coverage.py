@@ -1,0 +1,296 @@
+#!/usr/bin/env python3
+"""Where the FRS loses coverage: per phase and per error term, on headless closed-loop flights.
+
+``frs_coverage.py [--quick] [--cases NAME,...] [--seeds 0,1,2] [--variants NAME,...] [--jobs N] [--json]``
+
+A control tick is *uncovered* when the true tracking error ``|p - p_ref|`` [m] is larger than
+the error radius the planner assumed at that tick, ``d_q^k - r_ego`` (``frs_coverage`` of
+``scripts/closed_loop.py``, whose definition this script reuses: nearest FRS sample ``k`` of the
+trajectory in force).
+
+Phases (an uncovered tick can be in several; ``other`` = in none):
+
+* ``take_off``: the first plan of the flight is in force (planned at t = 0 from the hover, before
+  the observer converged);
+* ``switch_over``: within one FRS sample ``delta`` after the trajectory in force started;
+* ``gust``: the observer's estimate is off by more than the bound the plan in force was made with
+  on some axis, ``|F_true_i - F_hat_i| > b_bar_i`` (the FRS assumption ``|w_i| <= b_bar_i`` is
+  violated: a gust, a wind zone, the observer still converging);
+* ``saturation``: the commanded thrust or a body rate at its limit.
+
+Terms: counterfactual flights of the same cases (same maps, wind and noise seeds) with one source
+of error switched off; the coverage gained is that term's share:
+
+* ``as_is``: the case as configured;
+* ``oracle_disturbance``: controller and planner get the simulator's true disturbance force as
+  ``F_hat`` (the observer's bound ``b_bar`` unchanged): removes the **observer error**;
+* ``nmpc_lag_plant``: the plant's rate loop replaced by the first-order body-rate lag the NMPC
+  models (``rate_time_constant``, thrust lag 20 ms): removes the **actuator lag** the NMPC does
+  not know (PX4 rate PID, rotor lag);
+* ``lag_free_plant``: body rates and thrust follow the command within 5 ms: the plant is (nearly)
+  the 9-state model the FRS linearises; with ``nmpc_lag_plant`` this separates the rate lag the
+  NMPC knows but a 9-state FRS would not;
+* ``ideal``: oracle disturbance + lag-free plant + no measurement noise: what is left is
+  **linearisation** (the LQR surrogate of the NMPC along the linearised model) and
+  **discretisation**;
+* ``noise``: odometry noise added (position 0.01 m, velocity 0.03 m/s, attitude 0.005 rad, rates
+  0.02 rad/s per axis): the shipped scenes have none, so the **measurement noise** term is zero
+  there by construction; this variant measures the sensitivity.
+
+**Discretisation** is read off every flight without a counterfactual: the uncovered ticks that
+would be covered with the larger of the two FRS samples that bracket the tick (instead of the
+nearest one).
+
+Cases (``CASES``): ``forest_wind`` on the px4_pid plant of Table I (100 ms rate response, 50 ms
+rotor lag) at 3.5 / 5 / 6.5 m/s (map seed 100 + seed), the ``default`` scene, and the windy scenes
+of the suite; ``--cases robust`` adds forest_wind at 6.5 m/s on each of the 13 plants of
+``seal_experiment.py robustness`` (``robust_<plant>``). The oracle and the plant swap are done by wrapping the observer and simulator
+classes ``closed_loop.fly`` builds (nothing in the flight stack changes).
+
+JSON (last stdout line with ``--json``): ``{"cases": [{case, seed, variant, coverage, ticks,
+uncovered, mean_radius_m, mean_plan_radius_m, phases {take_off, switch_over, gust, saturation,
+other}, discretisation, success}], "by_variant": {variant: {coverage, uncovered, ticks,
+mean_radius_m, phases, discretisation}}, "terms": {observer_error, actuator_lag, rate_lag_9state,
+measurement_noise, discretisation, linearisation}}`` (coverage points gained per term, pooled over
+the cases; ``measurement_noise`` is the loss of the ``noise`` variant, when flown).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+SUITE = HERE.parent / "seal_sim" / "config" / "scenarios" / "suite"
+PX4 = {"rate_loop": "px4_pid", "rate_response": 0.1, "motor_tau": 0.05}
+#: case name -> (scenario, overrides builder (seed -> dict))
+CASES = {
+    **{f"forest_px4_{w:g}": ("forest_wind", (lambda s, w=w: {"wind.mean": [0.0, w, 0.0], "wind.sigma2": 1.0,
+                                                              "obstacles.random.seed": 100 + s, "plant_overrides": PX4}))
+       for w in (3.5, 5.0, 6.5)},
+    "default": ("default", lambda s: {}),
+    "default_px4": ("default", lambda s: {"plant_overrides": PX4}),
+    **{f"suite_{n}": (str(SUITE / f"{n}.yaml"), lambda s: {}) for n in ("slot_wind", "forest_dryden", "goal_near_wall_wind")},
+}
+
+
+def _robust_cases() -> dict:
+    """``robust_<plant>``: forest_wind at 6.5 m/s on each plant of ``seal_experiment.py robustness``."""
+    from experiment_robustness import plant_grid
+
+    return {f"robust_{n}": ("forest_wind", (lambda s, po=po: {"wind.mean": [0.0, 6.5, 0.0], "wind.sigma2": 1.0,
+                                                               "obstacles.random.seed": 100 + s, "plant_overrides": po}))
+            for n, po in plant_grid().items()}
+
+
+CASES.update(_robust_cases())
+#: the cases flown without --cases (the robustness plants are asked for by name or with --cases robust)
+DEFAULT_CASES = tuple(c for c in CASES if not c.startswith("robust_"))
+VARIANTS = ("as_is", "oracle_disturbance", "nmpc_lag_plant", "lag_free_plant", "ideal", "noise")
+NOISE = {"position": 0.01, "velocity": 0.03, "attitude": 0.005, "rates": 0.02}
+PHASES = ("take_off", "switch_over", "gust", "saturation", "other")
+
+
+def _merge(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def variant_overrides(variant: str, base: dict, rate_time_constant: float) -> dict:
+    """Scenario overrides of one variant on top of the case's ``base``."""
+    po = dict(base.get("plant_overrides", {}))
+    if variant in ("nmpc_lag_plant",):
+        po = {**{k: v for k, v in po.items() if k not in PX4}, "rate_loop": "first_order",
+              "rate_tau": rate_time_constant, "thrust_tau": 0.02}
+    if variant in ("lag_free_plant", "ideal"):
+        po = {**{k: v for k, v in po.items() if k not in PX4}, "rate_loop": "first_order", "rate_tau": 0.005,
+              "thrust_tau": 0.005}
+    if variant == "ideal":
+        po["noise"] = {k: 0.0 for k in NOISE}
+    if variant == "noise":
+        po["noise"] = dict(NOISE)
+    return {**base, "plant_overrides": po} if po else dict(base)
+
+
+@contextlib.contextmanager
+def _oracle():
+    """Within the block, ``closed_loop.fly``'s observer reports the simulator's true disturbance force."""
+    import seal_observer.core.gpio as gmod
+    import seal_sim.core.simulator as smod
+
+    Sim, Gpio = smod.Simulator, gmod.Gpio
+    holder = {}
+
+    class RecordingSim(Sim):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            holder["sim"] = self
+
+    class OracleGpio(Gpio):
+        def disturbance(self):
+            d = super().disturbance()
+            d.force = np.asarray(holder["sim"].disturbance_force, float).copy()
+            d.force_rate = np.zeros(3)
+            return d
+
+    smod.Simulator, gmod.Gpio = RecordingSim, OracleGpio
+    try:
+        yield
+    finally:
+        smod.Simulator, gmod.Gpio = Sim, Gpio
+
+
+def analyse(r: dict) -> dict:
+    """Coverage, phase breakdown and discretisation share of one ``closed_loop.fly(keep_trace=True)`` result."""
+    tr, lim = r["trace"], r["limits"]
+    r_ego, delta = lim["r_ego"], lim["delta"]
+    t = tr["t"]
+    e = np.linalg.norm(tr["p"] - tr["p_ref"], axis=1)
+    has = np.isfinite(tr["radius"])
+    rad = tr["radius"] - r_ego
+    out = has & (e > rad + 1e-9)
+    plans = [p for p in r["plans"] if p["frs_radii"] is not None]
+    t0s = np.array([p["t0"] for p in r["plans"]]) if r["plans"] else np.zeros(0)
+    idx = np.searchsorted(t0s, t + 1e-9) - 1 if len(t0s) else np.full(len(t), -1)
+    since = np.where(idx >= 0, t - t0s[np.maximum(idx, 0)], np.inf)
+    # the bound each plan was made with (the trace's bound at the tick it was planned)
+    plan_bound = np.array([tr["bound"][min(np.searchsorted(t, p["t"] - 1e-9), len(t) - 1)] for p in r["plans"]]) \
+        if r["plans"] else np.zeros((0, 3))
+    b_plan = plan_bound[np.maximum(idx, 0)] if len(plan_bound) else np.full((len(t), 3), np.nan)
+    F_err = np.abs(tr["F_true"] - tr["F_hat"])
+    gust = np.any(F_err > b_plan, axis=1) & np.all(np.isfinite(b_plan), axis=1) & (idx >= 0)
+    rmax = np.asarray(lim["body_rate_max"], float)
+    sat = (tr["thrust"] <= lim["thrust_min"] + 1e-6) | (tr["thrust"] >= lim["thrust_max"] - 1e-6) | \
+        np.any(np.abs(tr["rates"]) >= rmax - 1e-6, axis=1)
+    flags = {"take_off": idx == 0, "switch_over": since < delta - 1e-9, "gust": gust, "saturation": sat}
+    flags["other"] = ~np.any(np.stack(list(flags.values())), axis=0)
+    # discretisation: larger of the two bracketing samples of the plan in force
+    disc = 0
+    for i in np.where(out)[0]:
+        p = r["plans"][idx[i]]
+        fr = p["frs_radii"]
+        s = (t[i] - p["t0"]) / delta
+        lo_k, hi_k = int(np.floor(s)), min(int(np.ceil(s)), len(fr) - 1)
+        if 0 <= lo_k < len(fr) and e[i] <= max(fr[lo_k], fr[hi_k]) - r_ego + 1e-9:
+            disc += 1
+    return {"ticks": int(has.sum()), "uncovered": int(out.sum()),
+            "coverage": float(1.0 - out.sum() / has.sum()) if has.any() else None,
+            "mean_radius_m": float(np.mean(tr["radius"][has])) if has.any() else None,
+            "mean_plan_radius_m": float(np.mean(np.concatenate([p["frs_radii"] for p in plans]))) if plans else None,
+            "phases": {k: int((out & v).sum()) for k, v in flags.items()}, "discretisation": disc,
+            "excess_max_m": float(np.max(e[out] - rad[out])) if out.any() else 0.0}
+
+
+def fly_case(spec: dict) -> dict:
+    """One flight of ``spec`` = {case, seed, variant}; returns the record of :func:`analyse` + identity."""
+    import closed_loop
+    from seal_msgs_py.vehicle import load_vehicle
+
+    scen, ov = CASES[spec["case"]]
+    over = variant_overrides(spec["variant"], ov(spec["seed"]), load_vehicle().rate_time_constant)
+    ctx = _oracle() if spec["variant"] in ("oracle_disturbance", "ideal") else contextlib.nullcontext()
+    with ctx:
+        r = closed_loop.fly(scen, seed=spec["seed"], overrides=over, keep_trace=True)
+    rec = {k: spec[k] for k in ("case", "seed", "variant")}
+    rec.update(analyse(r))
+    rec["success"] = bool(r["success"])
+    return rec
+
+
+def _pool(recs: list[dict]) -> dict:
+    ticks = sum(r["ticks"] for r in recs)
+    unc = sum(r["uncovered"] for r in recs)
+    w = [(r["mean_radius_m"], r["ticks"]) for r in recs if r["mean_radius_m"] is not None]
+    return {"coverage": 1.0 - unc / ticks if ticks else None, "uncovered": unc, "ticks": ticks,
+            "mean_radius_m": sum(a * b for a, b in w) / sum(b for _, b in w) if w else None,
+            "phases": {k: sum(r["phases"][k] for r in recs) for k in PHASES},
+            "discretisation": sum(r["discretisation"] for r in recs), "flights": len(recs),
+            "success": sum(r["success"] for r in recs)}
+
+
+def run(quick: bool = False, cases: str | None = None, seeds: str = "0,1,2", variants: str | None = None,
+        jobs: int = 1, out: str | None = None) -> dict:
+    """Fly every case x seed x variant; returns the breakdown (module docstring)."""
+    names = list(DEFAULT_CASES) if not cases else [c.strip() for c in cases.split(",") if c.strip()]
+    if "robust" in names:  # shorthand: every robustness plant
+        names = [c for c in names if c != "robust"] + [c for c in CASES if c.startswith("robust_")]
+    vars_ = list(VARIANTS) if not variants else [v.strip() for v in variants.split(",") if v.strip()]
+    if quick:
+        names, vars_, seeds = (names if cases else ["forest_px4_6.5"]), (vars_ if variants else ["as_is", "ideal"]), "0"
+    bad = [c for c in names if c not in CASES] + [v for v in vars_ if v not in VARIANTS]
+    if bad:
+        raise ValueError(f"unknown case/variant {bad}; cases {list(CASES)}, variants {list(VARIANTS)}")
+    seed_list = [int(s) for s in str(seeds).split(",") if s.strip()]
+    specs = [{"case": c, "seed": s, "variant": v} for c in names for s in seed_list for v in vars_]
+    recs = []
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(jobs) as ex:
+            it = ex.map(fly_case, specs)
+            for rec in it:
+                recs.append(rec)
+                print(f"[frs_coverage] {len(recs)}/{len(specs)} {rec['case']} s{rec['seed']} {rec['variant']}: "
+                      f"{rec['coverage']}", file=sys.stderr, flush=True)
+    else:
+        for sp in specs:
+            recs.append(fly_case(sp))
+            rec = recs[-1]
+            print(f"[frs_coverage] {len(recs)}/{len(specs)} {rec['case']} s{rec['seed']} {rec['variant']}: "
+                  f"{rec['coverage']}", file=sys.stderr, flush=True)
+    by = {v: _pool([r for r in recs if r["variant"] == v]) for v in vars_}
+
+    def gain(a, b):
+        return None if a not in by or b not in by or by[a]["coverage"] is None or by[b]["coverage"] is None \
+            else by[a]["coverage"] - by[b]["coverage"]
+
+    base = by.get("as_is")
+    terms = {"observer_error": gain("oracle_disturbance", "as_is"),
+             "actuator_lag": gain("nmpc_lag_plant", "as_is"),
+             "rate_lag_9state": gain("lag_free_plant", "nmpc_lag_plant"),
+             "measurement_noise": gain("as_is", "noise"),
+             "discretisation": (base["discretisation"] / base["ticks"]) if base and base["ticks"] else None,
+             "linearisation": (1.0 - by["ideal"]["coverage"] - by["ideal"]["discretisation"] / by["ideal"]["ticks"])
+             if "ideal" in by and by["ideal"]["ticks"] else None}
+    res = {"cases": recs, "by_variant": by, "terms": terms}
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(json.dumps(res, indent=1))
+    for v, b in by.items():
+        print(f"{v:<20} coverage {b['coverage']:.4f}  uncovered {b['uncovered']:>5}/{b['ticks']:<6} mean radius "
+              f"{b['mean_radius_m']:.3f} m  phases {b['phases']}  discretisation {b['discretisation']}", file=sys.stderr)
+    return res
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object on the last line")
+    p.add_argument("--quick", action="store_true", help="forest_px4_6.5, seed 0, as_is + ideal")
+    p.add_argument("--cases", default=None, help=f"comma-separated subset of {', '.join(DEFAULT_CASES)}, robust_<plant> "
+                   "or robust (all robustness plants)")
+    p.add_argument("--seeds", default="0,1,2", help="comma-separated run seeds")
+    p.add_argument("--variants", default=None, help=f"comma-separated subset of {', '.join(VARIANTS)}")
+    p.add_argument("--jobs", type=int, default=1)
+    p.add_argument("--out", default=None, help="also write the result to this JSON file")
+    a = vars(p.parse_args(argv))
+    as_json = a.pop("json")
+    try:
+        res = run(**a)
+    except ValueError as e:
+        print(f"frs_coverage: error: {e}", file=sys.stderr)
+        return 2
+    if as_json:
+        print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
