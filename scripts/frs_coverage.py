@@ -136,6 +136,7 @@ def _oracle():
 
     class OracleGpio(Gpio):
         def disturbance(self):
+            holder["calls"] = holder.get("calls", 0) + 1
             d = super().disturbance()
             d.force = np.asarray(holder["sim"].disturbance_force, float).copy()
             d.force_rate = np.zeros(3)
@@ -146,6 +147,9 @@ def _oracle():
         yield
     finally:
         smod.Simulator, gmod.Gpio = Sim, Gpio
+    if not holder.get("calls"):
+        raise RuntimeError("oracle disturbance not applied: closed_loop.fly no longer builds seal_observer's Gpio "
+                           "and seal_sim's Simulator at call time")
 
 
 def analyse(r: dict) -> dict:

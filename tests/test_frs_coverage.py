@@ -12,6 +12,7 @@ from seal_msgs_py.vehicle import load_vehicle
 from seal_planner.core.reachable_set import FrsConfig, ReachableSet
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 VP = load_vehicle()
 DELTA = 0.1
@@ -128,3 +129,27 @@ def test_windy_closed_loop_frs_covers_the_true_tracking_error():
         assert sum(by[v]["phases"].values()) >= by[v]["uncovered"]  # every uncovered tick is in some phase
     assert set(res["terms"]) == {"observer_error", "actuator_lag", "rate_lag_9state", "measurement_noise",
                                  "discretisation", "linearisation"}
+
+
+def test_replan_when_the_observer_bound_grows_past_the_planned_one():
+    """A wind zone: the bound the trajectory in force was planned with no longer holds -> replan at once
+    (not at the next period); a small growth, a shrinking bound or the fixed-clearance planner do not."""
+    from seal_msgs_py.types import State
+    from seal_planner.core.replan import ReplanConfig, Replanner
+    from test_planner_replan import LinePlanner, open_map
+
+    esdf = open_map()
+    for frs, expect in ((True, True), (False, False)):
+        pl = LinePlanner()
+        pl.config = type("C", (), {"delta": 0.1, "frs": frs})
+        rp = Replanner(ReplanConfig(), pl, r_ego=0.25, d_s=0.3)
+        rp.set_goal(np.array([9.0, 5.0, 1.5]), esdf)
+        s = State(p=[1.0, 5.0, 1.5])
+        assert rp.update(0.0, s, esdf, [], Disturbance(bound=[0.2, 0.2, 0.1])) is not None
+        assert rp.update(0.1, s, esdf, [], Disturbance(bound=[0.35, 0.35, 0.2])) is None  # < 1.5 b + 0.1 N
+        assert rp.update(0.2, s, esdf, [], Disturbance(bound=[0.1, 0.1, 0.05])) is None  # shrinking
+        new = rp.update(0.3, s, esdf, [], Disturbance(bound=[0.2, 0.9, 0.1]))
+        assert (new is not None) == expect, rp.message
+        if expect:
+            assert "disturbance bound grew" in rp.message and np.allclose(rp.plan_bound, [0.2, 0.9, 0.1])
+            assert rp.update(0.4, s, esdf, [], Disturbance(bound=[0.2, 0.9, 0.1])) is None  # the new plan holds

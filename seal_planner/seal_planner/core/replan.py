@@ -375,8 +375,8 @@ class Replanner:
 
     def _bound_grew(self, disturbance: Disturbance | None) -> bool:
         """The estimate's bound is above what the FRS of the trajectory in force assumed (module docstring)."""
-        if disturbance is None or self.radii is None or self.braking:
-            return False
+        if disturbance is None or self.radii is None or self.braking or not getattr(self.planner.config, "frs", True):
+            return False  # without the FRS (the fixed-clearance baseline) the bound changes no radius
         b = np.asarray(disturbance.bound, float)
         return bool(np.any(b > (1.0 + self.cfg.bound_growth) * self.plan_bound + self.cfg.bound_growth_abs))
 
