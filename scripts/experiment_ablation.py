@@ -171,6 +171,10 @@ def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, 
         nmpc = Nmpc(load_nmpc_config(overrides=nmpc_overrides), vp)
     nmpc.reset()
     update, disturbance = make_observer(vp) if with_observer else (None, None)
+    from seal_observer.core.applied_thrust import AppliedThrust
+
+    # the thrust acting at each odometry stamp (the vehicle's dead time, as observer_node pairs them)
+    applied = AppliedThrust(getattr(nmpc, "vp", vp).rate_delay)
     dt = 0.01
     T = traj.duration if duration is None else duration
     K = int(round(T / dt))
@@ -182,9 +186,10 @@ def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, 
     out["diverged"] = None
     s = sim.reset()
     for k in range(K):
-        t = sim.t
+        t = s.t  # the measurement time of the odometry (= sim.t without odometry latency), as controller_node ticks
         d = disturbance() if with_observer else None
         cmd = nmpc.solve(s, traj, t, d)
+        applied.add(cmd.t, cmd.thrust)
         st = nmpc.last_stats
         out["solve_ms"][k] = st["solve_ms"]
         out["solve_cpu_ms"][k] = st.get("solve_cpu_ms", np.nan)
@@ -193,7 +198,7 @@ def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, 
         status[st["status"]] = status.get(st["status"], 0) + 1
         s = sim.step(cmd, dt)
         if with_observer:
-            update(s, cmd.thrust)
+            update(s, applied.at(s.t))
         if record:
             ts = sim.true_state
             out["t"][k] = sim.t
@@ -206,7 +211,8 @@ def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, 
         if why is not None:
             out["diverged"] = {"t": float(sim.t), "reason": why}
         if sim.done or why is not None:
-            out = {k: (v[:k + 1] if isinstance(v, np.ndarray) else v) for k, v in out.items()}
+            n = k + 1  # ticks flown (the comprehension's own names must not shadow the tick index)
+            out = {name: (v[:n] if isinstance(v, np.ndarray) else v) for name, v in out.items()}
             break
     out["err"] = np.linalg.norm(out["p"] - out["p_ref"], axis=1)
     mask = out["t"] >= settle

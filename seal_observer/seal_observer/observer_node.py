@@ -2,7 +2,9 @@
 
 Subscribes ``/seal/odom`` (nav_msgs/Odometry; velocity, attitude, stamp) and ``/seal/cmd``
 (geometry_msgs/TwistStamped; the applied collective thrust). For every odometry message
-with a fresh command it updates the observer and publishes, with the odometry's stamp,
+with a fresh command it updates the observer with the thrust acting at the odometry's stamp
+(the newest command, or with the vehicle's ``rate_delay`` D the newest stamped D before it:
+``core.applied_thrust``) and publishes, with the odometry's stamp,
 ``/seal/disturbance`` (WrenchStamped, force = F_hat [N, world]) and
 ``/seal/disturbance/rate_bound`` (WrenchStamped, force = F_hat_dot [N/s], torque = b_bar [N])
 through ``seal_msgs_py.convert.disturbance_to_msgs``; every ``status_period`` the observer's
@@ -33,6 +35,7 @@ from std_msgs.msg import String
 
 from seal_msgs_py import convert, params, topics, vehicle
 
+from .core.applied_thrust import AppliedThrust
 from .core.config import NODE_NAME, ObserverConfig, default_config_path
 from .core.gpio import Gpio, Update
 
@@ -41,7 +44,9 @@ class ObserverNode(Node):
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self.cfg = params.declare_node_config(self, ObserverConfig, default_config_path())
-        self.gpio = Gpio(self.cfg, vehicle.load_vehicle(self.cfg.vehicle_config or None))
+        vp = vehicle.load_vehicle(self.cfg.vehicle_config or None)
+        self.gpio = Gpio(self.cfg, vp)
+        self.thrusts = AppliedThrust(vp.rate_delay)  # the thrust acting at each odometry stamp
         self.cmd = None
         self.cmd_rx = None  # node-clock receipt times [s]
         self.odom_rx = None
@@ -80,6 +85,7 @@ class ObserverNode(Node):
         except ValueError as e:
             self._say_once("bad_cmd", f"dropping bad command: {e}")
             return
+        self.thrusts.add(self.cmd.t, self.cmd.thrust)
         self.cmd_rx = self._now()
 
     def on_vehicle_status(self, msg: String):
@@ -115,7 +121,7 @@ class ObserverNode(Node):
             return
         self._said.discard("wait_cmd")
         self._fresh("stale_cmd", "commands fresh again: estimating")
-        code = self.gpio.update_state(state, self.cmd.thrust)
+        code = self.gpio.update_state(state, self.thrusts.at(state.t))
         if code < 0:
             self._say_once(f"reject{int(code)}", f"odometry sample not used: {self.gpio.last_event}")
             return
