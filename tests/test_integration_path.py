@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from seal_msgs_py.types import Disturbance, Obstacle, State
 
-N_TICKS = 320  # 3.2 s: ~1.3 s hold until the observer settled, the goal, plans, ~1.8 s of tracking
+N_TICKS = 500  # 5 s: ~1.3 s hold until the observer settled, the goal, the first plans, 3.7 s of tracking and replans
 
 
 class _Capture:
@@ -137,7 +137,7 @@ def test_nodes_in_process_and_headless_runner_send_identical_commands(tmp_path):
     modes = list(r["trace"]["mode"])
     assert modes[0] == "hold" and modes[-1] == "track", modes[::40]
     assert r["t_goal_s"] is not None and 0.5 < r["t_goal_s"] < 2.5 and info["settled"]
-    assert len(node_trajs) >= 2 and len(r["trajectories"]) == len(node_trajs)
+    assert len(node_trajs) >= 3 and len(r["trajectories"]) == len(node_trajs)
     assert np.all(np.isfinite(r["trace"]["F_hat"][-1])) and np.linalg.norm(r["trace"]["F_hat"][-1]) > 0.1
     # identical commands, tick by tick
     assert len(cl_cmds) == len(node_cmds) == N_TICKS
