@@ -42,8 +42,9 @@ Without the observer (``use_observer=False``) neither the controller nor the pla
 disturbance estimate (the planner's FRS then only has its epsilon/initial-set terms).
 
 Vehicle: the flight stack's nominal parameters come from the scenario's vehicle file
-(``seal_sim.core.scenario.vehicle_file``, what the nodes take as ``vehicle_config``); the plant
-is the scenario's (its ``plant_overrides`` and per-seed variations are the plant's alone).
+(``seal_sim.core.scenario.vehicle_file``, what the launcher gives every node as ``vehicle_config``),
+or from ``vehicle`` (as ``seal_launch.py --vehicle``); the plant is the scenario's (its
+``plant_overrides`` and per-seed variations are the plant's alone).
 
 Metrics (returned dict), counted from the first goal on (the hover before it is not the flight):
 ``success`` (last goal reached, no collision), ``collision``, ``reached_goal``, ``time_s`` (simulated
@@ -92,17 +93,19 @@ def _end_reason(events, rp, reached: bool) -> str:
     return f"{end} ({rp.stop_reason})" if rp.stop_reason else end
 
 
-def flight_stack(sc, planner: str = "seal", tracker: str = "nmpc"):
+def flight_stack(sc, planner: str = "seal", tracker: str = "nmpc", vehicle: str | None = None):
     """The loop classes the nodes build for scenario ``sc`` (a loaded ``Scenario``), configured as the
     launcher configures the nodes: ``(vehicle, planner config, PlannerLoop, Gpio, Supervisor)``.
 
     planner: ``seal`` (FRS clearance) or ``baseline`` (``frs: false``); the planner's map box is the
-    scenario's bounds and its budgets are deterministic (lockstep); tracker: ``nmpc`` | ``se3``."""
+    scenario's bounds and its budgets are deterministic (lockstep); tracker: ``nmpc`` | ``se3``; vehicle: a
+    shipped vehicle name or YAML for the flight stack (``seal_launch.py --vehicle``; None: the scenario's)."""
     from seal_controller.core.config import load_controller_config
     from seal_controller.core.se3 import make_tracker
     from seal_controller.core.supervisor import Supervisor
     from seal_msgs_py.params import config_from_dict, to_dict
     from seal_msgs_py.vehicle import load_vehicle
+    from seal_msgs_py.vehicle import vehicle_file as named_vehicle_file
     from seal_observer.core.config import load_observer_config
     from seal_observer.core.gpio import Gpio
     from seal_planner.core.config import load_planner_config
@@ -111,8 +114,8 @@ def flight_stack(sc, planner: str = "seal", tracker: str = "nmpc"):
 
     if planner not in ("seal", "baseline"):
         raise ValueError(f"planner must be 'seal' or 'baseline', got {planner!r}")
-    vfile = vehicle_file(sc)
-    vehicle = load_vehicle(vfile or None)
+    vfile = named_vehicle_file(vehicle) if vehicle else vehicle_file(sc)
+    vp = load_vehicle(vfile or None)
     lo, hi = sc.bounds
     pcfg = load_planner_config()
     # lockstep: budgets count A* expansions and L-BFGS iterations, never wall time (same result on any machine)
@@ -120,20 +123,20 @@ def flight_stack(sc, planner: str = "seal", tracker: str = "nmpc"):
                                          "map_min": [float(x) for x in lo], "map_max": [float(x) for x in hi],
                                          **({"frs": False} if planner == "baseline" else {})})
     ccfg = load_controller_config(overrides={"tracker": tracker})
-    return (vehicle, pcfg, PlannerLoop(pcfg, vehicle), Gpio(load_observer_config(), vehicle),
-            Supervisor(ccfg, vehicle, nmpc=make_tracker(ccfg, vehicle)))
+    return (vp, pcfg, PlannerLoop(pcfg, vp), Gpio(load_observer_config(), vp), Supervisor(ccfg, vp, nmpc=make_tracker(ccfg, vp)))
 
 
 def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | None = None, overrides: dict | None = None,
         planner_period: float | None = None, keep_trace: bool = False, progress=None, tracker: str = "nmpc",
-        settle_timeout: float = SETTLE_TIMEOUT, max_ticks: int | None = None) -> dict:
+        settle_timeout: float = SETTLE_TIMEOUT, max_ticks: int | None = None, vehicle: str | None = None) -> dict:
     """Fly one scenario (path or shipped name) headless; see the module docstring.
 
     tracker: ``nmpc`` (the disturbance-aware NMPC) or ``se3`` (the geometric SE(3) peer, which
     ignores the estimate); the plant is the scenario's (``plant_overrides``, e.g.
     ``{"plant_overrides": {"rate_loop": "px4_pid"}}``). planner_period [s]: the planner's timer
     (None: ``1 / update_rate`` of the planner config, as ``planner_node``). max_ticks: stop after
-    this many control ticks (None: when the episode ends). ``keep_trace`` also returns ``commands``:
+    this many control ticks (None: when the episode ends). vehicle: the flight stack's vehicle (a shipped
+    name or YAML, as ``seal_launch.py --vehicle``; None: the scenario's). ``keep_trace`` also returns ``commands``:
     per tick ``(t, thrust, rates)`` exactly as sent to the plant."""
     from seal_msgs_py.types import Command
     from seal_planner.core.replan import Mode
@@ -146,7 +149,7 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     goals = [np.asarray(g, float) for g in sc.goals]
     if not goals:
         raise ValueError(f"{sc.source}: field 'goals': a closed-loop flight needs at least one goal")
-    vehicle, pcfg, loop, obs, sup = flight_stack(sc, planner, tracker)
+    vehicle, pcfg, loop, obs, sup = flight_stack(sc, planner, tracker, vehicle)
     rp = loop.rp
     period = 1.0 / pcfg.update_rate if planner_period is None else float(planner_period)
     sim = Simulator(sc, seed=seed)

@@ -315,3 +315,16 @@ def test_headless_runner_waits_for_the_observer_to_settle():
     assert all(p["t"] >= r["t_goal_s"] for p in r["plans"]) and r["plans"]
     r0 = closed_loop.fly("default", use_observer=False, max_ticks=5)
     assert r0["t_goal_s"] == 0.0
+
+
+def test_headless_flight_stack_takes_the_scenario_vehicle_or_a_named_one(tmp_path):
+    import closed_loop
+    from seal_msgs_py.vehicle import load_vehicle, vehicle_file
+    from seal_sim.core.scenario import load_scenario
+
+    sc = load_scenario("default", overrides={"vehicle": str(_vehicle_file(tmp_path))})
+    vp, pcfg, loop, obs, sup = closed_loop.flight_stack(sc)
+    assert vp.radius == loop.vehicle.radius == sup.vp.radius == 0.27 and pcfg.vehicle_config.endswith("vehicle_wide.yaml")
+    sih = load_vehicle(vehicle_file("px4_sih"))
+    vp, pcfg, loop, obs, sup = closed_loop.flight_stack(sc, vehicle="px4_sih")  # as seal_launch.py --vehicle px4_sih
+    assert vp == sih and obs.mass == sih.mass and sup.vp == sih and loop.vehicle == sih
