@@ -24,9 +24,11 @@ from pathlib import Path
 class NodeProcess:
     """One node as a child process. ``argv[0]`` is an executable (a console script on PATH)."""
 
-    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict[str, str], cpus: set[int] | None = None):
+    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict[str, str], cpus: set[int] | None = None,
+                 rt_priority: int = 0):
         self.name = name
         self.cpus = set(cpus) if cpus else None
+        self.rt_priority = int(rt_priority)  # SCHED_RR priority of the child (0: the normal scheduler)
         self.argv = list(argv)
         prof = os.environ.get("SEAL_PROFILE_DIR")
         if prof:
@@ -46,14 +48,22 @@ class NodeProcess:
         log.flush()
         cpus = self.cpus
 
-        def pin():  # in the child before exec: every thread it starts inherits the CPU set
-            try:
-                os.sched_setaffinity(0, cpus)
-            except OSError:  # a CPU that is not there / not allowed: run anywhere
-                pass
+        rt = self.rt_priority
+
+        def pin():  # in the child before exec: every thread it starts inherits the CPU set and the policy
+            if cpus:
+                try:
+                    os.sched_setaffinity(0, cpus)
+                except OSError:  # a CPU that is not there / not allowed: run anywhere
+                    pass
+            if rt > 0:
+                try:
+                    os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(rt))
+                except OSError:  # not permitted (the launcher checked before): normal priority
+                    pass
 
         self.proc = subprocess.Popen(self.argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     env=self.env, start_new_session=True, preexec_fn=pin if cpus else None)
+                                     env=self.env, start_new_session=True, preexec_fn=pin if (cpus or rt > 0) else None)
         log.close()
         self.starts += 1
         self.stopped_by_us = False

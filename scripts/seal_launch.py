@@ -310,6 +310,44 @@ def cpu_layout(names: list[str], mode: str = "auto") -> dict[str, set[int]]:
     return out
 
 
+RT_PRIORITY = 10  #: SCHED_RR priority of the control loop with ``--rt-priority auto`` (PX4's own tasks use far more)
+
+
+def rt_priority(mode="auto") -> tuple[int, str]:
+    """``(priority, note)`` the control-loop processes (``CONTROL_LOOP``) run at: SCHED_RR ``priority``
+    (1-98) or 0 for the normal scheduler.
+
+    A Python control loop on a busy machine waits behind every other runnable process: against real
+    PX4 SIH with the machine at load ~12 (other jobs on 2 cores) odometry reached the controller
+    70 ms (p50) to 285 ms (p90) late, every take-off of 6 failed; the same load with the control loop at
+    SCHED_RR: 99 commands/s, odometry -> command p50 2 ms, tracking 0.086 m. ``auto``: ``RT_PRIORITY`` when the
+    launcher may use real-time scheduling (root, CAP_SYS_NICE, or an ``rtprio`` limit in
+    /etc/security/limits.conf), else 0 with a note saying why; ``none`` or 0: never; an integer:
+    that priority, a ValueError if not permitted. The kernel's RT throttling
+    (/proc/sys/kernel/sched_rt_runtime_us, 95 % by default) leaves the rest of the machine running
+    even if a node spun; the loop is pinned to its own CPU anyway (``cpu_layout``)."""
+    if mode in (None, "none", 0, "0"):
+        return 0, "normal scheduler (--rt-priority none)"
+    want = RT_PRIORITY if mode == "auto" else mode
+    try:
+        want = int(want)
+    except (TypeError, ValueError):
+        raise ValueError(f"--rt-priority must be auto, none or an integer 1-98, got {mode!r}") from None
+    if not 1 <= want <= 98:
+        raise ValueError(f"--rt-priority must be 1-98, got {want}")
+    try:  # probe on this process, then restore its policy
+        old_policy, old_param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(want))
+        os.sched_setscheduler(0, old_policy, old_param)
+    except (AttributeError, OSError) as e:
+        why = (f"real-time priority not permitted ({e.__class__.__name__}): the control loop runs at normal priority "
+               "(allow it with an rtprio limit in /etc/security/limits.conf or CAP_SYS_NICE)")
+        if mode != "auto":
+            raise ValueError(why) from None
+        return 0, why
+    return want, f"control loop ({', '.join(CONTROL_LOOP)}) at SCHED_RR priority {want}"
+
+
 def _self_cpu_s() -> float:
     """CPU seconds (user + system) of this process so far: the monitor's cost."""
     import resource
@@ -374,7 +412,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         out: str = "runs", bridge: str | None = None, domain_id: int | None = None, respawn: bool = False,
         startup_timeout: float = 180.0, cpu_layout_mode: str = "auto", quiet: bool = False, plot: bool = True, kill_after: dict | None = None,
         max_sim_time: float | None = None, hold_after_goal: bool = False, bridge_params=(), px4_params: str | None = None,
-        truth: str = "auto", land: bool = True, vehicle: str | None = None) -> dict:
+        truth: str = "auto", land: bool = True, vehicle: str | None = None, rt_priority_mode="auto") -> dict:
     """Fly ``scenario`` through the node graph; returns the summary dict (also written to summary.json).
 
     kill_after: ``{"planner": 6.0}`` kills that node (SIGKILL) after so many simulated seconds
@@ -383,7 +421,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     unless the goal was reached before). hold_after_goal (with max_sim_time): after the last goal
     keep the graph running, holding there, until max_sim_time (the benchmark's fixed duration).
 
-    ``vehicle``: the flight stack's vehicle file, see :func:`node_commands`.
+    ``vehicle``: the flight stack's vehicle file, see :func:`node_commands`; ``rt_priority_mode``: the
+    control loop's scheduling, see :func:`rt_priority`.
     Bridge mode: ``bridge_params``, ``px4_params``, ``truth`` see :func:`node_commands`. The run also ends
     within ``ODOM_LOSS_S`` of the vehicle's odometry stopping (reason "link lost: ..."); at the end
     (``land``, default) the launcher lands the vehicle through the bridge and waits for PX4's disarm
@@ -438,7 +477,10 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     if layout.get("launcher"):
         os.sched_setaffinity(0, layout["launcher"])  # restored when the run ends
     warm_numba_cache(quiet)
-    procs = {name: NodeProcess(name, argv, run_dir / "logs", env, layout.get(name)) for name, argv in commands.items()}
+    rt, rt_note = rt_priority(rt_priority_mode)
+    _progress(rt_note, quiet)
+    procs = {name: NodeProcess(name, argv, run_dir / "logs", env, layout.get(name), rt if name in CONTROL_LOOP else 0)
+             for name, argv in commands.items()}
     outcome, reason, died = "failed", "", []
     landed_disarmed, landing = None, ""
     t_goal_sent = t_goal_done = None
@@ -618,6 +660,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         tilt = fr.diagnostic_values(ref[-1:], "max_tilt_deg")
         summary["max_tilt_deg"] = tilt[0] if tilt else None
     summary["cpu_layout"] = {k: sorted(v) for k, v in layout.items()}
+    summary["rt_priority"] = rt
     summary["launcher_cpu_flight_s"] = round(cpu_end - cpu_goal, 3) if cpu_goal is not None else None
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if plot:  # flight.png (map) + timeline.png from the monitor and flight.mcap; never raises, problems are logged
@@ -713,6 +756,9 @@ def main(argv=None) -> int:
     ap.add_argument("--respawn", action="store_true", help="restart a node that dies instead of failing the run")
     ap.add_argument("--startup-timeout", type=float, default=180.0,
                     help="wall seconds to wait for the graph (a first run compiles numba kernels: ~40-70 s on 2 cores)")
+    ap.add_argument("--rt-priority", default="auto", metavar="auto|none|N",
+                    help="SCHED_RR priority of the control loop (sim/bridge + controller): auto = %d where permitted "
+                         "(default), none, or 1-98" % RT_PRIORITY)
     ap.add_argument("--cpu-layout", choices=("auto", "none"), default="auto",
                     help="auto: the control loop (sim/bridge + controller) on a CPU of its own (default); none: no pinning")
     ap.add_argument("--quiet", action="store_true")
@@ -721,7 +767,7 @@ def main(argv=None) -> int:
         s = run(scenario=a.scenario, real_time_factor=a.real_time_factor, headless=a.headless, record=a.record,
                 out=a.out, bridge=a.bridge, domain_id=a.domain_id, respawn=a.respawn, quiet=a.quiet,
                 startup_timeout=a.startup_timeout, cpu_layout_mode=a.cpu_layout, bridge_params=a.bridge_param,
-                px4_params=a.px4_params, truth=a.truth, land=a.land, vehicle=a.vehicle)
+                px4_params=a.px4_params, truth=a.truth, land=a.land, vehicle=a.vehicle, rt_priority_mode=a.rt_priority)
     except (ValueError, RuntimeError) as e:
         print(f"seal_launch: {e}", file=sys.stderr)
         return 2
