@@ -5,9 +5,11 @@ receive (each value through its message converter in ``seal_msgs_py.convert``):
 
 * plant + wind + obstacle events: ``seal_sim`` ``Simulator`` (RK4 at the plant rate >= 500 Hz,
   stepped in 10 ms control ticks; ``sim_node`` steps the same simulator);
-* observer: ``Gpio`` as ``observer_node`` drives it: each odometry updates it with the last
-  command received (none before the first command: no update), and each update gives the two
-  disturbance messages, joined by a ``DisturbanceJoiner`` into complete estimates;
+* observer: ``Gpio`` as ``observer_node`` drives it: each odometry updates it with the thrust
+  acting at its stamp (``seal_observer.core.applied_thrust``: the newest command, or with the
+  vehicle's ``rate_delay`` the one stamped that much earlier; none before the first command: no
+  update), and each update gives the two disturbance messages, joined by a ``DisturbanceJoiner``
+  into complete estimates;
 * controller: ``seal_controller.core.supervisor.Supervisor`` (what ``controller_node`` does each tick:
   odometry and disturbance staleness, hold, hover fallback, the NMPC or SE3 tracker), ticked at the
   odometry's stamp (``Supervisor.measurement_time``); commands go to the plant through
@@ -139,6 +141,7 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     name or YAML, as ``seal_launch.py --vehicle``; None: the scenario's). ``keep_trace`` also returns ``commands``:
     per tick ``(t, thrust, rates)`` exactly as sent to the plant."""
     from seal_msgs_py.types import Command
+    from seal_observer.core.applied_thrust import AppliedThrust
     from seal_planner.core.replan import Mode
     from seal_sim.core.scenario import load_scenario
     from seal_sim.core.simulator import Simulator
@@ -156,7 +159,7 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     s = sim.reset()
     loop.on_map(convert.cloud_to_points(convert.points_to_cloud(sim.occupied_points(pcfg.map_resolution), 0.0)))
     joiner = convert.DisturbanceJoiner()
-    cmd_rx: Command | None = None  # the last command the observer received
+    thrusts = AppliedThrust(vehicle.rate_delay)  # the commands the observer received
     cmd = Command(thrust=vehicle.hover_thrust, t=0.0)
     pending: list = []  # (t0, message, planner trajectory) published, not yet delivered
     delivered = None  # the planner trajectory whose message the controller tracks
@@ -173,7 +176,7 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
         t = sim.t
         state = convert.odometry_to_state(convert.state_to_odometry(s))  # what every node receives
         # ---- observer_node
-        if use_observer and cmd_rx is not None and obs.update_state(state, cmd_rx.thrust) >= 0:
+        if use_observer and len(thrusts) and obs.update_state(state, thrusts.at(state.t)) >= 0:
             for m, half in zip(convert.disturbance_to_msgs(obs.disturbance()), (joiner.force, joiner.rate_bound)):
                 half(m)
         dist = joiner.latest()
@@ -220,7 +223,7 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
         out = sup.tick(sup.measurement_time(state.t, t))
         if out.command is not None and out.command.is_finite():  # the node publishes nothing else
             cmd = convert.msg_to_command(convert.command_to_msg(out.command))
-            cmd_rx = cmd
+            thrusts.add(cmd.t, cmd.thrust)
         ref = sup.trajectory if sup.trajectory is not None else sup.hold
         ts = sim.true_state
         radius = None

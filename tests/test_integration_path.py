@@ -40,7 +40,10 @@ def _vehicle_file(tmp_path):
     text = package_config("seal_msgs_py", "vehicle.yaml").read_text()
     assert "radius: 0.25 " in text
     f = tmp_path / "vehicle_wide.yaml"
-    f.write_text(text.replace("radius: 0.25 ", "radius: 0.27 "))
+    assert "rate_delay" not in text
+    # a wider vehicle with a dead time: the planner's r_ego, the NMPC's delay compensation and the observer's
+    # applied-thrust pairing all depend on the file
+    f.write_text(text.replace("radius: 0.25 ", "radius: 0.27 ").rstrip("\n") + "\n    rate_delay: 0.03\n")
     return f
 
 
@@ -111,7 +114,7 @@ def _fly_nodes(scenario, overrides, n_ticks):
             cmd = convert.msg_to_command(cmd_msg)
             commands.append((t, cmd.thrust, np.array(cmd.rates)))
             s = sim.step(cmd, 0.01)
-        info = {"vehicle_radius": (ctl.sup.vp.radius, pln.vehicle.radius, obs.gpio.mass),
+        info = {"vehicle": tuple((v.radius, v.rate_delay) for v in (ctl.sup.vp, pln.vehicle)) + ((None, obs.thrusts.delay),),
                 "modes": ctl.sup.mode, "settled": obs.gpio.settled}
         for n in (obs, ctl, pln):
             n.destroy_node()
@@ -132,7 +135,7 @@ def test_nodes_in_process_and_headless_runner_send_identical_commands(tmp_path):
     r = closed_loop.fly("default", overrides=overrides, keep_trace=True, max_ticks=N_TICKS)
     cl_cmds = r["commands"]
     # every consumer took the scenario's vehicle file
-    assert info["vehicle_radius"][:2] == (0.27, 0.27) and r["limits"]["r_ego"] == 0.27
+    assert info["vehicle"] == ((0.27, 0.03), (0.27, 0.03), (None, 0.03)) and r["limits"]["r_ego"] == 0.27
     # not a trivial run: the hold before the goal, plans, tracking with the disturbance estimate
     modes = list(r["trace"]["mode"])
     assert modes[0] == "hold" and modes[-1] == "track", modes[::40]
