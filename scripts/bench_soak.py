@@ -129,7 +129,7 @@ def run(minutes: float = 10.0, sample_s: float = 60.0, real_time_factor: float =
         "latency_p99_ms_per_min": p99,
         "dropped_ticks": (summary or {}).get("dropped_cmd_ticks"),
         "cmd_rate_hz": (summary or {}).get("cmd_rate_hz"),
-        "deaths": sum(1 for v in nodes.values() if v.get("died")),
+        "deaths": sum(v.get("deaths", int(bool(v.get("died")))) for v in nodes.values()),  # respawned or not
         "goals_reached": sum(1 for e in (summary or {}).get("events", []) if e.get("type") == "goal_reached"),
         "reason": (summary or {}).get("reason"),
         "summary_written": summary is not None,

@@ -291,6 +291,9 @@ def from_graph(scenario, monitor, t0: float | None, mcap_path=None, bridge: bool
         T = np.array([s for s, _ in odom])
         P = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for _, m in odom])
         V = np.array([_v3(m.twist.twist.linear) for _, m in odom])  # body frame: its norm is the speed
+    elif hasattr(monitor, "odom_series"):  # the launcher's monitor: the whole flight, thinned evenly past 16k samples
+        a = monitor.odom_series.array()
+        T, P, V = a[:, 0], a[:, 1:4], None
     else:
         T = np.array([s for s, _ in getattr(monitor, "odom", [])], float)
         P = np.array([p for _, p in getattr(monitor, "odom", [])], float).reshape(-1, 3)

@@ -4,7 +4,9 @@ Each child runs in its own process group (``start_new_session``) with stdout and
 appended to ``<log_dir>/<name>.log``. :meth:`NodeProcess.stop` sends SIGINT (what Ctrl-C
 sends; rclpy nodes shut down cleanly), then SIGTERM after a grace period, then SIGKILL, to
 the whole group, so nothing a node started survives. CPU time is read from
-``/proc/<pid>/stat`` while the process is alive (Linux) and kept for the summary.
+``/proc/<pid>/stat`` while the process is alive (Linux) and kept for the summary; ``cpu_s`` is the
+sum over every process the node ran as (a respawn adds to it, so differences never go negative;
+a process that dies loses the CPU since its last sample).
 
 Profiling: with ``SEAL_PROFILE_DIR`` set in the environment, every child runs under
 ``python -m cProfile -o $SEAL_PROFILE_DIR/<name>.prof`` (the stats are written when the node
@@ -36,7 +38,8 @@ class NodeProcess:
         self.log_path = Path(log_dir) / f"{name}.log"
         self.env = env
         self.proc: subprocess.Popen | None = None
-        self.cpu_s = 0.0
+        self._cpu_done = 0.0  # CPU seconds of the node's earlier processes (respawns)
+        self._cpu_now = 0.0  # of the current one, at its last sample
         self.cpu_at_goal: float | None = None  # cpu_s when the first goal was sent / the run ended (launcher)
         self.cpu_at_end = 0.0
         self.starts = 0
@@ -47,6 +50,9 @@ class NodeProcess:
         log.write(f"\n=== start {time.strftime('%H:%M:%S')}: {' '.join(self.argv)}\n".encode())
         log.flush()
         cpus = self.cpus
+        if self.proc is not None:  # a respawn: the dead process's CPU stays counted
+            self._cpu_done += self._cpu_now
+            self._cpu_now = 0.0
 
         rt = self.rt_priority
 
@@ -69,6 +75,11 @@ class NodeProcess:
         self.stopped_by_us = False
 
     @property
+    def cpu_s(self) -> float:
+        """CPU seconds (user + system) of every process of this node so far, as last sampled."""
+        return self._cpu_done + self._cpu_now
+
+    @property
     def pid(self) -> int | None:
         return self.proc.pid if self.proc else None
 
@@ -86,7 +97,7 @@ class NodeProcess:
         try:
             fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
             ticks = os.sysconf("SC_CLK_TCK")
-            self.cpu_s = (int(fields[11]) + int(fields[12])) / ticks
+            self._cpu_now = (int(fields[11]) + int(fields[12])) / ticks
         except (OSError, IndexError, ValueError):
             pass
 

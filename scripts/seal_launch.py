@@ -166,8 +166,7 @@ def restart_episode(monitor, timeout: float = 20.0):
     if not fut.done() or not fut.result().success:
         raise RuntimeError("the simulator did not restart the episode")
     monitor.spin_for(0.3)  # odometry of the new episode
-    monitor.events.clear()  # events of the start-up phase (e.g. a time limit) are not the flight's
-    monitor.odom.clear()
+    monitor.reset_flight()  # events and odometry of the start-up phase (e.g. a time limit) are not the flight's
 
 
 OBSERVER_STATUS = "seal_observer: gpio"
@@ -177,10 +176,14 @@ def wait_settled(monitor, quiet: bool, timeout: float = 10.0) -> bool:
     """Wait (at most ``timeout`` wall seconds) until the observer reports its estimate settled
     after the episode (re)start: before that its bound b_bar is the warm-up value, the planner's
     reachable set is wide and a first goal near obstacles or the ground is refused."""
-    n0 = len(monitor.diagnostics)
+    def total() -> int:  # statuses received so far (the monitor keeps only the recent ones)
+        return getattr(monitor, "diagnostics_total", len(monitor.diagnostics))
+
+    n0 = total()
     end = time.time() + timeout
     while time.time() < end:
-        if any(d["name"] == OBSERVER_STATUS and d["message"] == "settled" for d in monitor.diagnostics[n0:]):
+        new = total() - n0
+        if new > 0 and any(d["name"] == OBSERVER_STATUS and d["message"] == "settled" for d in list(monitor.diagnostics)[-new:]):
             return True
         monitor.spin_for(0.1)
     _progress(f"the observer did not report 'settled' within {timeout:.0f} s: sending the goal anyway", quiet)
@@ -283,6 +286,10 @@ def land_and_wait(monitor, quiet: bool, timeout: float = 45.0) -> tuple[bool, st
 
 
 CONTROL_LOOP = ("sim", "bridge", "controller")  # the processes the 100 Hz loop runs through
+# --respawn: a restarted node is back (its downtime ends) at the first message on its output topic after
+# the restart; a node not listed here is back when its new process starts
+NODE_OUTPUT = {"sim": "/seal/odom", "bridge": "/seal/odom", "endpoint": "/seal/odom", "controller": "/seal/cmd",
+               "observer": "/seal/disturbance", "planner": "/seal/planner/state"}
 
 
 def cpu_layout(names: list[str], mode: str = "auto") -> dict[str, set[int]]:
@@ -487,6 +494,10 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     wall0 = time.time()
     wall_goal = cpu_goal = None
     killed_unix: dict[str, float] = {}
+    from run_stats import RespawnLedger
+
+    ledger = RespawnLedger()  # deaths, restarts and downtime per node (time.monotonic())
+    mono0 = time.monotonic()
     try:
         for p in procs.values():
             p.start()
@@ -519,6 +530,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         # ---- fly the goals in order
         goal_idx = 0
         t_goal_sent = monitor.sim_time()
+        monitor.start_window(t_goal_sent)
         wall_goal = time.time()
         for p in procs.values():
             p.sample_cpu()
@@ -526,12 +538,12 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         cpu_goal = _self_cpu_s()
         last_send = 0.0
         reached = 0
-        n_traj_at_goal = len(monitor.trajectories)
+        n_traj_at_goal = monitor.trajectory_count
         wall_limit = time.time() + sc.time_limit / max(real_time_factor, 1e-3) * 2.0 + 60.0
         killed = set()
         while True:
             now = time.time()
-            if goal_idx < len(sc.goals) and (len(monitor.trajectories) == n_traj_at_goal) and now - last_send > 1.0:
+            if goal_idx < len(sc.goals) and monitor.trajectory_count == n_traj_at_goal and now - last_send > 1.0:
                 monitor.send_goal(sc.goals[goal_idx])
                 last_send = now
             monitor.spin_for(0.1)
@@ -546,44 +558,58 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             new_dead = [k for k, p in procs.items() if not p.alive() and k not in died]
             for k in new_dead:
                 died.append(k)
+                ledger.died(k, procs[k].exit_code, time.monotonic())
                 tail = "\n    ".join(procs[k].tail(15))
                 print(f"[seal_launch] node '{k}' died (exit {procs[k].exit_code}); last log lines:\n    {tail}", file=sys.stderr)
-                if respawn and k not in killed:
+                if respawn and k not in killed and k != "sim":  # (a new simulator would start a new episode)
                     procs[k].start()
+                    ledger.restarted(k, time.monotonic())
+                    if k not in NODE_OUTPUT:
+                        ledger.back(k, time.monotonic())
                     died.remove(k)
                     _progress(f"respawned {k}", quiet)
+            for k in procs:
+                ledger.output(k, monitor.last_rx.get(NODE_OUTPUT.get(k, "")))
+            if respawn and "sim" in died:
+                reason = (f"the simulator died (exit {procs['sim'].exit_code}) and is not respawned: a new sim_node starts a "
+                          "new episode (/clock back to 0, the vehicle back at the start), so the flight cannot go on")
+                break
+            if monitor.clock_back is not None:
+                cb = monitor.clock_back
+                reason = (f"the clock went back from {cb['from']:.3f} s to {cb['to']:.3f} s (/seal/odom stamps): the "
+                          "simulator restarted and began a new episode, so the flight cannot go on")
+                break
             if died and not respawn and not kill_after:
                 reason = f"node(s) {died} died"
                 break
-            evs = monitor.events
-            if fr.event_of(evs, "collision"):
+            if monitor.count("collision"):
                 reason = "collision"
                 if sc.stop_on_collision:
                     break
-            planner_st = monitor.planner_states[-1] if monitor.planner_states else {}
+            planner_st = monitor.planner_state
             if planner_st.get("stop_code") == "no_path" and t_goal_done is None:
                 reason = "no_path: " + str(planner_st.get("message", "")).removeprefix("no_path: ")  # proved unreachable
                 break
-            n_reached = len(fr.event_of(evs, "goal_reached"))
+            n_reached = monitor.count("goal_reached")
             if n_reached > reached:
                 reached = n_reached
                 goal_idx = min(reached, len(sc.goals))
-                n_traj_at_goal = len(monitor.trajectories)
+                n_traj_at_goal = monitor.trajectory_count
                 _progress(f"goal {reached}/{len(sc.goals)} reached {monitor.sim_time() - t_goal_sent:.1f} s after the first goal",
                           quiet)
                 if reached >= len(sc.goals):
-                    outcome = "success" if not fr.event_of(evs, "collision") else "failed"
+                    outcome = "success" if not monitor.count("collision") else "failed"
                     reason = reason or "last goal reached"
                     if not hold_after_goal or max_sim_time is None:
                         break
                     t_goal_done = monitor.sim_time()  # keep the graph running (holding at the goal) until max_sim_time
-            if t_goal_done is not None and fr.event_of(evs, "collision"):
+            if t_goal_done is not None and monitor.count("collision"):
                 outcome = "failed"
-            if fr.event_of(evs, "time_limit"):
+            if monitor.count("time_limit"):
                 if t_goal_done is None:
                     reason = "time limit"
                 break
-            if fr.event_of(evs, "out_of_bounds"):
+            if monitor.count("out_of_bounds"):
                 reason = "left the map"
                 break
             vs = monitor.vehicle_status
@@ -614,10 +640,14 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         print(f"[seal_launch] {e}", file=sys.stderr)
     finally:
         t_end = monitor.sim_time()
+        if monitor.clock_back is not None:  # a new episode began: the flight ended where the clock went back
+            t_end = min(t_end, monitor.clock_back["from"])
         wall_end = time.time()
+        monitor.end_window(t_end)  # what arrives while landing and stopping is not the flight's
         for k, p in procs.items():  # a node that exited on its own before the end (e.g. crashed at the goal)
             if p.starts and not p.alive() and k not in died:
                 died.append(k)
+                ledger.died(k, p.exit_code, time.monotonic())
                 tail = "\n    ".join(p.tail(15))
                 print(f"[seal_launch] node '{k}' died (exit {p.exit_code}); last log lines:\n    {tail}", file=sys.stderr)
         for p in procs.values():
@@ -630,6 +660,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
             except Exception as e:  # noqa: BLE001 - stopping the graph must still happen
                 landed_disarmed, landing = False, f"landing failed: {e!r}"
             _progress(f"end of run: {landing}", quiet)
+        mono_end = time.monotonic()
         for name in reversed(list(procs)):
             procs[name].stop(EXIT_GRACE_S)
         monitor.spin_for(0.2)
@@ -646,6 +677,11 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         if "died" not in reason:
             reason += f"; node(s) {died} died"
     summary = summarize(monitor, sc, procs, outcome == "success", reason, t_goal_sent, t_end, died, t_goal_done)
+    for k, node in summary["nodes"].items():  # respawn accounting (RespawnLedger; times from the launch)
+        acc = ledger.summary(k, mono_end, mono0)
+        node.update(deaths=acc["deaths"], restarts=acc["restarts"], downtime_s=acc["downtime_s"],
+                    death_exit_codes=acc["death_exit_codes"], death_log=acc["death_log"])
+        node["died"] = node["died"] or acc["deaths"] > 0  # respawned or not
     summary["run_dir"] = str(run_dir)
     if wall_goal is not None and summary["window_s"]:  # simulated / wall seconds from the first goal to the end
         summary["real_time_factor"] = summary["window_s"] / max(wall_end - wall_goal, 1e-9)
@@ -655,7 +691,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     if bridge:
         summary["landed_disarmed"] = landed_disarmed
         summary["landing"] = landing
-        ref = [d for d in monitor.diagnostics if d.get("name") == "seal_sim: referee"]
+        ref = [monitor.last_status["seal_sim: referee"]] if "seal_sim: referee" in monitor.last_status else []
         summary["judged_on"] = ref[-1].get("judged_on") if ref else None
         tilt = fr.diagnostic_values(ref[-1:], "max_tilt_deg")
         summary["max_tilt_deg"] = tilt[0] if tilt else None
@@ -666,7 +702,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     if plot:  # flight.png (map) + timeline.png from the monitor and flight.mcap; never raises, problems are logged
         import flight_timeline
 
-        summary["figures"] = flight_timeline.run_figures(run_dir, sc, monitor, t_goal_sent, t_end, bridge=bool(bridge),
+        summary["figures"] = flight_timeline.run_figures(run_dir, sc, _plot_source(monitor, run_dir, log), t_goal_sent, t_end,
+                                                         bridge=bool(bridge),
                                                          title=f"{Path(path).stem}: {'SUCCESS' if summary['success'] else 'FAILED'} ({reason})")
         (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if not quiet:
@@ -674,41 +711,52 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     return summary
 
 
+def _plot_source(monitor, run_dir, log):
+    """What the figures draw from: the monitor, unless its bounded record dropped something and the
+    run was recorded; then the plans, planner states and events are read back from flight.mcap."""
+    if log is None or not monitor.truncated():
+        return monitor
+    import flight_record
+
+    try:
+        return flight_record.monitor_from_mcap(Path(run_dir) / "flight.mcap")
+    except Exception as e:  # noqa: BLE001 - the monitor's bounded record still draws
+        print(f"[seal_launch] flight.mcap not readable for the figures ({e}): drawing the monitor's record", file=sys.stderr)
+        return monitor
+
+
 def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end, died, t_goal_done=None) -> dict:
     """The run's metrics (flight_report's definitions); the metric window is first goal -> end of the run,
     ``time_s`` the flight (-> the last goal if the run went on holding there, ``hold_after_goal``)."""
-    import flight_report as fr
-    import numpy as np
-
     window = (t_goal_sent, t_end) if t_goal_sent is not None else None
-    errs = fr.tracking_errors(monitor.odom, monitor.trajectories, window)
-    lat = fr.odom_to_cmd_ms(monitor.odom_wall, monitor.cmd_wall, monitor.cmd_times, window)
-    n_cmd = int(np.sum(fr.in_window(monitor.cmd_times, window)))
-    loop = fr.loop_latency_ms(monitor.diagnostics, window)
-    plan_ms = [st["plan_ms"] for st in monitor.planner_states if st.get("plan_ms") is not None]
-    solve = fr.diagnostic_values(monitor.diagnostics, "solve_ms")
+    _, err_avg, err_max = monitor.tracking_error()
+    n_cmd, dropped = (monitor.cmd_window or monitor.cmd_run).result()
+    _, dropped_run = monitor.cmd_run.result()
+    lat, loop = monitor.lat_monitor, monitor.lat_loop
     return {
         "success": bool(success),
         "reason": reason,
-        "reached_goal": bool(len(fr.event_of(monitor.events, "goal_reached")) >= len(sc.goals)),
-        "collision": bool(fr.event_of(monitor.events, "collision")),
+        "reached_goal": monitor.count("goal_reached") >= len(sc.goals),
+        "collision": monitor.count("collision") > 0,
         "time_s": float((t_goal_done or t_end) - t_goal_sent) if t_goal_sent is not None else None,
         "window_s": float(t_end - t_goal_sent) if t_goal_sent is not None else None,
-        "min_clearance_m": fr.min_clearance(monitor.events),
-        "tracking_err_avg_m": float(np.mean(errs)) if errs.size else None,
-        "tracking_err_max_m": float(np.max(errs)) if errs.size else None,
-        "replans": max(len(monitor.trajectories) - 1, 0),
-        "dropped_cmd_ticks": fr.dropped_ticks(monitor.cmd_times, window),
-        "dropped_cmd_ticks_run": fr.dropped_ticks(monitor.cmd_times),
+        "min_clearance_m": monitor.min_clearance,
+        "tracking_err_avg_m": err_avg,
+        "tracking_err_max_m": err_max,
+        "replans": max(monitor.trajectory_count - 1, 0),
+        "dropped_cmd_ticks": dropped,
+        "dropped_cmd_ticks_run": dropped_run,
         "cmd_rate_hz": n_cmd / (t_end - t_goal_sent) if window is not None and t_end > t_goal_sent else None,
-        "solve_ms_p99": fr.percentile(solve, 99),
-        "odom_to_cmd_ms_p50": fr.percentile(loop if loop.size else lat, 50),
-        "odom_to_cmd_ms_p99": fr.percentile(loop if loop.size else lat, 99),
-        "odom_to_cmd_source": "plant" if loop.size else "monitor",
-        "odom_to_cmd_ms_p99_monitor": fr.percentile(lat, 99),
+        "solve_ms_p99": monitor.solve_ms.percentile(99),
+        "odom_to_cmd_ms_p50": (loop if loop.count else lat).percentile(50),
+        "odom_to_cmd_ms_p99": (loop if loop.count else lat).percentile(99),
+        "odom_to_cmd_source": "plant" if loop.count else "monitor",
+        "odom_to_cmd_ms_p99_monitor": lat.percentile(99),
         "cmd_count": n_cmd,
-        "planner_replan_ms_p50": fr.percentile(sorted(set(plan_ms)), 50),
+        "planner_replan_ms_p50": monitor.plan_ms.percentile(50),
         "events": monitor.events,
+        "events_dropped": monitor.events_dropped,  # beyond the first graph_monitor.MAX_EVENTS (all counted)
+        "monitor_truncated": monitor.truncated(),  # the monitor's bounded record dropped something (figures: flight.mcap)
         "nodes": {k: {"cpu_s": round(p.cpu_s, 3), "exit_code": p.exit_code, "died": k in died, "pid": p.pid,
                       "cpu_flight_s": round(p.cpu_at_end - p.cpu_at_goal, 3) if p.cpu_at_goal is not None else None}
                   for k, p in procs.items()},
@@ -726,7 +774,9 @@ def print_summary(s: dict):
     print(f"    replans {s['replans']}, NMPC solve p99 {fmt(s['solve_ms_p99'], ' ms')}; commands {fmt(s['cmd_rate_hz'], ' Hz')}, "
           f"dropped ticks {s['dropped_cmd_ticks']}, loop latency p50 {fmt(s['odom_to_cmd_ms_p50'], ' ms')} / p99 "
           f"{fmt(s['odom_to_cmd_ms_p99'], ' ms')}")
-    print("    nodes: " + ", ".join(f"{k} cpu {v['cpu_s']:.1f} s exit {v['exit_code']}" for k, v in s["nodes"].items()))
+    print("    nodes: " + ", ".join(f"{k} cpu {v['cpu_s']:.1f} s exit {v['exit_code']}" + (
+        f" (died {v['deaths']}x, restarted {v['restarts']}x, down {v['downtime_s']:.1f} s)" if v.get("deaths") else "")
+        for k, v in s["nodes"].items()))
     print(f"    log:  {s['run_dir']}/flight.mcap   plot: {s['run_dir']}/flight.png   summary: {s['run_dir']}/summary.json")
 
 
