@@ -39,7 +39,9 @@ of error switched off; the coverage gained is that term's share:
 
 **Discretisation** is read off every flight without a counterfactual: the uncovered ticks that
 would be covered with the larger of the two FRS samples that bracket the tick (instead of the
-nearest one).
+nearest one). The other uncovered ticks of the ``ideal`` flights split into **initial set and
+latency** (at a plan's start: take-off or switch-over) and **linearisation** (the rest: the LQR
+surrogate of the NMPC on the linearised model, in steady flight).
 
 Cases (``CASES``): ``forest_wind`` on the px4_pid plant of Table I (100 ms rate response, 50 ms
 rotor lag) at 3.5 / 5 / 6.5 m/s (map seed 100 + seed), the ``default`` scene, and the windy scenes
@@ -50,9 +52,11 @@ classes ``closed_loop.fly`` builds (nothing in the flight stack changes).
 JSON (last stdout line with ``--json``): ``{"cases": [{case, seed, variant, coverage, ticks,
 uncovered, mean_radius_m, mean_plan_radius_m, phases {take_off, switch_over, gust, saturation,
 other}, discretisation, success}], "by_variant": {variant: {coverage, uncovered, ticks,
-mean_radius_m, phases, discretisation}}, "terms": {observer_error, actuator_lag, rate_lag_9state,
-measurement_noise, discretisation, linearisation}}`` (coverage points gained per term, pooled over
-the cases; ``measurement_noise`` is the loss of the ``noise`` variant, when flown).
+mean_radius_m, phases, discretisation, start_of_plan, steady}}, "terms": {observer_error, actuator_lag,
+rate_lag_9state, measurement_noise, discretisation, initial_set_latency, linearisation}}`` (fraction of
+the ticks each term costs, pooled over the cases: the coverage gained when it is switched off, or
+its share of the uncovered ticks; ``measurement_noise`` is the loss of the ``noise`` variant; a
+term whose variants were not flown is null).
 """
 from __future__ import annotations
 
@@ -176,8 +180,9 @@ def analyse(r: dict) -> dict:
         np.any(np.abs(tr["rates"]) >= rmax - 1e-6, axis=1)
     flags = {"take_off": idx == 0, "switch_over": since < delta - 1e-9, "gust": gust, "saturation": sat}
     flags["other"] = ~np.any(np.stack(list(flags.values())), axis=0)
-    # discretisation: larger of the two bracketing samples of the plan in force
-    disc = 0
+    # each uncovered tick once: discretisation (covered by the larger of the two bracketing samples of the
+    # plan in force), else start of a plan (take-off or switch-over: the initial set and the latency), else steady
+    disc = start = 0
     for i in np.where(out)[0]:
         p = r["plans"][idx[i]]
         fr = p["frs_radii"]
@@ -185,11 +190,14 @@ def analyse(r: dict) -> dict:
         lo_k, hi_k = int(np.floor(s)), min(int(np.ceil(s)), len(fr) - 1)
         if 0 <= lo_k < len(fr) and e[i] <= max(fr[lo_k], fr[hi_k]) - r_ego + 1e-9:
             disc += 1
+        elif flags["take_off"][i] or flags["switch_over"][i]:
+            start += 1
     return {"ticks": int(has.sum()), "uncovered": int(out.sum()),
             "coverage": float(1.0 - out.sum() / has.sum()) if has.any() else None,
             "mean_radius_m": float(np.mean(tr["radius"][has])) if has.any() else None,
             "mean_plan_radius_m": float(np.mean(np.concatenate([p["frs_radii"] for p in plans]))) if plans else None,
             "phases": {k: int((out & v).sum()) for k, v in flags.items()}, "discretisation": disc,
+            "start_of_plan": start, "steady": int(out.sum()) - disc - start,
             "excess_max_m": float(np.max(e[out] - rad[out])) if out.any() else 0.0}
 
 
@@ -216,7 +224,8 @@ def _pool(recs: list[dict]) -> dict:
     return {"coverage": 1.0 - unc / ticks if ticks else None, "uncovered": unc, "ticks": ticks,
             "mean_radius_m": sum(a * b for a, b in w) / sum(b for _, b in w) if w else None,
             "phases": {k: sum(r["phases"][k] for r in recs) for k in PHASES},
-            "discretisation": sum(r["discretisation"] for r in recs), "flights": len(recs),
+            "discretisation": sum(r["discretisation"] for r in recs), "start_of_plan": sum(r["start_of_plan"] for r in recs),
+            "steady": sum(r["steady"] for r in recs), "flights": len(recs),
             "success": sum(r["success"] for r in recs)}
 
 
@@ -261,9 +270,10 @@ def run(quick: bool = False, cases: str | None = None, seeds: str = "0,1,2", var
              "actuator_lag": gain("nmpc_lag_plant", "as_is"),
              "rate_lag_9state": gain("lag_free_plant", "nmpc_lag_plant"),
              "measurement_noise": gain("as_is", "noise"),
-             "discretisation": (base["discretisation"] / base["ticks"]) if base and base["ticks"] else None,
-             "linearisation": (1.0 - by["ideal"]["coverage"] - by["ideal"]["discretisation"] / by["ideal"]["ticks"])
-             if "ideal" in by and by["ideal"]["ticks"] else None}
+             "discretisation": (base["discretisation"] / base["ticks"]) if base and base["ticks"] else None}
+    ideal = by.get("ideal")
+    terms["initial_set_latency"] = ideal["start_of_plan"] / ideal["ticks"] if ideal and ideal["ticks"] else None
+    terms["linearisation"] = ideal["steady"] / ideal["ticks"] if ideal and ideal["ticks"] else None
     res = {"cases": recs, "by_variant": by, "terms": terms}
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
