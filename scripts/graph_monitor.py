@@ -48,6 +48,7 @@ from seal_msgs_py import convert, topics
 
 DECODED = {topics.EVENTS, topics.ODOM, topics.TRAJECTORY, topics.CMD, topics.PLANNER_STATE, topics.DIAGNOSTICS,
            topics.VEHICLE_STATUS}
+WATCHED = DECODED | {topics.DISTURBANCE}  #: subscribed even without a log (the observer's output: --respawn downtime)
 ODOM_RECENT = 512  #: recent odometry samples kept as (t, p) (take-off checks, speed)
 ODOM_PLOT_CAP = 16384  #: odometry samples kept for the plots (thinned evenly beyond; 164 s at 100 Hz in full)
 ODOM_DELAY = 300  #: odometry samples between receipt and the tracking-error evaluation (3 s at 100 Hz)
@@ -115,7 +116,7 @@ class GraphMonitor(Node):
         self.goal_pub = self.create_publisher(convert.message_class("geometry_msgs/msg/PoseStamped"), topics.GOAL,
                                               convert.qos_profile(topics.RELIABLE))
         for name, (typ, spec, _flow) in topics.TOPICS.items():
-            if log is not None or name in DECODED:  # without a log only what the launcher reads
+            if log is not None or name in WATCHED:  # without a log only what the launcher reads
                 self._subscribe(name, typ, spec)
         if log is not None:  # the simulator's ground truth too (absent in bridge mode)
             for name, typ in ((topics.SIM_ODOM_TRUE, "nav_msgs/msg/Odometry"), (topics.SIM_WIND, "geometry_msgs/msg/Vector3Stamped"),

@@ -664,8 +664,9 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         for name in reversed(list(procs)):
             procs[name].stop(EXIT_GRACE_S)
         monitor.spin_for(0.2)
-        monitor.close()
-        rclpy.try_shutdown()
+        if sys.exc_info()[0] is not None:  # an unexpected exception is ending the run: no summary follows
+            monitor.close()
+            rclpy.try_shutdown()
         for sig, h in prev_handlers.items():
             signal.signal(sig, h)
         if own_cpus:
@@ -708,6 +709,10 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if not quiet:
         print_summary(summary)
+    # the ROS side goes last: rclpy's EventsExecutor can crash while a node is destroyed (a segfault in
+    # destroy_node was seen once at the end of a run), and by now the summary, plots and MCAP are written
+    monitor.close()
+    rclpy.try_shutdown()
     return summary
 
 
