@@ -31,8 +31,27 @@ def find_px4_sih() -> Path | None:
     return None
 
 
-def start(instance: int, params: dict | None = None, workdir: str | None = None, timeout: float = 90.0) -> dict:
-    """Boot instance ``instance``; returns the script's JSON (pid, url, workdir, log). RuntimeError if it fails."""
+#: SCHED_RR priority given to every thread of a booted PX4 where permitted (above the launcher's control loop,
+#: 10): PX4 on a flight controller runs on an RTOS; as a normal process on a loaded machine its simulator,
+#: estimator and rate loop wait behind other jobs and the vehicle it flies degrades with the machine's load
+RT_PRIORITY = 20
+
+
+def _make_realtime(pid: int, priority: int) -> bool:
+    """SCHED_RR ``priority`` for every thread of process ``pid``; False where not permitted."""
+    try:
+        tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+        for tid in tids:
+            os.sched_setscheduler(tid, os.SCHED_RR, os.sched_param(priority))
+        return True
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def start(instance: int, params: dict | None = None, workdir: str | None = None, timeout: float = 90.0,
+          rt_priority: int | None = RT_PRIORITY) -> dict:
+    """Boot instance ``instance``; returns the script's JSON (pid, url, workdir, log, ``realtime``: whether
+    PX4's threads got SCHED_RR ``rt_priority``; None: leave PX4 at normal priority). RuntimeError if it fails."""
     script = find_px4_sih()
     if script is None:
         raise RuntimeError("PX4 SIH not found: set SEAL_PX4_SIH or provide ../shared/px4-sih/px4-sih")
@@ -44,7 +63,9 @@ def start(instance: int, params: dict | None = None, workdir: str | None = None,
     r = subprocess.run(argv, capture_output=True, text=True, timeout=timeout + 60)
     if r.returncode != 0:
         raise RuntimeError(f"px4-sih start failed: {r.stderr.strip()[-500:]}")
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    info = json.loads(r.stdout.strip().splitlines()[-1])
+    info["realtime"] = bool(rt_priority) and _make_realtime(int(info["pid"]), int(rt_priority))
+    return info
 
 
 def stop(info: dict) -> None:

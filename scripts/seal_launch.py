@@ -286,6 +286,9 @@ def land_and_wait(monitor, quiet: bool, timeout: float = 45.0) -> tuple[bool, st
 
 
 CONTROL_LOOP = ("sim", "bridge", "controller")  # the processes the 100 Hz loop runs through
+#: the processes at real-time priority (``rt_priority``): the loop and what feeds it every tick (the observer's
+#: estimate is dropped by the controller after 0.2 s; the endpoint is the vehicle in endpoint mode)
+RT_NODES = CONTROL_LOOP + ("observer", "endpoint")
 # --respawn: a restarted node is back (its downtime ends) at the first message on its output topic after
 # the restart; a node not listed here is back when its new process starts
 NODE_OUTPUT = {"sim": "/seal/odom", "bridge": "/seal/odom", "endpoint": "/seal/odom", "controller": "/seal/cmd",
@@ -321,7 +324,7 @@ RT_PRIORITY = 10  #: SCHED_RR priority of the control loop with ``--rt-priority 
 
 
 def rt_priority(mode="auto") -> tuple[int, str]:
-    """``(priority, note)`` the control-loop processes (``CONTROL_LOOP``) run at: SCHED_RR ``priority``
+    """``(priority, note)`` the control-loop processes (``RT_NODES``) run at: SCHED_RR ``priority``
     (1-98) or 0 for the normal scheduler.
 
     A Python control loop on a busy machine waits behind every other runnable process: against real
@@ -352,7 +355,7 @@ def rt_priority(mode="auto") -> tuple[int, str]:
         if mode != "auto":
             raise ValueError(why) from None
         return 0, why
-    return want, f"control loop ({', '.join(CONTROL_LOOP)}) at SCHED_RR priority {want}"
+    return want, f"control loop ({', '.join(RT_NODES)}) at SCHED_RR priority {want}"
 
 
 def _self_cpu_s() -> float:
@@ -486,7 +489,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     warm_numba_cache(quiet)
     rt, rt_note = rt_priority(rt_priority_mode)
     _progress(rt_note, quiet)
-    procs = {name: NodeProcess(name, argv, run_dir / "logs", env, layout.get(name), rt if name in CONTROL_LOOP else 0)
+    procs = {name: NodeProcess(name, argv, run_dir / "logs", env, layout.get(name), rt if name in RT_NODES else 0)
              for name, argv in commands.items()}
     outcome, reason, died = "failed", "", []
     landed_disarmed, landing = None, ""
@@ -812,7 +815,7 @@ def main(argv=None) -> int:
     ap.add_argument("--startup-timeout", type=float, default=180.0,
                     help="wall seconds to wait for the graph (a first run compiles numba kernels: ~40-70 s on 2 cores)")
     ap.add_argument("--rt-priority", default="auto", metavar="auto|none|N",
-                    help="SCHED_RR priority of the control loop (sim/bridge + controller): auto = %d where permitted "
+                    help="SCHED_RR priority of the control loop (sim/bridge, controller, observer, endpoint): auto = %d where permitted "
                          "(default), none, or 1-98" % RT_PRIORITY)
     ap.add_argument("--cpu-layout", choices=("auto", "none"), default="auto",
                     help="auto: the control loop (sim/bridge + controller) on a CPU of its own (default); none: no pinning")
