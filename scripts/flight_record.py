@@ -231,10 +231,35 @@ MCAP_TOPICS = ("/seal/odom", "/seal/sim/odom_true", "/seal/cmd", "/seal/disturba
                "/seal/sim/disturbance_true", "/seal/obstacles")
 
 
-def read_mcap_series(path, t_from: float | None = None) -> dict:
+MAX_SERIES = 20000  #: samples per topic the figures read back (a longer log is thinned evenly, by stamp)
+
+
+def _thinning(reader, max_samples: int) -> dict[str, float]:
+    """topic -> stamp bucket [s] keeping at most ~``max_samples`` messages of it (0: keep all), from the
+    log's statistics (message counts and time span)."""
+    try:
+        summary = reader.get_summary()
+        st = summary.statistics if summary is not None else None
+    except Exception:  # noqa: BLE001 - an unfinished log has no summary: read everything
+        return {}
+    if st is None:
+        return {}
+    span_s = max((st.message_end_time - st.message_start_time) * 1e-9, 1e-9)
+    out = {}
+    for cid, n in st.channel_message_counts.items():
+        ch = summary.channels.get(cid)
+        if ch is not None and n > max_samples:
+            out[ch.topic] = span_s / max_samples
+    return out
+
+
+def read_mcap_series(path, t_from: float | None = None, max_samples: int = MAX_SERIES) -> dict:
     """Decode the report's topics of a run's ``flight.mcap`` (rclpy's CDR deserializer, no ROS
     context needed). Returns topic -> list of (stamp [s], message); messages received more than
-    1 s before ``t_from`` [s, the run's clock] are skipped undecoded."""
+    1 s before ``t_from`` [s, the run's clock] are skipped undecoded. A topic with more than
+    ``max_samples`` messages in the log keeps the first message of each stamp bucket of
+    ``span / max_samples`` (pairs published with one stamp, force and rate/bound, stay paired), so
+    reading a long run back costs the same as a short one."""
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
 
@@ -244,14 +269,24 @@ def read_mcap_series(path, t_from: float | None = None) -> dict:
     classes = {}
     skip_ns = None if t_from is None else int((t_from - 1.0) * 1e9)
     with open(path, "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages(topics=list(MCAP_TOPICS)):
+        reader = make_reader(f)
+        bucket = _thinning(reader, max_samples)
+        last: dict[str, int] = {}
+        for schema, channel, message in reader.iter_messages(topics=list(MCAP_TOPICS)):
             if skip_ns is not None and message.publish_time < skip_ns:
                 continue
             cls = classes.get(schema.name)
             if cls is None:
                 cls = classes[schema.name] = convert.message_class(schema.name)
             msg = deserialize_message(message.data, cls)
-            out[channel.topic].append((convert.time_from_msg(msg.header.stamp), msg))
+            t = convert.time_from_msg(msg.header.stamp)
+            width = bucket.get(channel.topic)
+            if width:
+                k = int(t // width)
+                if last.get(channel.topic) == k:
+                    continue
+                last[channel.topic] = k
+            out[channel.topic].append((t, msg))
     return out
 
 

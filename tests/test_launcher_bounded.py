@@ -311,3 +311,35 @@ def test_monitor_sees_the_clock_go_back(monitor):
     assert monitor.clock_back is None
     _feed(monitor, [(topics.ODOM, _odom(t, np.zeros(3))) for t in (0.0, 0.01)])
     assert monitor.clock_back == {"from": 50.02, "to": 0.0}
+
+
+def test_figures_read_a_long_log_back_thinned_evenly_and_pairs_stay_paired(tmp_path):
+    """flight.mcap of a long run: the figures' series are read back at most ~max_samples per topic
+    (force and rate/bound still paired by stamp); a short log is read whole."""
+    import flight_record
+    from mcap_log import McapLog
+    from rclpy.serialization import serialize_message
+    from seal_msgs_py.types import Disturbance
+
+    from seal_msgs_py import convert
+
+    log = McapLog(tmp_path / "flight.mcap")
+    n = 3000
+    for k in range(n):  # 30 s at 100 Hz
+        t = 10.0 + 0.01 * k
+        f, rb = convert.disturbance_to_msgs(Disturbance(force=np.array([0.1, 0.0, 0.0]), force_rate=np.zeros(3),
+                                                         bound=np.full(3, 0.05 + 1e-5 * k), t=t))
+        ns = int(t * 1e9)
+        log.write("/seal/odom", "nav_msgs/msg/Odometry", serialize_message(_odom(t, np.array([t, 0.0, 1.0]))), ns, ns)
+        log.write("/seal/disturbance", "geometry_msgs/msg/WrenchStamped", serialize_message(f), ns, ns)
+        log.write("/seal/disturbance/rate_bound", "geometry_msgs/msg/WrenchStamped", serialize_message(rb), ns + 1000, ns + 1000)
+    log.close()
+    thin = flight_record.read_mcap_series(tmp_path / "flight.mcap", max_samples=500)
+    for topic in ("/seal/odom", "/seal/disturbance", "/seal/disturbance/rate_bound"):
+        ts = np.array([s for s, _ in thin[topic]])
+        assert 400 <= len(ts) <= 520, (topic, len(ts))
+        assert ts[0] == pytest.approx(10.0) and ts[-1] > 39.8  # the whole span
+        assert np.max(np.diff(ts)) < 0.075  # evenly: one sample per 60 ms bucket (30 s / 500)
+    assert [s for s, _ in thin["/seal/disturbance"]] == [s for s, _ in thin["/seal/disturbance/rate_bound"]]
+    full = flight_record.read_mcap_series(tmp_path / "flight.mcap")
+    assert len(full["/seal/odom"]) == n
