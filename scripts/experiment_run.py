@@ -26,8 +26,9 @@ KEYS = ("success", "collision", "reached_goal", "time_s", "min_clearance_m", "tr
 
 
 def run(scenario: str = "default", planner: str = "seal", no_observer: bool = False, seed: int | None = None,
-        overrides: str | dict | None = None, plot: str | None = None, tracker: str = "nmpc") -> dict:
-    """Fly ``scenario``; ``overrides`` is a dict or a JSON string of scenario overrides."""
+        overrides: str | dict | None = None, plot: str | None = None, tracker: str = "nmpc", vehicle: str | None = None) -> dict:
+    """Fly ``scenario``; ``overrides`` is a dict or a JSON string of scenario overrides; ``vehicle``: the flight
+    stack's vehicle (a shipped name or YAML, as ``seal_launch.py --vehicle``; None: the scenario's)."""
     import closed_loop
     from seal_msgs_py.params import parse_overrides
 
@@ -35,7 +36,7 @@ def run(scenario: str = "default", planner: str = "seal", no_observer: bool = Fa
         overrides = parse_overrides(overrides, "--overrides")
     progress = lambda t, T: print(f"\r[run] t = {t:5.1f} / {T:.0f} s", end="", file=sys.stderr, flush=True)  # noqa: E731
     r = closed_loop.fly(scenario, planner=planner, use_observer=not no_observer, seed=seed, overrides=overrides,
-                        keep_trace=bool(plot), progress=progress, tracker=tracker)
+                        keep_trace=bool(plot), progress=progress, tracker=tracker, vehicle=vehicle)
     print(file=sys.stderr)
     out = {k: r[k] for k in KEYS}
     out["events"] = [{k: e[k] for k in ("type", "t") if k in e} for e in r["events"]]
@@ -56,6 +57,8 @@ def add_arguments(p):
     p.add_argument("--planner", choices=("seal", "baseline"), default="seal")
     p.add_argument("--tracker", choices=("nmpc", "se3"), default="nmpc", help="trajectory tracker (se3: no disturbance estimate)")
     p.add_argument("--no-observer", action="store_true", help="no disturbance estimate for planner and controller")
+    p.add_argument("--vehicle", default=None, metavar="NAME|YAML",
+                   help="the flight stack's vehicle (shipped name, e.g. px4_sih, or a YAML; default: the scenario's)")
     p.add_argument("--seed", type=int, default=None, help="run seed (default: the scenario's)")
     p.add_argument("--overrides", default=None, help='JSON scenario overrides, e.g. \'{"wind.mean": [0, 5, 0]}\'')
     p.add_argument("--plot", default=None, metavar="FILE.png",
