@@ -50,6 +50,8 @@ CASES = [
     Case("controller_stop_2s", "stop:controller_node", [], "safe", "controller SIGSTOPped for 2 s, then continued"),
     Case("planner_kill_respawn", "kill:planner_node", ["--respawn"], "success", "planner SIGKILLed, respawned"),
     Case("observer_kill_respawn", "kill:observer_node", ["--respawn"], "success", "observer SIGKILLed, respawned"),
+    Case("sim_kill_respawn", "kill:sim_node", ["--respawn"], "safe",
+         "simulator SIGKILLed with --respawn: not restarted (a new episode), the run fails with that reason"),
     Case("bad_events", "bad_events", [], "success", "/seal/events: a JSON list, broken JSON, null"),
     Case("bad_diagnostics", "bad_diagnostics", [], "success", "/diagnostics with values that do not parse"),
     Case("nan_disturbance", "nan_disturbance", [], "success", "NaN force, rate and bound on the disturbance topics for 2 s"),
@@ -208,6 +210,8 @@ def run_case(case: Case, inject_after_s: float = 2.0) -> dict:
             "summary_written": s is not None, "success": bool(s and s.get("success")), "collision": collision,
             "reason": (s or {}).get("reason"), "nan_commands": seen["nan_cmd"], "commands": seen["cmd"],
             "min_clearance_m": (s or {}).get("min_clearance_m"), "bad_messages": (s or {}).get("bad_messages"),
+            "deaths": {k: {"restarts": v.get("restarts"), "downtime_s": v.get("downtime_s"), "exit_codes": v.get("death_exit_codes")}
+                       for k, v in (s or {}).get("nodes", {}).items() if v.get("deaths")},
             **({} if ok else {"launcher_log_tail": tail})}
 
 
