@@ -331,3 +331,29 @@ def test_headless_flight_stack_takes_the_scenario_vehicle_or_a_named_one(tmp_pat
     sih = load_vehicle(vehicle_file("px4_sih"))
     vp, pcfg, loop, obs, sup = closed_loop.flight_stack(sc, vehicle="px4_sih")  # as seal_launch.py --vehicle px4_sih
     assert vp == sih and obs.mass == sih.mass and sup.vp == sih and loop.vehicle == sih
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("exe", ["planner_node", "controller_node"])
+def test_node_with_an_unreadable_vehicle_config_exits_2_with_one_line(exe, ros_env, tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    bad = tmp_path / "missing_vehicle.yaml"
+    p = subprocess.run([str(Path(sys.executable).parent / exe), "--ros-args", "-p", f"vehicle_config:={bad}"], env=ros_env,
+                       capture_output=True, text=True, timeout=180)
+    assert p.returncode == 2, p.stderr[-2000:]
+    lines = [ln for ln in p.stderr.splitlines() if str(bad) in ln]
+    assert len(lines) == 1 and "Traceback" not in p.stderr
+
+
+def test_headless_run_cli_names_a_bad_vehicle_in_one_line():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "scripts" / "seal_experiment.py"
+    p = subprocess.run([sys.executable, str(script), "run", "default", "--vehicle", "no_such_vehicle", "--json"],
+                       capture_output=True, text=True, timeout=180)
+    assert p.returncode == 2 and "unknown vehicle 'no_such_vehicle'" in p.stderr and "Traceback" not in p.stderr
