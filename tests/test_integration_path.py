@@ -10,7 +10,10 @@
   the simulator in the order ``closed_loop`` documents; the run covers the hold before the observer
   settled, the goal, the first plans and tracking with the estimate.
 * the goal-rate limit under a flood of 1,000 goals per second, and the staleness rules of
-  :class:`seal_planner.core.planner_loop.PlannerLoop` (no ROS).
+  :class:`seal_planner.core.planner_loop.PlannerLoop` (no ROS);
+* the headless runner sends the first goal once the observer settled (as the launcher);
+* one vehicle file for every consumer: the scenario's (or a named one) in the headless flight stack,
+  ``vehicle_config`` in the nodes (an unreadable one: exit 2 with one line).
 """
 from __future__ import annotations
 
