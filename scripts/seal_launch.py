@@ -762,6 +762,10 @@ def summarize(monitor, sc, procs, success: bool, reason: str, t_goal_sent, t_end
         "odom_to_cmd_ms_p99_monitor": lat.percentile(99),
         "cmd_count": n_cmd,
         "planner_replan_ms_p50": monitor.plan_ms.percentile(50),
+        # planner runs, and those given no disturbance estimate or an all-zero bound (the FRS then shrinks to the fixed
+        # clearance); the planner only runs once it has a goal, which is sent after the observer settled
+        "plans": monitor.planner_state.get("plans"),
+        "zero_bound_plans": monitor.planner_state.get("plans_zero_bound"),
         "events": monitor.events,
         "events_dropped": monitor.events_dropped,  # beyond the first graph_monitor.MAX_EVENTS (all counted)
         "monitor_truncated": monitor.truncated(),  # the monitor's bounded record dropped something (figures: flight.mcap)
