@@ -819,8 +819,8 @@ def main(argv=None) -> int:
     ap.add_argument("--startup-timeout", type=float, default=180.0,
                     help="wall seconds to wait for the graph (a first run compiles numba kernels: ~40-70 s on 2 cores)")
     ap.add_argument("--rt-priority", default="auto", metavar="auto|none|N",
-                    help="SCHED_RR priority of the control loop (sim/bridge, controller, observer, endpoint): auto = %d where permitted "
-                         "(default), none, or 1-98" % RT_PRIORITY)
+                    help=f"SCHED_RR priority of the control loop (sim/bridge, controller, observer, endpoint): auto = {RT_PRIORITY} "
+                         "where permitted (default), none, or 1-98")
     ap.add_argument("--cpu-layout", choices=("auto", "none"), default="auto",
                     help="auto: the control loop (sim/bridge + controller) on a CPU of its own (default); none: no pinning")
     ap.add_argument("--quiet", action="store_true")
