@@ -1,7 +1,8 @@
 """PX4 benchmark: N flights of a scenario through the MAVLink bridge against real PX4 v1.14 SITL (SIH).
 
 Each flight boots a fresh PX4 SIH instance (``scripts/px4_sih.py``: range-finder height, rate gains 0.3),
-runs ``seal_launch.run`` in bridge mode with the ``sitl`` PX4 parameter set (arm, take-off, the scenario's
+runs ``seal_launch.run`` in bridge mode with the ``sitl`` PX4 parameter set and the ``px4_sih`` vehicle file
+(arm, take-off, the scenario's
 goal, land, wait for the disarm) and stops PX4. Needs the ``px4-sih`` script (``$SEAL_PX4_SIH`` or
 ``../shared/px4-sih/px4-sih``).
 
@@ -33,7 +34,7 @@ def flight_metrics(run_dir: Path, t_end: float | None = None) -> dict:
     goal to ``t_end`` (unix time the run's end was decided: the landing after it is not the flight)."""
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
-    from seal_msgs_py.vehicle import load_vehicle
+    from seal_msgs_py.vehicle import load_vehicle, vehicle_file
 
     from seal_msgs_py import convert
 
@@ -46,7 +47,7 @@ def flight_metrics(run_dir: Path, t_end: float | None = None) -> dict:
             rows.append((msg.log_time * 1e-9, ch.topic, deserialize_message(msg.data, convert.message_class(types[ch.topic]))))
     rows.sort(key=lambda r: r[0])
     t_goal = next((t for t, top, _m in rows if top == "/goal_pose"), None)
-    vp = load_vehicle()
+    vp = load_vehicle(vehicle_file("px4_sih"))  # the limits the flight stack flew with
     rmax = np.asarray(vp.body_rate_max, float)
     errs, cmds, traj, flying = [], [], None, True
     for t, top, m in rows:
@@ -84,7 +85,7 @@ def run(flights: int = 5, scenario: str = "default", instance: int = 7, quick: b
             info = px4_sih.start(instance, workdir=str(Path(d) / "px4"))
             try:
                 s = seal_launch.run(scenario=scenario, headless=True, out=d, quiet=True, plot=False,
-                                    bridge=info["url"], px4_params="sitl",
+                                    bridge=info["url"], px4_params="sitl", vehicle="px4_sih",
                                     domain_id=random.choice(seal_launch.FREE_DOMAINS))
                 m = flight_metrics(Path(s["run_dir"]), s.get("ended_unix"))
             finally:

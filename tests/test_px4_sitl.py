@@ -55,7 +55,7 @@ def fly(px4, tmp_path, scenario="default", **kw):
 
     domain = random.SystemRandom().choice(seal_launch.FREE_DOMAINS)  # avoids PX4's ports; random: other runs
     return seal_launch.run(scenario=scenario, headless=True, out=str(tmp_path), quiet=True, plot=False,
-                           bridge=px4["url"], px4_params="sitl", domain_id=domain, **kw)
+                           bridge=px4["url"], px4_params="sitl", vehicle="px4_sih", domain_id=domain, **kw)
 
 
 def control_quality(s, what: str) -> None:
