@@ -11,7 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ["seal_msgs_py", "seal_sim", "seal_observer", "seal_controller", "seal_planner"]
-ROS_MODULES = {"rclpy", "rosidl_runtime_py", "rosidl_parser", "builtin_interfaces", "rosgraph_msgs", "ament_index_python"}
+ROS_MODULES = {"rclpy", "rcl_interfaces", "rosidl_runtime_py", "rosidl_parser", "builtin_interfaces", "rosgraph_msgs", "ament_index_python"}
 FLIGHT_STACK = {"seal_observer", "seal_controller", "seal_planner"}
 
 
@@ -47,7 +47,7 @@ def test_cores_never_import_ros():
     assert not offenders, "core modules import ROS:\n" + "\n".join(offenders)
 
 
-ROS_ADAPTERS = ("convert.py", "node_runner.py")  # seal_msgs_py's two ROS-facing modules: messages, node main()
+ROS_ADAPTERS = ("convert.py", "node_runner.py", "ros_params.py")  # seal_msgs_py's ROS-facing modules: messages, node main(), parameters
 
 
 def test_seal_msgs_py_is_ros_free_except_its_ros_adapters():

@@ -86,16 +86,28 @@ def test_malformed_yaml_and_layout(tmp_path):
 
 
 class FakeNode:
-    """The two rclpy.Node methods declare_node_config uses; a ROS override for 'inner.gain'."""
+    """The rclpy.Node methods declare_node_config uses, with ROS overrides (tests/test_params_ros.py uses rclpy)."""
 
     def __init__(self, overrides):
-        self.overrides, self.declared = overrides, {}
+        self.overrides, self.declared, self.descriptors, self.callbacks = overrides, {}, {}, []
 
     def get_name(self):
         return "my_node"
 
-    def declare_parameter(self, name, value):
+    def declare_parameter(self, name, value, descriptor=None):
         self.declared[name] = self.overrides.get(name, value)
+
+    def describe_parameter(self, name):
+        class D:
+            type = 0
+
+        return D
+
+    def set_descriptor(self, name, descriptor):
+        self.descriptors[name] = descriptor
+
+    def add_on_set_parameters_callback(self, cb):
+        self.callbacks.append(cb)
 
     def get_parameter(self, name):
         class P:

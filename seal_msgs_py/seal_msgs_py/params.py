@@ -24,8 +24,8 @@ or never end) of at most :data:`MAX_FILE_BYTES`, as UTF-8; YAML nesting deeper t
 Nodes call :func:`declare_node_config`: each scalar/list field becomes a ROS
 parameter (dotted names for nested dataclasses) whose default is the YAML value, so
 ``--ros-args -p name:=value`` overrides the file, and the result is validated the
-same way. The function only uses the node's ``declare_parameter``/``get_parameter``
-methods, so this module does not import rclpy.
+same way. The ROS side (descriptors, the on-set callback) lives in
+:mod:`seal_msgs_py.ros_params`; this module imports nothing of ROS.
 """
 from __future__ import annotations
 
@@ -422,36 +422,87 @@ def _ros_parameterizable(value) -> bool:
     return False
 
 
-def declare_node_config(node, cls, path, node_name: str | None = None):
+def config_fields(cls, prefix: str = "") -> dict[str, tuple[Any, dict]]:
+    """Every leaf field of the config dataclass ``cls``: dotted name -> (type, metadata).
+
+    Nested dataclasses are walked (``inner.gain``); ``Optional[X]`` gives ``X``.
+    """
+    out: dict[str, tuple[Any, dict]] = {}
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        tp = hints[f.name]
+        if typing.get_origin(tp) is typing.Union:
+            tp = next(a for a in typing.get_args(tp) if a is not type(None))
+        if dataclasses.is_dataclass(tp):
+            out.update(config_fields(tp, f"{prefix}{f.name}."))
+        else:
+            out[f"{prefix}{f.name}"] = (tp, dict(f.metadata))
+    return out
+
+
+def accepted_range(meta: dict, is_int: bool) -> tuple[float, float] | None:
+    """The inclusive (lowest, highest) number a field accepts, or None if +-inf is allowed.
+
+    From the field's bounds and :data:`MAX_MAGNITUDE` as :func:`_check_number` applies them;
+    an exclusive bound is the nearest integer inside it for an int field and the bound itself
+    for a float field (the validation still refuses the bound: see :func:`field_constraints`).
+    """
+    if meta.get("allow_inf") and not is_int:
+        return None
+    lo, hi, gt, lt = meta.get("lo"), meta.get("hi"), meta.get("gt"), meta.get("lt")
+    top = max([MAX_MAGNITUDE] + [abs(b) for b in (hi, lt) if b is not None and math.isfinite(b)])
+    bottom = max([MAX_MAGNITUDE] + [abs(b) for b in (lo, gt) if b is not None and math.isfinite(b)])
+    low, high = -bottom, top
+    if lo is not None:
+        low = max(low, lo)
+    if gt is not None:
+        low = max(low, math.floor(gt) + 1 if is_int else gt)
+    if hi is not None:
+        high = min(high, hi)
+    if lt is not None:
+        high = min(high, math.ceil(lt) - 1 if is_int else lt)
+    if is_int:
+        low, high = math.ceil(low), math.floor(high)
+    return low, high
+
+
+def field_constraints(meta: dict) -> str:
+    """The field's rules in words (``"> 0 s, <= 1000 s; list of 3"``), "" if it has none."""
+    unit = f" {meta['unit']}" if meta.get("unit") else ""
+    parts = [f"{op} {meta[k]:g}{unit}" for k, op in (("gt", ">"), ("lo", ">="), ("lt", "<"), ("hi", "<="))
+             if meta.get(k) is not None]
+    out = ", ".join(parts)
+    if meta.get("allow_inf"):
+        out += ("; " if out else "") + "inf allowed (no limit)"
+    if meta.get("length") is not None:
+        out += ("; " if out else "") + f"list of {meta['length']}"
+    if meta.get("choices"):
+        out += ("; " if out else "") + f"one of {list(meta['choices'])}"
+    return out
+
+
+def field_description(meta: dict) -> str:
+    """One line for a parameter's description: the doc and the unit (``"tick rate [Hz]"``)."""
+    doc = meta.get("doc") or ""
+    unit = f"[{meta['unit']}]" if meta.get("unit") else "[-]"
+    return f"{doc} {unit}".strip()
+
+
+def declare_node_config(node, cls, path, node_name: str | None = None, live=None):
     """Declare ``cls``'s fields as ROS parameters of ``node`` (defaults from ``path``) and load them.
 
-    Returns the validated config. Fields whose values cannot be ROS parameters (lists of
-    mappings, empty lists) keep the file's value. A ``-p`` override of the wrong ROS type
-    (rclpy refuses it while declaring) is a ValueError naming the field, like every other bad
-    value; unknown parameter names are refused by :func:`seal_msgs_py.node_runner.run_node`
-    once the node has declared all of its parameters. ``node`` is any object with rclpy's
-    ``declare_parameter(name, value)`` and ``get_parameter(name).value``.
+    Returns the validated config. Each parameter gets a descriptor from its :func:`param`
+    metadata (description with unit, ranges, read-only unless live) and a run-time change is
+    refused with a reason unless the field is in ``live`` (a mapping of dotted field name ->
+    ``callback(new_config)``, applied after the new values validated like the YAML). The
+    implementation is :func:`seal_msgs_py.ros_params.declare_node_config` (ROS-facing; this
+    module stays free of ROS imports).
     """
-    name = node_name or node.get_name()
-    base = load_config(cls, path, node_name=name)
-    flat = flatten(to_dict(base))
-    values = {}
-    for key, default in flat.items():
-        if not _ros_parameterizable(default):
-            continue
-        try:
-            node.declare_parameter(key, default)
-        except ValueError:
-            raise
-        except Exception as e:  # noqa: BLE001 - rclpy's InvalidParameterTypeException & co. (no rclpy import here)
-            msg = " ".join(str(e).split())
-            hint = " (a float needs a decimal point, e.g. 20.0)" if "'INTEGER" in msg and "'DOUBLE" in msg else ""
-            raise ValueError(f"{path} (+ ROS parameters): field '{key}': wrong type: {msg}{hint}") from None
-        val = node.get_parameter(key).value
-        if isinstance(default, float) and isinstance(val, int) and not isinstance(val, bool):
-            val = float(val)
-        values[key] = list(val) if isinstance(val, (list, tuple)) or type(val).__name__ == "array" else val
-    return config_from_dict(cls, merge(to_dict(base), unflatten(values)), f"{path} (+ ROS parameters)")
+    from .ros_params import declare_node_config as declare
+
+    return declare(node, cls, path, node_name=node_name, live=live)
 
 
 def package_share(package: str) -> Path:
