@@ -48,7 +48,7 @@ def test_gauss_markov_variance_holds_at_the_first_step():
 def test_dryden_discretisation_preserves_the_stationary_covariance():
     cfg = config_from_dict(WindConfig, {"model": "dryden", "sigma2": [1.0, 0.5, 0.3], "mean": [3.0, 0.0, 0.0]})
     f = WindField(cfg, seed=0)
-    d = f._dryden
+    d = f.turbulence_model
     np.testing.assert_allclose(np.einsum("ij,jk,ik->i", d.C, d.P, d.C), [1.0, 0.5, 0.3], rtol=1e-10)
     for dt in (0.002, 0.01, 0.3):
         Ad, Ld = d.discrete(dt)

@@ -12,13 +12,14 @@
 from __future__ import annotations
 
 import hashlib
+import math
 
 import numpy as np
 import pytest
 from seal_msgs_py.params import config_from_dict
 from seal_sim.core.scenario import load_scenario
 from seal_sim.core.simulator import Simulator
-from seal_sim.core.wind import WindConfig, WindField
+from seal_sim.core.wind import TURBULENCE_MODELS, Turbulence, WindConfig, WindField, register_turbulence
 
 DTS = [0.01] * 3000 + [0.002, 0.25, 0.01, 0.05] * 50
 
@@ -75,3 +76,115 @@ def test_dryden_golden_samples():
     cfg = config_from_dict(WindConfig, {"model": "dryden", "sigma2": [1.0, 0.5, 0.3], "mean": [3.0, 1.0, 0.0]})
     x = _golden_samples(WindField(cfg, seed=0), 0)
     np.testing.assert_allclose(x[[5, 6, 7, 600, 6001, 12000, -4, -3, -2, -1]], DRYDEN, rtol=1e-12, atol=1e-14)
+
+
+# ---------------------------------------------------------------------------- contract
+
+def _config(model: str) -> WindConfig:
+    """Turbulence of every kind a model reads, correlation times ~0.5 s, a mean wind off the axes."""
+    return config_from_dict(WindConfig, {"model": model, "mean": [2.0, 1.0, 0.0], "sigma2": [0.8, 0.3, 0.5],
+                                         "tau": [0.5, 0.3, 0.4],
+                                         "dryden": {"airspeed": 5.0, "scale_lengths": [2.5, 2.0, 1.5]}})
+
+
+def _run(field: WindField, dts) -> np.ndarray:
+    out = np.empty((len(dts), 3))
+    for k, dt in enumerate(dts):
+        field.step(dt)
+        out[k] = field.turbulence
+    return out
+
+
+MIXED = [0.01, 0.003, 0.2, 0.05] * 100
+
+
+@pytest.mark.parametrize("model", sorted(TURBULENCE_MODELS))
+def test_contract_reproducible_per_seed_and_finite(model):
+    a, b, c = (WindField(_config(model), seed=s) for s in (3, 3, 4))
+    assert isinstance(a.turbulence_model, TURBULENCE_MODELS[model]) and a.model == model
+    xa, xb, xc = _run(a, MIXED), _run(b, MIXED), _run(c, MIXED)
+    np.testing.assert_array_equal(xa, xb)
+    assert np.all(np.isfinite(xa)) and np.all(np.isfinite(xc))
+    cov = a.turbulence_model.stationary_covariance()
+    assert cov.shape == (3, 3) and np.allclose(cov, cov.T)
+    if np.trace(cov) > 0:
+        assert not np.array_equal(xa, xc)
+    else:
+        assert np.all(xa == 0) and np.all(xc == 0)
+    np.testing.assert_array_equal(a.velocity(np.zeros(3)), a.mean + a.turbulence)  # no zones: mean + turbulence
+
+
+@pytest.mark.parametrize("model", sorted(TURBULENCE_MODELS))
+def test_contract_long_run_mean_and_variance(model):
+    f = WindField(_config(model), seed=1)
+    cov = f.turbulence_model.stationary_covariance()
+    dt, n = 0.05, 40000
+    x = _run(f, [dt] * n)
+    if np.trace(cov) == 0:
+        assert np.all(x == 0)
+        return
+    ess = n * dt / (2.0 * f.turbulence_model.time_scale())  # effective sample size of a correlated series
+    sd = np.sqrt(np.diag(cov))
+    assert np.all(np.abs(x.mean(0)) < 5 * sd / math.sqrt(ess)), x.mean(0)
+    tol = 5 * math.sqrt(2 / ess)
+    np.testing.assert_allclose(np.diag(np.cov(x.T)), np.diag(cov), rtol=tol)
+    np.testing.assert_allclose(np.cov(x.T), cov, atol=tol * np.max(np.diag(cov)))
+
+
+@pytest.mark.parametrize("model", sorted(TURBULENCE_MODELS))
+def test_contract_reset_semantics(model):
+    f = WindField(_config(model), seed=7)
+    first = _run(f, MIXED)
+    f.reset()  # same seed: the same history again
+    np.testing.assert_array_equal(_run(f, MIXED), first)
+    f.reset(seed=9)  # reseeded: the history of a fresh field with that seed
+    np.testing.assert_array_equal(_run(f, MIXED), _run(WindField(_config(model), seed=9), MIXED))
+    assert f.seed == 9 and f.t == pytest.approx(sum(MIXED))
+    # started from the stationary law: across seeds the value at t = 0 already has the stationary covariance
+    cov = f.turbulence_model.stationary_covariance()
+    w = np.empty((1500, 3))
+    for s in range(w.shape[0]):
+        f.reset(seed=s)
+        w[s] = f.turbulence
+    if np.trace(cov) == 0:
+        assert np.all(w == 0)
+    else:
+        np.testing.assert_allclose(np.diag(np.cov(w.T)), np.diag(cov), rtol=5 * math.sqrt(2 / w.shape[0]))
+    for bad in (0.0, -0.1, math.nan, math.inf):
+        with pytest.raises(ValueError, match="dt"):
+            f.step(bad)
+
+
+def test_registry_is_what_the_scenario_loader_accepts(monkeypatch):
+    """A model registered by name is selectable from a scenario; an unregistered name is a field error."""
+
+    class Sine(Turbulence):
+        """A test model: a deterministic sine of amplitude 1 on world x (not held to the contract)."""
+
+        name = "test_sine"
+
+        def reset(self, rng):
+            self.t = 0.0
+            self.turbulence = np.zeros(3)
+
+        def step(self, dt, normals, mean, base):
+            self.t += dt
+            self.turbulence = np.array([math.sin(self.t), 0.0, 0.0])
+            base[:] = mean + self.turbulence
+
+        def stationary_covariance(self):
+            return np.diag([0.5, 0.0, 0.0])
+
+        def time_scale(self):
+            return 1.0
+
+    with pytest.raises(ValueError, match="wind.model.*not one of"):
+        load_scenario("default", {"wind.model": "test_sine"})
+    monkeypatch.setitem(TURBULENCE_MODELS, "test_sine", Sine)
+    sim = Simulator(load_scenario("default", {"wind.model": "test_sine", "wind.sigma2": 1.0}), seed=0)
+    assert isinstance(sim.wind.turbulence_model, Sine)
+    sim.wind.step(0.5)
+    assert sim.wind.turbulence[0] == pytest.approx(math.sin(0.5))
+    with pytest.raises(ValueError, match="already registered"):
+        register_turbulence(Sine)
+    assert set(TURBULENCE_MODELS) >= {"none", "gauss_markov", "dryden"}

@@ -7,7 +7,10 @@
   from 0 at ``e/2`` outside each face to 1 at ``e/2`` inside it (0.5 on the face); the weights
   of the three axes multiply. ``edge = 0`` is a hard box.
 * **Turbulence** is spatially uniform (one gust history for the whole map) and advanced in
-  time by :meth:`WindField.step`:
+  time by :meth:`WindField.step`. Each model is a :class:`Turbulence` subclass registered by
+  name in :data:`TURBULENCE_MODELS` (``WindConfig.model`` accepts exactly those names; a new
+  model is a class with the ``@register_turbulence`` decorator, held to the contract of
+  ``tests/test_wind_models.py``). The shipped models:
 
   - ``gauss_markov``: per world axis the exactly discretised first-order Gauss-Markov
     process ``w[k+1] = a w[k] + sigma sqrt(1 - a^2) n[k]``, ``a = exp(-dt/tau)``; started
@@ -38,8 +41,10 @@ import scipy.linalg
 from numba import njit
 from seal_msgs_py.params import param
 
-MODELS = ("none", "gauss_markov", "dryden")
 FT = 0.3048  #: [m] per foot
+
+#: turbulence models by name (``WindConfig.model``), filled by :func:`register_turbulence`
+TURBULENCE_MODELS: dict[str, type[Turbulence]] = {}
 
 
 def _per_axis(val, name: str, positive: bool, hi: float) -> list[float]:
@@ -98,7 +103,7 @@ class WindConfig:
     """Wind of a scenario (see the module docstring)."""
 
     mean: list[float] = param([0.0, 0.0, 0.0], unit="m/s", length=3, lo=-50.0, hi=50.0, doc="uniform mean wind (world)")
-    model: str = param("gauss_markov", choices=MODELS, doc="turbulence model")
+    model: str = param("gauss_markov", choices=TURBULENCE_MODELS.keys(), doc="turbulence model (a registered name)")
     sigma2: Any = param(0.0, unit="m^2/s^2", lo=0.0, hi=100.0,
                         doc="turbulence variance, one number or per axis (x y z; u v w for dryden)")
     tau: Any = param(1.0, unit="s", gt=0.0, hi=1000.0, doc="Gauss-Markov correlation time, one number or per axis")
@@ -157,13 +162,139 @@ def _gm_advance(x, a, b, block, k, mean, base):
         base[i] = mean[i] + x[i]
 
 
-class _Dryden:
-    """Exactly discretised Dryden forming filters (5 states: u 1, v 2, w 2)."""
+class NormalStream:
+    """Standard normals for one turbulence history, drawn in blocks (one generator call per ~1000 steps).
 
-    def __init__(self, sigma2, lengths, airspeed):
+    :meth:`take` reserves ``n`` values and returns their offset in :attr:`block`; the blocks
+    grow from 16 to 4096 steps' worth, so a short run draws little and a long one rarely.
+    """
+
+    def __init__(self, rng: np.random.Generator):
+        self.rng = rng
+        self.block = np.zeros(0)
+        self._k = 0
+        self._refills = 0
+
+    def take(self, n: int) -> int:
+        """Offset k of n fresh normals ``block[k:k + n]`` (valid until the next call)."""
+        if self._k + n > self.block.size:
+            self.block = self.rng.standard_normal(min(4096, 16 << self._refills) * n)  # small first, then big
+            self._refills += 1
+            self._k = 0
+        k = self._k
+        self._k += n
+        return k
+
+
+class Turbulence:
+    """Template of a turbulence model: a zero-mean stationary random process, the same everywhere.
+
+    A subclass sets ``name`` and implements the four methods below; ``turbulence`` (3,) [m/s,
+    world] holds the current value after :meth:`reset` and every :meth:`step`. The contract
+    (``tests/test_wind_models.py``, run over every registered model): the same seed gives the
+    same series; every value is finite; the long-run mean is zero and the per-axis variance
+    is ``diag(stationary_covariance())``; the state starts from the stationary distribution, so
+    a reset restarts a statistically identical history; any dt > 0 is exact.
+    """
+
+    name: str = ""
+
+    def __init__(self, config: WindConfig, wind_axes: np.ndarray):
+        self.turbulence = np.zeros(3)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw the state from the stationary distribution with ``rng``."""
+        raise NotImplementedError
+
+    def step(self, dt: float, normals: NormalStream, mean: np.ndarray, base: np.ndarray) -> None:
+        """Advance by dt [s] with normals from ``normals``; write ``base[:] = mean + turbulence``."""
+        raise NotImplementedError
+
+    def stationary_covariance(self) -> np.ndarray:
+        """Covariance (3, 3) [m^2/s^2, world] of ``turbulence`` at any time."""
+        raise NotImplementedError
+
+    def time_scale(self) -> float:
+        """The longest correlation time [s] of the process (sets how long a run averages)."""
+        raise NotImplementedError
+
+
+def register_turbulence(cls: type[Turbulence]) -> type[Turbulence]:
+    """Class decorator: make ``cls`` a turbulence model selectable as ``WindConfig.model = cls.name``."""
+    if not cls.name or cls.name in TURBULENCE_MODELS:
+        raise ValueError(f"turbulence model name {cls.name!r} is empty or already registered")
+    TURBULENCE_MODELS[cls.name] = cls
+    return cls
+
+
+@register_turbulence
+class NoTurbulence(Turbulence):
+    """``none``: no turbulence (also used for any model whose ``sigma2`` is zero on every axis)."""
+
+    name = "none"
+
+    def reset(self, rng):
+        self.turbulence = np.zeros(3)
+
+    def step(self, dt, normals, mean, base):
+        pass
+
+    def stationary_covariance(self):
+        return np.zeros((3, 3))
+
+    def time_scale(self):
+        return 0.0
+
+
+@register_turbulence
+class GaussMarkov(Turbulence):
+    """``gauss_markov``: per world axis ``w[k+1] = a w[k] + sigma sqrt(1 - a^2) n[k]``, ``a = exp(-dt/tau)``."""
+
+    name = "gauss_markov"
+
+    def __init__(self, config, wind_axes):
+        super().__init__(config, wind_axes)
+        self._sigma = np.sqrt(np.asarray(config.sigma2, float))
+        self._tau = np.asarray(config.tau, float)
+        self._ab: dict[float, tuple] = {}
+
+    def reset(self, rng):
+        self._x = self._sigma * rng.standard_normal(3)
+        self.turbulence = self._x.copy()
+
+    def step(self, dt, normals, mean, base):
+        ab = self._ab.get(dt)
+        if ab is None:
+            a = np.exp(-dt / self._tau)
+            ab = (a, self._sigma * np.sqrt(1.0 - a * a))
+            if len(self._ab) < 64:
+                self._ab[dt] = ab
+        k = normals.take(3)
+        # compiled: x = a x + b n; base = mean + x (one call instead of ~6 small numpy ops)
+        _gm_advance(self._x, ab[0], ab[1], normals.block, k, mean, base)
+        self.turbulence = self._x
+
+    def stationary_covariance(self):
+        return np.diag(self._sigma ** 2)
+
+    def time_scale(self):
+        return float(np.max(self._tau))
+
+
+@register_turbulence
+class Dryden(Turbulence):
+    """``dryden``: exactly discretised MIL-F-8785C forming filters (5 states: u 1, v 2, w 2) in the wind axes."""
+
+    name = "dryden"
+
+    def __init__(self, config, wind_axes):
+        super().__init__(config, wind_axes)
+        self.wind_axes = wind_axes
+        sigma2 = config.sigma2
         self.A = np.zeros((5, 5))
         self.C = np.zeros((3, 5))
-        Tu, Tv, Tw = np.asarray(lengths) / airspeed
+        self.T = np.asarray(config.dryden.lengths()) / config.dryden.airspeed  #: [s] T_u, T_v, T_w
+        Tu, Tv, Tw = self.T
         self.A[0, 0] = -1.0 / Tu
         self.C[0, 0] = 1.0
         for ax, T, s in ((1, Tv, 1), (2, Tw, 3)):
@@ -176,6 +307,25 @@ class _Dryden:
         self.C *= (np.sqrt(np.asarray(sigma2)) / np.sqrt(var))[:, None]
         self.P = P
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def reset(self, rng):
+        L = np.linalg.cholesky(self.P + 1e-15 * np.eye(5))
+        self._x = L @ rng.standard_normal(5)
+        self.turbulence = self.wind_axes @ (self.C @ self._x)
+
+    def step(self, dt, normals, mean, base):
+        Ad, Ld = self.discrete(float(dt))
+        k = normals.take(5)
+        self._x = Ad @ self._x + Ld @ normals.block[k:k + 5]
+        self.turbulence = self.wind_axes @ (self.C @ self._x)
+        base[:] = mean + self.turbulence
+
+    def stationary_covariance(self):
+        uvw = np.einsum("ij,jk,ik->i", self.C, self.P, self.C)  # independent u, v, w
+        return self.wind_axes @ np.diag(uvw) @ self.wind_axes.T
+
+    def time_scale(self):
+        return float(np.max(self.T))
 
     def discrete(self, dt: float):
         """(A_d, L_d) with x[k+1] = A_d x[k] + L_d n[k], n ~ N(0, I) (exact for any dt)."""
@@ -213,17 +363,14 @@ class WindField:
         self.config = config
         self.mean = np.asarray(config.mean, float)
         self.zones = zone_array(config.zones)
-        self._sigma = np.sqrt(np.asarray(config.sigma2, float))
-        self._tau = np.asarray(config.tau, float)
-        self.model = config.model if np.any(self._sigma > 0) else "none"
-        self._dryden = None
+        self.model = config.model if np.any(np.asarray(config.sigma2, float) > 0) else "none"  #: model in use
         h = self.mean[:2]
         u = np.r_[h / np.linalg.norm(h), 0.0] if np.linalg.norm(h) > 1e-6 else np.array([1.0, 0.0, 0.0])
         self.wind_axes = np.column_stack([u, np.cross([0.0, 0.0, 1.0], u), [0.0, 0.0, 1.0]])  #: columns u v w (world)
-        if self.model == "dryden":
-            self._dryden = _Dryden(config.sigma2, config.dryden.lengths(), config.dryden.airspeed)
-        self._turb = np.zeros(3)
-        self._gm: dict[float, tuple] = {}
+        cls = TURBULENCE_MODELS.get(self.model)
+        if cls is None:
+            raise ValueError(f"unknown turbulence model {self.model!r} (registered: {sorted(TURBULENCE_MODELS)})")
+        self.turbulence_model: Turbulence = cls(config, self.wind_axes)  #: the model instance
         self.reset(seed)
 
     def reset(self, seed: int | None = None) -> None:
@@ -231,70 +378,22 @@ class WindField:
         if seed is not None:
             self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
-        self._block = np.zeros(0)
-        self._k = 0
-        self._refills = 0
+        self._normals = NormalStream(self.rng)
         self.t = 0.0
-        if self.model == "gauss_markov":
-            self._x = self._sigma * self.rng.standard_normal(3)
-        elif self.model == "dryden":
-            L = np.linalg.cholesky(self._dryden.P + 1e-15 * np.eye(5))
-            self._x = L @ self.rng.standard_normal(5)
-        else:
-            self._x = np.zeros(3)
-        self._update_turb()
-
-    def _normals(self, n: int) -> np.ndarray:
-        """n standard normals from a pre-drawn block (one generator call per ~1000 steps)."""
-        if self._k + n > self._block.size:
-            self._block = self.rng.standard_normal(min(4096, 16 << self._refills) * n)  # small first, then big
-            self._refills += 1
-            self._k = 0
-        out = self._block[self._k:self._k + n]
-        self._k += n
-        return out
-
-    def _update_turb(self):
-        if self.model == "gauss_markov":
-            self._turb = self._x.copy()
-        elif self.model == "dryden":
-            self._turb = self.wind_axes @ (self._dryden.C @ self._x)
-        else:
-            self._turb = np.zeros(3)
-        self._base = self.mean + self._turb  # uniform part of the wind: mean + turbulence
+        self.turbulence_model.reset(self.rng)
+        self._base = self.mean + self.turbulence_model.turbulence  # uniform part of the wind: mean + turbulence
 
     def step(self, dt: float) -> None:
         """Advance the turbulence by dt [s] (exact discretisation; any dt > 0)."""
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be finite and > 0, got {dt}")
         self.t += dt
-        if self.model == "gauss_markov":
-            ab = self._gm.get(dt)
-            if ab is None:
-                a = np.exp(-dt / self._tau)
-                ab = (a, self._sigma * np.sqrt(1.0 - a * a))
-                if len(self._gm) < 64:
-                    self._gm[dt] = ab
-            if self._k + 3 > self._block.size:
-                self._block = self.rng.standard_normal(min(4096, 16 << self._refills) * 3)
-                self._refills += 1
-                self._k = 0
-            # compiled: x = a x + b n; base = mean + x (one call instead of ~6 small numpy ops)
-            _gm_advance(self._x, ab[0], ab[1], self._block, self._k, self.mean, self._base)
-            self._k += 3
-            self._turb = self._x
-            return
-        elif self.model == "dryden":
-            Ad, Ld = self._dryden.discrete(float(dt))
-            self._x = Ad @ self._x + Ld @ self._normals(5)
-        else:
-            return
-        self._update_turb()
+        self.turbulence_model.step(dt, self._normals, self.mean, self._base)
 
     @property
     def turbulence(self) -> np.ndarray:
         """Current turbulence (3,) [m/s, world] (the same everywhere)."""
-        return self._turb.copy()
+        return self.turbulence_model.turbulence.copy()
 
     def mean_velocity(self, p) -> np.ndarray:
         """Mean wind without turbulence at p (3,) -> (3,), or points (N, 3) -> (N, 3) [m/s, world]."""
@@ -322,6 +421,7 @@ class WindField:
         """Two-sided PSD (3, K) [m^2/s^2 per rad/s] of the continuous u, v, w Dryden outputs at omega [rad/s].
 
         ``S(w) = |H(jw)|^2`` for unit-intensity white noise, so ``(1/2 pi) int S dw = sigma2`` per axis.
-        None unless the model is dryden.
+        None unless the model has a ``psd_shape`` (dryden).
         """
-        return None if self._dryden is None else self._dryden.psd_shape(omega)
+        shape = getattr(self.turbulence_model, "psd_shape", None)
+        return None if shape is None else shape(omega)
