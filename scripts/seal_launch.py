@@ -291,8 +291,10 @@ CONTROL_LOOP = ("sim", "bridge", "controller")  # the processes the 100 Hz loop 
 RT_NODES = CONTROL_LOOP + ("observer", "endpoint")
 # --respawn: a restarted node is back (its downtime ends) at the first message on its output topic after
 # the restart; a node not listed here is back when its new process starts
-NODE_OUTPUT = {"sim": "/seal/odom", "bridge": "/seal/odom", "endpoint": "/seal/odom", "controller": "/seal/cmd",
-               "observer": "/seal/disturbance", "planner": "/seal/planner/state"}
+NODE_OUTPUT = {"bridge": "/seal/odom", "controller": "/seal/cmd", "observer": "/seal/disturbance",
+               "planner": "/seal/planner/state"}
+# never respawned: a new simulator (or PX4-like endpoint) is a new episode, the vehicle back at the start
+VEHICLE_SIMS = {"sim": "the simulator", "endpoint": "the PX4-like endpoint (the simulated vehicle)"}
 
 
 def cpu_layout(names: list[str], mode: str = "auto") -> dict[str, set[int]]:
@@ -564,7 +566,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                 ledger.died(k, procs[k].exit_code, time.monotonic())
                 tail = "\n    ".join(procs[k].tail(15))
                 print(f"[seal_launch] node '{k}' died (exit {procs[k].exit_code}); last log lines:\n    {tail}", file=sys.stderr)
-                if respawn and k not in killed and k != "sim":  # (a new simulator would start a new episode)
+                if respawn and k not in killed and k not in VEHICLE_SIMS:
                     procs[k].start()
                     ledger.restarted(k, time.monotonic())
                     if k not in NODE_OUTPUT:
@@ -573,9 +575,10 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                     _progress(f"respawned {k}", quiet)
             for k in procs:
                 ledger.output(k, monitor.last_rx.get(NODE_OUTPUT.get(k, "")))
-            if respawn and "sim" in died:
-                reason = (f"the simulator died (exit {procs['sim'].exit_code}) and is not respawned: a new sim_node starts a "
-                          "new episode (/clock back to 0, the vehicle back at the start), so the flight cannot go on")
+            gone = [k for k in VEHICLE_SIMS if k in died]
+            if respawn and gone:
+                reason = (f"{VEHICLE_SIMS[gone[0]]} died (exit {procs[gone[0]].exit_code}) and is not respawned: a new one "
+                          "starts a new episode (the clock back to 0, the vehicle back at the start), so the flight cannot go on")
                 break
             if monitor.clock_back is not None:
                 cb = monitor.clock_back

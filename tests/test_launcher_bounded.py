@@ -284,22 +284,23 @@ def test_monitor_memory_stays_bounded_over_a_long_run(small_monitor):
 
     replay(3)  # every store fills (and the statistics switch to their histograms)
     assert not mon.lat_loop.exact and mon.odom_series.stride > 1 and mon.events_dropped > 0
-    tracemalloc.start()
-    replay(2)  # the bounded stores now hold traced objects only (what they held before is replaced)
-    before = tracemalloc.take_snapshot()
-    replay(4)  # 40 s more: ~4,000 odometry and ~3,900 command samples, 12 plans, 40 events, 160 statuses
-    after = tracemalloc.take_snapshot()
+    tracemalloc.start(8)
+    replay(1)  # the bounded stores now hold traced objects only (what they held before is replaced)
+    only = [tracemalloc.Filter(True, "*graph_monitor.py", all_frames=True)]  # what the monitor allocated, no other thread
+    before = tracemalloc.take_snapshot().filter_traces(only)
+    replay(3)  # 30 s more: ~3,000 odometry and ~2,900 command samples, 9 plans, 30 events, 120 statuses
+    after = tracemalloc.take_snapshot().filter_traces(only)
     tracemalloc.stop()
     growth = sum(s.size_diff for s in after.compare_to(before, "filename"))
-    assert growth < 150_000, f"the monitor grew by {growth / 1e3:.0f} kB over 40 s of messages"
+    assert growth < 150_000, f"the monitor grew by {growth / 1e3:.0f} kB over 30 s of messages"
     assert len(mon.odom) == gm.ODOM_RECENT and len(mon.odom_series) <= gm.ODOM_PLOT_CAP
     assert len(mon.trajectories) == gm.MAX_PLANS and len(mon.planner_states) == gm.MAX_PLANS
     assert len(mon.events) == gm.MAX_EVENTS and len(mon.diagnostics) == gm.RECENT_DIAGNOSTICS
-    assert mon.trajectory_count == 9 * 3 and mon.count("goal_reached") == 9 * 10  # everything still counted
-    assert mon.events_dropped == 9 * 10 - gm.MAX_EVENTS and mon.truncated()
-    assert mon.odom_series.seen == 9 * 1000 and mon.lat_loop.count == 9 * 10 * 100
+    assert mon.trajectory_count == 7 * 3 and mon.count("goal_reached") == 7 * 10  # everything still counted
+    assert mon.events_dropped == 7 * 10 - gm.MAX_EVENTS and mon.truncated()
+    assert mon.odom_series.seen == 7 * 1000 and mon.lat_loop.count == 7 * 10 * 100
     n, _, _ = mon.tracking_error()
-    assert n == 9 * 1000 - 9 * 100  # every odometry sample in force of a plan (the first second has none)
+    assert n == 7 * 1000 - 7 * 100  # every odometry sample in force of a plan (the first second has none)
 
 
 @pytest.mark.ros

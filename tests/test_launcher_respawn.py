@@ -48,7 +48,7 @@ def test_respawn_accounting_and_a_simulator_death_end_the_run(tmp_path, ros_env)
     s = run.summary()
     assert s is not None, "\n".join(run.log_tail())
     assert code == 1 and not s["success"]
-    assert "simulator died" in s["reason"] and "new episode" in s["reason"], s["reason"]
+    assert "the simulator died" in s["reason"] and "new episode" in s["reason"], s["reason"]
     ctl, obs, sim = s["nodes"]["controller"], s["nodes"]["observer"], s["nodes"]["sim"]
     assert ctl["died"] and ctl["restarts"] == 1 and ctl["death_exit_codes"] == [-9], ctl
     assert ctl["deaths"] == 1 and ctl["death_log"][0]["respawned"] and ctl["death_log"][0]["back"] and ctl["downtime_s"] > 0.0, ctl
