@@ -64,7 +64,8 @@ def free_udp_port() -> int:
 
 
 def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: str | None, bridge_params=(),
-                  px4_params: str | None = None, truth: str = "auto", vehicle: str | None = None) -> dict[str, list[str]]:
+                  px4_params: str | None = None, truth: str = "auto", vehicle: str | None = None,
+                  node_params=()) -> dict[str, list[str]]:
     """name -> argv of every node of the graph (each node's own YAML plus these overrides).
 
     Simulator mode: ``sim_node`` owns ``/clock`` and every other node runs with ``use_sim_time``.
@@ -94,6 +95,10 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
     ``vehicle.yaml``) is given as ``vehicle_config`` to every node of the flight stack (observer,
     controller, planner, bridge), so all of them model the same vehicle. The simulator's plant keeps
     its own parameters (the scenario's plant file).
+
+    ``node_params``: "NODE:NAME:=VALUE" strings, each a ROS parameter for that node after the
+    launcher's own (``controller:nmpc.force_rate_horizon:=0.2``); a node not in this graph or a
+    malformed string is a ValueError.
     """
     from seal_msgs_py.vehicle import vehicle_file
 
@@ -136,6 +141,13 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
     cmds["controller"] = [_executable("controller_node"), "--ros-args", *timed, *vparam]
     cmds["planner"] = [_executable("planner_node"), "--ros-args", *timed, *vparam, "-p", f"publish_viz:={viz}",
                        "-p", f"map_min:={_ros_list(lo)}", "-p", f"map_max:={_ros_list(hi)}"]
+    for spec in node_params:
+        node, sep, kv = str(spec).partition(":")
+        if not sep or ":=" not in kv or not kv.split(":=", 1)[0].strip():
+            raise ValueError(f"--param wants NODE:NAME:=VALUE, got {spec!r}")
+        if node not in cmds:
+            raise ValueError(f"--param {spec!r}: no node {node!r} in this graph (nodes: {', '.join(sorted(cmds))})")
+        cmds[node] += ["-p", kv]
     return cmds
 
 
@@ -424,7 +436,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         out: str = "runs", bridge: str | None = None, domain_id: int | None = None, respawn: bool = False,
         startup_timeout: float = 180.0, cpu_layout_mode: str = "auto", quiet: bool = False, plot: bool = True, kill_after: dict | None = None,
         max_sim_time: float | None = None, hold_after_goal: bool = False, bridge_params=(), px4_params: str | None = None,
-        truth: str = "auto", land: bool = True, vehicle: str | None = None, rt_priority_mode="auto") -> dict:
+        truth: str = "auto", land: bool = True, vehicle: str | None = None, rt_priority_mode="auto",
+        node_params=()) -> dict:
     """Fly ``scenario`` through the node graph; returns the summary dict (also written to summary.json).
 
     kill_after: ``{"planner": 6.0}`` kills that node (SIGKILL) after so many simulated seconds
@@ -433,7 +446,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     unless the goal was reached before). hold_after_goal (with max_sim_time): after the last goal
     keep the graph running, holding there, until max_sim_time (the benchmark's fixed duration).
 
-    ``vehicle``: the flight stack's vehicle file, see :func:`node_commands`; ``rt_priority_mode``: the
+    ``vehicle``, ``node_params``: see :func:`node_commands`; ``rt_priority_mode``: the
     control loop's scheduling, see :func:`rt_priority`.
     Bridge mode: ``bridge_params``, ``px4_params``, ``truth`` see :func:`node_commands`. The run also ends
     within ``ODOM_LOSS_S`` of the vehicle's odometry stopping (reason "link lost: ..."); at the end
@@ -483,7 +496,8 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         raise KeyboardInterrupt(f"signal {signum}")
 
     prev_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    commands = node_commands(path, sc, real_time_factor, headless, bridge, bridge_params, px4_params, truth, vehicle)
+    commands = node_commands(path, sc, real_time_factor, headless, bridge, bridge_params, px4_params, truth, vehicle,
+                             node_params)
     layout = cpu_layout(list(commands), cpu_layout_mode)
     own_cpus = os.sched_getaffinity(0) if layout else None
     if layout.get("launcher"):
@@ -810,6 +824,8 @@ def main(argv=None) -> int:
     ap.add_argument("--px4-params", default=None, metavar="SET",
                     help="PX4 parameters the bridge writes at link-up (disarmed): sitl, hardware or a YAML file "
                          "(seal_controller/config/px4_params_*.yaml)")
+    ap.add_argument("--param", dest="node_params", action="append", default=[], metavar="NODE:NAME:=VALUE",
+                    help="a ROS parameter of one node (repeatable), e.g. controller:nmpc.force_rate_horizon:=0.2")
     ap.add_argument("--vehicle", default=None, metavar="NAME|YAML",
                     help="vehicle file every flight-stack node models: a shipped name (default, px4_sih) or a YAML path "
                          "(default: the scenario's, else seal_msgs_py/config/vehicle.yaml); PX4 SIH: px4_sih")
@@ -832,7 +848,8 @@ def main(argv=None) -> int:
         s = run(scenario=a.scenario, real_time_factor=a.real_time_factor, headless=a.headless, record=a.record,
                 out=a.out, bridge=a.bridge, domain_id=a.domain_id, respawn=a.respawn, quiet=a.quiet,
                 startup_timeout=a.startup_timeout, cpu_layout_mode=a.cpu_layout, bridge_params=a.bridge_param,
-                px4_params=a.px4_params, truth=a.truth, land=a.land, vehicle=a.vehicle, rt_priority_mode=a.rt_priority)
+                px4_params=a.px4_params, truth=a.truth, land=a.land, vehicle=a.vehicle, rt_priority_mode=a.rt_priority,
+                node_params=a.node_params)
     except (ValueError, RuntimeError) as e:
         print(f"seal_launch: {e}", file=sys.stderr)
         return 2

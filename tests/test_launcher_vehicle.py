@@ -45,3 +45,14 @@ def test_unknown_vehicle_name_is_a_clear_error():
         seal_launch.node_commands(path, load_scenario(path), 1.0, True, None, vehicle="nope")
     with pytest.raises(ValueError, match="does not exist"):
         vehicle_file("/nonexistent/v.yaml")
+
+
+def test_node_params_go_to_that_node_only():
+    path = str(scenario_path("default"))
+    sc = load_scenario(path)
+    cmds = seal_launch.node_commands(path, sc, 1.0, True, None, node_params=["controller:nmpc.force_rate_horizon:=0.2"])
+    assert cmds["controller"][-2:] == ["-p", "nmpc.force_rate_horizon:=0.2"]
+    assert not any("force_rate_horizon" in a for n, argv in cmds.items() if n != "controller" for a in argv)
+    for bad, msg in (("bridge:url:=x", "no node 'bridge'"), ("controller", "NODE:NAME:=VALUE"), ("controller:x=1", "NODE")):
+        with pytest.raises(ValueError, match=msg):
+            seal_launch.node_commands(path, sc, 1.0, True, None, node_params=[bad])
