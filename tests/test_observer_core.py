@@ -10,13 +10,14 @@ import math
 
 import numpy as np
 import pytest
+from reference.observer import discretize_expm, disturbance_bound, step_reference, window_stats_reference
 from seal_msgs_py.frames import euler_to_rot
 from seal_msgs_py.types import Disturbance
 from seal_msgs_py.vehicle import load_vehicle, nominal_dynamics
 from seal_observer.core.config import ObserverConfig, load_observer_config
-from seal_observer.core.discretization import continuous_matrices, discretize, discretize_expm
-from seal_observer.core.gpio import Gpio, Update, model_input_into, step_reference
-from seal_observer.core.residuals import ResidualStats, disturbance_bound, window_stats_reference
+from seal_observer.core.discretization import continuous_matrices, discretize
+from seal_observer.core.gpio import Gpio, Update, model_input_into
+from seal_observer.core.residuals import ResidualStats
 from seal_observer.core.theory import (
     LAG_L1,
     STEP_OVERSHOOT,

@@ -298,13 +298,11 @@ def frd_to_flu(v) -> np.ndarray:
 
 
 def rot_enu_flu_to_ned_frd(R) -> np.ndarray:
-    """Attitude matrix body(FLU)->world(ENU) (..., 3, 3) -> body(FRD)->world(NED)."""
+    """Attitude matrix body(FLU)->world(ENU) (..., 3, 3) -> body(FRD)->world(NED).
+
+    An involution: the same call converts body(FRD)->world(NED) back to body(FLU)->world(ENU).
+    """
     return ENU_TO_NED @ np.asarray(R, dtype=float) @ FLU_TO_FRD
-
-
-def rot_ned_frd_to_enu_flu(R) -> np.ndarray:
-    """Attitude matrix body(FRD)->world(NED) (..., 3, 3) -> body(FLU)->world(ENU) (an involution)."""
-    return rot_enu_flu_to_ned_frd(R)
 
 
 def quat_enu_flu_to_ned_frd(q) -> np.ndarray:

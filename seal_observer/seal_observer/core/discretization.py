@@ -27,8 +27,8 @@ at tiny steps) and the incomplete-gamma closed form otherwise, so the result is 
 rounding for any ``h > 0`` (from microseconds to seconds; ``Phi -> 0`` for long gaps and
 the discrete observer stays stable for every ``lam h``: its eigenvalue is ``e^{-lam h}``).
 
-:func:`discretize_expm` is the reference (``scipy.linalg.expm`` of the augmented matrix);
-:func:`discretize_into` is the numba kernel used per sample.
+:func:`discretize_into` is the numba kernel used per sample (the tests check it against
+``scipy.linalg.expm`` of the augmented matrix, ``tests/reference/observer.py``).
 """
 from __future__ import annotations
 
@@ -47,22 +47,6 @@ def continuous_matrices(lam: float, mass: float) -> tuple[np.ndarray, np.ndarray
     A = np.array([[-g1, 1.0 / mass, 0.0], [-g2, 0.0, 1.0], [-g3, 0.0, 0.0]])
     B = np.array([[1.0, g1], [0.0, g2], [0.0, g3]])
     return A, B
-
-
-def discretize_expm(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Reference ``(Phi, Ga, Gb)`` from the matrix exponential of the augmented system.
-
-    ``expm([[A, B, 0], [0, 0, I/h], [0, 0, 0]] h) = [[Phi, Ga, Gb], [0, I, I], [0, 0, I]]``.
-    """
-    from scipy.linalg import expm
-
-    n, p = B.shape
-    M = np.zeros((n + 2 * p, n + 2 * p))
-    M[:n, :n] = A
-    M[:n, n:n + p] = B
-    M[n:n + p, n + p:] = np.eye(p) / h
-    E = expm(M * h)
-    return E[:n, :n].copy(), E[:n, n:n + p].copy(), E[:n, n + p:].copy()
 
 
 @njit(cache=True)

@@ -107,30 +107,6 @@ def _inputs_finite(t, v, R, thrust):
     return True
 
 
-def step_reference(X, u_prev, t_prev, t, v, R, thrust, vp: VehicleParams, cfg: ObserverConfig):
-    """Plain-numpy reference of one accepted propagation (tests): ``(X_new (3, 3), u_now (2, 3))``.
-
-    Uses :func:`seal_msgs_py.vehicle.nominal_dynamics` (F = 0) for the model acceleration and
-    ``scipy.linalg.expm`` for the discretisation.
-    """
-    from seal_msgs_py.frames import rot_to_euler
-    from seal_msgs_py.vehicle import nominal_dynamics
-
-    from .discretization import continuous_matrices, discretize_expm
-
-    x9 = np.concatenate([np.zeros(3), v, rot_to_euler(R)])
-    a_m = nominal_dynamics(x9, np.array([thrust, 0.0, 0.0, 0.0]), np.zeros(3), vp)[3:6]
-    u_now = np.stack([a_m, np.asarray(v, float)])
-    A, B = continuous_matrices(cfg.bandwidth, vp.mass)
-    Phi, Ga, Gb = discretize_expm(A, B, t - t_prev)
-    Xn = Phi @ X + Ga @ u_prev
-    if cfg.input_hold == "foh":
-        Xn = Xn + Gb @ (u_now - u_prev)
-    Xn[1] = np.clip(Xn[1], -cfg.force_limit, cfg.force_limit)
-    Xn[2] = np.clip(Xn[2], -cfg.force_rate_limit, cfg.force_rate_limit)
-    return Xn, u_now
-
-
 # --------------------------------------------------------------------------- one-sample kernel
 # packed parameters p[...] and scalar state s[...] of the kernel
 (P_LAM, P_MASS, P_GRAV, P_D0, P_D1, P_D2, P_FOH, P_FLIM, P_RLIM, P_ILIM, P_NDIV, P_TIMEOUT, P_WINDOW,
@@ -264,11 +240,6 @@ class Gpio:
     def t_last(self) -> float | None:
         """Stamp [s] of the last accepted sample (None before the first)."""
         return float(self._s[S_TLAST]) if self.initialised else None
-
-    @property
-    def t_reset(self) -> float:
-        """Stamp [s] of the last (re)initialisation."""
-        return float(self._s[S_TRESET])
 
     @property
     def force(self) -> np.ndarray:

@@ -9,7 +9,7 @@ preallocated ring buffer) -- the rows of :attr:`ResidualStats.stats` (5, 3):
     RMS_RATE    RMS of F_hat_dot                                  [N/s]
     MAX_RATE    max |F_hat_dot|                                   [N/s]
 
-Bound rule (:func:`disturbance_bound`; the planner's reachable set uses it, seal_planner/README.md), per axis i, on the
+Bound rule (:func:`bound_into`; the planner's reachable set uses it, seal_planner/README.md), per axis i, on the
 *uncompensated* disturbance ``|F_i - F_hat_i|`` that the planner's reachable set assumes:
 
     b_i = b_floor                                  floor (numerical / unmodelled residue)
@@ -109,20 +109,9 @@ class ResidualStats:
         return {name: self.stats[k].tolist() for k, name in enumerate(STAT_NAMES)}
 
 
-def window_stats_reference(t, innov, rate, window: float, capacity: int | None = None) -> np.ndarray:
-    """Plain-numpy statistics (5, 3) of the samples ``t`` (n,), ``innov`` (n, 3), ``rate`` (n, 3) for the last one."""
-    t, innov, rate = np.asarray(t, float), np.asarray(innov, float), np.asarray(rate, float)
-    keep = t >= t[-1] - window
-    if capacity is not None:
-        keep &= np.arange(t.size) >= t.size - capacity
-    e, r = innov[keep], rate[keep]
-    return np.stack([e.mean(0), np.sqrt((e ** 2).mean(0)), np.abs(e).max(0),
-                     np.sqrt((r ** 2).mean(0)), np.abs(r).max(0)])
-
-
 @njit(cache=True)
 def bound_into(force, stats, lam, mass, noise_ratio, floor, fraction, sigma, cap, warmup, out):
-    """numba version of :func:`disturbance_bound` writing ``out`` (3,); ``warmup < 0`` = settled."""
+    """The bound rule (module docstring) writing ``out`` (3,) [N]; ``warmup < 0`` = settled."""
     lag = LAG_L1 / lam
     resid = 3.0 * lam * mass
     for i in range(3):
@@ -131,14 +120,3 @@ def bound_into(force, stats, lam, mass, noise_ratio, floor, fraction, sigma, cap
         if warmup >= 0.0 and b < warmup:
             b = warmup
         out[i] = min(b, cap)
-
-
-def disturbance_bound(force, stats, *, lam: float, mass: float, noise_ratio: float, floor: float,
-                      fraction: float, sigma: float, cap: float, warmup: float | None) -> np.ndarray:
-    """Per-axis bound ``b_bar`` (3,) [N] (module docstring; plain numpy); ``warmup`` None once settled."""
-    force = np.asarray(force, float)
-    b = (floor + fraction * np.abs(force) + (LAG_L1 / lam) * stats[MAX_RATE]
-         + 3.0 * lam * mass * np.abs(stats[MEAN_INNOV]) + sigma * noise_ratio * stats[RMS_INNOV])
-    if warmup is not None:
-        b = np.maximum(b, warmup)
-    return np.minimum(b, cap)

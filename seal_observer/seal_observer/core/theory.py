@@ -64,11 +64,6 @@ def settling_time(lam: float, tol: float = 0.02) -> float:
     return tau / lam
 
 
-def lag_error_bound(rate_bound, lam: float):
-    """Bound [N] on ``|F - F_hat|`` for any force whose rate is bounded by ``rate_bound`` [N/s]."""
-    return LAG_L1 / lam * np.asarray(rate_bound, float)
-
-
 def equivalent_force(aero_force, acc, vel, R, mass_nominal, mass_true, drag_nominal, drag_true):
     """Force [N, world] the observer converges to under model error.
 

@@ -77,7 +77,6 @@ class Simulator:
         lo, hi = scenario.bounds
         self._bounds = np.r_[lo, hi]
         self._goals = [np.asarray(g, float) for g in scenario.goals]
-        self._hover = Command(thrust=self.params.vehicle.hover_thrust)
         self.reset()
 
     # ------------------------------------------------------------------ episode
@@ -100,7 +99,6 @@ class Simulator:
         self.min_distance = math.inf  #: [m] smallest centre-to-obstacle-surface distance so far
         self.min_ground_clearance = math.inf  #: [m] lowest centre height above the ground so far
         self._wind_now = self.wind.velocity(self.plant._x[0:3])
-        self._last_cmd = self._hover
         self._measured = self.odometry.reset(self.plant._x, 0.0, sc.dt)
         self._check_instant()
         return self._measured
@@ -124,7 +122,6 @@ class Simulator:
             raise ValueError(f"command is not finite: thrust {cmd.thrust}, rates {cmd.rates}")
         p = self.plant
         t0 = p._t
-        self._last_cmd = cmd
         if self.frozen:
             p._t = round(p._t + dt, 9)
             res = None
@@ -199,10 +196,6 @@ class Simulator:
     def measured_state(self) -> State:
         """The odometry returned by the last step/reset."""
         return self._measured
-
-    @property
-    def last_command(self) -> Command:
-        return self._last_cmd
 
     @property
     def wind_velocity(self) -> np.ndarray:
