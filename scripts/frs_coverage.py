@@ -16,7 +16,9 @@ Phases (an uncovered tick can be in several; ``other`` = in none):
 * ``gust``: the observer's estimate is off by more than the bound the plan in force was made with
   on some axis, ``|F_true_i - F_hat_i| > b_bar_i`` (the FRS assumption ``|w_i| <= b_bar_i`` is
   violated: a gust, a wind zone, the observer still converging);
-* ``saturation``: the commanded thrust or a body rate at its limit.
+* ``saturation``: the commanded thrust or a body rate at its limit;
+* ``degraded``: the plan in force is degraded (its FRS clearance did not fit, so its radius is capped
+  where the path is narrow: the radius there is what fits, not the reachable set).
 
 Terms: counterfactual flights of the same cases (same maps, wind and noise seeds) with one source
 of error switched off; the coverage gained is that term's share:
@@ -39,9 +41,10 @@ of error switched off; the coverage gained is that term's share:
 
 **Discretisation** is read off every flight without a counterfactual: the uncovered ticks that
 would be covered with the larger of the two FRS samples that bracket the tick (instead of the
-nearest one). The other uncovered ticks of the ``ideal`` flights split into **initial set and
-latency** (at a plan's start: take-off or switch-over) and **linearisation** (the rest: the LQR
-surrogate of the NMPC on the linearised model, in steady flight).
+nearest one); of the others, those of a degraded plan are the **degraded cap** (a planning
+decision, not an FRS error). The remaining uncovered ticks of the ``ideal`` flights split into
+**initial set and latency** (at a plan's start: take-off or switch-over) and **linearisation**
+(the rest: the LQR surrogate of the NMPC on the linearised model, in steady flight).
 
 Cases (``CASES``): ``forest_wind`` on the px4_pid plant of Table I (100 ms rate response, 50 ms
 rotor lag) at 3.5 / 5 / 6.5 m/s (map seed 100 + seed), the ``default`` scene, and the windy scenes
@@ -51,9 +54,10 @@ classes ``closed_loop.fly`` builds (nothing in the flight stack changes).
 
 JSON (last stdout line with ``--json``): ``{"cases": [{case, seed, variant, coverage, ticks,
 uncovered, mean_radius_m, mean_plan_radius_m, phases {take_off, switch_over, gust, saturation,
-other}, discretisation, success}], "by_variant": {variant: {coverage, uncovered, ticks,
-mean_radius_m, phases, discretisation, start_of_plan, steady}}, "terms": {observer_error, actuator_lag,
-rate_lag_9state, measurement_noise, discretisation, initial_set_latency, linearisation}}`` (fraction of
+degraded, other}, discretisation, degraded_cap, start_of_plan, steady, success}], "by_variant": {variant: {coverage, uncovered, ticks,
+mean_radius_m, phases, discretisation, degraded_cap, start_of_plan, steady}}, "terms": {observer_error,
+actuator_lag, rate_lag_9state, measurement_noise, discretisation, degraded_cap, initial_set_latency,
+linearisation}}`` (fraction of
 the ticks each term costs, pooled over the cases: the coverage gained when it is switched off, or
 its share of the uncovered ticks; ``measurement_noise`` is the loss of the ``noise`` variant; a
 term whose variants were not flown is null).
@@ -98,7 +102,7 @@ CASES.update(_robust_cases())
 DEFAULT_CASES = tuple(c for c in CASES if not c.startswith("robust_"))
 VARIANTS = ("as_is", "oracle_disturbance", "nmpc_lag_plant", "lag_free_plant", "ideal", "noise")
 NOISE = {"position": 0.01, "velocity": 0.03, "attitude": 0.005, "rates": 0.02}
-PHASES = ("take_off", "switch_over", "gust", "saturation", "other")
+PHASES = ("take_off", "switch_over", "gust", "saturation", "degraded", "other")
 
 
 def _merge(a: dict, b: dict) -> dict:
@@ -156,7 +160,27 @@ def _oracle():
                            "and seal_sim's Simulator at call time")
 
 
-def analyse(r: dict) -> dict:
+@contextlib.contextmanager
+def _degraded_plans(out: set):
+    """Within the block, the start time t0 of every degraded plan (``PlanResult.degraded``) is added to ``out``."""
+    import seal_planner.core.optimizer as omod
+
+    plan = omod.Planner.plan
+
+    def recording(self, start, goal, t0, *a, **k):
+        res = plan(self, start, goal, t0, *a, **k)
+        if res.success and getattr(res, "degraded", False):
+            out.add(round(float(t0), 6))
+        return res
+
+    omod.Planner.plan = recording
+    try:
+        yield
+    finally:
+        omod.Planner.plan = plan
+
+
+def analyse(r: dict, degraded: set | None = None) -> dict:
     """Coverage, phase breakdown and discretisation share of one ``closed_loop.fly(keep_trace=True)`` result."""
     tr, lim = r["trace"], r["limits"]
     r_ego, delta = lim["r_ego"], lim["delta"]
@@ -178,11 +202,13 @@ def analyse(r: dict) -> dict:
     rmax = np.asarray(lim["body_rate_max"], float)
     sat = (tr["thrust"] <= lim["thrust_min"] + 1e-6) | (tr["thrust"] >= lim["thrust_max"] - 1e-6) | \
         np.any(np.abs(tr["rates"]) >= rmax - 1e-6, axis=1)
-    flags = {"take_off": idx == 0, "switch_over": since < delta - 1e-9, "gust": gust, "saturation": sat}
+    deg_t0 = {round(float(p["t0"]), 6) for p in r["plans"]} & (degraded or set())
+    deg = np.array([idx[i] >= 0 and round(float(t0s[idx[i]]), 6) in deg_t0 for i in range(len(t))], bool)
+    flags = {"take_off": idx == 0, "switch_over": since < delta - 1e-9, "gust": gust, "saturation": sat, "degraded": deg}
     flags["other"] = ~np.any(np.stack(list(flags.values())), axis=0)
     # each uncovered tick once: discretisation (covered by the larger of the two bracketing samples of the
     # plan in force), else start of a plan (take-off or switch-over: the initial set and the latency), else steady
-    disc = start = 0
+    disc = start = capped = 0
     for i in np.where(out)[0]:
         p = r["plans"][idx[i]]
         fr = p["frs_radii"]
@@ -190,6 +216,8 @@ def analyse(r: dict) -> dict:
         lo_k, hi_k = int(np.floor(s)), min(int(np.ceil(s)), len(fr) - 1)
         if 0 <= lo_k < len(fr) and e[i] <= max(fr[lo_k], fr[hi_k]) - r_ego + 1e-9:
             disc += 1
+        elif deg[i]:
+            capped += 1
         elif flags["take_off"][i] or flags["switch_over"][i]:
             start += 1
     return {"ticks": int(has.sum()), "uncovered": int(out.sum()),
@@ -197,7 +225,7 @@ def analyse(r: dict) -> dict:
             "mean_radius_m": float(np.mean(tr["radius"][has])) if has.any() else None,
             "mean_plan_radius_m": float(np.mean(np.concatenate([p["frs_radii"] for p in plans]))) if plans else None,
             "phases": {k: int((out & v).sum()) for k, v in flags.items()}, "discretisation": disc,
-            "start_of_plan": start, "steady": int(out.sum()) - disc - start,
+            "degraded_cap": capped, "start_of_plan": start, "steady": int(out.sum()) - disc - capped - start,
             "excess_max_m": float(np.max(e[out] - rad[out])) if out.any() else 0.0}
 
 
@@ -209,10 +237,11 @@ def fly_case(spec: dict) -> dict:
     scen, ov = CASES[spec["case"]]
     over = variant_overrides(spec["variant"], ov(spec["seed"]), load_vehicle().rate_time_constant)
     ctx = _oracle() if spec["variant"] in ("oracle_disturbance", "ideal") else contextlib.nullcontext()
-    with ctx:
+    degraded: set = set()
+    with ctx, _degraded_plans(degraded):
         r = closed_loop.fly(scen, seed=spec["seed"], overrides=over, keep_trace=True)
     rec = {k: spec[k] for k in ("case", "seed", "variant")}
-    rec.update(analyse(r))
+    rec.update(analyse(r, degraded))
     rec["success"] = bool(r["success"])
     return rec
 
@@ -224,7 +253,8 @@ def _pool(recs: list[dict]) -> dict:
     return {"coverage": 1.0 - unc / ticks if ticks else None, "uncovered": unc, "ticks": ticks,
             "mean_radius_m": sum(a * b for a, b in w) / sum(b for _, b in w) if w else None,
             "phases": {k: sum(r["phases"][k] for r in recs) for k in PHASES},
-            "discretisation": sum(r["discretisation"] for r in recs), "start_of_plan": sum(r["start_of_plan"] for r in recs),
+            "discretisation": sum(r["discretisation"] for r in recs), "degraded_cap": sum(r["degraded_cap"] for r in recs),
+            "start_of_plan": sum(r["start_of_plan"] for r in recs),
             "steady": sum(r["steady"] for r in recs), "flights": len(recs),
             "success": sum(r["success"] for r in recs)}
 
@@ -271,6 +301,7 @@ def run(quick: bool = False, cases: str | None = None, seeds: str = "0,1,2", var
              "rate_lag_9state": gain("lag_free_plant", "nmpc_lag_plant"),
              "measurement_noise": gain("as_is", "noise"),
              "discretisation": (base["discretisation"] / base["ticks"]) if base and base["ticks"] else None}
+    terms["degraded_cap"] = (base["degraded_cap"] / base["ticks"]) if base and base["ticks"] else None
     ideal = by.get("ideal")
     terms["initial_set_latency"] = ideal["start_of_plan"] / ideal["ticks"] if ideal and ideal["ticks"] else None
     terms["linearisation"] = ideal["steady"] / ideal["ticks"] if ideal and ideal["ticks"] else None

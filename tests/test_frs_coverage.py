@@ -128,9 +128,9 @@ def test_windy_closed_loop_frs_covers_the_true_tracking_error():
         assert by[v]["coverage"] >= 0.99, (v, by[v])
         assert sum(by[v]["phases"].values()) >= by[v]["uncovered"]  # every uncovered tick is in some phase
     assert set(res["terms"]) == {"observer_error", "actuator_lag", "rate_lag_9state", "measurement_noise",
-                                 "discretisation", "initial_set_latency", "linearisation"}
+                                 "discretisation", "degraded_cap", "initial_set_latency", "linearisation"}
     for r in res["cases"]:  # each uncovered tick counted once in the term split
-        assert r["discretisation"] + r["start_of_plan"] + r["steady"] == r["uncovered"]
+        assert r["discretisation"] + r["degraded_cap"] + r["start_of_plan"] + r["steady"] == r["uncovered"]
 
 
 def test_replan_when_the_observer_bound_grows_past_the_planned_one():
