@@ -40,6 +40,7 @@ class Cfg:
     horizon: float = param(math.inf, unit="s", gt=0.0, allow_inf=True, doc="how far ahead")
     offset: float = param(0.0, unit="m", doc="unbounded but for the magnitude cap")
     inner: Inner = field(default_factory=Inner)
+    table: dict = param({"k": 1.0}, doc="free mapping (its keys have no metadata)")
 
     def __post_init__(self):
         if self.count > self.rate:
@@ -91,6 +92,7 @@ def test_describe_shows_unit_range_and_read_only(ctx, tmp_path):
         o = node.describe_parameter("offset").floating_point_range[0]
         assert (o.from_value, o.to_value) == (-1e6, 1e6)
         assert "list of 3" in node.describe_parameter("weights").additional_constraints
+        assert node.describe_parameter("table.k").read_only and node.cfg.table == {"k": 1.0}
         assert node.cfg.rate == 20.0 and node.cfg.inner.gain == 2.0
     finally:
         node.destroy_node()

@@ -484,9 +484,9 @@ def field_constraints(meta: dict) -> str:
 
 
 def field_description(meta: dict) -> str:
-    """One line for a parameter's description: the doc and the unit (``"tick rate [Hz]"``)."""
+    """One line for a parameter's description: the doc and the unit if it has one (``"tick rate [Hz]"``)."""
     doc = meta.get("doc") or ""
-    unit = f"[{meta['unit']}]" if meta.get("unit") else "[-]"
+    unit = f"[{meta['unit']}]" if meta.get("unit") else ""
     return f"{doc} {unit}".strip()
 
 

@@ -106,7 +106,7 @@ def declare_node_config(node, cls, path, node_name: str | None = None,
     values = {}
     for key, default in flat.items():
         try:  # no range yet: a bad override gets the validation's message below, not rclpy's
-            node.declare_parameter(key, default, ParameterDescriptor(description=field_description(fields[key][1])))
+            node.declare_parameter(key, default, ParameterDescriptor(description=field_description(fields.get(key, (Any, {}))[1])))
         except ValueError:
             raise
         except Exception as e:  # noqa: BLE001 - rclpy's InvalidParameterTypeException & co.
@@ -116,7 +116,7 @@ def declare_node_config(node, cls, path, node_name: str | None = None,
         values[key] = _as_field(default, node.get_parameter(key).value)
     cfg = config_from_dict(cls, merge(to_dict(base), unflatten(values)), source)
     for key in flat:
-        tp, meta = fields[key]
+        tp, meta = fields.get(key, (Any, {}))  # (a key inside a dict-typed field has no metadata of its own)
         d = descriptor(key, tp, meta, read_only=key not in live)
         d.type = node.describe_parameter(key).type
         node.set_descriptor(key, d)
