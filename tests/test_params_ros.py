@@ -8,7 +8,8 @@
   refused (read-only; and the on-set callback's restart reason once it is made writable), a live
   field is validated through the dataclass (cross-field check too) and applied through its
   callback once; a parameter that is not a config field is left alone;
-* the same through the node's parameter services (what ``ros2 param describe/set`` call).
+* the same through the node's parameter services (what ``ros2 param describe/set`` call);
+* sim_node's live ``real_time_factor`` re-paces the simulator; its other parameters stay read-only.
 """
 from __future__ import annotations
 
@@ -170,3 +171,26 @@ def test_through_the_parameter_services(ctx, tmp_path):
         ex.shutdown()
         client_node.destroy_node()
         node.destroy_node()
+
+
+def test_sim_node_real_time_factor_is_live():
+    """sim_node registers real_time_factor as live: a set re-paces the simulator; other fields stay read-only."""
+    from seal_sim.sim_node import SimNode
+
+    rclpy.init(domain_id=random.SystemRandom().randint(1, 101),  # SimNode() uses the default context
+               args=["--ros-args", "-p", "publish_viz:=false", "-p", "publish_truth:=false"])
+    try:
+        node = SimNode()
+        try:
+            assert node.pacer.rtf == 1.0 and not node.describe_parameter("real_time_factor").read_only
+            r = node.set_parameters([Parameter("real_time_factor", value=4.0)])[0]
+            assert r.successful and node.pacer.rtf == 4.0 and node.cfg.real_time_factor == 4.0
+            assert node.pacer.sim_t0 == node.sim.t  # re-anchored at the present
+            r = node.set_parameters([Parameter("real_time_factor", value=0.0)])[0]
+            assert not r.successful and node.pacer.rtf == 4.0
+            r = node.set_parameters([Parameter("odom_rate", value=50.0)])[0]
+            assert not r.successful and "odom_rate" in r.reason and node.cfg.odom_rate == 100.0
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()

@@ -10,6 +10,8 @@ Subscribes /seal/cmd; a command older than ``cmd_timeout`` (simulated) starts a 
 (level and hold, then land; warned once per episode; ``core.command_hold``); before the first command of an episode the plant is held
 at its start pose and the episode clock waits (/clock runs on; ``core.command_hold``). Service /seal/sim/reset (std_srvs/Trigger) restarts the
 episode; /clock stays monotonic (ROS time = episode offset + episode time; events carry both).
+``real_time_factor`` is live (``ros2 param set /sim_node real_time_factor 0.5``): simulated time
+runs at the new factor from the moment of the change; every other parameter is read-only.
 """
 # ruff: noqa: E402 - the SIGINT guard must precede the slow imports
 from __future__ import annotations
@@ -67,7 +69,8 @@ def _v3(v) -> Vector3:
 class SimNode(Node):
     def __init__(self):
         super().__init__("sim_node")
-        self.cfg = c = declare_node_config(self, SimNodeConfig, package_config("seal_sim", "sim_node.yaml"), node_name="sim_node")
+        self.cfg = c = declare_node_config(self, SimNodeConfig, package_config("seal_sim", "sim_node.yaml"), node_name="sim_node",
+                                           live={"real_time_factor": self._set_real_time_factor})
         self.sim = Simulator(load_scenario(c.scenario, parse_overrides(c.overrides, "parameter 'overrides'")),
                              seed=None if c.seed < 0 else c.seed)
         self.dt = self.sim.scenario.dt
@@ -107,6 +110,13 @@ class SimNode(Node):
         self.create_timer(1.0, self._report_loop, clock=steady)
         self.get_logger().info(f"scenario '{self.sim.scenario.name}' ({self.sim.scenario.source}), seed {self.sim.seed}, "
                                f"{len(pts)} occupied voxels, real_time_factor {c.real_time_factor}")
+
+    def _set_real_time_factor(self, cfg: SimNodeConfig) -> None:
+        """Live parameter: from now on simulated time runs at ``cfg.real_time_factor`` (re-anchored at the present)."""
+        self.pacer.rtf = cfg.real_time_factor
+        self.pacer.restart(self.sim.t, time.monotonic())
+        self.cfg = cfg
+        self.get_logger().info(f"real_time_factor {cfg.real_time_factor}")
 
     def _restart(self):
         self.t_off = 0.0 if self.t_off is None else self.t_off + self.sim.t + self.dt  # /clock never goes back
