@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from seal_msgs_py import topics
 
 TOPIC = topics.VEHICLE_STATUS
-MSG_TYPE = "std_msgs/msg/String"
 STALE_S = 2.0  # [s] a status older than this is ignored (the vehicle's state is unknown: not held)
 LANDED_STATES = ("undefined", "on_ground", "in_air", "takeoff", "landing")
 

@@ -56,8 +56,6 @@ from .plant import (
 from .scenario import Scenario, randomised_plant_params
 from .wind import WindField
 
-EVENT_TYPES = ("collision", "goal_reached", "out_of_bounds", "time_limit")
-
 
 class Simulator:
     """Plant + wind + obstacles + events for one :class:`Scenario` (see the module docstring)."""
