@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Where the FRS loses coverage: per phase and per error term, on headless closed-loop flights.
 
-``frs_coverage.py [--quick] [--cases NAME,...] [--seeds 0,1,2] [--variants NAME,...] [--jobs N] [--json]``
+``frs_coverage.py [--quick] [--cases NAME,...] [--seeds 0,1,2] [--variants NAME,...] [--jobs N] [--out F.json]
+[--plot F.png] [--json]``
 
 A control tick is *uncovered* when the true tracking error ``|p - p_ref|`` [m] is larger than
 the error radius the planner assumed at that tick, ``d_q^k - r_ego`` (``frs_coverage`` of
@@ -259,8 +260,49 @@ def _pool(recs: list[dict]) -> dict:
             "success": sum(r["success"] for r in recs)}
 
 
+def plot(res: dict, path) -> None:
+    """Coverage per case and variant (left) and the uncovered ticks of each variant by term (right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    recs = res["cases"]
+    cases = list(dict.fromkeys(r["case"] for r in recs))
+    vars_ = list(res["by_variant"])
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [2, 1]})
+    w = 0.8 / max(len(vars_), 1)
+    lowest = 1.0
+    for j, v in enumerate(vars_):
+        cov = []
+        for c in cases:
+            rs = [r for r in recs if r["case"] == c and r["variant"] == v]
+            ticks = sum(r["ticks"] for r in rs)
+            cov.append(1.0 - sum(r["uncovered"] for r in rs) / ticks if ticks else np.nan)
+        a1.bar(np.arange(len(cases)) + (j - (len(vars_) - 1) / 2) * w, cov, w, label=v)
+        lowest = min(lowest, float(np.nanmin(cov)) if np.any(np.isfinite(cov)) else 1.0)
+    a1.axhline(0.99, color="k", ls="--", lw=0.8)
+    a1.set_xticks(np.arange(len(cases)), cases, rotation=30, ha="right", fontsize=7)
+    a1.set_ylim(max(0.0, min(0.95, lowest - 0.02)), 1.005)
+    a1.set_ylabel("frs_coverage (pooled over seeds)")
+    a1.legend(fontsize=7, loc="lower left")
+    parts = ("discretisation", "degraded_cap", "start_of_plan", "steady")
+    bottom = np.zeros(len(vars_))
+    for part in parts:
+        n = np.array([res["by_variant"][v][part] for v in vars_], float)
+        a2.bar(np.arange(len(vars_)), n, 0.6, bottom=bottom, label=part)
+        bottom += n
+    a2.set_xticks(np.arange(len(vars_)), vars_, rotation=30, ha="right", fontsize=7)
+    a2.set_ylabel("uncovered control ticks")
+    a2.legend(fontsize=7)
+    fig.suptitle("FRS coverage: true tracking error inside d_q - r_ego (scripts/frs_coverage.py)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def run(quick: bool = False, cases: str | None = None, seeds: str = "0,1,2", variants: str | None = None,
-        jobs: int = 1, out: str | None = None) -> dict:
+        jobs: int = 1, out: str | None = None, plot_path: str | None = None) -> dict:
     """Fly every case x seed x variant; returns the breakdown (module docstring)."""
     names = list(DEFAULT_CASES) if not cases else [c.strip() for c in cases.split(",") if c.strip()]
     if "robust" in names:  # shorthand: every robustness plant
@@ -309,6 +351,12 @@ def run(quick: bool = False, cases: str | None = None, seeds: str = "0,1,2", var
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(json.dumps(res, indent=1))
+    if plot_path:
+        try:
+            plot(res, plot_path)
+            print(f"plot: {plot_path}", file=sys.stderr)
+        except Exception as e:  # noqa: BLE001 - the numbers stand without the picture
+            print(f"[frs_coverage] plot failed: {e}", file=sys.stderr)
     for v, b in by.items():
         print(f"{v:<20} coverage {b['coverage']:.4f}  uncovered {b['uncovered']:>5}/{b['ticks']:<6} mean radius "
               f"{b['mean_radius_m']:.3f} m  phases {b['phases']}  discretisation {b['discretisation']}", file=sys.stderr)
@@ -325,6 +373,8 @@ def main(argv=None) -> int:
     p.add_argument("--variants", default=None, help=f"comma-separated subset of {', '.join(VARIANTS)}")
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--out", default=None, help="also write the result to this JSON file")
+    p.add_argument("--plot", dest="plot_path", default=None, help="draw coverage per case and the uncovered ticks "
+                   "per term into this PNG")
     a = vars(p.parse_args(argv))
     as_json = a.pop("json")
     try:
