@@ -2,8 +2,9 @@
 
 The launcher (``seal_launch.py``, headless, nothing recorded) runs in a child process on a
 private ROS domain and flies the ``default`` corridor between its start and goal, over and over
-(a temporary scenario with the legs as its goals; its moving column is left out so a rare
-collision does not end the run early: this measures resources, not planning). Every
+(a temporary scenario with the legs as its goals; its moving column is left out and a collision
+does not end the run (``stop_on_collision: false``; counted in ``collisions``): this measures
+resources, not planning, and on a loaded machine one late tick can brush an obstacle). Every
 ``--sample-s`` seconds of wall time the benchmark reads the resident set size (RSS, VmRSS of
 ``/proc``) of the launcher and of every node process; it also subscribes to ``/diagnostics``
 itself and collects the simulator's loop-latency batches (odometry published -> command taken,
@@ -45,6 +46,7 @@ def _soak_scenario(minutes: float, folder: Path) -> Path:
     base["goals"] = [goal if k % 2 == 0 else start for k in range(legs)]
     base["time_limit"] = float(minutes * 60.0)  # the run ends on its own (reason "time limit") and writes its summary
     base["obstacles"]["moving"] = []
+    base["stop_on_collision"] = False  # a brush with an obstacle must not end a resource measurement
     base["name"] = "soak"
     base["description"] = "default corridor, start <-> goal legs, no moving column (seal_bench soak)"
     path = folder / "soak.yaml"
@@ -131,6 +133,7 @@ def run(minutes: float = 10.0, sample_s: float = 60.0, real_time_factor: float =
         "cmd_rate_hz": (summary or {}).get("cmd_rate_hz"),
         "deaths": sum(v.get("deaths", int(bool(v.get("died")))) for v in nodes.values()),  # respawned or not
         "goals_reached": sum(1 for e in (summary or {}).get("events", []) if e.get("type") == "goal_reached"),
+        "collisions": sum(1 for e in (summary or {}).get("events", []) if e.get("type") == "collision"),
         "reason": (summary or {}).get("reason"),
         "summary_written": summary is not None,
         "overran": overran,
