@@ -12,7 +12,8 @@
     mass: 1.0                       # [kg] SIH_MASS
     drag: [1.0, 1.0, 1.0]           # [N s/m] SIH_KDV (SIH applies it to the world velocity: isotropic)
     thrust_min: 0.5                 # [N]
-    thrust_max: 19.0                # [N] 4 x SIH_T_MAX = 20 N; the bridge maps 0.5 throttle = m g linearly (19.6 N at 1.0)
+    thrust_max: 16.0                # [N] 80 % of 4 x SIH_T_MAX = 20 N: the rest is the mixer's room for roll/pitch (at 19 N,
+                                    #     all four rotors saturated in a vertical oscillation and the vehicle flipped)
     body_rate_max: [3.8, 3.8, 2.0]  # [rad/s] MC_ROLLRATE_MAX / MC_PITCHRATE_MAX 220 deg/s; yaw kept slow
     tilt_max: 0.7                   # [rad]
     arm_length: 0.2                 # [m] SIH_L_ROLL
