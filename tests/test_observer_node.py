@@ -71,9 +71,9 @@ def test_observer_node_estimates_publishes_and_goes_quiet_on_stale_commands(ros_
             time.sleep(0.01)
 
         end = time.monotonic() + 2.0
-        while time.monotonic() < end or len(got_f) < 150:
+        while time.monotonic() < end or len(got_f) < 150 or len(got_rb) < 150:  # the two halves arrive separately
             send(True, nan=(k == 50))
-            assert time.monotonic() < end + 20.0, f"only {len(got_f)} estimates received"
+            assert time.monotonic() < end + 20.0, f"only {len(got_f)} / {len(got_rb)} estimates received"
         for _ in range(20):
             exe.spin_once(timeout_sec=0.01)
         assert len(got_f) >= 150 and len(got_rb) >= 150

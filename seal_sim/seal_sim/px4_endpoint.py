@@ -55,7 +55,10 @@ def run(config: str = "", url: str = "", scenario: str = "", seed: int | None = 
     cfg = load_endpoint_config(config or None, overrides=over)
     ep = make_endpoint(cfg, scenario, seed)
     stop = {"flag": False}
-    signal.signal(signal.SIGTERM, lambda *_: stop.update(flag=True))
+    # SIGINT and SIGTERM only set a flag: the loop ends at its next step and the status is always printed
+    # (a KeyboardInterrupt raised somewhere inside a step of a starved process had left it running past 15 s)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.update(flag=True))
     if time_origin > 0:
         while time.time() < time_origin and not stop["flag"]:
             time.sleep(min(0.05, time_origin - time.time()))
