@@ -17,17 +17,10 @@ configuration error, printed as one line naming the file / parameter, no traceba
 (a typo would otherwise be ignored silently). Any other exception while the context is still valid propagates (a
 real bug); one raised after shutdown began (a callback publishing on a dead context) is a
 clean exit.
-
-Shutdown order: once the node is built the runner owns SIGINT and SIGTERM (rclpy's own handler would
-shut the context down while the executor still runs timers: a callback publishing on that dead context
-logged ``[FATAL] Exception in 'timers' callback`` at the end of every run). A signal only sets a flag;
-the spin loop ends within one ``spin_once`` (0.1 s), the node is destroyed, then the context is shut down.
-Before the node is built (warm-up, construction) Ctrl-C raises KeyboardInterrupt as usual.
 """
 from __future__ import annotations
 
 import os
-import signal
 import sys
 from collections.abc import Callable
 
@@ -93,17 +86,14 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
-    from rclpy.signals import SignalHandlerOptions
 
     from .warmup import warm_up_packages
 
     node = None
     ex = None
-    stop: list[int] = []
-    previous = {}
     try:
         warm_up_packages(warm, log=lambda m: print(f"{name}: {m}", file=sys.stderr, flush=True))
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=args)
         try:
             node = factory()
             unknown = unknown_parameters(node)
@@ -118,9 +108,7 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
         freeze_heap()
         ex = make_executor(executor)
         ex.add_node(node)
-        for sig in (signal.SIGINT, signal.SIGTERM):  # a flag only: the loop ends, then the context goes down
-            previous[sig] = signal.signal(sig, lambda signum, _frame: stop.append(signum))
-        while rclpy.ok() and not stop:
+        while rclpy.ok():
             ex.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -136,6 +124,4 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
                 ex.shutdown(timeout_sec=1.0)
             node.destroy_node()
         rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
     return 0
