@@ -17,8 +17,9 @@ truth (the referee's maximum while the graph runs, this test's own watch after i
 launcher and PX4's failsafes guarantee is asserted hard: the run ends with the right reason, the crash (if
 any) is seen on the ground truth, the vehicle is landed and disarmed at the end, a lost link ends the run
 within 2 s. Whether the NMPC tracks PX4 well enough to reach the goal without tipping over is the control
-loop's quality (about one flight in five at machine load 7-10 still ends in a vertical oscillation that
-saturates the rotors: the NMPC does not model their 50 ms thrust lag; ``seal_controller/README_mavlink.md``):
+loop's quality (tracking 0.1-0.2 m on PX4 SIH against ~0.02 m in seal_sim, so an obstacle pass can be touched;
+and about one flight in five at machine load 7-10 still ends in a vertical oscillation that saturates the
+rotors: the NMPC does not model their 50 ms thrust lag; ``seal_controller/README_mavlink.md``):
 a flight that failed that way is reported as an expected failure (xfail) with its numbers, not hidden and
 not red. The flights use the ``px4_sih`` vehicle file.
 """
@@ -62,8 +63,8 @@ def fly(px4, tmp_path, scenario="default", **kw):
 def control_quality(s, what: str) -> None:
     """xfail (with the numbers) when the flight failed on tracking quality: a crash or flip seen on SIH's truth."""
     if not s["success"] or (s.get("max_tilt_deg") or 0.0) >= FLIP_DEG:
-        pytest.xfail(f"{what}: the NMPC does not yet track real PX4 well enough (a vertical oscillation saturating the "
-                     f"rotors: their thrust lag is not in the model): {describe(s)}")
+        pytest.xfail(f"{what}: the flight stack does not yet track real PX4 well enough (0.1-0.2 m: an obstacle "
+                     f"touched, or a vertical oscillation saturating the rotors): {describe(s)}")
 
 
 def describe(s) -> str:
