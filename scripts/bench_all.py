@@ -18,7 +18,7 @@ machine, then per benchmark what it measures, the command, the load before / aft
 next to the measured values and the whole JSON. A benchmark that fails is reported with its exit
 code and the end of its stderr; the others still run.
 
-Last stdout line with ``--json``: ``{"date", "machine", "git", "quick", "load_avg_start",
+Last stdout line with ``--json``: ``{"date", "machine", "git", "quick", "nice", "load_avg_start",
 "load_avg_end", "benchmarks": {name: {"command", "exit_code", "wall_s", "load_avg_before",
 "load_avg_after", "targets": [...], "result": {...}}}, "markdown": path or null}``.
 """
@@ -443,6 +443,7 @@ def run(
         "machine": machine(),
         "git": git_state(),
         "quick": quick,
+        "nice": os.nice(0),
         "load_avg_start": load_avg(),
         "benchmarks": {},
     }
@@ -559,7 +560,7 @@ def to_markdown(report: dict) -> str:
         "experiments (`scripts/seal_experiment.py`) count iterations, not time; their results "
         "are in the READMEs.",
         "",
-        f"* Date: {report['date']} ({mode})",
+        f"* Date: {report['date']} ({mode}; the benchmarks ran at niceness {report.get('nice')})",
         f"* Machine: {m['cpu_model']}, {m['logical_cpus']} logical CPUs "
         f"({m['physical_cores'] or '?'} physical cores, {m['usable_cpus']} usable by this "
         f"process), {m['memory_gb']} GB, Linux {m['kernel']}, Python {m['python']}",
