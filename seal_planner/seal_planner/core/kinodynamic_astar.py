@@ -24,8 +24,8 @@ Search space
 Moving obstacles
     With ``obstacles`` (vertical cylinders predicted with constant velocity, as the optimiser
     sees them) every node carries its arrival time, and every sample of a primitive or of the
-    shot at time ``t`` must stay ``dyn_clearance`` from each cylinder's surface (capsule distance
-    to its axis segment minus its radius) while ``t`` is within that obstacle's prediction.
+    shot at time ``t`` must stay ``dyn_clearance`` from each cylinder's surface (the capsule distance
+    of :mod:`moving_obstacle`) while ``t`` is within that obstacle's prediction.
     So the seed already passes a mover on one side (a head-on encounter gets its symmetry broken
     by the search, not by the optimiser's gradient, which points along the axis). As with the
     static floor, a start already closer than ``dyn_clearance`` only requires the path never to
@@ -102,6 +102,7 @@ from seal_msgs_py.params import param
 from seal_msgs_py.trajectory import Trajectory
 
 from .esdf import Esdf, trilinear_distance
+from .moving_obstacle import OBS_COLUMNS, min_surface_distance
 
 __all__ = ["AstarConfig", "AstarResult", "KinodynamicAstar", "heuristic", "quartic_real_roots", "shot_coefficients"]
 
@@ -458,7 +459,7 @@ _P_VMAX, _P_AMAX, _P_RHO, _P_LAM, _P_RES, _P_SHOT, _P_HOR, _P_STEP, _P_CLEAR = r
 _P_GOAL, _P_START, _P_BMIN, _P_BMAX = 9, 12, 15, 18
 _P_DYN, _P_VOBS = 21, 22
 _P_N = 23
-# node float columns (time: of the node's arrival, from the search start; dynamic floor: see _moving_distance)
+# node float columns (time: of the node's arrival, from the search start; dynamic floor: smallest moving-obstacle distance of the path)
 _N_P, _N_V, _N_A, _N_TAU, _N_G, _N_F, _N_FLOOR, _N_T, _N_DFLOOR = 0, 3, 6, 9, 10, 11, 12, 13, 14
 _N_COLS = 15
 # counters
@@ -474,29 +475,6 @@ def _inside(px, py, pz, prm):
 
 
 _LIPSCHITZ = math.sqrt(3.0)  # bound on |grad d| of the trilinear ESDF (each axis slope <= 1)
-
-
-@njit(cache=True)
-def _moving_distance(obs, otmax, x, y, z, t):
-    """Smallest distance [m] from (x, y, z) at time t [s from the search start] to the surface of the
-    moving cylinders ``obs`` (n, 8: centre at the start, velocity, radius, half height; capsule
-    geometry as the optimiser's), counting only those with ``t <= otmax`` (their prediction
-    horizon); inf when none counts."""
-    best = math.inf
-    for i in range(obs.shape[0]):
-        if t > otmax[i]:
-            continue
-        cx = obs[i, 0] + obs[i, 3] * t
-        cy = obs[i, 1] + obs[i, 4] * t
-        cz = obs[i, 2] + obs[i, 5] * t
-        dz = abs(z - cz) - obs[i, 7]
-        if dz < 0.0:
-            dz = 0.0
-        dxy2 = (x - cx) * (x - cx) + (y - cy) * (y - cy)
-        d = math.sqrt(dxy2 + dz * dz) - obs[i, 6]
-        if d < best:
-            best = d
-    return best
 
 
 @njit(cache=True)
@@ -519,7 +497,7 @@ def _primitive_min_distance(grid, origin, res, p, v, a, tau, speed_max, floor, p
     if nobs > 0:
         # every mover farther than the relative motion within tau can cover: no sample can come
         # below the full dynamic clearance, skip the per-sample checks (the floor stays exact)
-        dd0 = _moving_distance(obs, otmax, p[0], p[1], p[2], t_node)
+        dd0 = min_surface_distance(obs, otmax, p[0], p[1], p[2], t_node)
         if dd0 - (speed_max + vobs) * tau > max(prm[_P_DYN], dfloor):
             nobs = 0
             ddmin = prm[_P_DYN]
@@ -537,7 +515,7 @@ def _primitive_min_distance(grid, origin, res, p, v, a, tau, speed_max, floor, p
             dmin = d
         dd = math.inf
         if nobs > 0:
-            dd = _moving_distance(obs, otmax, x, y, z, t_node + t)
+            dd = min_surface_distance(obs, otmax, x, y, z, t_node + t)
             if dd < dfloor:
                 return -math.inf, dd
             if dd < ddmin:
@@ -599,7 +577,7 @@ def _try_shot(grid, origin, res, p, v, prm, floor, T0, coef, obs, otmax, t_node,
                 break
             dt = max(prm[_P_STEP], (d - floor) / _LIPSCHITZ) / smax
             if obs.shape[0] > 0:
-                dd = _moving_distance(obs, otmax, x, y, z, t_node + t)
+                dd = min_surface_distance(obs, otmax, x, y, z, t_node + t)
                 if dd < dfloor:
                     ok = False
                     break
@@ -867,9 +845,9 @@ class KinodynamicAstar:
         an = np.linalg.norm(a0)
         a0c = a0 * (cfg.a_max / an) if an > cfg.a_max else a0
         if obstacles is None:
-            obs, otmax = np.zeros((0, 8)), np.zeros(0)
+            obs, otmax = np.zeros((0, OBS_COLUMNS)), np.zeros(0)
         else:
-            obs = np.ascontiguousarray(np.asarray(obstacles[0], float).reshape(-1, 8))
+            obs = np.ascontiguousarray(np.asarray(obstacles[0], float).reshape(-1, OBS_COLUMNS))
             otmax = np.ascontiguousarray(np.asarray(obstacles[1], float).reshape(-1))
             if otmax.shape[0] != obs.shape[0] or not (np.all(np.isfinite(obs)) and np.all(np.isfinite(otmax))):
                 raise ValueError("obstacles must be finite arrays (n, 8) and (n,)")
@@ -878,7 +856,7 @@ class KinodynamicAstar:
             raise ValueError(f"dyn_clearance must be finite and >= 0, got {dyn_clearance}")
         d_start_dyn = math.inf
         if obs.shape[0]:
-            d_start_dyn = float(_moving_distance(obs, otmax, p0[0], p0[1], p0[2], 0.0))
+            d_start_dyn = float(min_surface_distance(obs, otmax, p0[0], p0[1], p0[2], 0.0))
 
         prm = np.zeros(_P_N)
         prm[_P_VMAX], prm[_P_AMAX], prm[_P_RHO], prm[_P_LAM] = cfg.v_max, cfg.a_max, cfg.time_weight, cfg.lambda_heuristic

@@ -19,11 +19,11 @@ of :mod:`seal_planner.core.minco`. The cost is::
   ESDF distance (trilinear, analytic gradient).
 * dynamic clearance (eqs. 20-22): for each predicted obstacle ``mu`` (constant velocity),
   ``max((d_r^k + r_mu)^2 - dist_mu(p_k, t_k)^2, 0)^3`` with ``d_r^k = d_q^k + d_c``. Obstacles are
-  vertical cylinders of radius ``r_mu`` and half height ``h_mu``: ``dist`` is the distance from
-  ``p`` to the cylinder's axis segment, i.e. the horizontal distance to the axis while ``p`` is
-  within the obstacle's height and the distance to the segment's end point above/below it
-  (a capsule around the axis: exact horizontal clearance ``d_r^k`` from the surface at the side,
-  slightly conservative, rounded, above the top). The obstacle radius is added to ``d_r^k``
+  vertical cylinders of radius ``r_mu`` and half height ``h_mu`` seen as capsules
+  (:mod:`seal_planner.core.moving_obstacle`, the geometry the check, the front end and the
+  replanner use too): ``dist`` is the distance from ``p`` to the cylinder's axis segment, i.e. the
+  horizontal distance to the axis while ``p`` is within the obstacle's height and the distance to
+  the segment's end point above/below it. The obstacle radius is added to ``d_r^k``
   because eq. 21 measures from the obstacle centre. Samples later than the obstacle's
   prediction horizon (eq. 20's ``tau``) are not penalised (the replanner covers them).
 * feasibility (eq. 23): ``max(|v|^2 - v_max^2, 0)^3 + max(|a|^2 - a_max^2, 0)^3``.
@@ -49,6 +49,7 @@ from numba import njit
 
 from . import minco
 from .esdf import trilinear_distance_gradient, trilinear_reference
+from .moving_obstacle import OBS_COLUMNS, OBS_HALF_HEIGHT, OBS_RADIUS, axis_offset
 
 #: order of the entries of ``Objective.terms`` / the ``terms`` dict
 TERM_NAMES = ("energy", "time", "static", "dynamic", "velocity", "acceleration")
@@ -89,7 +90,7 @@ class ObjectiveProblem:
     grid: np.ndarray | None = None
     origin: np.ndarray = field(default_factory=lambda: np.zeros(3))
     resolution: float = 0.1
-    obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 8)))
+    obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, OBS_COLUMNS)))
     obstacle_tmax: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self):
@@ -119,7 +120,7 @@ class ObjectiveProblem:
         if self.grid is not None:
             self.grid = np.ascontiguousarray(self.grid, dtype=float)
         self.origin = np.ascontiguousarray(self.origin, dtype=float).reshape(3)
-        self.obstacles = np.ascontiguousarray(np.asarray(self.obstacles, float).reshape(-1, 8))
+        self.obstacles = np.ascontiguousarray(np.asarray(self.obstacles, float).reshape(-1, OBS_COLUMNS))
         self.obstacle_tmax = np.ascontiguousarray(np.asarray(self.obstacle_tmax, float).reshape(-1))
         if self.obstacle_tmax.shape[0] != self.obstacles.shape[0]:
             raise ValueError("obstacle_tmax needs one entry per obstacle")
@@ -244,22 +245,14 @@ def _nb_objective(x, head, tail, tmode, tlo, thi, delta, dq, par, grid, origin, 
                 gpx += gg * ex
                 gpy += gg * ey
                 gpz += gg * ez
-        # ---- dynamic obstacles (capsule around the cylinder axis)
+        # ---- dynamic obstacles (the capsule of moving_obstacle: squared distance to the axis segment)
         dr = dqk + d_c
         for mu in range(n_obs):
             if t_abs > obs_tmax[mu]:
                 continue
-            dx = px - (obs[mu, 0] + obs[mu, 3] * t_abs)
-            dy = py - (obs[mu, 1] + obs[mu, 4] * t_abs)
-            dzr = pz - (obs[mu, 2] + obs[mu, 5] * t_abs)
-            hh = obs[mu, 7]
-            if dzr > hh:
-                dz = dzr - hh
-            elif dzr < -hh:
-                dz = dzr + hh
-            else:
-                dz = 0.0
-            R = dr + obs[mu, 6]
+            dx, dy, dz = axis_offset(px, py, pz, obs[mu, 0] + obs[mu, 3] * t_abs, obs[mu, 1] + obs[mu, 4] * t_abs,
+                                     obs[mu, 2] + obs[mu, 5] * t_abs, obs[mu, OBS_HALF_HEIGHT])
+            R = dr + obs[mu, OBS_RADIUS]
             psi = R * R - (dx * dx + dy * dy + dz * dz)
             if psi > 0.0:
                 pen = psi * psi * psi

@@ -40,8 +40,9 @@
    more than ``frs_tolerance`` the problem is re-optimised, warm-started, with the new radii.
    The radii reported (``PlanResult.frs_radii``) and checked are those of the last round.
 6. **Check** on a fine time grid (``check_dt``): ESDF distance ``>= d_q(t) + d_s - tol``,
-   moving-obstacle clearance ``>= d_q(t) + d_c - tol`` (same capsule geometry and prediction
-   horizon as the cost), ``|v| <= (1 + limit_tolerance) v_max``, same for ``a`` (or the start's
+   moving-obstacle clearance ``>= d_q(t) + d_c - tol`` (the capsule geometry of
+   :mod:`moving_obstacle`, the same prediction horizon as the cost),
+   ``|v| <= (1 + limit_tolerance) v_max``, same for ``a`` (or the start's
    own speed/acceleration if that is larger); ``d_q(t)`` is interpolated between samples. A start that already violates a clearance relaxes that
    requirement to "never closer than at the start" (the vehicle centre never closer than
    ``r_ego`` in any case). On failure the problem is re-optimised up to ``max_retries`` times,
@@ -67,10 +68,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from seal_msgs_py.trajectory import Trajectory
-from seal_msgs_py.types import Disturbance, Obstacle, State
+from seal_msgs_py.types import Disturbance, State
 from seal_msgs_py.vehicle import VehicleParams, load_vehicle
 
-from . import lbfgs
+from . import lbfgs, moving_obstacle
 from .config import PlannerConfig, load_planner_config
 from .esdf import Esdf
 from .kinodynamic_astar import KinodynamicAstar
@@ -147,13 +148,6 @@ class CheckReport:
     min_dynamic_clearance: float
     max_speed: float
     max_acceleration: float
-
-
-def _capsule_distance(p, centres, half_height):
-    """Distance (K,) from points p (K, 3) to vertical axis segments centred at centres (K, 3)."""
-    dz = p[:, 2] - centres[:, 2]
-    dz = np.where(dz > half_height, dz - half_height, np.where(dz < -half_height, dz + half_height, 0.0))
-    return np.sqrt((p[:, 0] - centres[:, 0]) ** 2 + (p[:, 1] - centres[:, 1]) ** 2 + dz**2)
 
 
 class Planner:
@@ -512,15 +506,8 @@ class Planner:
         return d
 
     def _obstacle_arrays(self, obstacles, t0: float):
-        """Pack obstacles: ((n, 8) [centre at t0, velocity, radius, half height], (n,) last covered time - t0)."""
-        rows, tmax = [], []
-        for o in obstacles or ():
-            if not isinstance(o, Obstacle):
-                raise ValueError(f"obstacles must be Obstacle instances, got {type(o).__name__}")
-            o.check_finite()
-            rows.append([*o.predict(t0), *o.velocity, o.radius, 0.5 * o.height])
-            tmax.append(o.t + self.config.prediction_horizon - t0)
-        return np.array(rows, float).reshape(-1, 8), np.array(tmax, float)
+        """Packed obstacles at t0 (:func:`moving_obstacle.pack`, covered for ``prediction_horizon``)."""
+        return moving_obstacle.pack(obstacles, t0, self.config.prediction_horizon)
 
     def _seed(self, head, path, times):
         """Initial waypoints (M-1, 3) and durations (M,) from the front-end path."""
@@ -580,8 +567,9 @@ class Planner:
             inside = rel <= tmax[mu]
             if not np.any(inside):
                 continue
-            centres = o[None, 0:3] + rel[inside, None] * o[None, 3:6]
-            dist = _capsule_distance(p[inside], centres, o[7]) - o[6]
+            centres = o[None, moving_obstacle.OBS_CENTRE] + rel[inside, None] * o[None, moving_obstacle.OBS_VELOCITY]
+            dist = moving_obstacle.surface_distances(p[inside], centres, o[moving_obstacle.OBS_RADIUS],
+                                                     o[moving_obstacle.OBS_HALF_HEIGHT])
             min_dyn = min(min_dyn, float(dist.min()))
             req = dqt[inside] + cfg.d_c - tol
             if dist[0] < req[0] and rel[inside][0] == 0.0:

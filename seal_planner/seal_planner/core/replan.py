@@ -64,6 +64,8 @@ import numpy as np
 from seal_msgs_py.params import param
 from seal_msgs_py.types import Disturbance, Obstacle, State, Trajectory
 
+from .moving_obstacle import obstacle_distance
+
 
 def goal_accepted(d_goal: float, r_ego: float, d_s: float) -> bool:
     """The goal rule shared by the replanner and the planner: ESDF distance ``>= r_ego + d_s`` [m]."""
@@ -138,15 +140,6 @@ def braking_trajectory(p0, v0, a0, t0: float, a_brake: float, hold: float = 1.0,
     return tr
 
 
-def obstacle_distance(P: np.ndarray, ts: np.ndarray, o: Obstacle) -> np.ndarray:
-    """Distance (K,) [m] from points P (K, 3) at times ts (K,) [s] to the surface of the moving
-    cylinder ``o`` as predicted then (horizontal within its height, else to the nearest rim)."""
-    C = o.predict(ts)
-    dz = np.maximum(np.abs(P[:, 2] - C[:, 2]) - o.height / 2.0, 0.0)
-    dxy = np.maximum(np.linalg.norm(P[:, :2] - C[:, :2], axis=1) - o.radius, 0.0)
-    return np.hypot(dxy, dz)
-
-
 def _stop_margin(traj: Trajectory, t0: float, horizon: float, esdf, obstacles, need_static: float,
                  need_dynamic: float) -> float:
     """Smallest margin [m] of a stopping trajectory over ``[t0, t0 + horizon]``: ESDF distance minus
@@ -206,8 +199,8 @@ def collision_check(traj: Trajectory, radii: np.ndarray | None, delta: float, t_
 
     radii: the FRS radii d_q^k the planner used, one per ``delta`` from ``traj.t0`` (the
     nearest sample is used; ``r_default`` where there is none). Static clearance = ESDF
-    distance - d_q; dynamic = distance to the predicted obstacle surface (horizontal, within
-    its height, else 3-D to the nearest cap point) - d_q, both at the same absolute times.
+    distance - d_q; dynamic = distance to the predicted obstacle's surface (the capsule of
+    :mod:`moving_obstacle`, as the planner's cost and check) - d_q, both at the same absolute times.
     """
     t1 = min(t_from + horizon, traj.t_end)
     if t1 <= t_from:
