@@ -127,11 +127,31 @@ class Nmpc:
     def solve(self, state: State, reference: Trajectory, t: float, disturbance: Disturbance | None = None) -> Command:
         """One NMPC step at time ``t`` [s] (node clock) from the measured ``state``.
 
-        reference: the trajectory to track (evaluated at ``t + k dt``, clamped to its ends);
-        disturbance: the observer's estimate, or None for the baseline NMPC.
-        Returns the command (thrust [N], body rates [rad/s FLU], stamp ``t``); never NaN.
-        Raises ValueError for an argument of the wrong type (e.g. ``reference=None``) and for
-        non-finite state, disturbance or time.
+        Parameters
+        ----------
+        state : State
+            The measured state (position, velocity and attitude in world ENU, body rates FLU).
+        reference : Trajectory
+            The trajectory to track, evaluated at ``t + k dt`` (from ``t + rate_delay`` when the
+            vehicle has a dead time), clamped to its ends.
+        t : float
+            Time of the measurement [s], node clock; the command is stamped with it.
+        disturbance : Disturbance or None, optional
+            The observer's estimate (``force`` enters the model as ``F``); None = the baseline
+            NMPC without a disturbance estimate.
+
+        Returns
+        -------
+        Command
+            Collective thrust [N] and body rates [rad/s, FLU], stamp ``t``; never NaN. When the
+            solver fails, the shifted previous solution or a level hover command
+            (``last_stats["status"]`` says which, module docstring).
+
+        Raises
+        ------
+        ValueError
+            An argument of the wrong type (e.g. ``reference=None``), or a non-finite state,
+            disturbance or time.
         """
         tic, tic_cpu = time.perf_counter(), time.thread_time()
         if not (isinstance(state, State) and isinstance(reference, Trajectory)

@@ -299,14 +299,31 @@ class Gpio:
 
     # ---------------------------------------------------------------- update
     def update(self, t: float, v, R, thrust: float) -> Update:
-        """Process one sample.
+        """Process one sample: propagate the estimate to ``t`` and update the bound.
 
-        t [s] measurement stamp; v (3,) measured velocity [m/s, world ENU]; R (3, 3) measured
-        attitude body FLU -> world ENU (a rotation matrix); thrust [N] >= 0 the collective
-        thrust applied at t (body +z). Returns an :class:`Update` code; the outputs
-        (:attr:`force`, :attr:`force_rate`, :attr:`bound`) are always finite. Arguments that are
-        not numbers (e.g. ``thrust=None``) or arrays of the wrong shape raise ValueError;
-        non-finite numbers are rejected samples (see :class:`Update`).
+        Parameters
+        ----------
+        t : float
+            Measurement stamp [s].
+        v : array_like, shape (3,)
+            Measured velocity [m/s], world ENU.
+        R : array_like, shape (3, 3)
+            Measured attitude, the rotation matrix body FLU -> world ENU.
+        thrust : float
+            Collective thrust [N] >= 0 applied at ``t``, along body +z.
+
+        Returns
+        -------
+        Update
+            What the sample did (>= 0: used; ``STALE`` and ``REJECTED_NONFINITE``: nothing
+            changed; the ``RESET_*`` codes: the estimate restarted). The outputs
+            (:attr:`force`, :attr:`force_rate`, :attr:`bound`) are always finite.
+
+        Raises
+        ------
+        ValueError
+            Arguments that are not numbers (e.g. ``thrust=None``) or arrays of the wrong shape.
+            Non-finite numbers do not raise: they are rejected samples (``REJECTED_NONFINITE``).
         """
         try:
             t, thrust = float(t), float(thrust)

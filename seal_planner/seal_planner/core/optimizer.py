@@ -158,7 +158,7 @@ class Planner:
         self.vehicle = vehicle or load_vehicle()
         acfg = self.config.astar
         if self.config.deterministic:
-            acfg = dataclasses.replace(acfg, time_budget_ms=math.inf)
+            acfg = dataclasses.replace(acfg, time_budget=math.inf)
         self.astar = KinodynamicAstar(acfg)
         self.frs = ReachableSet(self.config.frs_config(), self.vehicle)
         self._hover_cache: dict = {}
@@ -189,15 +189,44 @@ class Planner:
              yaw: float | None = None, initial_error: float = 0.0, error_lead: float | None = None) -> PlanResult:
         """Plan from ``start`` to ``goal`` starting at absolute time ``t0`` [s].
 
-        start: ``State`` (acceleration taken as 0) or array (3, 3) rows p [m], v [m/s], a [m/s^2]
-        (world ENU); goal (3,) [m]; esdf: the static map; obstacles: iterable of ``Obstacle``
-        (moving cylinders, predicted with constant velocity); disturbance: the observer's
-        estimate (None = no disturbance); initial_error [m, m/s]: the tracking error the vehicle
-        already has at the start (the FRS starts from a ball of this radius instead of from zero: the
-        error does not reset when a new trajectory starts); error_lead [s]: that error was measured this
-        long before ``t0`` and the FRS propagates it over that time first (``ReachableSet.radii(lead=...)``);
-        None = ``replan.latency``, the time from the replanner's request to the start of its trajectory.
-        Never raises on bad input: returns a failed result.
+        Front end (kinodynamic A*), FRS radii, MINCO optimisation with L-BFGS, then the check on a
+        fine grid (module docstring).
+
+        Parameters
+        ----------
+        start : State or array_like, shape (3, 3)
+            Start state, world ENU: a ``State`` (acceleration taken as 0) or rows p [m],
+            v [m/s], a [m/s^2].
+        goal : array_like, shape (3,)
+            Goal position [m], world ENU.
+        t0 : float
+            Absolute start time of the trajectory [s] (node clock).
+        esdf : Esdf
+            The static map.
+        obstacles : iterable of Obstacle, optional
+            Moving cylinders, predicted with constant velocity from their own stamps for
+            ``prediction_horizon``.
+        disturbance : Disturbance or None, optional
+            The observer's estimate (force and per-axis bound); None = no disturbance.
+        yaw : float or None, optional
+            Constant yaw of the trajectory [rad]; None = the start's yaw (0 for an array start).
+        initial_error : float, optional
+            Tracking error the vehicle already has at the start, ``max(|p - p_ref| [m],
+            |v - v_ref| [m/s])``: the FRS starts from a ball of this radius instead of from zero
+            (the error does not reset when a new trajectory starts); capped at
+            ``max_initial_error``.
+        error_lead : float or None, optional
+            The error was measured this long [s] before ``t0``; the FRS propagates it over that
+            time first (``ReachableSet.radii(lead=...)``). None = ``replan.latency``, the time
+            from the replanner's request to the start of its trajectory.
+
+        Returns
+        -------
+        PlanResult
+            The trajectory (None unless ``success``), the status, timings per stage, the FRS
+            radii and clearances. Bad input (a wrong shape, NaN, a negative ``initial_error``)
+            gives status ``invalid_input`` and anything unexpected ``planner_error``: this
+            method never raises, so a node keeps its current trajectory.
         """
         t_start = time.perf_counter()
         try:

@@ -335,7 +335,31 @@ class Replanner:
 
     def update(self, t_now: float, state: State, esdf, obstacles: list[Obstacle],
                disturbance: Disturbance | None) -> Trajectory | None:
-        """Advance the state machine; returns a NEW trajectory to publish, or None."""
+        """Advance the state machine by one planner tick; returns a new trajectory or None.
+
+        Replans on a new goal, a failed collision check of the trajectory in force, a grown
+        disturbance bound, the period, a short remaining trajectory, or a retry after a failure;
+        a failed plan keeps the trajectory in force or brakes (module docstring).
+
+        Parameters
+        ----------
+        t_now : float
+            Current time [s], node clock (the clock the trajectories are stamped with).
+        state : State
+            The vehicle's measured state (world ENU).
+        esdf : Esdf
+            The static map.
+        obstacles : list of Obstacle
+            The moving obstacles as last measured (predicted with constant velocity).
+        disturbance : Disturbance or None
+            The observer's estimate (force and per-axis bound), None without one.
+
+        Returns
+        -------
+        Trajectory or None
+            A new trajectory to publish (a plan or a stopping trajectory), or None when the one
+            in force stays (:attr:`mode`, :attr:`message` and :attr:`last_result` say why).
+        """
         if self.goal is None or self.mode == Mode.WAIT_GOAL:
             return None
         if self.mode == Mode.GOAL_REACHED and not self._new_goal:

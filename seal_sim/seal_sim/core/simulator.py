@@ -108,10 +108,30 @@ class Simulator:
 
     # ------------------------------------------------------------------ stepping
     def step(self, cmd: Command, dt: float = 0.01) -> State:
-        """Advance dt [s] with the command held; returns the measured odometry.
+        """Advance ``dt`` with the command held; returns the measured odometry.
 
-        A non-finite command or a dt outside (0, 1] s raises ValueError before anything changes.
-        After a collision with ``stop_on_collision`` the vehicle stays frozen (time still advances).
+        RK4 substeps at the plant rate, the exact geometric checks after every substep, the wind
+        and turbulence, the events of the tick (:attr:`events`). After a collision with
+        ``stop_on_collision`` the vehicle stays frozen (time still advances).
+
+        Parameters
+        ----------
+        cmd : Command
+            Collective thrust [N] and body rates [rad/s, FLU], held over the tick (the plant's
+            rate loop and lags act on it).
+        dt : float, optional
+            Length of the tick [s], in (0, 1].
+
+        Returns
+        -------
+        State
+            The measured odometry at the end of the tick (the plant's odometry noise and
+            latency applied; :meth:`true_state` is the truth).
+
+        Raises
+        ------
+        ValueError
+            A non-finite command or a ``dt`` outside (0, 1] s, before anything changes.
         """
         if not 0.0 < dt <= 1.0:  # (NaN fails too; a huge dt would overflow the substep count)
             raise ValueError(f"dt must be in (0, 1] s, got {dt}")
