@@ -222,7 +222,7 @@ def plot(summary: dict, out: Path, scenario: str, sigma2: float, wind_plot: floa
 def run(trials: int = 30, winds=WINDS, sigma2: float = 1.0, scenario: str = "forest_wind", out: str = "runs/planning",
         jobs: int = 1, backend: str = "local", address: str | None = None, quick: bool = False, no_plot: bool = False,
         methods=tuple(METHODS)) -> dict:
-    """Run (or resume) the comparison; returns the summary (keys of the issue)."""
+    """Run (or resume) the comparison; returns the summary (keys: module docstring)."""
     if quick:
         trials, winds = min(trials, 2), (6.5,)
     winds = tuple(float(w) for w in winds)

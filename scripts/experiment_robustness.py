@@ -155,7 +155,7 @@ def cells(records: list[dict]) -> list[dict]:
 
 
 def summarize(cell_list: list[dict], winds) -> dict:
-    """The issue's summary object (module docstring)."""
+    """The summary object of the experiment (keys: module docstring)."""
     by = {(c["plant"], c["wind"], c["controller"]): c for c in cell_list}
     pw = sorted({(c["plant"], c["wind"]) for c in cell_list})
     res: dict = {"cells": len(pw)}

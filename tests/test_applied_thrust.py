@@ -39,8 +39,8 @@ def test_without_delay_the_newest_command_whatever_its_stamp():
 @pytest.mark.slow
 def test_dead_time_on_a_px4_like_plant_no_longer_diverges():
     """px4_pid plant (100 ms rate response, 50 ms motor lag), odometry 50 ms old, 5 m/s mean wind: the
-    NMPC + observer with a zero dead-time model diverged within 5 s (the observer paired each sample with a
-    thrust 50 ms too new, the NMPC treated the old state as current); with the vehicle's rate_delay both
+    NMPC + observer with a zero dead-time model diverges within 5 s (the observer pairs each sample with a
+    thrust 50 ms too new, the NMPC treats the old state as current); with the vehicle's rate_delay both
     are consistent and it tracks to a few cm."""
     from experiment_ablation import closed_loop
     from experiment_robustness import divergence_check, robust_figure_eight

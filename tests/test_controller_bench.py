@@ -1,4 +1,4 @@
-"""The NMPC benchmark runs headless and prints the issue's JSON keys (timing targets are checked in the benchmark, not here)."""
+"""The NMPC benchmark runs headless and prints its JSON keys (timing targets are checked in the benchmark, not here)."""
 from __future__ import annotations
 
 import json

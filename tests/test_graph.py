@@ -1,4 +1,4 @@
-"""The real multi-process node graph (issue 8): a flight of the default scenario, and fault cases."""
+"""The real multi-process node graph: a flight of the default scenario, and fault cases."""
 import os
 
 import pytest

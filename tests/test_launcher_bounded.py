@@ -261,7 +261,7 @@ def small_monitor(monkeypatch):
 @pytest.mark.ros
 def test_monitor_memory_stays_bounded_over_a_long_run(small_monitor):
     """Replays of a 10 s flight (odometry, commands, plans, events, diagnostics, planner states): once the
-    bounded stores are full, what the monitor keeps stops growing (before: every sample, ~6.5 MB/min)."""
+    bounded stores are full, what the monitor keeps stops growing (keeping every sample would grow ~6.5 MB/min)."""
     import graph_monitor as gm
     from rclpy.serialization import serialize_message
 

@@ -56,7 +56,7 @@ def test_graph_monitor_counts_bad_messages_and_keeps_going():
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_launcher_interrupted_mid_flight_still_writes_its_summary(tmp_path, ros_env, sig):
     """Ctrl-C or SIGTERM during the flight: the launcher stops every node and writes summary.json
-    (rclpy's own SIGINT handler used to shut the context down under the monitor: traceback, no summary)."""
+    (left to rclpy's own SIGINT handler, the context shuts down under the monitor: traceback, no summary)."""
     import signal
     import time
 

@@ -75,7 +75,7 @@ def test_any_interleaving_with_duplicates_losses_and_bad_halves(events):
                 f.wrench.force.y = float("nan")
                 bad = ("f", f)
             elif kind == "nan_rb":
-                rb.wrench.torque.x = float("nan")  # issue: a NaN bound used to be stored, then raise later
+                rb.wrench.torque.x = float("nan")  # a NaN bound must be refused on arrival, not stored and raised later
                 bad = ("rb", rb)
             elif kind == "neg_rb":
                 rb.wrench.torque.z = -1.0

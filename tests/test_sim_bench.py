@@ -1,4 +1,4 @@
-"""bench_sim runs headless and reports the keys of issue 3; the scene plot is written."""
+"""bench_sim runs headless and reports its JSON keys (plant_hz, real_time_factor, steps_per_s); the scene plot is written."""
 from __future__ import annotations
 
 import bench_sim

@@ -17,8 +17,8 @@ Horner loop per order, the derivative factors applied on the fly, no coefficient
 :meth:`Trajectory.derivative`, :meth:`Trajectory.yaw_at` and the named derivatives go through it.
 Measured on the shared 2-core machine (hence ranges), 250 pieces, 113 sorted times: 11-20 us
 for p, v, a, jerk, yaw and yaw rate together (250 times: 24-44 us), against 320-540 us for
-the six numpy calls it replaced (55-100 us each, mostly recomputing the derivative
-coefficients of every piece); one scalar ``derivative`` 4-7 us (was 55-100 us). The numpy
+six separate numpy calls (55-100 us each, mostly recomputing the derivative coefficients of
+every piece); one scalar ``derivative`` 4-7 us (55-100 us in numpy). The numpy
 evaluation (:func:`_poly_derivative_coeffs`, :func:`_horner`) stays as ``backend="numpy"``,
 the reference the tests compare the kernel with (equal to the last bit: the same operations
 in the same order; the tests allow 1e-12).

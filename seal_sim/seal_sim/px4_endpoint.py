@@ -12,8 +12,8 @@ first ODOMETRY message at least ``clock_start_height`` (0.3 m) above home; ``map
 starts its clock on the same message as it arrives on ``/seal/odom``, so no start time has to be
 agreed and a slow ROS start-up costs the scenario nothing. Standalone (``--duration 30``, no
 launcher) the same holds: the scenario begins when a client flies the vehicle. ``--set
-clock_start=boot``: scenario time = time since start. ``--time-origin T`` (unix seconds, the old fixed
-handshake): wait until wall time T, then boot with scenario time = boot time (give the map
+clock_start=boot``: scenario time = time since start. ``--time-origin T`` (unix seconds, a fixed
+handshake for scripted tests): wait until wall time T, then boot with scenario time = boot time (give the map
 publisher ``time_origin:=T``).
 """
 from __future__ import annotations

@@ -13,10 +13,10 @@ the estimate's rate is extrapolated from the estimate's own stamp, for at most
 ``force_rate_horizon`` seconds, because a rate extrapolated over a whole second of gusts
 overshoots more often than it helps. ``None`` (the baseline NMPC) is ``F = 0``.
 
-Cost: both halves are compiled kernels now: ``Trajectory.sample`` gives p, v, a, jerk, yaw
-and yaw rate at once (11-20 us for the 113 grid times; the six numpy ``derivative``/``yaw_at``
-calls it replaced took 0.3-0.55 ms) and ``flat_reference`` maps them (~15-40 us; ~0.7-1.5 ms
-as numpy); one grid recompute costs 0.1-0.17 ms (was 0.4-0.75 ms). Evaluating at every tick
+Cost: both halves are compiled kernels: ``Trajectory.sample`` gives p, v, a, jerk, yaw and
+yaw rate at once (11-20 us for the 113 grid times; six numpy ``derivative``/``yaw_at`` calls
+take 0.3-0.55 ms) and ``flat_reference`` maps them (~15-40 us; ~0.7-1.5 ms as numpy); one grid
+recompute costs 0.1-0.17 ms (0.4-0.75 ms with the numpy versions). Evaluating at every tick
 would still cost more than interpolating, so :class:`HorizonReference`
 evaluates it on a fine grid (step ``dt / 5``) covering the horizon plus
 ``reference_refresh`` seconds and linearly interpolates the Euler angles and inputs at the

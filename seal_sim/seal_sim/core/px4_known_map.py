@@ -21,7 +21,7 @@ is known. :class:`ScenarioClock` decides the origin:
   above the ground, i.e. the bridge's ``world_offset`` z = the ground under the start (``seal_launch.py``
   sets that), the node running before the take-off (started in the air, it starts its clock at its
   first sample), and ``clock_start_height`` equal on both sides.
-* ``clock_start: node_start``: the node's first tick (the old default; no vehicle needed).
+* ``clock_start: node_start``: the node's first tick (no vehicle needed: for tests without one).
 * ``time_origin > 0``: that fixed node-clock time (e.g. unix time; obstacles parked before it), to be
   shared with ``px4_endpoint --time-origin``. It races the start-up and is kept for scripted tests.
 """
