@@ -440,7 +440,7 @@ def msg_to_trajectory(m: MultiDOFJointTrajectory) -> Trajectory:
         raise ValueError(f"trajectory has {K} points, more than the {TRAJECTORY_MAX_POINTS} a plan can have")
     t0 = time_from_msg(m.header.stamp)
     # one pass of plain attribute reads, then array maths: the controller converts every replan
-    # (~100 points) between two 10 ms ticks (per-point numpy calls took ~8 ms, now ~1 ms)
+    # (~100 points) between two 10 ms ticks (~1 ms this way; per-point numpy calls take ~8 ms)
     rows = []
     for k, pt in enumerate(m.points):
         if not pt.transforms:
