@@ -146,53 +146,43 @@ def _at_low_load(key: str, bound: float, load_max: float) -> Callable[[dict, dic
     return check
 
 
+def _value(text: str, key: str, op: str, bound: float) -> Target:
+    """Target: the result's ``key`` compared with ``bound`` (``op`` one of >=, <=, <, ==)."""
+    return Target(text, key, _cmp(key, op, bound))
+
+
+def _every(text: str, key: str, total: str) -> Target:
+    """Target: the count ``key`` equals the total ``total`` (e.g. every case passed)."""
+    return Target(text, key, _equal_keys(key, total))
+
+
 TARGETS: dict[str, list[Target]] = {
-    "sim": [
-        Target(
-            "real-time factor >= 200", "real_time_factor", _cmp("real_time_factor", ">=", 200.0)
-        )
-    ],
+    "sim": [_value("real-time factor >= 200", "real_time_factor", ">=", 200.0)],
     "observer": [],
     "nmpc": [
-        Target("solve p50 <= 0.7 ms", "solve_ms_p50", _cmp("solve_ms_p50", "<=", 0.7)),
-        Target("solve p99 <= 2 ms", "solve_ms_p99", _cmp("solve_ms_p99", "<=", 2.0)),
-        Target(
-            "speed-up over do-mpc + IPOPT (p50) >= 10x",
-            "speedup_p50",
-            _cmp("speedup_p50", ">=", 10.0),
-        ),
+        _value("solve p50 <= 0.7 ms", "solve_ms_p50", "<=", 0.7),
+        _value("solve p99 <= 2 ms", "solve_ms_p99", "<=", 2.0),
+        _value("speed-up over do-mpc + IPOPT (p50) >= 10x", "speedup_p50", ">=", 10.0),
     ],
     "planner": [
-        Target("success rate >= 0.98", "success_rate", _cmp("success_rate", ">=", 0.98)),
-        Target("plan p50 <= 20 ms", "plan_ms_p50", _cmp("plan_ms_p50", "<=", 20.0)),
-        Target("plan p99 <= 60 ms", "plan_ms_p99", _cmp("plan_ms_p99", "<=", 60.0)),
+        _value("success rate >= 0.98", "success_rate", ">=", 0.98),
+        _value("plan p50 <= 20 ms", "plan_ms_p50", "<=", 20.0),
+        _value("plan p99 <= 60 ms", "plan_ms_p99", "<=", 60.0),
     ],
     "graph": [
-        Target("100 commands/s (>= 99.5)", "cmd_rate_hz", _cmp("cmd_rate_hz", ">=", 99.5)),
-        Target("no dropped 10 ms ticks", "dropped_cmd_ticks", _cmp("dropped_cmd_ticks", "==", 0)),
-        Target(
-            "odometry -> command p99 <= 5 ms",
-            "odom_to_cmd_ms_p99",
-            _cmp("odom_to_cmd_ms_p99", "<=", 5.0),
-        ),
+        _value("100 commands/s (>= 99.5)", "cmd_rate_hz", ">=", 99.5),
+        _value("no dropped 10 ms ticks", "dropped_cmd_ticks", "==", 0),
+        _value("odometry -> command p99 <= 5 ms", "odom_to_cmd_ms_p99", "<=", 5.0),
     ],
     "faults": [
-        Target("every case passed", "passed", _equal_keys("passed", "cases")),
-        Target("0 collisions", "collisions", _cmp("collisions", "==", 0)),
-        Target("0 NaN commands", "nan_commands", _cmp("nan_commands", "==", 0)),
-        Target(
-            "a summary for every case",
-            "summaries_written",
-            _equal_keys("summaries_written", "cases"),
-        ),
+        _every("every case passed", "passed", "cases"),
+        _value("0 collisions", "collisions", "==", 0),
+        _value("0 NaN commands", "nan_commands", "==", 0),
+        _every("a summary for every case", "summaries_written", "cases"),
     ],
     "soak": [
-        Target("no node death", "deaths", _cmp("deaths", "==", 0)),
-        Target(
-            "every process <= 0.1 MB/min (RSS slope)",
-            "rss_growth_mb_per_min_max",
-            _cmp("rss_growth_mb_per_min_max", "<=", 0.1),
-        ),
+        _value("no node death", "deaths", "==", 0),
+        _value("every process <= 0.1 MB/min (RSS slope)", "rss_growth_mb_per_min_max", "<=", 0.1),
         Target(
             "0 dropped ticks at load <= 2",
             "dropped_ticks",
@@ -200,28 +190,12 @@ TARGETS: dict[str, list[Target]] = {
         ),
     ],
     "px4": [
-        Target("every flight succeeded", "succeeded", _equal_keys("succeeded", "flights")),
-        Target(
-            "every flight landed and disarmed",
-            "landed_disarmed",
-            _equal_keys("landed_disarmed", "flights"),
-        ),
-        Target(
-            "tracking error avg <= 0.10 m",
-            "tracking_err_avg_m",
-            _cmp("tracking_err_avg_m", "<=", 0.10),
-        ),
-        Target(
-            ">= 90 commands/s (p50 over flights)",
-            "cmd_rate_hz_p50",
-            _cmp("cmd_rate_hz_p50", ">=", 90.0),
-        ),
-        Target(
-            "< 5 % of commands at a limit",
-            "commands_at_limit_pct",
-            _cmp("commands_at_limit_pct", "<", 5.0),
-        ),
-        Target("max tilt < 35 deg", "max_tilt_deg", _cmp("max_tilt_deg", "<", 35.0)),
+        _every("every flight succeeded", "succeeded", "flights"),
+        _every("every flight landed and disarmed", "landed_disarmed", "flights"),
+        _value("tracking error avg <= 0.10 m", "tracking_err_avg_m", "<=", 0.10),
+        _value(">= 90 commands/s (p50 over flights)", "cmd_rate_hz_p50", ">=", 90.0),
+        _value("< 5 % of commands at a limit", "commands_at_limit_pct", "<", 5.0),
+        _value("max tilt < 35 deg", "max_tilt_deg", "<", 35.0),
     ],
 }
 
