@@ -351,13 +351,8 @@ def run_one(name: str, args: list[str], timeout_s: float = 3600.0) -> dict:
         "load_avg_before": before,
         "load_avg_after": load_avg(),
     }
-    lines = [x for x in "".join(out).splitlines() if x.strip()]
-    try:
-        row["result"] = json.loads(lines[-1]) if code == 0 and lines else None
-    except json.JSONDecodeError:
-        row["result"] = None
-    if not isinstance(row["result"], dict):
-        row["result"] = None
+    row["result"] = last_json_object("".join(out)) if code == 0 else None
+    if row["result"] is None:
         row["error"] = (
             f"timed out after {timeout_s:g} s"
             if code is None
@@ -365,6 +360,16 @@ def run_one(name: str, args: list[str], timeout_s: float = 3600.0) -> dict:
         )
         row["stderr_tail"] = list(tail)
     return row
+
+
+def last_json_object(stdout: str) -> dict | None:
+    """The JSON object on the last non-empty line of ``stdout``, or None."""
+    lines = [x for x in stdout.splitlines() if x.strip()]
+    try:
+        value = json.loads(lines[-1]) if lines else None
+    except json.JSONDecodeError:
+        return None
+    return value if isinstance(value, dict) else None
 
 
 def _stop_group(proc: subprocess.Popen) -> None:
