@@ -15,8 +15,10 @@ or ``not judged`` with the reason (a missing key, or a target that holds only at
 
 ``--markdown`` writes all of it as Markdown (default ``BENCHMARKS.md`` at the repository top):
 machine, then per benchmark what it measures, the command, the load before / after, the targets
-next to the measured values and the whole JSON. A benchmark that fails is reported with its exit
-code and the end of its stderr; the others still run.
+next to the measured values and the whole JSON; the report itself is embedded at the end of the
+file (an HTML comment), so ``--update`` can keep the sections of benchmarks not run this time
+(``all --only px4 --markdown --update`` adds real PX4 to a report of the others). A benchmark
+that fails is reported with its exit code and the end of its stderr; the others still run.
 
 Last stdout line with ``--json``: ``{"date", "machine", "git", "quick", "nice", "load_avg_start",
 "load_avg_end", "benchmarks": {name: {"command", "exit_code", "wall_s", "load_avg_before",
@@ -223,6 +225,11 @@ def add_arguments(p):
         "at the repository top)",
     )
     p.add_argument(
+        "--update",
+        action="store_true",
+        help="with --markdown: keep the sections of benchmarks not run now from the existing file",
+    )
+    p.add_argument(
         "--timeout-s", type=float, default=3600.0, help="per benchmark wall-clock limit [s]"
     )
 
@@ -411,6 +418,7 @@ def run(
     with_px4: bool = False,
     only: str = "",
     markdown: str = "",
+    update: bool = False,
     timeout_s: float = 3600.0,
     runner: Callable[[str, list[str], float], dict] = run_one,
 ) -> dict:
@@ -418,7 +426,7 @@ def run(
     if timeout_s <= 0:
         raise ValueError(f"--timeout-s must be > 0, got {timeout_s}")
     report = {
-        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "date": _now(),
         "machine": machine(),
         "git": git_state(),
         "quick": quick,
@@ -434,6 +442,7 @@ def run(
             flush=True,
         )
         row = runner(name, list(args), timeout_s)
+        row.update(date=_now(), commit=report["git"]["commit"], quick=quick, nice=report["nice"])
         row["targets"] = judge(name, row)
         report["benchmarks"][name] = row
         print(f"[all {i + 1}/{len(names)}] {name}: {_verdicts(row)}", file=sys.stderr, flush=True)
@@ -441,10 +450,47 @@ def run(
     report["markdown"] = None
     if markdown:
         path = Path(markdown)
+        if update:
+            report = merged(read_report(path), report)
         path.write_text(to_markdown(report))
         report["markdown"] = str(path)
         print(f"[all] wrote {path}", file=sys.stderr, flush=True)
     return report
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+
+
+REPORT_MARK = "<!-- seal-bench-report "
+
+
+def read_report(path: Path) -> dict | None:
+    """The report embedded at the end of a Markdown file written by :func:`to_markdown` (None if
+    the file does not exist or holds none)."""
+    try:
+        text = path.read_text()
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    start = text.rfind(REPORT_MARK)
+    end = text.rfind(" -->")
+    if start < 0 or end < start:
+        return None
+    try:
+        report = json.loads(text[start + len(REPORT_MARK) : end])
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: the embedded report is not valid JSON ({e})") from None
+    return report if isinstance(report, dict) and "benchmarks" in report else None
+
+
+def merged(old: dict | None, new: dict) -> dict:
+    """``new`` with the benchmarks of ``old`` it did not run (each keeps its own date, commit and
+    load), in the order of ``ORDER``."""
+    if not old:
+        return new
+    rows = {**old.get("benchmarks", {}), **new["benchmarks"]}
+    order = [n for n in ORDER if n in rows] + sorted(set(rows) - set(ORDER))
+    return {**new, "benchmarks": {n: rows[n] for n in order}, "merged_from": old.get("date")}
 
 
 def _verdicts(row: dict) -> str:
@@ -478,6 +524,8 @@ def _section(name: str, row: dict) -> list[str]:
         _describe(name),
         "",
         f"Command: `{row['command']}`  ",
+        f"Run {row.get('date', '?')} at commit `{str(row.get('commit'))[:12]}`, niceness "
+        f"{row.get('nice', '?')}{' (--quick options)' if row.get('quick') else ''}.  ",
         f"Wall time {row['wall_s']} s; load average (1 / 5 / 15 min) before "
         f"{_load(row['load_avg_before'])}, after {_load(row['load_avg_after'])}.",
         "",
@@ -516,7 +564,8 @@ def _px4_howto() -> list[str]:
         "",
         "```bash",
         "nice -n 10 .venv/bin/python scripts/seal_bench.py px4 --json   # 5 flights",
-        "nice -n 10 .venv/bin/python scripts/seal_bench.py all --with-px4 --markdown",
+        "# the same, added to this file (the other sections are kept):",
+        "nice -n 10 .venv/bin/python scripts/seal_bench.py all --only px4 --markdown --update",
         "```",
         "",
         "Targets:",
@@ -539,7 +588,13 @@ def to_markdown(report: dict) -> str:
         "experiments (`scripts/seal_experiment.py`) count iterations, not time; their results "
         "are in the READMEs.",
         "",
-        f"* Date: {report['date']} ({mode}; the benchmarks ran at niceness {report.get('nice')})",
+        f"* Date: {report['date']} ({mode}; the benchmarks ran at niceness {report.get('nice')})"
+        + (
+            f"; sections not run then are kept from the report of {report['merged_from']} "
+            "(each names its own date and commit)"
+            if report.get("merged_from")
+            else ""
+        ),
         f"* Machine: {m['cpu_model']}, {m['logical_cpus']} logical CPUs "
         f"({m['physical_cores'] or '?'} physical cores, {m['usable_cpus']} usable by this "
         f"process), {m['memory_gb']} GB, Linux {m['kernel']}, Python {m['python']}",
@@ -548,17 +603,19 @@ def to_markdown(report: dict) -> str:
         f"* Commit: `{g['commit']}` ({g['subject']}); tracked files with uncommitted changes: "
         f"{g['uncommitted_files']}",
         "",
-        "| benchmark | targets | wall [s] | load before -> after (1 min) |",
-        "|---|---|---|---|",
+        "| benchmark | targets | run | wall [s] | load before -> after (1 min) |",
+        "|---|---|---|---|---|",
     ]
     for name, row in report["benchmarks"].items():
         lines.append(
-            f"| [`{name}`](#{name}) | {_verdicts(row)} | {row['wall_s']} | "
-            f"{row['load_avg_before'][0]} -> {row['load_avg_after'][0]} |"
+            f"| [`{name}`](#{name}) | {_verdicts(row)} | {row.get('date', '?')} | "
+            f"{row['wall_s']} | {row['load_avg_before'][0]} -> {row['load_avg_after'][0]} |"
         )
     lines.append("")
     for name, row in report["benchmarks"].items():
         lines += _section(name, row)
     if "px4" not in report["benchmarks"]:
         lines += _px4_howto()
+    embedded = json.dumps(report, separators=(",", ":")).replace(">", "\\u003e")
+    lines += ["", f"{REPORT_MARK}{embedded} -->"]
     return "\n".join(lines).rstrip() + "\n"

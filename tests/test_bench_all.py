@@ -112,3 +112,42 @@ def test_run_one_runs_a_benchmark_process_and_reports_bad_input():
 def test_bad_timeout_is_a_value_error():
     with pytest.raises(ValueError, match="--timeout-s"):
         bench_all.run(only="sim", timeout_s=0.0, runner=fake_runner({}))
+
+
+def test_update_keeps_the_sections_not_run_and_replaces_the_ones_run(tmp_path):
+    out = tmp_path / "B.md"
+    first = {"sim": {"real_time_factor": 300.0}, "observer": {"update_us_p50": 5.0}}
+    bench_all.run(only="sim,observer", markdown=str(out), runner=fake_runner(first))
+    report = bench_all.read_report(out)
+    assert list(report["benchmarks"]) == ["sim", "observer"]
+    assert report["benchmarks"]["sim"]["result"]["real_time_factor"] == 300.0
+    px4 = {
+        "flights": 5,
+        "succeeded": 5,
+        "landed_disarmed": 5,
+        "tracking_err_avg_m": 0.2,
+        "cmd_rate_hz_p50": 98.0,
+        "commands_at_limit_pct": 0.0,
+        "max_tilt_deg": 30.0,
+    }
+    again = {"observer": {"update_us_p50": 7.0}, "px4": px4}
+    bench_all.run(only="observer,px4", markdown=str(out), update=True, runner=fake_runner(again))
+    md = out.read_text()
+    report = bench_all.read_report(out)
+    assert list(report["benchmarks"]) == ["sim", "observer", "px4"]  # ORDER, not run order
+    assert report["benchmarks"]["sim"]["result"]["real_time_factor"] == 300.0  # kept
+    assert report["benchmarks"]["observer"]["result"]["update_us_p50"] == 7.0  # replaced
+    assert report["merged_from"]
+    assert "sections not run then are kept" in md
+    assert "`tracking_err_avg_m` = 0.2 | not met" in md
+    assert "Not part of this run" not in md  # px4 ran: its how-to is replaced by the numbers
+    # without --update the file holds only what ran
+    bench_all.run(only="observer", markdown=str(out), runner=fake_runner(again))
+    assert list(bench_all.read_report(out)["benchmarks"]) == ["observer"]
+
+
+def test_read_report_of_a_file_without_one():
+    from pathlib import Path
+
+    assert bench_all.read_report(Path("/nonexistent/B.md")) is None
+    assert bench_all.read_report(Path(__file__)) is None
