@@ -16,8 +16,8 @@ Why the capsule and not the exact cylinder:
   monotonically with depth inside the obstacle, so the optimiser's penalty on its square has a
   gradient that always points out, also near the rim and inside, where the exact cylinder's signed
   distance has edges;
-* it is what the kernel, the post-optimisation check and the front end used already, so only
-  the replanner's check moved (and only above the movers' tops).
+* one distance then serves the cost kernel, the post-optimisation check, the front end and the
+  replanner's check, so ``min_dynamic_clearance`` and the replan margin measure the same thing.
 
 The simulator judges collisions on the exact cylinder (its own model, independent of this one).
 
