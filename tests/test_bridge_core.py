@@ -535,7 +535,8 @@ def test_px4_sih_imperfections_ground_anchor_early_in_air_and_rate_mode_fallback
     assert r.run(3.0, lambda: r.br.link_ok and r.odom is not None), r.text()
     r.run(1.0)
     assert np.allclose(r.odom.p, [1.0, 2.0, 0.0], atol=0.01)  # PX4's estimate is 0.7 m off; the anchor hides it
-    assert np.linalg.norm(r.odom.v) > 0.2  # ... but not the ground velocity drift: only the take-off ramp copes with it
+    # ... and the 0.3 m/s velocity PX4 reports while standing is pulled onto the standing position's derivative
+    assert np.linalg.norm(r.odom.v) < 0.1 and np.linalg.norm(r.br._vel.bias) > 0.2
     assert r.ep.setpoint["thrust"] == 0.0 and np.allclose(r.ep.setpoint["rates_frd"], 0.0)  # idle while disarmed
     assert r.br.vehicle_status(r.t).active is False
     assert r.br.request_takeoff(r.t)[0]

@@ -13,6 +13,7 @@
     forward_immediately: true        # also send each new /seal/cmd at once (a 100 Hz NMPC -> 100 Hz setpoints)
     heartbeat_rate_hz: 1.0           # [Hz]
     telemetry_rate_hz: 100.0         # [Hz] requested ODOMETRY / ATTITUDE_QUATERNION / LOCAL_POSITION_NED rate (the NMPC ticks on each ODOMETRY)
+    velocity_consistency_tau: 0.5    # [s] slow part of PX4's velocity pulled onto d(position)/dt (0: as sent; README_mavlink.md)
     link_timeout: 3.0                # [s] no PX4 heartbeat -> link lost
     reconnect_period: 2.0            # [s] reopen a failed transport
     cmd_timeout: 0.2                 # [s] /seal/cmd older than this is stale

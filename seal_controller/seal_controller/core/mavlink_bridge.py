@@ -90,6 +90,8 @@ from seal_msgs_py.vehicle_status import VehicleStatus
 
 from seal_msgs_py import frames
 
+from .velocity_consistency import ConsistentVelocity
+
 MAIN_AUTO, MAIN_OFFBOARD = 4, 6
 SUB_LOITER, SUB_LAND = 3, 6
 ATTITUDE_IGNORE = 128
@@ -242,6 +244,10 @@ class BridgeConfig:
     telemetry_rate_hz: float = param(100.0, unit="Hz", lo=0.0, hi=250.0,
                                      doc="rate requested for ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED (0: leave PX4's); "
                                          "the NMPC ticks on each ODOMETRY, so this is its rate (50 Hz or less on a radio link)")
+    velocity_consistency_tau: float = param(0.5, unit="s", lo=0.0, hi=10.0,
+                                            doc="time constant that pulls the reported velocity's slow part onto the "
+                                                "derivative of the reported position (0: PX4's velocity as sent; "
+                                                "seal_controller.core.velocity_consistency)")
     link_timeout: float = param(3.0, unit="s", gt=0.0, hi=60.0, doc="no PX4 heartbeat for this long = link lost")
     reconnect_period: float = param(2.0, unit="s", gt=0.0, hi=60.0, doc="retry period for reopening a failed transport")
     cmd_timeout: float = param(0.2, unit="s", gt=0.0, hi=2.0, doc="/seal/cmd older than this is stale")
@@ -401,6 +407,7 @@ class MavlinkBridge:
         self._att: tuple | None = None  # (t_local, q_flu_enu, w_flu)
         self._last_odom_rx = -math.inf
         self._tm = TimeMapper()
+        self._vel = ConsistentVelocity(cfg.velocity_consistency_tau)
         self._yaw = 0.0
         self._events: list[str] = []  # collected between updates (requests come from other callbacks)
         self._takeoff_signal = False
@@ -752,6 +759,7 @@ class MavlinkBridge:
             return
         p_world = self._world(p_local)
         self._update_airborne(None if self.ground_z is None else float(p_world[2] - self.ground_z))
+        v = self._vel.update(t, p_world, v)
         self._out.odometry.append(State(p=p_world, v=v, q=q, w=w, t=t))
 
     def _recent_text(self, now: float, window: float) -> str:
