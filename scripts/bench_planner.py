@@ -35,8 +35,8 @@ def add_arguments(p):
     p.add_argument("--frs", type=int, default=1, help="1 = SEAL (FRS clearance), 0 = fixed-clearance baseline")
     p.add_argument("--min-distance", type=float, default=8.0, help="smallest start-goal distance [m]")
     p.add_argument("--max-distance", type=float, default=20.0, help="largest start-goal distance [m]")
-    p.add_argument("--astar-budget-ms", type=float, default=0.0,
-                   help="override the front end's wall-clock budget [ms] (0 = planner.yaml's); on a loaded machine "
+    p.add_argument("--astar-budget", type=float, default=0.0,
+                   help="override the front end's wall-clock budget [s] (0 = planner.yaml's); on a loaded machine "
                         "the default budget fails searches that need ~30-45 ms of CPU")
     p.add_argument("--time-map", default="", help="override time_map ('bounded' or 'rational'; '' = planner.yaml's)")
     p.add_argument("--size", type=float, nargs=2, default=[40.0, 20.0], help="map size x y [m]")
@@ -101,7 +101,7 @@ def sample_pairs(esdf, n, rng, clearance, lo, hi, min_distance, max_distance, z=
 
 
 def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_distance=20.0, size=(40.0, 20.0),
-        astar_budget_ms=0.0, time_map="", quick=False, plot=""):
+        astar_budget=0.0, time_map="", quick=False, plot=""):
     from seal_msgs_py.types import Obstacle
     from seal_msgs_py.vehicle import load_vehicle
     from seal_planner.core.config import load_planner_config
@@ -112,8 +112,8 @@ def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_
     t_build = time.perf_counter()
     vehicle = load_vehicle()
     over = {"frs": bool(frs)}
-    if astar_budget_ms > 0:
-        over["astar.time_budget_ms"] = float(astar_budget_ms)
+    if astar_budget > 0:
+        over["astar.time_budget"] = float(astar_budget)
     if time_map:
         over["time_map"] = time_map
     cfg = load_planner_config(overrides=over)
@@ -176,7 +176,7 @@ def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_
         "plan_cpu_ms_p99": float(np.percentile(col("cpu_ms"), 99)),
         "statuses": statuses,
         "frs": bool(frs),
-        "astar_time_budget_ms": cfg.astar.time_budget_ms,
+        "astar_time_budget_ms": 1e3 * cfg.astar.time_budget,
         "time_map": cfg.time_map,
         "map_size_m": [float(size[0]), float(size[1])],
         "wind_m_s": wind,

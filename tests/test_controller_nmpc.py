@@ -238,7 +238,7 @@ def test_disturbance_compensation_removes_steady_offset():
 
 
 def test_disturbance_prediction_uses_rate_and_clip():
-    ref = HorizonReference(20, 0.05, VP, [4.0, 4.0, 4.0], rate_horizon=0.5, refresh=0.0)
+    ref = HorizonReference(20, 0.05, VP, [4.0, 4.0, 4.0], rate_horizon=0.5, refresh=0.0, force_tol=0.3, iterations=3)
     traj = Trajectory.hold([0, 0, 1], 0.0)
     d = Disturbance(force=[1.0, 3.5, 0.0], force_rate=[2.0, 2.0, 0.0], t=1.0)
     _, _, F = ref.compute(traj, 1.0, d)
@@ -253,8 +253,8 @@ def test_cached_reference_matches_exact_reference():
     from experiment_ablation import figure_eight
 
     traj = figure_eight(laps=0.5)
-    exact = HorizonReference(20, 0.05, VP, [15.0] * 3, 0.5, refresh=0.0)
-    cached = HorizonReference(20, 0.05, VP, [15.0] * 3, 0.5, refresh=0.05, force_tol=0.3)
+    exact = HorizonReference(20, 0.05, VP, [15.0] * 3, 0.5, refresh=0.0, force_tol=0.3, iterations=3)
+    cached = HorizonReference(20, 0.05, VP, [15.0] * 3, 0.5, refresh=0.05, force_tol=0.3, iterations=3)
     d = Disturbance(force=[0.5, 2.0, 0.1], force_rate=[0.0, 0.3, 0.0], t=4.0)
     worst = np.zeros(2)
     for k in range(60):
@@ -312,8 +312,8 @@ def test_rate_reference_columns_are_body_rates_and_lead_commands():
     from experiment_ablation import figure_eight
 
     traj = figure_eight(laps=0.5)
-    ref = HorizonReference(20, 0.05, VP, [15.0] * 3, 0.5, refresh=0.1, rate_states=True)
-    plain = HorizonReference(20, 0.05, VP, [15.0] * 3, 0.5, refresh=0.1)
+    ref = HorizonReference(20, 0.05, VP, [15.0] * 3, 0.5, refresh=0.1, force_tol=0.3, iterations=3, rate_states=True)
+    plain = HorizonReference(20, 0.05, VP, [15.0] * 3, 0.5, refresh=0.1, force_tol=0.3, iterations=3)
     xr, ur, _ = (a.copy() for a in ref.compute(traj, 5.0, None))
     xp, up, _ = plain.compute(traj, 5.0, None)
     np.testing.assert_allclose(xr[:, :9], xp)

@@ -9,12 +9,13 @@ import pytest
 import scipy.linalg as sl
 from seal_msgs_py.types import Disturbance
 from seal_msgs_py.vehicle import load_vehicle
-from seal_planner.core.reachable_set import FrsConfig, ReachableSet
+from seal_planner.core.reachable_set import FrsConfig, ReachableSet, load_tracking_model
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 VP = load_vehicle()
+TRACKING = load_tracking_model()  # the controller's NMPC weights and flatness iterations
 DELTA = 0.1
 
 
@@ -26,7 +27,7 @@ def _hover(K):
 def test_lead_propagates_the_initial_error_over_the_latency():
     """Hovering (one Phi for every sample), a lead of one step is exactly one more sample in front."""
     K = 30
-    rs = ReachableSet(FrsConfig(), VP)
+    rs = ReachableSet(FrsConfig(), VP, TRACKING)
     d = Disturbance(force=[0.0, 3.0, 0.0], bound=[0.6, 1.2, 0.4])
     plain = rs.radii(*_hover(K + 1), d, q0=0.03)
     led = rs.radii(*_hover(K), d, q0=0.03, lead=DELTA)
@@ -42,12 +43,12 @@ def test_lead_propagates_the_initial_error_over_the_latency():
 def test_window_radius_covers_the_half_steps_around_each_sample():
     K = 30
     d = Disturbance(force=[0.0, 3.0, 0.0], bound=[0.6, 1.2, 0.4])
-    rs = ReachableSet(FrsConfig(), VP)
+    rs = ReachableSet(FrsConfig(), VP, TRACKING)
     plain = rs.radii(*_hover(K), d, q0=0.02)
     win = rs.radii(*_hover(K), d, q0=0.02, window=True)
     assert np.all(win >= plain) and win[0] > plain[0]
     # sample 0's window ends half a step later: one step of delta/2 from the initial ball
-    half = ReachableSet(FrsConfig(delta=DELTA / 2), VP).radii(*_hover(2), d, q0=0.02)
+    half = ReachableSet(FrsConfig(delta=DELTA / 2), VP, TRACKING).radii(*_hover(2), d, q0=0.02)
     assert win[0] == pytest.approx(half[1], rel=1e-12)
     # in the steady state the window changes little (< 2 %)
     assert np.all(win[-5:] <= plain[-5:] * 1.02)
@@ -62,7 +63,7 @@ def test_monte_carlo_errors_stay_inside_the_windowed_radius_at_every_instant():
     acc = np.stack([0.3 * np.cos(t), 0.5 * np.cos(t), 0.0 * t], 1)
     jerk = np.stack([-0.3 * np.sin(t), -0.5 * np.sin(t), 0.0 * t], 1)
     yaw = np.zeros(K)
-    rs = ReachableSet(FrsConfig(), VP)
+    rs = ReachableSet(FrsConfig(), VP, TRACKING)
     dist = Disturbance(force=[0.0, 4.0, 0.0], bound=[0.8, 1.5, 0.5])
     radii = rs.radii(vel, acc, jerk, yaw, dist, q0=q0, lead=lead, window=True) - VP.radius
     Phi, D = rs.closed_loop(vel, acc, jerk, yaw, dist)

@@ -88,15 +88,15 @@ def test_flat_reference_reproduces_the_trajectory_acceleration(vp, backend):
     F, Fd = rng.normal(size=(n, 3)), rng.normal(size=(n, 3)) * 0.5
     # isotropic drag so the fixed point is exact and the neglected drag-rotation term vanishes
     iso = config_from_dict(VehicleParams, {**to_dict(vp), "drag": [0.3, 0.3, 0.3]})
-    euler, u = flat_reference(vel, acc, jerk, yaw, yaw_rate, F, Fd, iso, backend=backend)
+    euler, u = flat_reference(vel, acc, jerk, yaw, yaw_rate, F, Fd, iso, iterations=6, backend=backend)
     x = np.concatenate([np.zeros((n, 3)), vel, euler], axis=1)
     xd = nominal_dynamics(x, u, F, iso)
     assert np.allclose(xd[:, 3:6], acc, atol=1e-9)
     assert np.allclose(euler[:, 2], yaw)
     # Euler rates: finite difference of the flat attitude along a straight-line extrapolation
     h = 1e-6
-    e_p, _ = flat_reference(vel + h * acc, acc + h * jerk, jerk, yaw + h * yaw_rate, yaw_rate, F + h * Fd, Fd, iso, backend=backend)
-    e_m, _ = flat_reference(vel - h * acc, acc - h * jerk, jerk, yaw - h * yaw_rate, yaw_rate, F - h * Fd, Fd, iso, backend=backend)
+    e_p, _ = flat_reference(vel + h * acc, acc + h * jerk, jerk, yaw + h * yaw_rate, yaw_rate, F + h * Fd, Fd, iso, iterations=6, backend=backend)
+    e_m, _ = flat_reference(vel - h * acc, acc - h * jerk, jerk, yaw - h * yaw_rate, yaw_rate, F - h * Fd, Fd, iso, iterations=6, backend=backend)
     assert np.allclose(u[:, 1:4], (e_p - e_m) / (2 * h), atol=1e-5)
 
 
@@ -105,7 +105,7 @@ def test_flat_reference_anisotropic_drag_converges(vp, backend):
     rng = np.random.default_rng(4)
     vel, acc = rng.normal(size=(20, 3)) * 3, rng.normal(size=(20, 3))
     z3 = np.zeros((20, 3))
-    euler, u = flat_reference(vel, acc, z3, np.zeros(20), np.zeros(20), z3, z3, vp, backend=backend)
+    euler, u = flat_reference(vel, acc, z3, np.zeros(20), np.zeros(20), z3, z3, vp, iterations=6, backend=backend)
     x = np.concatenate([np.zeros((20, 3)), vel, euler], axis=1)
     assert np.allclose(nominal_dynamics(x, u, np.zeros(3), vp)[:, 3:6], acc, atol=1e-3)
 
@@ -186,13 +186,13 @@ def test_flat_reference_kernel_propagates_nan_and_checks_backend(vp):
     rng = np.random.default_rng(14)
     V = rng.normal(size=(4, 3))
     V[1, 0] = np.nan
-    e, u = flat_reference(V, rng.normal(size=(4, 3)), np.zeros((4, 3)), np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(3), vp)
+    e, u = flat_reference(V, rng.normal(size=(4, 3)), np.zeros((4, 3)), np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(3), vp, iterations=6)
     e_ref, u_ref = flat_reference(V, rng.normal(size=(4, 3)), np.zeros((4, 3)), np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(3), vp,
-                                  backend="numpy")
+                                  iterations=6, backend="numpy")
     assert np.array_equal(np.isnan(e), np.isnan(e_ref)) and np.array_equal(np.isnan(u), np.isnan(u_ref))
     assert np.all(np.isfinite(e[[0, 2, 3]])) and np.isnan(e[1, 0])
     with pytest.raises(ValueError, match="backend"):
-        flat_reference(V, V, V, np.zeros(4), np.zeros(4), V, V, vp, backend="casadi")
+        flat_reference(V, V, V, np.zeros(4), np.zeros(4), V, V, vp, iterations=6, backend="casadi")
 
 
 def test_compiled_rotation_matches_frames():

@@ -7,9 +7,10 @@ import scipy.linalg as sl
 from seal_msgs_py.params import config_from_dict
 from seal_msgs_py.types import Disturbance
 from seal_msgs_py.vehicle import load_vehicle, nominal_jacobians
-from seal_planner.core.reachable_set import FrsConfig, ReachableSet, _expm_taylor, channel_shapes
+from seal_planner.core.reachable_set import FrsConfig, ReachableSet, TrackingWeights, _expm_taylor, channel_shapes, load_tracking_model
 
 VP = load_vehicle()
+TRACKING = load_tracking_model()  # the controller's NMPC weights and flatness iterations
 DELTA = 0.1
 
 
@@ -36,7 +37,7 @@ def van_loan_X(Phi, N, delta):
 
 
 def test_channel_sets_solve_eq5_and_match_van_loan():
-    rs = ReachableSet(FrsConfig(delta=DELTA), VP)
+    rs = ReachableSet(FrsConfig(delta=DELTA), VP, TRACKING)
     d = Disturbance(force=[2.0, -1.0, 0.5], bound=[1.0, 0.7, 0.4])
     Phi, D = rs.closed_loop(*flight(), d)
     assert np.all(np.linalg.eigvals(Phi).real < 0)
@@ -60,7 +61,7 @@ def test_channel_sets_solve_eq5_and_match_van_loan():
 @pytest.mark.parametrize("delta", [0.2, 0.5])
 def test_long_or_stiff_steps_stay_exact(delta):
     """|Phi delta| up to 8 uses the quadrature; beyond, the Van Loan fallback: both match the reference."""
-    rs = ReachableSet(FrsConfig(delta=delta), VP)
+    rs = ReachableSet(FrsConfig(delta=delta), VP, TRACKING)
     d = Disturbance(force=[1.0, 0.0, 0.0], bound=[1.0, 0.5, 0.3])
     Phi, D = rs.closed_loop(*flight(10), d)
     Q, E = channel_shapes(Phi[3], D, d.bound, delta, 1e-4)
@@ -78,10 +79,10 @@ def test_matrix_exponential_kernel():
 
 
 def test_yaw_rotated_gain_is_the_lqr_gain_at_that_yaw():
-    cfg = FrsConfig()
-    rs = ReachableSet(cfg, VP)
-    Qw = np.diag(cfg.weight_position + cfg.weight_velocity + cfg.weight_euler)
-    Rw = np.diag(cfg.weight_input)
+    rs = ReachableSet(FrsConfig(), VP, TRACKING)
+    w = TRACKING.nmpc.weights
+    Qw = np.diag(w.position + w.velocity + w.attitude)
+    Rw = np.diag([w.thrust, *w.rates])
     for psi in (0.0, 0.7, -2.5):
         x = np.zeros(9)
         x[8] = psi
@@ -94,20 +95,20 @@ def test_yaw_rotated_gain_is_the_lqr_gain_at_that_yaw():
 def test_zero_bound_gives_exactly_r_ego():
     vel, acc, jerk, yaw = flight()
     for eps in (0.0, 1e-3):
-        rs = ReachableSet(FrsConfig(epsilon=eps, q0=0.0), VP)
+        rs = ReachableSet(FrsConfig(epsilon=eps, q0=0.0), VP, TRACKING)
         r = rs.radii(vel, acc, jerk, yaw, Disturbance(force=[3.0, 0.0, 0.0], bound=[0.0, 0.0, 0.0]))
         assert r.shape == (40,)
         assert np.all(r == VP.radius)
         assert np.all(rs.last_shapes == 0.0)
-    off = ReachableSet(FrsConfig(enabled=False), VP)
+    off = ReachableSet(FrsConfig(enabled=False), VP, TRACKING)
     assert np.all(off.radii(vel, acc, jerk, yaw, Disturbance(bound=[5.0, 5.0, 5.0])) == VP.radius)
-    assert ReachableSet(FrsConfig(), VP).radii(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0),
+    assert ReachableSet(FrsConfig(), VP, TRACKING).radii(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0),
                                                 Disturbance()).shape == (0,)
 
 
 def test_radius_grows_with_the_bound_and_scales_linearly_without_epsilon():
     vel, acc, jerk, yaw = flight()
-    rs = ReachableSet(FrsConfig(epsilon=1e-4), VP)
+    rs = ReachableSet(FrsConfig(epsilon=1e-4), VP, TRACKING)
     prev = None
     for b in (0.25, 0.5, 1.0, 2.0, 4.0):
         r = rs.radii(vel, acc, jerk, yaw, Disturbance(force=[1.0, 0.0, 0.0], bound=[b, b, 0.5 * b]))
@@ -117,7 +118,7 @@ def test_radius_grows_with_the_bound_and_scales_linearly_without_epsilon():
             assert np.all(r[1:] > prev[1:])  # ... and with the bound
         prev = r
     # epsilon = 0, q0 = 0: the set is linear in b_bar, the radius above r_ego proportional to it
-    rs0 = ReachableSet(FrsConfig(epsilon=0.0), VP)
+    rs0 = ReachableSet(FrsConfig(epsilon=0.0), VP, TRACKING)
     r1 = rs0.radii(vel, acc, jerk, yaw, Disturbance(bound=[1.0, 0.6, 0.3])) - VP.radius
     r3 = rs0.radii(vel, acc, jerk, yaw, Disturbance(bound=[3.0, 1.8, 0.9])) - VP.radius
     np.testing.assert_allclose(r3, 3.0 * r1, rtol=1e-9, atol=1e-15)
@@ -137,7 +138,7 @@ def test_linearisation_sees_the_wind():
     with |F_hat|.)
     """
     vel, acc, jerk, yaw = flight()
-    rs = ReachableSet(FrsConfig(), VP)
+    rs = ReachableSet(FrsConfig(), VP, TRACKING)
     b = [1.0, 1.0, 0.5]
     calm = rs.radii(vel, acc, jerk, yaw, Disturbance(force=[0, 0, 0], bound=b))
     Phi_calm, _ = rs.closed_loop(vel, acc, jerk, yaw, Disturbance(force=[0, 0, 0], bound=b))
@@ -157,7 +158,7 @@ def test_monte_carlo_bounded_disturbances_stay_inside_the_ellipsoids():
     K = 40
     vel, acc, jerk, yaw = flight(K)
     q0 = 0.02
-    rs = ReachableSet(FrsConfig(epsilon=1e-4, q0=q0), VP)
+    rs = ReachableSet(FrsConfig(epsilon=1e-4, q0=q0), VP, TRACKING)
     dist = Disturbance(force=[3.0, -2.0, 0.0], bound=[1.2, 0.8, 0.5])
     radii = rs.radii(vel, acc, jerk, yaw, dist)
     Q = rs.last_full
@@ -200,7 +201,7 @@ def test_monte_carlo_bounded_disturbances_stay_inside_the_ellipsoids():
 
 
 def test_bad_input_and_config_are_rejected():
-    rs = ReachableSet(FrsConfig(), VP)
+    rs = ReachableSet(FrsConfig(), VP, TRACKING)
     vel, acc, jerk, yaw = flight(10)
     bad = vel.copy()
     bad[3, 1] = np.nan
@@ -210,8 +211,9 @@ def test_bad_input_and_config_are_rejected():
         rs.radii(vel[:5], acc, jerk, yaw, Disturbance(bound=[1, 1, 1]))
     with pytest.raises(ValueError, match="finite"):
         rs.radii(vel, acc, jerk, yaw, Disturbance(force=[np.inf, 0, 0], bound=[1, 1, 1]))
-    with pytest.raises(ValueError, match="weight_position"):
-        FrsConfig(weight_position=[1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="position"):
+        TrackingWeights(position=[1.0, 2.0, 3.0], velocity=[1.0, 1.0, 1.0], attitude=[1.0, 1.0, 1.0], thrust=0.1,
+                        rates=[1.0, 1.0, 1.0])
     with pytest.raises(ValueError, match="delta"):
         config_from_dict(FrsConfig, {"delta": -0.1})
     cfg = config_from_dict(FrsConfig, {"delta": 0.05, "epsilon": 0.0, "enabled": True})

@@ -9,13 +9,13 @@ import pytest
 from seal_msgs_py.types import Disturbance, State, Trajectory
 from seal_msgs_py.vehicle import load_vehicle
 from seal_planner.core.config import load_planner_config
-from seal_planner.core.reachable_set import ReachableSet
+from seal_planner.core.reachable_set import ReachableSet, load_tracking_model
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 
 
 def _frs():
-    return ReachableSet(load_planner_config().frs_config(), load_vehicle())
+    return ReachableSet(load_planner_config().frs_config(), load_vehicle(), load_tracking_model())
 
 
 def test_radii_start_from_the_given_initial_error_and_never_below_the_configured_one():

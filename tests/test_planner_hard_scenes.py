@@ -55,7 +55,7 @@ HEAD_ON = Obstacle(id=1, position=[12.0, 0.0, 2.0], velocity=[-1.0, 0.0, 0.0], r
 def test_front_end_passes_a_head_on_mover_on_one_side(open_map):
     """The column comes down the straight line: with the movers the seed keeps the dynamic clearance at
     its own timing (and so leaves the axis); without, it flies straight through the column's sweep."""
-    astar = KinodynamicAstar(AstarConfig(v_max=2.5, a_max=3.0, time_budget_ms=math.inf))
+    astar = KinodynamicAstar(AstarConfig(v_max=2.5, a_max=3.0, time_budget=math.inf))
     movers = (np.array([[12.0, 0.0, 2.0, -1.0, 0.0, 0.0, 0.4, 2.0]]), np.array([4.0]))
     start, goal = np.array([2.0, 0.0, 1.5]), np.array([20.0, 0.0, 1.5])
     blind = astar.search(start, np.zeros(3), np.zeros(3), goal, open_map, 0.55)
@@ -164,10 +164,10 @@ def test_slot_at_the_clearance_limit_keeps_its_width_and_is_planned_through(plan
 def test_astar_retries_at_half_resolution_when_the_first_share_is_spent():
     """A budget the coarse search cannot finish in: the half-resolution retry gets the rest."""
     esdf = box_map(slot(1.2))
-    cfg = AstarConfig(v_max=2.5, a_max=3.0, time_budget_ms=math.inf, max_expansions=400, first_search_share=0.05)
+    cfg = AstarConfig(v_max=2.5, a_max=3.0, time_budget=math.inf, max_expansions=400, first_search_share=0.05)
     res = KinodynamicAstar(cfg).search([2.0, 0.0, 1.5], np.zeros(3), np.zeros(3), [20.0, 0.0, 1.5], esdf, 0.55)
     assert res.expanded > 0.05 * 400  # the retry ran after the first share was used up
-    one = KinodynamicAstar(AstarConfig(v_max=2.5, a_max=3.0, time_budget_ms=math.inf, max_expansions=20,
+    one = KinodynamicAstar(AstarConfig(v_max=2.5, a_max=3.0, time_budget=math.inf, max_expansions=20,
                                        first_search_share=1.0))
     assert one.search([2.0, 0.0, 1.5], np.zeros(3), np.zeros(3), [20.0, 0.0, 1.5], esdf, 0.55).status == "budget_exhausted"
     assert res.success, (res.status, res.message)
@@ -211,14 +211,14 @@ def test_unreachable_episode_ends_with_no_path_within_2_s():
 def test_deterministic_budgets_ignore_the_wall_clock():
     """Absurdly small wall-clock budgets: with deterministic the plans are unaffected and identical."""
     esdf = box_map(slot(1.2) + WALL)
-    cfg = load_planner_config(overrides={"deterministic": True, "time_budget": 1e-9, "astar": {"time_budget_ms": 1e-9}})
+    cfg = load_planner_config(overrides={"deterministic": True, "time_budget": 1e-9, "astar": {"time_budget": 1e-12}})
     a, b = Planner(cfg, VEHICLE), Planner(cfg, VEHICLE)
     ra = a.plan(head([2.0, 0.0, 1.5]), [20.0, 0.0, 1.5], 0.0, esdf, [HEAD_ON], wind(1.0))
     rb = b.plan(head([2.0, 0.0, 1.5]), [20.0, 0.0, 1.5], 0.0, esdf, [HEAD_ON], wind(1.0))
     assert ra.success, (ra.status, ra.message)
     assert ra.iterations == rb.iterations and ra.evaluations == rb.evaluations
     np.testing.assert_array_equal(ra.trajectory.coeffs, rb.trajectory.coeffs)
-    live = Planner(load_planner_config(overrides={"astar": {"time_budget_ms": 1e-9}}), VEHICLE)
+    live = Planner(load_planner_config(overrides={"astar": {"time_budget": 1e-12}}), VEHICLE)
     assert live.plan(head([2.0, 0.0, 1.5]), [20.0, 0.0, 1.5], 0.0, esdf).status == "budget_exhausted"
 
 

@@ -128,7 +128,7 @@ def _planner_problem(seed):
     pb = ob.ObjectiveProblem(head=head, tail=tail, num_pieces=M, delta=0.1, dq=np.full(80, 0.35),
                              grid=esdf.grid, origin=esdf.origin, resolution=esdf.resolution,
                              obstacles=np.array([[3.5, 0.5, 1.2, 0.0, 0.6, 0.0, 0.3, 1.0]]),
-                             obstacle_tmax=np.array([5.0]), v_max=2.5, a_max=3.0, rho=20.0,
+                             obstacle_tmax=np.array([5.0]), d_s=0.3, d_c=0.5, v_max=2.5, a_max=3.0, rho=20.0,
                              lambda_s=1e3, lambda_d=1e3, lambda_f=1e3)
     return pb, pb.pack(q, T)
 

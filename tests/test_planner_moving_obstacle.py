@@ -42,7 +42,8 @@ def _kernel_dynamic_term(o, p, dq, cfg):
     head = np.array([p, np.zeros(3), np.zeros(3)])
     obs, tmax = mo.pack([o], T0, 100.0)
     pb = ObjectiveProblem(head=head, tail=head.copy(), num_pieces=1, delta=cfg.delta, dq=np.array([dq]),
-                          d_s=cfg.d_s, d_c=cfg.d_c, obstacles=obs, obstacle_tmax=tmax)
+                          d_s=cfg.d_s, d_c=cfg.d_c, v_max=cfg.v_max, a_max=cfg.a_max, rho=cfg.rho, lambda_s=cfg.lambda_s,
+                          lambda_d=cfg.lambda_d, lambda_f=cfg.lambda_f, obstacles=obs, obstacle_tmax=tmax)
     return Objective(pb).terms(pb.pack(np.zeros((0, 3)), [DURATION]))["dynamic"]
 
 

@@ -35,7 +35,7 @@ def _problem(seed, M=5, time_map="rational", **over):
                     [2.0, 3.0, 2.6, 0.0, 0.2, 0.0, 0.3, 0.5]])
     kw = dict(head=head, tail=tail, num_pieces=M, delta=0.1, dq=rng.uniform(0.3, 0.7, 25),
               grid=es.grid, origin=es.origin, resolution=es.resolution, obstacles=obs,
-              obstacle_tmax=np.array([2.0, 10.0]), v_max=1.5, a_max=2.0, rho=7.0, w_energy=0.3,
+              obstacle_tmax=np.array([2.0, 10.0]), d_s=0.3, d_c=0.5, v_max=1.5, a_max=2.0, rho=7.0, w_energy=0.3,
               lambda_s=5.0, lambda_d=3.0, lambda_f=2.0, time_map=time_map)
     if time_map == "bounded":
         kw.update(t_lo=0.2 * T, t_hi=3.0 * T + 0.2)
@@ -122,7 +122,7 @@ def _single_sample_problem(p, **over):
     """A 1-piece trajectory resting at p: every sample sees the same position."""
     head = np.array([p, np.zeros(3), np.zeros(3)])
     kw = dict(head=head, tail=head.copy(), num_pieces=1, delta=0.1, dq=np.array([0.4]), w_energy=0.0, rho=0.0,
-              lambda_s=0.0, lambda_d=1.0, lambda_f=0.0, d_c=0.2)
+              lambda_s=0.0, lambda_d=1.0, lambda_f=0.0, d_s=0.3, d_c=0.2, v_max=3.0, a_max=4.0)
     kw.update(over)
     pb = ob.ObjectiveProblem(**kw)
     return ob.Objective(pb), pb.pack(np.zeros((0, 3)), [1.0])
@@ -163,18 +163,24 @@ def test_static_penalty_uses_frs_radius_plus_ds():
     assert obj.terms(x)["static"] == 0.0
 
 
+_SETTINGS = dict(d_s=0.3, d_c=0.5, v_max=3.0, a_max=4.0, rho=100.0, lambda_s=1e4, lambda_d=1e4, lambda_f=1e4)
+
+
 def test_bad_problem_data_is_rejected():
     head = np.zeros((3, 3))
+    with pytest.raises(TypeError, match="rho"):  # the settings have no second default: the planner passes its config
+        ob.ObjectiveProblem(head=head, tail=head, num_pieces=1, delta=0.1, dq=[0.3],
+                            **{k: v for k, v in _SETTINGS.items() if k != "rho"})
     with pytest.raises(ValueError):
-        ob.ObjectiveProblem(head=head, tail=head, num_pieces=1, delta=0.0, dq=[0.3])
+        ob.ObjectiveProblem(head=head, tail=head, num_pieces=1, delta=0.0, dq=[0.3], **_SETTINGS)
     with pytest.raises(ValueError):
-        ob.ObjectiveProblem(head=head, tail=head, num_pieces=1, delta=0.1, dq=[np.nan])
+        ob.ObjectiveProblem(head=head, tail=head, num_pieces=1, delta=0.1, dq=[np.nan], **_SETTINGS)
     with pytest.raises(ValueError):
-        ob.ObjectiveProblem(head=np.full((3, 3), np.inf), tail=head, num_pieces=1, delta=0.1, dq=[0.3])
+        ob.ObjectiveProblem(head=np.full((3, 3), np.inf), tail=head, num_pieces=1, delta=0.1, dq=[0.3], **_SETTINGS)
     with pytest.raises(ValueError):
         ob.ObjectiveProblem(head=head, tail=head, num_pieces=2, delta=0.1, dq=[0.3], time_map="bounded",
-                            t_lo=[1.0, 1.0], t_hi=[0.5, 2.0])
-    pb = ob.ObjectiveProblem(head=head, tail=head, num_pieces=2, delta=0.1, dq=[0.3])
+                            t_lo=[1.0, 1.0], t_hi=[0.5, 2.0], **_SETTINGS)
+    pb = ob.ObjectiveProblem(head=head, tail=head, num_pieces=2, delta=0.1, dq=[0.3], **_SETTINGS)
     with pytest.raises(ValueError):
         pb.pack(np.zeros((2, 3)), [1.0, 1.0])
     # non-finite variables give an infinite cost, never NaN

@@ -23,7 +23,7 @@ def forests():
 
 @pytest.fixture(scope="module")
 def planner():
-    return Planner(load_planner_config(overrides={"time_budget": 2.0, "astar": {"time_budget_ms": 2000.0}}), VEHICLE)
+    return Planner(load_planner_config(overrides={"time_budget": 2.0, "astar": {"time_budget": 2.0}}), VEHICLE)
 
 
 def _head(p, v=(0, 0, 0), a=(0, 0, 0)):
@@ -92,7 +92,7 @@ def test_frs_keeps_more_clearance_under_large_disturbance():
     esdf = _pillar_map()
     big = Disturbance(force=[0.0, 2.5, 0.0], bound=[1.5, 2.5, 0.5])
     start, goal = _head([1.5, 0.0, 1.5]), np.array([10.5, 0.0, 1.5])
-    base = {"time_budget": 2.0, "astar": {"time_budget_ms": 2000.0}}
+    base = {"time_budget": 2.0, "astar": {"time_budget": 2.0}}
     on = Planner(load_planner_config(overrides={**base, "frs": True}), VEHICLE).plan(start, goal, 0.0, esdf, [], big)
     off = Planner(load_planner_config(overrides={**base, "frs": False}), VEHICLE).plan(start, goal, 0.0, esdf, [], big)
     assert on.success and off.success, (on.status, on.message, off.status, off.message)

@@ -167,6 +167,10 @@ def _build(cls, data: dict, prefix: str, err: _Err):
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(map(str, data)) - set(fields))
     if unknown:
+        moved = getattr(cls, "MOVED_KEYS", {})  # {old key: where it went} of a config class whose layout changed
+        for key in unknown:
+            if key in moved:
+                raise err(f"{prefix + '.' if prefix else ''}{key}", f"no longer a key here: {moved[key]}")
         where = f" in '{prefix}'" if prefix else ""
         raise err(f"{prefix + '.' if prefix else ''}{unknown[0]}",
                   f"unknown key{where} (known keys: {', '.join(sorted(fields))})")

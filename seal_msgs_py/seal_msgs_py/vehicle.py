@@ -229,7 +229,7 @@ def nominal_jacobians(x, u, vp: VehicleParams):
 
 
 # --------------------------------------------------------------------------- differential flatness
-def flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: VehicleParams, iterations: int = 6,
+def flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: VehicleParams, iterations: int,
                    backend: str = "numba"):
     """Nominal state and input that fly a trajectory under a disturbance (batched).
 
@@ -239,7 +239,9 @@ def flat_reference(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: Vehicle
 
     The thrust vector is ``t = m (a + g e3) + R D R^T v - F`` (implicit in R through the drag
     term: solved by ``iterations`` fixed-point steps from the drag-free attitude; each step
-    gains about a factor 10 for the default vehicle at 9 m/s, so 6 steps reach ~1e-6 m/s^2);
+    gains about a factor 10 for the default vehicle at 9 m/s, so 6 steps reach ~1e-6 m/s^2; no
+    default: the controller's ``nmpc.flatness_iterations`` is the one setting, the planner's FRS
+    reads the same one);
     ``T = |t|``, the body z axis is ``t / |t|``, roll and pitch follow from it and the yaw.
     Euler rates come from ``t_dot = m j + R D R^T a - F_dot`` (the drag term's attitude
     rate is neglected). Returns ``(euler (..., 3), u (..., 4))`` with
@@ -296,7 +298,7 @@ def _rows(a: np.ndarray, lead: tuple, batch: tuple, n: int, trail: tuple) -> np.
     return r if r.flags.c_contiguous else np.ascontiguousarray(r)
 
 
-def _flat_reference_numpy(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: VehicleParams, iterations: int = 6):
+def _flat_reference_numpy(vel, acc, jerk, yaw, yaw_rate, force, force_rate, vp: VehicleParams, iterations: int):
     """Vectorised numpy reference of :func:`flat_reference` (same arguments and results; 0.3-0.9 ms per call)."""
     vel, acc, jerk = (np.asarray(a, float) for a in (vel, acc, jerk))
     force, force_rate = np.asarray(force, float), np.asarray(force_rate, float)

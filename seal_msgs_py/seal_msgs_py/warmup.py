@@ -61,8 +61,8 @@ def warm_up() -> None:
         tr.sample(np.linspace(0.0, 2.0, 7), orders=(0, 1, 2), yaw_orders=(0, 1))
     (p, v, a, j), (yaw, yaw_rate) = traj.sample(np.linspace(0.0, 2.0, 11))
     force = np.array([0.5, -0.2, 0.0])
-    flat_reference(v, a, j, yaw, yaw_rate, force, np.zeros(3), vp)
-    flat_reference(v[0], a[0], j[0], yaw[0], yaw_rate[0], force, np.zeros(3), vp)
+    flat_reference(v, a, j, yaw, yaw_rate, force, np.zeros(3), vp, iterations=2)  # any count compiles the kernel
+    flat_reference(v[0], a[0], j[0], yaw[0], yaw_rate[0], force, np.zeros(3), vp, iterations=2)
 
 
 def is_cache_race(exc: BaseException) -> bool:

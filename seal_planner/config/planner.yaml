@@ -42,7 +42,7 @@
       v_max: 2.5                # [m/s] the seed stays below the optimiser's limits
       a_max: 3.0                # [m/s^2]
       horizon: .inf             # [m] search the whole known map (replanner: no local-horizon deadlocks)
-      time_budget_ms: 100.0      # [ms] wall clock; the expansion budget is the deterministic limit
+      time_budget: 0.1          # [s] wall clock; the expansion budget is the deterministic limit
     reachable_set:              # enabled and delta are taken from frs and delta above
       epsilon: 1.0e-4
       q0: 0.0
@@ -59,4 +59,5 @@
     disturbance_timeout: 1.0    # [s]
     goal_min_interval: 0.2      # [s] goal-rate limit: one new goal per 0.2 s at most, the newest waiting one wins
     vehicle_config: ""          # vehicle YAML ("" = seal_msgs_py/config/vehicle.yaml)
+    controller_config: ""       # the controller's YAML: the FRS uses its NMPC weights ("" = seal_controller/config/controller.yaml)
     publish_viz: true

@@ -59,7 +59,7 @@ def predict_disturbance(dist: Disturbance | None, times: np.ndarray, force_max, 
 
 
 def flat_at(traj: Trajectory, times: np.ndarray, dist: Disturbance | None, vp: VehicleParams, force_max, rate_horizon: float,
-            iterations: int = 3):
+            iterations: int):
     """Positions, velocities, Euler angles (K, 3 each) and inputs (K, 4) of the flatness map at ``times`` (K,) [s]."""
     (P, V, A, Jk), (yaw, yaw_rate) = traj.sample(times, (0, 1, 2, 3), (0, 1))
     F, Fd = predict_disturbance(dist, times, force_max, rate_horizon)
@@ -79,7 +79,7 @@ class HorizonReference:
     """Reference states (N+1, 9 or 12), inputs (N, 4) and model disturbance (N, 3) for the horizon."""
 
     def __init__(self, N: int, dt: float, vp: VehicleParams, force_max, rate_horizon: float,
-                 refresh: float = 0.05, force_tol: float = 0.3, iterations: int = 3, rate_states: bool = False):
+                 refresh: float, force_tol: float, iterations: int, rate_states: bool = False):
         self.N, self.dt, self.vp = N, dt, vp
         self.force_max = np.asarray(force_max, float)
         self.rate_horizon = float(rate_horizon)

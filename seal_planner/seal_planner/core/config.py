@@ -95,6 +95,8 @@ class PlannerConfig:
                                      doc="goal-rate limit: at most one new goal per this interval, the newest waiting one "
                                      "wins (core.planner_loop)")
     vehicle_config: str = param("", doc="vehicle YAML; empty = seal_msgs_py/config/vehicle.yaml")
+    controller_config: str = param("", doc="the tracking controller's YAML, whose NMPC weights and flatness iterations the "
+                                   "FRS models the tracking loop with; empty = seal_controller/config/controller.yaml")
     publish_viz: bool = param(True, doc="publish RViz/Foxglove markers")
 
     def __post_init__(self):

@@ -85,7 +85,7 @@ Unreachable goals
 
 Failures are results, not exceptions: ``start_in_collision``, ``goal_in_collision``,
 ``goal_outside_map``, ``no_path`` (the reachable region is exhausted), ``budget_exhausted``
-(``max_expansions``, ``time_budget_ms`` or ``max_nodes`` hit). Non-finite or malformed inputs raise
+(``max_expansions``, ``time_budget`` or ``max_nodes`` hit). Non-finite or malformed inputs raise
 ``ValueError`` up front. The search kernel is ``@njit`` and runs in chunks of expansions so the
 wall-clock budget is checked between chunks. One instance reuses its node storage: do not run
 two searches on one instance at the same time.
@@ -95,6 +95,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 from numba import njit
@@ -111,6 +112,9 @@ __all__ = ["AstarConfig", "AstarResult", "KinodynamicAstar", "heuristic", "quart
 class AstarConfig:
     """Kinodynamic A* parameters (``astar`` section of the planner YAML)."""
 
+    MOVED_KEYS: ClassVar[dict[str, str]] = {
+        "time_budget_ms": "the budget is 'time_budget' in seconds like every duration (100 ms: time_budget: 0.1)"}
+
     v_max: float = param(3.0, unit="m/s", gt=0.0, hi=30.0, doc="speed limit |v|")
     a_max: float = param(6.0, unit="m/s^2", gt=0.0, hi=50.0, doc="acceleration limit |a| (inputs and shot)")
     primitive_durations: list[float] = param([1.0, 0.5], unit="s", gt=0.0, hi=10.0, doc="durations of the motion primitives")
@@ -126,7 +130,7 @@ class AstarConfig:
     max_expansions: int = param(20000, lo=1, hi=10_000_000, doc="expansion budget (both searches together)")
     first_search_share: float = param(0.5, gt=0.0, hi=1.0, doc="share of max_expansions the first search may use; "
                                       "the rest is for the half-resolution retry")
-    time_budget_ms: float = param(50.0, unit="ms", gt=0.0, allow_inf=True, hi=1e4, doc="wall-clock budget of one search")
+    time_budget: float = param(0.05, unit="s", gt=0.0, allow_inf=True, hi=10.0, doc="wall-clock budget of one search")
     max_nodes: int = param(100000, lo=16, hi=10_000_000, doc="node storage (allocated once per instance)")
     min_start_distance: float = param(0.0, unit="m", lo=0.0, hi=10.0, doc="start closer than this to obstacles -> start_in_collision")
     output_dt: float = param(0.1, unit="s", gt=0.0, hi=10.0, doc="time step of the sampled path in the result")
@@ -771,8 +775,8 @@ def acceleration_grid(a_max: float, samples: int) -> np.ndarray:
 class KinodynamicAstar:
     """Kinodynamic A* search; see the module docstring. Reuses its node storage between searches."""
 
-    def __init__(self, config: AstarConfig | None = None):
-        self.config = config or AstarConfig()
+    def __init__(self, config: AstarConfig):
+        self.config = config
         cfg = self.config
         self.inputs = acceleration_grid(cfg.a_max, cfg.acceleration_samples)
         self.taus = np.ascontiguousarray(sorted(cfg.primitive_durations, reverse=True), dtype=float)
@@ -871,7 +875,7 @@ class KinodynamicAstar:
 
         shot_coef = np.zeros((4, 3))
         shot_T = np.zeros(1)
-        budget_s = cfg.time_budget_ms / 1e3
+        budget_s = cfg.time_budget
         no_guide = (np.zeros((1, 1, 1)), np.zeros(5))
         resolution = cfg.resolution
         done_before = 0
@@ -942,7 +946,7 @@ class KinodynamicAstar:
         elif expanded >= cfg.max_expansions:
             res.message = f"expansion budget exhausted ({cfg.max_expansions})"
         else:
-            res.message = f"time budget exhausted ({cfg.time_budget_ms} ms, {expanded} expansions)"
+            res.message = f"time budget exhausted ({cfg.time_budget} s, {expanded} expansions)"
         return res
 
     def warm_up(self):
@@ -952,7 +956,7 @@ class KinodynamicAstar:
         occ[14:16, 0:16, :] = True
         esdf = Esdf.from_occupancy(occ, [0.05, 0.05, 0.05], 0.1, ground_z=None)
         try:
-            self.config = AstarConfig(**{**saved.__dict__, "guide_after_expansions": 0, "time_budget_ms": math.inf,
+            self.config = AstarConfig(**{**saved.__dict__, "guide_after_expansions": 0, "time_budget": math.inf,
                                          "max_expansions": 2000, "max_nodes": saved.max_nodes})
             self.search([0.5, 0.5, 0.5], [0, 0, 0], [0, 0, 0], [2.5, 0.5, 0.5], esdf, 0.2)
         finally:

@@ -55,7 +55,7 @@ from .moving_obstacle import OBS_COLUMNS, OBS_HALF_HEIGHT, OBS_RADIUS, axis_offs
 TERM_NAMES = ("energy", "time", "static", "dynamic", "velocity", "acceleration")
 
 
-@dataclass
+@dataclass(kw_only=True)
 class ObjectiveProblem:
     """Everything the cost needs besides the decision variables (SI units, world ENU).
 
@@ -63,7 +63,8 @@ class ObjectiveProblem:
     time_map: "rational" or "bounded"; t_lo, t_hi (M,) [s] bounds of the bounded map.
     delta [s] sample period; dq (K,) [m] FRS radius incl. vehicle radius per sample k.
     d_s, d_c [m] static / dynamic clearances; v_max [m/s], a_max [m/s^2]; rho [1/s] time weight;
-    w_energy jerk-energy weight; lambda_s, lambda_d, lambda_f penalty weights.
+    lambda_s, lambda_d, lambda_f penalty weights: no defaults, the planner passes its
+    ``PlannerConfig`` values (one home per setting). w_energy: jerk-energy weight (1: eq. 11's scale).
     grid, origin, resolution: the ESDF (``Esdf.grid`` etc.); grid None = no static penalty.
     obstacles (n, 8): [px, py, pz] centre at the trajectory start time, [vx, vy, vz] [m/s],
     radius [m], half height [m]; obstacle_tmax (n,) [s]: last sample time (relative to the
@@ -75,15 +76,15 @@ class ObjectiveProblem:
     num_pieces: int
     delta: float
     dq: np.ndarray
-    d_s: float = 0.3
-    d_c: float = 0.5
-    v_max: float = 3.0
-    a_max: float = 4.0
-    rho: float = 100.0
+    d_s: float
+    d_c: float
+    v_max: float
+    a_max: float
+    rho: float
+    lambda_s: float
+    lambda_d: float
+    lambda_f: float
     w_energy: float = 1.0
-    lambda_s: float = 1.0e4
-    lambda_d: float = 1.0e4
-    lambda_f: float = 1.0e4
     time_map: str = "rational"
     t_lo: np.ndarray | None = None
     t_hi: np.ndarray | None = None

@@ -77,7 +77,7 @@ from .esdf import Esdf
 from .kinodynamic_astar import KinodynamicAstar
 from .minco import solve_coeffs
 from .objective import Objective, ObjectiveProblem
-from .reachable_set import ReachableSet
+from .reachable_set import ReachableSet, TrackingModel, load_tracking_model
 from .replan import goal_accepted
 
 #: [m] a degraded plan's radius cap at a sample looks at the front-end path this far beyond its nearest point
@@ -153,14 +153,19 @@ class CheckReport:
 class Planner:
     """The SEAL trajectory planner (module docstring). One instance is not thread-safe."""
 
-    def __init__(self, config: PlannerConfig | None = None, vehicle: VehicleParams | None = None):
+    def __init__(self, config: PlannerConfig | None = None, vehicle: VehicleParams | None = None,
+                 tracking: TrackingModel | None = None):
+        """config: default the shipped ``planner.yaml``; vehicle: default the shipped vehicle file;
+        tracking: the controller's weights and flatness iterations the FRS models the tracking loop
+        with, default read from ``config.controller_config``."""
         self.config = config or load_planner_config()
         self.vehicle = vehicle or load_vehicle()
+        tracking = tracking or load_tracking_model(self.config.controller_config or None)
         acfg = self.config.astar
         if self.config.deterministic:
             acfg = dataclasses.replace(acfg, time_budget=math.inf)
         self.astar = KinodynamicAstar(acfg)
-        self.frs = ReachableSet(self.config.frs_config(), self.vehicle)
+        self.frs = ReachableSet(self.config.frs_config(), self.vehicle, tracking)
         self._hover_cache: dict = {}
         self._warm_up()
 
@@ -172,7 +177,7 @@ class Planner:
         tail[0, 0] = 1.0
         for tmap in ("rational", "bounded"):
             pb = ObjectiveProblem(head=head, tail=tail, num_pieces=2, delta=0.1, dq=np.array([0.3]), time_map=tmap,
-                                  t_lo=np.full(2, 0.1), t_hi=np.full(2, 3.0), grid=np.ones((2, 2, 2)),
+                                  **self._problem_settings(), t_lo=np.full(2, 0.1), t_hi=np.full(2, 3.0), grid=np.ones((2, 2, 2)),
                                   obstacles=np.array([[0.5, 1.0, 1.0, 0.0, 0.0, 0.0, 0.2, 0.5]]), obstacle_tmax=np.ones(1))
             lbfgs.minimize(Objective(pb), pb.pack(np.array([[0.5, 0.0, 1.0]]), np.ones(2)),
                            lbfgs.LbfgsParams(max_iterations=2))
@@ -417,12 +422,12 @@ class Planner:
 
         def solve(x0, dq, w):
             to = time.perf_counter()
-            pb = ObjectiveProblem(head=head, tail=tail, num_pieces=M, delta=cfg.delta, dq=dq, d_s=cfg.d_s, d_c=cfg.d_c,
-                                  v_max=cfg.v_max, a_max=cfg.a_max, rho=cfg.rho, time_map=cfg.time_map, t_lo=lo, t_hi=hi,
+            pb = ObjectiveProblem(head=head, tail=tail, num_pieces=M, delta=cfg.delta, dq=dq,
+                                  **{**self._problem_settings(), **w}, time_map=cfg.time_map, t_lo=lo, t_hi=hi,
                                   grid=None if esdf is None else esdf.grid,
                                   origin=np.zeros(3) if esdf is None else esdf.origin,
                                   resolution=1.0 if esdf is None else esdf.resolution,
-                                  obstacles=obstacles[0], obstacle_tmax=obstacles[1], **w)
+                                  obstacles=obstacles[0], obstacle_tmax=obstacles[1])
             if x0 is None:
                 x0 = pb.pack(q0, T0)
             obj = Objective(pb)
@@ -482,6 +487,12 @@ class Planner:
         return finish("success", True, f"L-BFGS {r.status_name} after {totals['iterations']} iterations", traj, dq, rep, r)
 
     # ------------------------------------------------------------------ pieces
+    def _problem_settings(self) -> dict:
+        """The cost's clearances, limits and weights (:class:`ObjectiveProblem` fields) from the config."""
+        c = self.config
+        return dict(d_s=c.d_s, d_c=c.d_c, v_max=c.v_max, a_max=c.a_max, rho=c.rho, lambda_s=c.lambda_s,
+                    lambda_d=c.lambda_d, lambda_f=c.lambda_f)
+
     def _hover_radius(self, dist: Disturbance, yaw: float) -> float:
         """Largest FRS radius [m] of hovering for 2.5 s under ``dist`` (the front end's clearance).
 

@@ -10,13 +10,15 @@ Linearisation
     (:func:`seal_msgs_py.vehicle.flat_reference`) of the planned velocity, acceleration, jerk
     and yaw *with the disturbance estimate* ``F_hat = disturbance.force`` included (the wind
     tilts the vehicle and changes the thrust); ``F_hat`` is taken constant over the plan
-    (its rate is not extrapolated) and the yaw rate is the finite difference of the sampled yaw.
-    ``A, B, D`` are :func:`seal_msgs_py.vehicle.nominal_jacobians` there.
+    (its rate is not extrapolated) and the yaw rate is the finite difference of the sampled yaw;
+    the drag term's fixed point takes the controller's ``nmpc.flatness_iterations``, so the
+    linearisation point is the reference the NMPC itself tracks. ``A, B, D`` are :func:`seal_msgs_py.vehicle.nominal_jacobians` there.
 
 Closed-loop surrogate of the NMPC: ``Phi^k = A^k + B^k K^k``
     ``K`` is the continuous-time LQR gain (``scipy.linalg.solve_continuous_are``) of the hover
     linearisation with the NMPC's diagonal stage weights on position, velocity, Euler angles and
-    the input ``u = [T, phi_dot, theta_dot, psi_dot]`` (:class:`FrsConfig`). It is computed once;
+    the input ``u = [T, phi_dot, theta_dot, psi_dot]``, read from the controller's own YAML
+    (:class:`TrackingModel`, :func:`load_tracking_model`: the weights have one home). It is computed once;
     at a sample with yaw ``psi`` it is rotated, ``K^k = K_0 diag(Rz(psi), Rz(psi), I)^T``, which is
     the exact LQR gain of hover at that yaw (the hover model and the weights are invariant under
     a yaw rotation, hence equal x and y weights). ``A^k, B^k`` are the full linearisation at the
@@ -70,27 +72,33 @@ Radius
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numba import njit
 from scipy.linalg import solve_continuous_are
-from seal_msgs_py.params import param
+from seal_msgs_py.params import config_from_dict, package_config, param, read_yaml, ros_parameters_section
 from seal_msgs_py.types import Disturbance
 from seal_msgs_py.vehicle import NX, VehicleParams, flat_reference, nominal_jacobians
 
-__all__ = ["FrsConfig", "ReachableSet", "hover_lqr_gain", "propagate_frs", "channel_shapes"]
+__all__ = ["FrsConfig", "ReachableSet", "TrackingModel", "channel_shapes", "hover_lqr_gain", "load_tracking_model",
+           "propagate_frs"]
 
 
 @dataclass(kw_only=True)
 class FrsConfig:
     """Forward-reachable-set parameters (``reachable_set`` section of the planner YAML).
 
-    The default LQR weights are the NMPC's stage weights (``seal_controller/config/controller.yaml``:
-    G_p on position, velocity, attitude and G_u on thrust and Euler rates), so the surrogate
-    closes the loop about as tightly as the tracking controller does; keep them in step.
+    The closed loop's LQR weights and the flatness iterations are not set here: they are the
+    tracking controller's own (:class:`TrackingModel`, read from the controller's YAML).
     """
+
+    MOVED_KEYS: ClassVar[dict[str, str]] = {
+        k: "the FRS takes the tracking weights from the controller's config (planner 'controller_config', "
+           "its nmpc.weights)" for k in ("weight_position", "weight_velocity", "weight_euler", "weight_input")}
 
     enabled: bool = param(True, doc="compute the FRS; false = fixed radius r_ego (the baseline planner)")
     delta: float = param(0.1, unit="s", gt=0.0, hi=1.0, doc="sample period of the constraint points and of the FRS")
@@ -99,33 +107,72 @@ class FrsConfig:
     q0: float = param(0.0, unit="m | m/s | rad", lo=0.0, hi=10.0, doc="radius of the initial error ball Q(0) = q0^2 I")
     sample_window: bool = param(True, doc="the planner's radius of sample k bounds the set within delta/2 of it "
                                 "(ReachableSet.radii(window=True)): a control tick is judged against its nearest sample")
-    weight_position: list[float] = param([60.0, 60.0, 80.0], unit="1/m^2", length=3, gt=0.0,
-                                         hi=1e6, doc="LQR weight on the position error (x = y required)")
-    weight_velocity: list[float] = param([6.0, 6.0, 8.0], unit="s^2/m^2", length=3, gt=0.0,
-                                         hi=1e6, doc="LQR weight on the velocity error (x = y required)")
-    weight_euler: list[float] = param([1.0, 1.0, 2.0], unit="1/rad^2", length=3, gt=0.0,
-                                      hi=1e6, doc="LQR weight on the roll, pitch, yaw error")
-    weight_input: list[float] = param([0.02, 0.4, 0.4, 0.4], unit="1/N^2 | s^2/rad^2", length=4, gt=0.0,
-                                      hi=1e6, doc="LQR weight on thrust [N] and Euler rates [rad/s]")
+
+
+@dataclass(kw_only=True)
+class TrackingWeights:
+    """The NMPC's diagonal stage weights the LQR surrogate uses (``nmpc.weights`` of the controller YAML)."""
+
+    position: list[float] = param(unit="1/m^2", length=3, gt=0.0, hi=1e4, doc="G_p position block (x = y required)")
+    velocity: list[float] = param(unit="s^2/m^2", length=3, gt=0.0, hi=1e4, doc="G_p velocity block (x = y required)")
+    attitude: list[float] = param(unit="1/rad^2", length=3, gt=0.0, hi=1e4, doc="G_p Euler angles phi theta psi")
+    thrust: float = param(unit="1/N^2", gt=0.0, hi=1e4, doc="G_u collective thrust")
+    rates: list[float] = param(unit="s^2/rad^2", length=3, gt=0.0, hi=1e4, doc="G_u rate inputs (here: Euler rates)")
 
     def __post_init__(self):
-        for name in ("weight_position", "weight_velocity"):
+        for name in ("position", "velocity"):
             w = getattr(self, name)
             if w[0] != w[1]:
-                raise ValueError(f"{name}: x and y weights must be equal (the yaw-rotated hover gain needs it), got {w}")
+                raise ValueError(f"{name}: x and y weights must be equal (the FRS's yaw-rotated hover gain needs it), got {w}")
 
 
-def hover_lqr_gain(config: FrsConfig, vehicle: VehicleParams) -> np.ndarray:
+@dataclass(kw_only=True)
+class TrackingNmpc:
+    """The part of the controller's ``nmpc`` section the FRS models the tracking loop with."""
+
+    weights: TrackingWeights
+    flatness_iterations: int = param(lo=0, hi=10, doc="fixed-point iterations of flat_reference's drag term")
+
+
+@dataclass(kw_only=True)
+class TrackingModel:
+    """What the FRS copies from the tracking controller: its stage weights (the LQR surrogate closes the
+    loop about as tightly as the NMPC does) and its flatness iterations (the linearisation point is the
+    controller's own reference). Read from the controller's YAML by :func:`load_tracking_model`; the
+    controller validates the rest of that file."""
+
+    nmpc: TrackingNmpc
+
+
+def load_tracking_model(path=None) -> TrackingModel:
+    """The :class:`TrackingModel` in the controller YAML ``path`` (default: ``seal_controller/config/controller.yaml``).
+
+    Only the keys the model declares are read (the controller checks its own file); a missing one
+    is a ``ValueError`` naming the file and the field (the FRS never falls back to a copy of them).
+    """
+    path = path or package_config("seal_controller", "controller.yaml")
+    sec = ros_parameters_section(read_yaml(path), str(path), "controller_node")
+    nmpc = sec.get("nmpc") if isinstance(sec.get("nmpc"), dict) else {}
+    weights = nmpc.get("weights") if isinstance(nmpc.get("weights"), dict) else {}
+    keep = {f.name for f in dataclasses.fields(TrackingWeights)}
+    data = {"nmpc": {"weights": {k: v for k, v in weights.items() if k in keep}}}
+    if "flatness_iterations" in nmpc:
+        data["nmpc"]["flatness_iterations"] = nmpc["flatness_iterations"]
+    return config_from_dict(TrackingModel, data, f"{path} (controller_node, as the planner's FRS reads it)")
+
+
+def hover_lqr_gain(tracking: TrackingModel, vehicle: VehicleParams) -> np.ndarray:
     """LQR gain K (4, 9) of the hover linearisation at yaw 0: ``u - u_ref = K e``, ``Phi = A + B K`` Hurwitz."""
     x = np.zeros(NX)
     u = np.array([vehicle.hover_thrust, 0.0, 0.0, 0.0])
     A, B, _ = nominal_jacobians(x, u, vehicle)
-    Qw = np.diag(np.concatenate([config.weight_position, config.weight_velocity, config.weight_euler]))
-    Rw = np.diag(config.weight_input)
+    w = tracking.nmpc.weights
+    Qw = np.diag(np.concatenate([w.position, w.velocity, w.attitude]))
+    Rw = np.diag([w.thrust, *w.rates])
     P = solve_continuous_are(A, B, Qw, Rw)
     K = -np.linalg.solve(Rw, B.T @ P)
     if not np.all(np.linalg.eigvals(A + B @ K).real < 0):
-        raise ValueError("FRS: the hover LQR closed loop is not stable; check the frs weights")
+        raise ValueError("FRS: the hover LQR closed loop is not stable; check the controller's nmpc.weights")
     return K
 
 
@@ -399,14 +446,11 @@ def propagate_frs(Phi, dcols, bound, delta, epsilon, q0, nodes, weights, out_sha
 class ReachableSet:
     """FRS radii along a trajectory; see the module docstring for the model and its assumptions."""
 
-    #: fixed-point iterations of the drag term in flat_reference: 2 leave < 2e-5 rad attitude and
-    #: ~1e-3 input error at 3 m/s (plenty for a linearisation) at 2/3 of the default's cost
-    FLAT_ITERATIONS = 2
-
-    def __init__(self, config: FrsConfig, vehicle: VehicleParams):
+    def __init__(self, config: FrsConfig, vehicle: VehicleParams, tracking: TrackingModel):
         self.config = config
         self.vehicle = vehicle
-        self.gain = hover_lqr_gain(config, vehicle)  # (4, 9) at yaw 0
+        self.tracking = tracking
+        self.gain = hover_lqr_gain(tracking, vehicle)  # (4, 9) at yaw 0
         self.last_shapes = np.zeros((0, 3, 3))  #: position blocks Q_pp^k of the last call [m^2]
         self.last_full = np.zeros((0, NX, NX))  #: full error shapes Q^k of the last call
         self._dcols = np.zeros((NX, 3))
@@ -435,7 +479,7 @@ class ReachableSet:
         yaw_rate = np.gradient(yaw_u, delta) if Kn > 1 else np.zeros(Kn)
         force = np.broadcast_to(disturbance.force, (Kn, 3))
         euler, u = flat_reference(vel, acc, jerk, yaw_u, yaw_rate, force, np.zeros((Kn, 3)), self.vehicle,
-                                  iterations=self.FLAT_ITERATIONS)
+                                  iterations=self.tracking.nmpc.flatness_iterations)
         x = np.concatenate([np.zeros((Kn, 3)), vel, euler], axis=1)
         A, B, _ = nominal_jacobians(x, u, self.vehicle)
         Phi = A + B @ self.gains(euler[:, 2])
