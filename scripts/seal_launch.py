@@ -158,6 +158,24 @@ def _scenario_vehicle(sc) -> str:
     return scenario_vehicle_file(sc)
 
 
+def wait_for_service(monitor, cli, deadline: float, poll: float = 0.1) -> bool:
+    """Spin the monitor until the service of client ``cli`` is ready or wall time ``deadline`` [s, time.time()] passes."""
+    while not cli.service_is_ready() and time.time() < deadline:
+        monitor.spin_for(poll)
+    return cli.service_is_ready()
+
+
+def call_service(monitor, cli, request, deadline: float, what: str, poll: float = 0.1):
+    """Call the service of client ``cli`` once it is ready and wait for the answer, spinning the monitor, until wall
+    time ``deadline``: the response, or None if none came in time; RuntimeError naming ``what`` if it never appeared."""
+    if not wait_for_service(monitor, cli, deadline, poll):
+        raise RuntimeError(f"{what} service {cli.srv_name} did not appear")
+    fut = cli.call_async(request)
+    while not fut.done() and time.time() < deadline:
+        monitor.spin_for(poll)
+    return fut.result() if fut.done() else None
+
+
 def restart_episode(monitor, timeout: float = 20.0):
     """Simulator mode: restart the scenario (``/seal/sim/reset``) once the graph is up, so start-up
     time (first-run numba compilation can take a minute) is not charged to the scenario's time
@@ -166,16 +184,9 @@ def restart_episode(monitor, timeout: float = 20.0):
 
     from seal_msgs_py import topics
 
-    cli = monitor.create_client(Trigger, topics.SIM_RESET)
-    end = time.time() + timeout
-    while not cli.service_is_ready() and time.time() < end:
-        monitor.spin_for(0.1)
-    if not cli.service_is_ready():
-        raise RuntimeError(f"the simulator's {topics.SIM_RESET} service did not appear")
-    fut = cli.call_async(Trigger.Request())
-    while not fut.done() and time.time() < end:
-        monitor.spin_for(0.05)
-    if not fut.done() or not fut.result().success:
+    res = call_service(monitor, monitor.create_client(Trigger, topics.SIM_RESET), Trigger.Request(), time.time() + timeout,
+                       "the simulator's", poll=0.05)
+    if res is None or not res.success:
         raise RuntimeError("the simulator did not restart the episode")
     monitor.spin_for(0.3)  # odometry of the new episode
     monitor.reset_flight()  # events and odometry of the start-up phase (e.g. a time limit) are not the flight's
@@ -219,17 +230,11 @@ def take_off(monitor, sc, timeout: float = 40.0):
 
     cli = monitor.create_client(Trigger, "/mavlink_bridge/takeoff")
     end = time.time() + timeout
-    while not cli.service_is_ready() and time.time() < end:
-        monitor.spin_for(0.2)
-    if not cli.service_is_ready():
-        raise RuntimeError("the bridge's ~/takeoff service did not appear")
     while True:  # "busy: ..." (e.g. PX4 parameters being written) is retried until the timeout
-        fut = cli.call_async(Trigger.Request())
-        while not fut.done() and time.time() < end:
-            monitor.spin_for(0.1)
-        if fut.done() and fut.result().success:
+        res = call_service(monitor, cli, Trigger.Request(), end, "the bridge's")
+        if res is not None and res.success:
             break
-        msg = fut.result().message if fut.done() else "no answer"
+        msg = res.message if res is not None else "no answer"
         if not msg.startswith("busy") or time.time() > end:
             raise RuntimeError(f"take-off refused: {msg}")
         monitor.spin_for(1.0)
@@ -278,8 +283,7 @@ def land_and_wait(monitor, quiet: bool, timeout: float = 45.0) -> tuple[bool, st
     cli = monitor.create_client(Trigger, "/mavlink_bridge/land")
     t0 = end = time.time()
     end += timeout
-    while not cli.service_is_ready() and time.time() < t0 + 5.0:
-        monitor.spin_for(0.1)
+    wait_for_service(monitor, cli, t0 + 5.0)
     sent = False
     while time.time() < end:
         if not sent and cli.service_is_ready():

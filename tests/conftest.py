@@ -31,3 +31,14 @@ def ros_env(monkeypatch):
     env["PATH"] = f"{VENV_BIN}{os.pathsep}{env.get('PATH', '')}"
     env["PYTHONUNBUFFERED"] = "1"
     return env
+
+
+@pytest.fixture
+def ros_context():
+    """A fresh rclpy context on a private domain id (for nodes built in-process), shut down afterwards."""
+    import rclpy
+
+    c = rclpy.context.Context()
+    rclpy.init(context=c, domain_id=random.SystemRandom().randint(1, 101))
+    yield c
+    rclpy.try_shutdown(context=c)

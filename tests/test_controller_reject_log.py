@@ -1,8 +1,8 @@
-"""The controller's rejected-input log is rate-limited: a stream of bad odometry gives at most one line
+"""The nodes' rejected-input log (seal_msgs_py.node_log, used by the controller) is rate-limited: a stream of bad odometry gives at most one line
 per kind per second (the first at once), and every rejection is counted in some line."""
 import re
 
-from seal_controller.controller_node import RejectLog
+from seal_msgs_py.node_log import RejectLog
 
 
 class FakeClock:

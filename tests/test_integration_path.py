@@ -76,7 +76,7 @@ def _fly_nodes(scenario, overrides, n_ticks):
             Parameter("deterministic", value=True), Parameter("publish_viz", value=False),
             Parameter("map_min", value=[float(x) for x in lo]), Parameter("map_max", value=[float(x) for x in hi])])
         clock = [0.0]
-        ctl.now = pln.now = obs._now = lambda: clock[0]
+        ctl.now = pln.now = obs.now = lambda: clock[0]
         ctl.pub_cmd, ctl.pub_path, ctl.pub_diag = _Capture(), _Capture(), _Capture()
         obs.pub_force, obs.pub_rate, obs.pub_diag = _Capture(), _Capture(), _Capture()
         pln.pub_traj, pln.pub_state = _Capture(), _Capture()

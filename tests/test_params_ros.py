@@ -58,11 +58,8 @@ YAML = """/cfg_node:
 
 
 @pytest.fixture
-def ctx():
-    c = rclpy.context.Context()
-    rclpy.init(context=c, domain_id=random.SystemRandom().randint(1, 101))
-    yield c
-    rclpy.try_shutdown(context=c)
+def ctx(ros_context):
+    return ros_context
 
 
 def make_node(ctx, tmp_path, overrides=(), live=None):

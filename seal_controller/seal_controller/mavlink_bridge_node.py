@@ -24,13 +24,11 @@ import time
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from seal_msgs_py.node_runner import run_node
-from seal_msgs_py.params import declare_node_config, package_config
-from seal_msgs_py.vehicle import load_vehicle
+from seal_msgs_py.params import package_config
+from seal_msgs_py.seal_node import SealNode
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -43,15 +41,15 @@ STATUS_TOPIC = "/seal/bridge/status"
 TAKEOFF_TOPIC = "/seal/bridge/takeoff"
 
 
-class MavlinkBridgeNode(Node):
-    def __init__(self):
-        super().__init__("mavlink_bridge")
-        self.cfg = declare_node_config(self, BridgeConfig, package_config("seal_controller", "mavlink_bridge.yaml"))
-        self.core = MavlinkBridge(self.cfg, load_vehicle(self.cfg.vehicle_config or None))
+class MavlinkBridgeNode(SealNode):
+    WARM = ("seal_msgs_py",)  # the take-off reference: seal_msgs_py's trajectory kernels
+
+    def __init__(self, **kwargs):
+        super().__init__("mavlink_bridge", BridgeConfig, package_config("seal_controller", "mavlink_bridge.yaml"), **kwargs)
+        self.core = MavlinkBridge(self.cfg, self.vehicle)
         q = convert.qos_profile
         self.pub_odom = self.create_publisher(Odometry, topics.ODOM, q(topics.SENSOR))
         self.pub_status = self.create_publisher(String, STATUS_TOPIC, q(topics.RELIABLE))
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, q(topics.RELIABLE))
         self.pub_goal = self.create_publisher(PoseStamped, topics.GOAL, q(topics.RELIABLE))
         self.pub_traj = self.create_publisher(MultiDOFJointTrajectory, topics.TRAJECTORY, q(topics.RELIABLE))
         self.create_subscription(TwistStamped, topics.CMD, self.on_cmd, q(topics.COMMAND))
@@ -63,7 +61,6 @@ class MavlinkBridgeNode(Node):
         self.takeoff_height = self.cfg.takeoff_altitude
         self.last_state = None
         self._last_vstatus, self._vstatus_t = None, -1e9
-        self._warned: set[str] = set()
         # MAVLink I/O runs in its own thread so a slow ROS callback can never starve the setpoint
         # stream (PX4 leaves offboard after COM_OF_LOSS_T without setpoints); a lock guards the core
         self.lock, self.stop, self.takeoff_pending = threading.Lock(), threading.Event(), False
@@ -74,19 +71,11 @@ class MavlinkBridgeNode(Node):
         self.io.start()
         self.get_logger().info(f"MAVLink bridge on {self.core.link.url} (signing {'on' if self.core.link.signing else 'off'})")
 
-    def now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
-
-    def _warn_once(self, key: str, text: str) -> None:
-        if key not in self._warned:
-            self._warned.add(key)
-            self.get_logger().warning(text)
-
     def _service(self, name, fn):
         def handler(_req, res):
             with self.lock:
                 res.success, res.message = fn(self.now())
-            (self.get_logger().info if res.success else self.get_logger().warning)(f"{name}: {res.message}")
+            self.log("info" if res.success else "warning", f"{name}: {res.message}")
             return res
         return handler
 
@@ -94,7 +83,7 @@ class MavlinkBridgeNode(Node):
         self.takeoff_height = msg.data if np.isfinite(msg.data) and msg.data > 0 else self.cfg.takeoff_altitude
         with self.lock:
             ok, text = self.core.request_takeoff(self.now())
-        (self.get_logger().info if ok else self.get_logger().warning)(f"takeoff {self.takeoff_height:.2f} m: {text}")
+        self.log("info" if ok else "warning", f"takeoff {self.takeoff_height:.2f} m: {text}")
 
     def on_cmd(self, msg: TwistStamped):
         try:
@@ -102,7 +91,7 @@ class MavlinkBridgeNode(Node):
             with self.lock:
                 self.core.set_command(cmd, self.now())
         except ValueError as e:
-            self._warn_once("cmd", f"dropping invalid /seal/cmd: {e}")
+            self.warn_once("cmd", f"dropping invalid /seal/cmd: {e}")
 
     def io_loop(self):
         period = 0.5 / self.cfg.setpoint_rate_hz
@@ -115,7 +104,7 @@ class MavlinkBridgeNode(Node):
             except Exception as e:  # noqa: BLE001 - the stream must outlive any bug or shutdown race
                 if self.stop.is_set() or not rclpy.ok():
                     break
-                self._warn_once(f"io:{type(e).__name__}", f"MAVLink I/O error (continuing): {e!r}")
+                self.warn_once(f"io:{type(e).__name__}", f"MAVLink I/O error (continuing): {e!r}")
             self.stop.wait(max(0.0, period - (time.monotonic() - t_wall)))
 
     def housekeeping(self):
@@ -141,7 +130,7 @@ class MavlinkBridgeNode(Node):
                 self.pub_odom.publish(convert.state_to_odometry(s))
                 self.last_state = s
             except ValueError as e:
-                self._warn_once("odom", f"dropping odometry: {e}")
+                self.warn_once("odom", f"dropping odometry: {e}")
         if out.takeoff:
             self.takeoff_pending = True  # published from the executor, off the I/O thread
         if out.liftoff:
@@ -173,11 +162,7 @@ class MavlinkBridgeNode(Node):
             st = self.core.status(self.now())
         self.pub_status.publish(String(data=json.dumps(st)))
         level, message, fields = diagnostic_summary(st)
-        ds = DiagnosticStatus(level=bytes([level]), name="seal/mavlink_bridge", hardware_id=st["url"], message=message,
-                              values=[KeyValue(key=k, value=v) for k, v in fields.items()])
-        diag = DiagnosticArray(status=[ds])
-        diag.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(diag)
+        self.publish_diagnostic("seal/mavlink_bridge", message, fields, level, hardware_id=st["url"])
 
 
 def _close(node):

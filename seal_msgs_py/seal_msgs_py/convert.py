@@ -8,6 +8,7 @@ layouts are documented there).
 """
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -27,8 +28,9 @@ from geometry_msgs.msg import (
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2, PointField
-from std_msgs.msg import Header
+from std_msgs.msg import ColorRGBA, Header, String
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from visualization_msgs.msg import Marker
 
 from . import frames
 from .topics import FRAME_BODY, FRAME_WORLD, QosSpec
@@ -93,8 +95,14 @@ def _finite(name: str, *vals):
             raise ValueError(f"{name} holds NaN or Inf")
 
 
-def _vec3(v) -> Vector3:
+def vector3(v) -> Vector3:
+    """geometry_msgs/Vector3 of a 3-vector."""
     return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def point(v) -> Point:
+    """geometry_msgs/Point of a 3-vector [m]."""
+    return Point(x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
 
 def _from_vec3(m) -> np.ndarray:
@@ -127,7 +135,7 @@ def state_to_odometry(s: State, frame_id: str = FRAME_WORLD, child_frame_id: str
     m.header = header(s.t, frame_id)
     m.child_frame_id = child_frame_id
     m.pose.pose = Pose(position=Point(x=float(s.p[0]), y=float(s.p[1]), z=float(s.p[2])), orientation=_quat_msg(s.q))
-    m.twist.twist = Twist(linear=_vec3(s.v_body), angular=_vec3(s.w))
+    m.twist.twist = Twist(linear=vector3(s.v_body), angular=vector3(s.w))
     return m
 
 
@@ -173,7 +181,7 @@ def command_to_msg(c: Command) -> TwistStamped:
     m = TwistStamped()
     m.header = header(c.t, FRAME_BODY)
     m.twist.linear = Vector3(x=0.0, y=0.0, z=float(c.thrust))
-    m.twist.angular = _vec3(c.rates)
+    m.twist.angular = vector3(c.rates)
     return m
 
 
@@ -192,10 +200,10 @@ def disturbance_to_msgs(d: Disturbance):
     """``(WrenchStamped F_hat, WrenchStamped rate/bound)`` with the same stamp (see topics)."""
     d.check_finite()
     w = WrenchStamped(header=header(d.t, FRAME_WORLD))
-    w.wrench.force = _vec3(d.force)
+    w.wrench.force = vector3(d.force)
     rb = WrenchStamped(header=header(d.t, FRAME_WORLD))
-    rb.wrench.force = _vec3(d.force_rate)
-    rb.wrench.torque = _vec3(d.bound)
+    rb.wrench.force = vector3(d.force_rate)
+    rb.wrench.torque = vector3(d.bound)
     return w, rb
 
 
@@ -408,9 +416,9 @@ def trajectory_to_msg(traj: Trajectory, dt: float = 0.05, joint_name: str = FRAM
     m.joint_names = [joint_name]
     for k, t in enumerate(ts):
         pt = MultiDOFJointTrajectoryPoint()
-        pt.transforms = [Transform(translation=_vec3(P[k]), rotation=_quat_msg(frames.yaw_to_quat(Y[k])))]
-        pt.velocities = [Twist(linear=_vec3(V[k]), angular=Vector3(x=0.0, y=0.0, z=float(YR[k])))]
-        pt.accelerations = [Twist(linear=_vec3(A[k]))]
+        pt.transforms = [Transform(translation=vector3(P[k]), rotation=_quat_msg(frames.yaw_to_quat(Y[k])))]
+        pt.velocities = [Twist(linear=vector3(V[k]), angular=Vector3(x=0.0, y=0.0, z=float(YR[k])))]
+        pt.accelerations = [Twist(linear=vector3(A[k]))]
         pt.time_from_start = duration_to_msg(t - traj.t0)
         m.points.append(pt)
     return m
@@ -503,3 +511,24 @@ def message_class(type_name: str):
         return getattr(importlib.import_module(f"{pkg}.msg"), name)
     except (ImportError, AttributeError):
         raise ValueError(f"unknown message type {type_name!r}") from None
+
+
+# --------------------------------------------------------------------------- events, markers
+def event_to_msg(event: dict, stamp: float, min_clearance: float) -> String:
+    """A scenario event (``seal_sim``'s dict: ``type``, ``t`` [s, scenario time], ``details``, ...) as the JSON
+    on ``/seal/events``, with ``stamp`` [s, node / ROS time] and the run's ``min_clearance`` so far [m]."""
+    return String(data=json.dumps({**event, "stamp": round(float(stamp), 9), "min_clearance": float(min_clearance)}))
+
+
+def marker(ns: str, mid: int, kind: int, t: float, color, centre=None, scale=None, frame_id: str = FRAME_WORLD) -> Marker:
+    """A visualization_msgs/Marker (``Marker.ADD``, identity orientation) stamped ``t`` [s]: ``kind`` a Marker type,
+    ``color`` a ColorRGBA or (r, g, b, a), ``centre`` its position [m] and ``scale`` its size [m] if given."""
+    c = color if isinstance(color, ColorRGBA) else ColorRGBA(r=float(color[0]), g=float(color[1]), b=float(color[2]),
+                                                             a=float(color[3]))
+    m = Marker(header=header(t, frame_id), ns=ns, id=int(mid), type=kind, action=Marker.ADD, color=c)
+    m.pose.orientation.w = 1.0
+    if centre is not None:
+        m.pose.position = point(centre)
+    if scale is not None:
+        m.scale = vector3(scale)
+    return m

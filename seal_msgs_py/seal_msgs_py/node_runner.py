@@ -79,9 +79,10 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
     """Create the node with ``factory()`` and spin it until shutdown; returns the exit code.
 
     ``on_exit(node)`` runs before the node is destroyed (stop threads, close links).
-    ``warm``: the packages whose numba kernels the node calls (seal_msgs_py's always): they are
-    compiled or loaded from the cache before ``factory()``, so no callback ever compiles, and a
-    concurrent first start retries instead of dying (:mod:`seal_msgs_py.warmup`).
+    ``warm``: the packages whose numba kernels the node calls (seal_msgs_py's always; default: the
+    factory's ``WARM`` attribute, see :class:`seal_msgs_py.seal_node.SealNode`): they are compiled or
+    loaded from the cache before ``factory()``, so no callback ever compiles, and a concurrent first
+    start retries instead of dying (:mod:`seal_msgs_py.warmup`).
     """
     import rclpy
     from rclpy.exceptions import ParameterException
@@ -92,7 +93,7 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
     node = None
     ex = None
     try:
-        warm_up_packages(warm, log=lambda m: print(f"{name}: {m}", file=sys.stderr, flush=True))
+        warm_up_packages(tuple(warm) or tuple(getattr(factory, "WARM", ())), log=lambda m: print(f"{name}: {m}", file=sys.stderr, flush=True))
         rclpy.init(args=args)
         try:
             node = factory()

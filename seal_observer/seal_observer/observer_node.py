@@ -15,8 +15,9 @@ Staleness is judged on the node clock (simulated time with ``use_sim_time``) by 
 receipt time of the inputs: no command within ``cmd_timeout`` -> no estimate is published
 (the thrust is unknown); no odometry within ``odom_timeout`` -> nothing to publish. Each is
 logged once per episode, and again once when the inputs are fresh. A bad message (NaN,
-wrong frame) is dropped and logged once. Parameters: ``config/observer.yaml`` (every key
-is a ROS parameter).
+wrong frame) is dropped and logged once. Parameters: ``config/observer.yaml`` or the ``config``
+parameter's file (every key is a ROS parameter; ``vehicle_config`` the vehicle YAML); clock,
+logging and diagnostics helpers: :class:`seal_msgs_py.seal_node.SealNode`.
 
 Bridge mode: while ``/seal/vehicle_status`` says the vehicle cannot act on commands or is not yet
 airborne (disarmed, on the ground, the first tenths of a second of a take-off, AUTO.LAND;
@@ -25,37 +26,36 @@ would read as a huge disturbance) and publishes no estimate; it starts afresh on
 """
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from seal_msgs_py.node_runner import run_node
+from seal_msgs_py.seal_node import SealNode
 from seal_msgs_py.vehicle_status import VehicleStatus, is_held
 from std_msgs.msg import String
 
-from seal_msgs_py import convert, params, topics, vehicle
+from seal_msgs_py import convert, topics
 
 from .core.applied_thrust import AppliedThrust
 from .core.config import NODE_NAME, ObserverConfig, default_config_path
 from .core.gpio import Gpio, Update
 
 
-class ObserverNode(Node):
+class ObserverNode(SealNode):
+    WARM = ("seal_observer",)
+
     def __init__(self, **kwargs):
-        super().__init__(NODE_NAME, **kwargs)
-        self.cfg = params.declare_node_config(self, ObserverConfig, default_config_path())
-        vp = vehicle.load_vehicle(self.cfg.vehicle_config or None)
+        super().__init__(NODE_NAME, ObserverConfig, default_config_path(), **kwargs)
+        vp = self.vehicle
         self.gpio = Gpio(self.cfg, vp)
         self.thrusts = AppliedThrust(vp.rate_delay)  # the thrust acting at each odometry stamp
         self.cmd = None
         self.cmd_rx = None  # node-clock receipt times [s]
         self.odom_rx = None
         self.vstatus, self.vstatus_rx, self.held = None, -1.0, False
-        self._said: set[str] = set()
         sensor = convert.qos_profile(topics.SENSOR)
         self.pub_force = self.create_publisher(WrenchStamped, topics.DISTURBANCE, sensor)
         self.pub_rate = self.create_publisher(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, sensor)
-        self.pub_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, convert.qos_profile(topics.RELIABLE))
         self.create_subscription(Odometry, topics.ODOM, self.on_odom, sensor)
         self.create_subscription(TwistStamped, topics.CMD, self.on_cmd, convert.qos_profile(topics.COMMAND))
         self.create_subscription(String, topics.VEHICLE_STATUS, self.on_vehicle_status, convert.qos_profile(topics.RELIABLE))
@@ -63,39 +63,23 @@ class ObserverNode(Node):
         self.get_logger().info(f"GPIO observer: lambda = {self.gpio.lam} rad/s, mass = {self.gpio.mass} kg, "
                                f"settling {self.gpio.settle_time:.2f} s")
 
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
-
-    def _say_once(self, key: str, text: str, warn: bool = True):
-        if key not in self._said:
-            self._said.add(key)
-            if warn:  # separate call sites: rclpy refuses one site logging at two severities
-                self.get_logger().warning(text)
-            else:
-                self.get_logger().info(text)
-
-    def _fresh(self, key: str, text: str):
-        if key in self._said:
-            self._said.discard(key)
-            self.get_logger().info(text)
-
     def on_cmd(self, msg: TwistStamped):
         try:
             self.cmd = convert.msg_to_command(msg)
         except ValueError as e:
-            self._say_once("bad_cmd", f"dropping bad command: {e}")
+            self.warn_once("bad_cmd", f"dropping bad command: {e}")
             return
         self.thrusts.add(self.cmd.t, self.cmd.thrust)
-        self.cmd_rx = self._now()
+        self.cmd_rx = self.now()
 
     def on_vehicle_status(self, msg: String):
         try:
-            self.vstatus, self.vstatus_rx = VehicleStatus.from_json(msg.data), self._now()
+            self.vstatus, self.vstatus_rx = VehicleStatus.from_json(msg.data), self.now()
         except ValueError as e:
-            self._say_once("bad_status", f"dropping bad vehicle status: {e}")
+            self.warn_once("bad_status", f"dropping bad vehicle status: {e}")
 
     def on_odom(self, msg: Odometry):
-        now = self._now()
+        now = self.now()
         held = is_held(self.vstatus, self.vstatus_rx, now, need_airborne=True)
         if held != self.held:
             self.held = held
@@ -107,57 +91,55 @@ class ObserverNode(Node):
         try:
             state = convert.odometry_to_state(msg)
         except ValueError as e:
-            self._say_once("bad_odom", f"dropping bad odometry: {e}")
+            self.warn_once("bad_odom", f"dropping bad odometry: {e}")
             return
         self.odom_rx = now
         if self.cmd_rx == 0.0 < now:  # the command came before the first /clock: count it as received now
             self.cmd_rx = now
         if self.cmd is None:
-            self._say_once("wait_cmd", f"waiting for the first command on {topics.CMD} (the applied thrust)", warn=False)
+            self.info_once("wait_cmd", f"waiting for the first command on {topics.CMD} (the applied thrust)")
             return
         if now - self.cmd_rx > self.cfg.cmd_timeout:
-            self._say_once("stale_cmd", f"no command on {topics.CMD} within {self.cfg.cmd_timeout} s: "
+            self.warn_once("stale_cmd", f"no command on {topics.CMD} within {self.cfg.cmd_timeout} s: "
                                         "not publishing disturbance estimates")
             return
-        self._said.discard("wait_cmd")
-        self._fresh("stale_cmd", "commands fresh again: estimating")
+        self.clear("wait_cmd")
+        self.clear("stale_cmd", "commands fresh again: estimating")
         code = self.gpio.update_state(state, self.thrusts.at(state.t))
         if code < 0:
-            self._say_once(f"reject{int(code)}", f"odometry sample not used: {self.gpio.last_event}")
+            self.warn_once(f"reject{int(code)}", f"odometry sample not used: {self.gpio.last_event}")
             return
         if code in (Update.RESET_GAP, Update.RESET_DIVERGED, Update.RESET_CLOCK):
             self.get_logger().warning(self.gpio.last_event, throttle_duration_sec=5.0)
         try:
             force, rate_bound = convert.disturbance_to_msgs(self.gpio.disturbance())
         except ValueError as e:  # cannot happen (the core clamps), but never publish NaN
-            self._say_once("nan", f"not publishing a non-finite estimate: {e}")
+            self.warn_once("nan", f"not publishing a non-finite estimate: {e}")
             return
         self.pub_force.publish(force)
         self.pub_rate.publish(rate_bound)
 
     def on_timer(self):
-        now = self._now()
+        now = self.now()
         if self.odom_rx is None:
-            self._say_once("wait_odom", f"waiting for odometry on {topics.ODOM}", warn=False)
+            self.info_once("wait_odom", f"waiting for odometry on {topics.ODOM}")
         elif now - self.odom_rx > self.cfg.odom_timeout:
-            self._say_once("stale_odom", f"no odometry on {topics.ODOM} within {self.cfg.odom_timeout} s: "
+            self.warn_once("stale_odom", f"no odometry on {topics.ODOM} within {self.cfg.odom_timeout} s: "
                                          "no disturbance estimates")
         else:
-            self._said.discard("wait_odom")
-            self._fresh("stale_odom", "odometry fresh again")
-        stale = bool(self._said & {"wait_odom", "stale_odom", "wait_cmd", "stale_cmd"})
+            self.clear("wait_odom")
+            self.clear("stale_odom", "odometry fresh again")
+        stale = self.reported("wait_odom", "stale_odom", "wait_cmd", "stale_cmd")
         st = self.gpio.status()
         level = DiagnosticStatus.WARN if stale or not st["settled"] else DiagnosticStatus.OK
         msg = "inputs stale: not estimating" if stale else ("settled" if st["settled"] else "settling")
         if self.held:
             level, msg = DiagnosticStatus.OK, "held: vehicle not active"
-        status = DiagnosticStatus(level=level, name="seal_observer: gpio", hardware_id="seal_observer", message=msg,
-                                  values=[KeyValue(key=k, value=str(v)) for k, v in st.items()])
-        self.pub_diag.publish(DiagnosticArray(header=convert.header(max(now, 0.0), ""), status=[status]))
+        self.publish_diagnostic("seal_observer: gpio", msg, st, level, hardware_id="seal_observer")
 
 
 def main(args=None) -> int:
-    return run_node(ObserverNode, "observer_node", args, warm=("seal_observer",))
+    return run_node(ObserverNode, "observer_node", args)
 
 
 if __name__ == "__main__":

@@ -9,22 +9,9 @@ prediction over the plan, as translucent cylinders at 0.5 s steps).
 from __future__ import annotations
 
 import numpy as np
-from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point
-from std_msgs.msg import ColorRGBA
+from seal_msgs_py.convert import marker as _marker
 from visualization_msgs.msg import Marker, MarkerArray
-
-from seal_msgs_py import convert
-
-
-def _marker(ns, mid, mtype, t, rgba):
-    m = Marker()
-    m.header = convert.header(t)
-    m.ns, m.id, m.type, m.action = ns, mid, mtype, Marker.ADD
-    m.pose.orientation.w = 1.0
-    m.color = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
-    m.lifetime = Duration(sec=0)
-    return m
 
 
 def planner_markers(traj, radii, delta: float, result, obstacles, t: float, every: int = 4) -> MarkerArray:

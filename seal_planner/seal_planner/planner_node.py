@@ -13,8 +13,9 @@ staleness, the goal inbox and its rate limit, goal validation) is
 (``scripts/closed_loop.py``) uses too; this node converts messages (``seal_msgs_py.convert``; the
 two disturbance halves through ``DisturbanceJoiner``, which hands out only complete estimates),
 feeds the loop, calls its ``tick`` on the timer and publishes what it returns. Parameters:
-``config/planner.yaml`` (every key is a ROS parameter; ``vehicle_config`` names the vehicle YAML,
-``goal_min_interval`` the goal-rate limit).
+``config/planner.yaml`` or the ``config`` parameter's file (every key is a ROS parameter;
+``vehicle_config`` names the vehicle YAML, ``goal_min_interval`` the goal-rate limit); clock and
+logging helpers: :class:`seal_msgs_py.seal_node.SealNode`.
 """
 from __future__ import annotations
 
@@ -22,10 +23,9 @@ import json
 
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.node import Node
 from seal_msgs_py.node_runner import run_node
-from seal_msgs_py.params import declare_node_config, package_config
-from seal_msgs_py.vehicle import load_vehicle
+from seal_msgs_py.params import package_config
+from seal_msgs_py.seal_node import SealNode
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -37,19 +37,17 @@ from seal_planner.core.planner_loop import PlannerLoop
 from seal_planner.markers import planner_markers
 
 
-class PlannerNode(Node):
+class PlannerNode(SealNode):
+    WARM = ("seal_planner",)
+    DIAGNOSTICS = False  # its status goes to /seal/planner/state
+
     def __init__(self, **kwargs):
-        super().__init__("planner_node", **kwargs)
-        self.declare_parameter("config", "")
-        path = self.get_parameter("config").value or str(package_config("seal_planner", "planner.yaml"))
-        self.cfg: PlannerConfig = declare_node_config(self, PlannerConfig, path)
-        self.vehicle = load_vehicle(self.cfg.vehicle_config or None)
+        super().__init__("planner_node", PlannerConfig, package_config("seal_planner", "planner.yaml"), **kwargs)
         self.loop = PlannerLoop(self.cfg, self.vehicle)
         self.rp = self.loop.rp
-        self.warm_up()
+        self.get_logger().info("planner ready (kernels loaded)")  # by run_node (SealNode.WARM), then run by the constructor
         self.odom_msg = None
         self.joiner = convert.DisturbanceJoiner()  # force + rate/bound of one stamp, either arrival order
-        self.warned = set()
         q = convert.qos_profile
         self.create_subscription(Odometry, topics.ODOM, self.on_odom, q(topics.SENSOR))
         self.create_subscription(PointCloud2, topics.MAP_CLOUD, self.on_map, q(topics.LATCHED))
@@ -65,20 +63,7 @@ class PlannerNode(Node):
         self.create_timer(1.0 / self.cfg.update_rate, self.tick)
         self.create_timer(1.0, self.publish_state)
 
-    def warm_up(self):
-        """Log that the kernels are ready: ``run_node`` compiled or loaded them before this node
-        was built (``seal_planner.warmup``), and the planner's constructor ran each one."""
-        self.get_logger().info("planner ready (kernels loaded)")
-
     # ------------------------------------------------------------------ inputs
-    def now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
-
-    def warn_once(self, key, msg):
-        if key not in self.warned:
-            self.warned.add(key)
-            self.get_logger().warning(msg)
-
     def _convert(self, fn, msg, what):
         try:
             return fn(msg)
@@ -122,14 +107,8 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ the state machine
     def _log(self, logs):
-        log = self.get_logger()
-        for level, text in logs:  # one call site per severity (rclpy refuses one site at two severities)
-            if level == "error":
-                log.error(text)
-            elif level == "warning":
-                log.warning(text)
-            else:
-                log.info(text)
+        for level, text in logs:
+            self.log(level, text)
 
     def tick(self):
         self.latest_state()
@@ -154,7 +133,7 @@ class PlannerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(PlannerNode, "planner_node", args, warm=("seal_planner",))
+    return run_node(PlannerNode, "planner_node", args)
 
 
 if __name__ == "__main__":

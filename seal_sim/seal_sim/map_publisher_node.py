@@ -16,17 +16,18 @@ the take-off, the first ``/seal/odom`` sample ``clock_start_height`` above the g
 ``px4_endpoint`` applies to the odometry it sends; until then the moving obstacles are parked at their
 start positions (velocity 0) and no time limit runs, so a slow start-up (cold numba cache) costs the
 scenario nothing. ``clock_start: node_start`` or a fixed ``time_origin`` instead; switching parts off:
-:mod:`seal_sim.core.px4_known_map`. Timers run on the node clock (``use_sim_time`` works).
+:mod:`seal_sim.core.px4_known_map`. Timers run on the node clock (``use_sim_time`` works). Parameters:
+``config/map_publisher.yaml`` or the ``config`` parameter's file; the vehicle is the scenario's plant
+(no ``vehicle_config``); clock, logging, diagnostics: :class:`seal_msgs_py.seal_node.SealNode`.
 """
 from __future__ import annotations
 
 import json
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 from seal_msgs_py.node_runner import run_node
-from seal_msgs_py.params import declare_node_config, package_config
+from seal_msgs_py.params import package_config
+from seal_msgs_py.seal_node import SealNode
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
@@ -38,10 +39,13 @@ from .core.px4_known_map import KnownMap, KnownMapConfig, Referee, ScenarioClock
 from .core.sih_truth import SihTruth, tilt_deg
 
 
-class MapPublisherNode(Node):
-    def __init__(self):
-        super().__init__("map_publisher")
-        self.cfg = c = declare_node_config(self, KnownMapConfig, package_config("seal_sim", "map_publisher.yaml"))
+class MapPublisherNode(SealNode):
+    WARM = ("seal_sim",)
+
+    def __init__(self, **kwargs):
+        super().__init__("map_publisher", KnownMapConfig, package_config("seal_sim", "map_publisher.yaml"), vehicle=False,
+                         **kwargs)
+        c = self.cfg
         self.map = KnownMap(c)
         q = convert.qos_profile
         self.p_map = self.create_publisher(PointCloud2, topics.MAP_CLOUD, q(topics.LATCHED))
@@ -55,7 +59,6 @@ class MapPublisherNode(Node):
         self.truth_rx = -1e9
         if c.publish_events:
             self.p_events = self.create_publisher(String, topics.EVENTS, q(topics.RELIABLE))
-            self.p_diag = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, q(topics.RELIABLE))
             self.create_timer(1.0, self.publish_referee_status)
             if c.truth_url:
                 start = self.map.scenario.start.position
@@ -83,9 +86,6 @@ class MapPublisherNode(Node):
     def t_origin(self) -> float | None:
         """Node-clock time of scenario time 0 (None: not started)."""
         return self.clock.origin
-
-    def now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
 
     def tick(self):
         t = self.now()
@@ -134,8 +134,7 @@ class MapPublisherNode(Node):
 
     def judge(self, events: list[dict], stamp: float):
         for ev in events:
-            out = {**ev, "stamp": round(float(stamp), 9), "min_clearance": float(self.referee.min_clearance)}
-            self.p_events.publish(String(data=json.dumps(out)))
+            self.p_events.publish(convert.event_to_msg(ev, stamp, self.referee.min_clearance))
             self.get_logger().info(f"event {ev['type']} at t = {ev['t']:.2f} s: {json.dumps(ev['details'])}")
 
     def publish_referee_status(self):
@@ -145,10 +144,8 @@ class MapPublisherNode(Node):
         vals = {"judged_on": src, "max_tilt_deg": f"{r.max_tilt_deg:.2f}", "truth_samples": str(r.samples.get("truth", 0)),
                 "estimate_samples": str(r.samples.get("estimate", 0)), "truth_url": self.cfg.truth_url or "none",
                 "min_clearance": f"{r.min_clearance:.3f}"}
-        st = DiagnosticStatus(level=DiagnosticStatus.OK, name="seal_sim: referee", hardware_id="map_publisher",
-                              message=f"judging on {'SIH ground truth' if src == 'truth' else '/seal/odom (estimate)'}",
-                              values=[KeyValue(key=k, value=v) for k, v in vals.items()])
-        self.p_diag.publish(DiagnosticArray(header=convert.header(max(now, 0.0), ""), status=[st]))
+        self.publish_diagnostic("seal_sim: referee", f"judging on {'SIH ground truth' if src == 'truth' else '/seal/odom (estimate)'}",
+                                vals, hardware_id="map_publisher", stamp=max(now, 0.0))
 
     def viz(self):
         t = self.now()
@@ -158,7 +155,7 @@ class MapPublisherNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(MapPublisherNode, "map_publisher_node", args, warm=("seal_sim",))
+    return run_node(MapPublisherNode, "map_publisher_node", args)
 
 
 if __name__ == "__main__":

@@ -8,8 +8,8 @@ and the uniform mean wind as an arrow at the map centre. Frame ``world``.
 from __future__ import annotations
 
 import numpy as np
-from geometry_msgs.msg import Point, Vector3
-from seal_msgs_py.convert import header
+from seal_msgs_py.convert import marker as _marker
+from seal_msgs_py.convert import point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -19,33 +19,24 @@ BLUE = ColorRGBA(r=0.2, g=0.45, b=1.0, a=0.15)
 ARROW = ColorRGBA(r=0.1, g=0.3, b=1.0, a=0.9)
 
 
-def _marker(ns, mid, kind, t, centre, scale, color) -> Marker:
-    m = Marker(header=header(t), ns=ns, id=int(mid), type=kind, action=Marker.ADD, color=color)
-    m.pose.position = Point(x=float(centre[0]), y=float(centre[1]), z=float(centre[2]))
-    m.pose.orientation.w = 1.0
-    m.scale = Vector3(x=float(scale[0]), y=float(scale[1]), z=float(scale[2]))
-    return m
-
-
 def obstacle_markers(arrays, moving_state: np.ndarray, t: float) -> MarkerArray:
     """Markers of :class:`seal_sim.core.obstacles.ObstacleArrays`; moving_state (nm, 4) [x, y, vx, vy]."""
     out = MarkerArray()
     for i, b in enumerate(arrays.boxes):
-        out.markers.append(_marker("boxes", i, Marker.CUBE, t, 0.5 * (b[:3] + b[3:]), b[3:] - b[:3], GREY))
+        out.markers.append(_marker("boxes", i, Marker.CUBE, t, GREY, 0.5 * (b[:3] + b[3:]), b[3:] - b[:3]))
     for i, c in enumerate(arrays.cylinders):
         cx, cy, r, zlo, zhi = c
-        out.markers.append(_marker("cylinders", i, Marker.CYLINDER, t, [cx, cy, 0.5 * (zlo + zhi)], [2 * r, 2 * r, zhi - zlo], GREY))
+        out.markers.append(_marker("cylinders", i, Marker.CYLINDER, t, GREY, [cx, cy, 0.5 * (zlo + zhi)], [2 * r, 2 * r, zhi - zlo]))
     for i, (m, s) in enumerate(zip(arrays.moving, moving_state)):
         r, zlo, zhi = m[0:3]
-        out.markers.append(_marker("moving", arrays.moving_ids[i], Marker.CYLINDER, t, [s[0], s[1], 0.5 * (zlo + zhi)],
-                                   [2 * r, 2 * r, zhi - zlo], RED))
+        out.markers.append(_marker("moving", arrays.moving_ids[i], Marker.CYLINDER, t, RED, [s[0], s[1], 0.5 * (zlo + zhi)],
+                                   [2 * r, 2 * r, zhi - zlo]))
     return out
 
 
 def _arrow(ns, mid, t, start, vec) -> Marker:
-    m = _marker(ns, mid, Marker.ARROW, t, [0, 0, 0], [0.08, 0.16, 0.2], ARROW)
-    m.points = [Point(x=float(start[0]), y=float(start[1]), z=float(start[2])),
-                Point(x=float(start[0] + vec[0]), y=float(start[1] + vec[1]), z=float(start[2] + vec[2]))]
+    m = _marker(ns, mid, Marker.ARROW, t, ARROW, [0, 0, 0], [0.08, 0.16, 0.2])
+    m.points = [point(start), point([start[0] + vec[0], start[1] + vec[1], start[2] + vec[2]])]
     return m
 
 
@@ -54,7 +45,7 @@ def wind_zone_markers(zones: np.ndarray, mean, bounds_min, bounds_max, t: float)
     out = MarkerArray()
     for i, z in enumerate(zones):
         c = 0.5 * (z[0:3] + z[3:6])
-        out.markers.append(_marker("wind_zones", i, Marker.CUBE, t, c, z[3:6] - z[0:3], BLUE))
+        out.markers.append(_marker("wind_zones", i, Marker.CUBE, t, BLUE, c, z[3:6] - z[0:3]))
         out.markers.append(_arrow("wind_zone_arrows", i, t, c, z[6:9]))
     if np.linalg.norm(mean) > 0:
         out.markers.append(_arrow("wind_mean", 0, t, 0.5 * (np.asarray(bounds_min) + np.asarray(bounds_max)), mean))

@@ -11,7 +11,8 @@ Subscribes /seal/cmd; a command older than ``cmd_timeout`` (simulated) starts a 
 at its start pose and the episode clock waits (/clock runs on; ``core.command_hold``). Service /seal/sim/reset (std_srvs/Trigger) restarts the
 episode; /clock stays monotonic (ROS time = episode offset + episode time; events carry both).
 ``real_time_factor`` is live (``ros2 param set /sim_node real_time_factor 0.5``): simulated time
-runs at the new factor from the moment of the change; every other parameter is read-only.
+runs at the new factor from the moment of the change; every other parameter is read-only. The plant
+is the scenario's (no ``vehicle_config``); ``config``, clock and logging: ``seal_msgs_py.seal_node``.
 """
 # ruff: noqa: E402 - the SIGINT guard must precede the slow imports
 from __future__ import annotations
@@ -33,14 +34,13 @@ except ValueError:  # imported from a non-main thread
 import json
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import TwistStamped, Vector3, Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from seal_msgs_py.node_runner import run_node
-from seal_msgs_py.params import declare_node_config, package_config, parse_overrides
+from seal_msgs_py.params import package_config, parse_overrides
+from seal_msgs_py.seal_node import SealNode
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -62,15 +62,13 @@ if _PREV_SIGINT is not None:
     signal.signal(signal.SIGINT, _PREV_SIGINT)
 
 
-def _v3(v) -> Vector3:
-    return Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2]))
+class SimNode(SealNode):
+    WARM = ("seal_sim",)
 
-
-class SimNode(Node):
-    def __init__(self):
-        super().__init__("sim_node")
-        self.cfg = c = declare_node_config(self, SimNodeConfig, package_config("seal_sim", "sim_node.yaml"), node_name="sim_node",
-                                           live={"real_time_factor": self._set_real_time_factor})
+    def __init__(self, **kwargs):
+        super().__init__("sim_node", SimNodeConfig, package_config("seal_sim", "sim_node.yaml"), vehicle=False,
+                         live={"real_time_factor": self._set_real_time_factor}, **kwargs)
+        c = self.cfg
         self.sim = Simulator(load_scenario(c.scenario, parse_overrides(c.overrides, "parameter 'overrides'")),
                              seed=None if c.seed < 0 else c.seed)
         self.dt = self.sim.scenario.dt
@@ -84,7 +82,6 @@ class SimNode(Node):
         self.p_obst = pub(PointCloud2, topics.OBSTACLES, q(topics.SENSOR))
         self.p_map = pub(PointCloud2, topics.MAP_CLOUD, q(topics.LATCHED))
         self.p_events = pub(String, topics.EVENTS, q(topics.RELIABLE))
-        self.p_diag = pub(DiagnosticArray, topics.DIAGNOSTICS, q(topics.RELIABLE))
         self.p_viz_obs = pub(MarkerArray, topics.viz("obstacles"), q(topics.RELIABLE))
         self.p_viz_wind = pub(MarkerArray, topics.viz("wind_zones"), q(topics.LATCHED))
         if c.publish_truth:
@@ -93,7 +90,6 @@ class SimNode(Node):
             self.p_dist = pub(WrenchStamped, topics.SIM_DISTURBANCE_TRUE, q(topics.SENSOR))
         self.create_subscription(TwistStamped, topics.CMD, self._on_cmd, q(topics.COMMAND))
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
-        self._bad_cmd_logged = False
         self.loop = LoopLatency()
         self.t_off = None
         self.pacer = Pacer(c.real_time_factor, self.dt, c.max_steps_per_callback)
@@ -133,12 +129,10 @@ class SimNode(Node):
         try:
             self.hold.update(convert.msg_to_command(msg), self.sim.t)
         except ValueError as e:
-            if not self._bad_cmd_logged:
-                self.get_logger().warning(f"dropping bad command on {topics.CMD}: {e} (logged once)")
-                self._bad_cmd_logged = True
+            self.warn_once("bad_cmd", f"dropping bad command on {topics.CMD}: {e} (logged once)")
 
     def _report_loop(self):
-        self.p_diag.publish(loop_report(self.loop, self.t_off + self.sim.t))
+        self.pub_diag.publish(loop_report(self.loop, self.t_off + self.sim.t))
 
     def _on_reset(self, _req, resp):
         self._restart()
@@ -176,9 +170,9 @@ class SimNode(Node):
             self.loop.published(t, time.perf_counter())
             if c.publish_truth:
                 self.p_true.publish(self._odom_msg(s.true_state))
-                self.p_wind.publish(Vector3Stamped(header=convert.header(t), vector=_v3(s.wind_velocity)))
+                self.p_wind.publish(Vector3Stamped(header=convert.header(t), vector=convert.vector3(s.wind_velocity)))
                 d = WrenchStamped(header=convert.header(t))
-                d.wrench.force = _v3(s.disturbance_force)
+                d.wrench.force = convert.vector3(s.disturbance_force)
                 self.p_dist.publish(d)
         self.p_clock.publish(convert.clock_to_msg(t))
         if self.gates["obst"].due(t):
@@ -189,20 +183,16 @@ class SimNode(Node):
         if c.publish_viz and self.gates["viz"].due(t):
             self.p_viz_obs.publish(markers.obstacle_markers(s.arrays, obs.moving_state(s.arrays, te), t))
         for ev in s.events[self.n_events:]:
-            self.p_events.publish(String(data=json.dumps({**ev, "stamp": round(self.t_off + ev["t"], 9),
-                                                          "min_clearance": s.min_clearance})))
-            text = f"event {ev['type']} at t = {ev['t']:.3f} s: {json.dumps(ev['details'])}"
-            if ev["type"] in ("collision", "out_of_bounds"):  # two call sites: rclpy refuses one site at two severities
-                self.get_logger().warning(text)
-            else:
-                self.get_logger().info(text)
+            self.p_events.publish(convert.event_to_msg(ev, self.t_off + ev["t"], s.min_clearance))
+            self.log("warning" if ev["type"] in ("collision", "out_of_bounds") else "info",
+                     f"event {ev['type']} at t = {ev['t']:.3f} s: {json.dumps(ev['details'])}")
         self.n_events = len(s.events)
 
 
 def main(args=None) -> int:
     if _INTERRUPTED:  # Ctrl-C arrived while the module was loading
         return 0
-    return run_node(SimNode, "sim_node", args, warm=("seal_sim",))
+    return run_node(SimNode, "sim_node", args)
 
 
 if __name__ == "__main__":
