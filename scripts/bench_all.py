@@ -302,11 +302,15 @@ def git_state() -> dict:
         ]
         return {
             "commit": git("rev-parse", "HEAD") or None,
-            "subject": git("log", "-1", "--format=%s")[:120],
+            "subject": _shorten(git("log", "-1", "--format=%s"), 100),
             "uncommitted_files": len(changed),
         }
     except (OSError, subprocess.SubprocessError):
         return {"commit": None, "subject": "", "uncommitted_files": None}
+
+
+def _shorten(text: str, n: int) -> str:
+    return text if len(text) <= n else text[: n - 3].rstrip() + "..."
 
 
 def load_avg() -> list[float]:
