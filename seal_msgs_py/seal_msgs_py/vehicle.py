@@ -48,6 +48,21 @@ GRAVITY = 9.81  #: [m/s^2]
 NX, NU, NF = 9, 4, 3  #: nominal state, input and disturbance sizes
 NX_RATE = 12  #: state size of the rate-lag model (p, v, euler, body rates)
 
+# Layout of the state x (nominal: NX, rate-lag: NX_RATE) and of the input u (NU): index with these,
+# e.g. ``x[..., X_V]``, ``u[U_T]``, so every module that reads or builds x or u agrees on one layout.
+X_P = slice(0, 3)  #: position [m, world ENU]
+X_V = slice(3, 6)  #: velocity [m/s, world]
+X_EULER = slice(6, 9)  #: ZYX Euler angles phi, theta, psi [rad]
+X_YAW = 8  #: psi [rad], the last Euler angle
+X_W = slice(9, 12)  #: body rates [rad/s, FLU] (rate-lag model only)
+U_T = 0  #: collective thrust [N]
+U_RATES = slice(1, 4)  #: Euler-angle rates (nominal model) or body-rate commands (rate-lag model) [rad/s]
+
+
+def _idx(s: slice) -> range:
+    """The indices of a layout slice (for component-wise formulas)."""
+    return range(s.start, s.stop)
+
 
 @dataclass(kw_only=True)
 class VehicleParams:
@@ -131,11 +146,11 @@ def _acceleration(sin, cos, v, euler, thrust, force, mass, drag, gravity):
 def nominal_dynamics(x, u, force, vp: VehicleParams) -> np.ndarray:
     """x_dot (..., 9) of the nominal model; x (..., 9), u (..., 4), force (..., 3) [N, world]."""
     x, u, force = np.asarray(x, float), np.asarray(u, float), np.asarray(force, float)
-    v = [x[..., 3], x[..., 4], x[..., 5]]
-    e = [x[..., 6], x[..., 7], x[..., 8]]
+    v = [x[..., i] for i in _idx(X_V)]
+    e = [x[..., i] for i in _idx(X_EULER)]
     f = [force[..., 0], force[..., 1], force[..., 2]]
-    acc = _acceleration(np.sin, np.cos, v, e, u[..., 0], f, vp.mass, vp.drag, vp.gravity)
-    parts = v + acc + [u[..., 1], u[..., 2], u[..., 3]]
+    acc = _acceleration(np.sin, np.cos, v, e, u[..., U_T], f, vp.mass, vp.drag, vp.gravity)
+    parts = v + acc + [u[..., i] for i in _idx(U_RATES)]
     return np.stack(np.broadcast_arrays(*parts), axis=-1)
 
 
@@ -144,9 +159,10 @@ def nominal_dynamics_casadi(vp: VehicleParams, name: str = "seal_nominal"):
     import casadi as cs
 
     x, u, force = cs.SX.sym("x", NX), cs.SX.sym("u", NU), cs.SX.sym("F", NF)
-    acc = _acceleration(cs.sin, cs.cos, [x[3], x[4], x[5]], [x[6], x[7], x[8]], u[0],
+    v = [x[i] for i in _idx(X_V)]
+    acc = _acceleration(cs.sin, cs.cos, v, [x[i] for i in _idx(X_EULER)], u[U_T],
                         [force[0], force[1], force[2]], vp.mass, vp.drag, vp.gravity)
-    xdot = cs.vertcat(x[3], x[4], x[5], *acc, u[1], u[2], u[3])
+    xdot = cs.vertcat(*v, *acc, *[u[i] for i in _idx(U_RATES)])
     return cs.Function(name, [x, u, force], [xdot], ["x", "u", "F"], ["x_dot"])
 
 
@@ -160,13 +176,14 @@ def _euler_kinematics(sin, cos, euler, w):
 def rate_lag_dynamics(x, u, force, vp: VehicleParams) -> np.ndarray:
     """x_dot (..., 12) of the rate-lag model; x (..., 12) p v euler w, u (..., 4) T w_cmd, force (..., 3) [N, world]."""
     x, u, force = np.asarray(x, float), np.asarray(u, float), np.asarray(force, float)
-    v = [x[..., 3], x[..., 4], x[..., 5]]
-    e = [x[..., 6], x[..., 7], x[..., 8]]
-    w = [x[..., 9], x[..., 10], x[..., 11]]
+    v = [x[..., i] for i in _idx(X_V)]
+    e = [x[..., i] for i in _idx(X_EULER)]
+    w = [x[..., i] for i in _idx(X_W)]
     f = [force[..., 0], force[..., 1], force[..., 2]]
-    acc = _acceleration(np.sin, np.cos, v, e, u[..., 0], f, vp.mass, vp.drag, vp.gravity)
+    acc = _acceleration(np.sin, np.cos, v, e, u[..., U_T], f, vp.mass, vp.drag, vp.gravity)
     tau = vp.rate_time_constant
-    parts = v + acc + _euler_kinematics(np.sin, np.cos, e, w) + [(u[..., 1 + i] - w[i]) / tau for i in range(3)]
+    w_cmd = [u[..., i] for i in _idx(U_RATES)]
+    parts = v + acc + _euler_kinematics(np.sin, np.cos, e, w) + [(w_cmd[i] - w[i]) / tau for i in range(3)]
     return np.stack(np.broadcast_arrays(*parts), axis=-1)
 
 
@@ -175,13 +192,15 @@ def rate_lag_dynamics_casadi(vp: VehicleParams, name: str = "seal_rate_lag"):
     import casadi as cs
 
     x, u, force = cs.SX.sym("x", NX_RATE), cs.SX.sym("u", NU), cs.SX.sym("F", NF)
-    e = [x[6], x[7], x[8]]
-    w = [x[9], x[10], x[11]]
-    acc = _acceleration(cs.sin, cs.cos, [x[3], x[4], x[5]], e, u[0], [force[0], force[1], force[2]], vp.mass, vp.drag,
+    v = [x[i] for i in _idx(X_V)]
+    e = [x[i] for i in _idx(X_EULER)]
+    w = [x[i] for i in _idx(X_W)]
+    acc = _acceleration(cs.sin, cs.cos, v, e, u[U_T], [force[0], force[1], force[2]], vp.mass, vp.drag,
                         vp.gravity)
     tau = vp.rate_time_constant
-    xdot = cs.vertcat(x[3], x[4], x[5], *acc, *_euler_kinematics(cs.sin, cs.cos, e, w),
-                      *[(u[1 + i] - w[i]) / tau for i in range(3)])
+    w_cmd = [u[i] for i in _idx(U_RATES)]
+    xdot = cs.vertcat(*v, *acc, *_euler_kinematics(cs.sin, cs.cos, e, w),
+                      *[(w_cmd[i] - w[i]) / tau for i in range(3)])
     return cs.Function(name, [x, u, force], [xdot], ["x", "u", "F"], ["x_dot"])
 
 
@@ -207,24 +226,24 @@ def nominal_jacobians(x, u, vp: VehicleParams):
     """
     x, u = np.asarray(x, float), np.asarray(u, float)
     batch = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
-    v, e, T = x[..., 3:6], x[..., 6:9], u[..., 0]
+    v, e, T = x[..., X_V], x[..., X_EULER], u[..., U_T]
     R = euler_to_rot(e)
     dR = rotation_derivatives(e)  # (..., 3 angles, 3, 3)
     D = vp.drag_matrix
     m = vp.mass
     A = np.zeros(batch + (NX, NX))
-    A[..., 0:3, 3:6] = np.eye(3)
+    A[..., X_P, X_V] = np.eye(3)
     RDRt = R @ D @ np.swapaxes(R, -1, -2)
-    A[..., 3:6, 3:6] = -RDRt / m
+    A[..., X_V, X_V] = -RDRt / m
     for k in range(3):
         dRk = dR[..., k, :, :]
         dRDRt = dRk @ D @ np.swapaxes(R, -1, -2) + R @ D @ np.swapaxes(dRk, -1, -2)
-        A[..., 3:6, 6 + k] = (dRk[..., :, 2] * T[..., None] - np.einsum("...ij,...j->...i", dRDRt, v)) / m
+        A[..., X_V, X_EULER.start + k] = (dRk[..., :, 2] * T[..., None] - np.einsum("...ij,...j->...i", dRDRt, v)) / m
     B = np.zeros(batch + (NX, NU))
-    B[..., 3:6, 0] = R[..., :, 2] / m
-    B[..., 6:9, 1:4] = np.eye(3)
+    B[..., X_V, U_T] = R[..., :, 2] / m
+    B[..., X_EULER, U_RATES] = np.eye(3)
     Dm = np.zeros(batch + (NX, NF))
-    Dm[..., 3:6, :] = np.eye(3) / m
+    Dm[..., X_V, :] = np.eye(3) / m
     return A, B, Dm
 
 

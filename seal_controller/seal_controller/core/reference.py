@@ -18,7 +18,7 @@ yaw rate at once (11-20 us for the 113 grid times; six numpy ``derivative``/``ya
 take 0.3-0.55 ms) and ``flat_reference`` maps them (~15-40 us; ~0.7-1.5 ms as numpy); one grid
 recompute costs 0.1-0.17 ms (0.4-0.75 ms with the numpy versions). Evaluating at every tick
 would still cost more than interpolating, so :class:`HorizonReference`
-evaluates it on a fine grid (step ``dt / 5``) covering the horizon plus
+evaluates it on a fine grid (step ``dt / GRID_STEPS``, 5) covering the horizon plus
 ``reference_refresh`` seconds and linearly interpolates the Euler angles and inputs at the
 node times (positions and velocities too: the interpolation error is below
 ``|a| h^2 / 8``, 0.06 mm at 5 m/s^2 for h = 0.01 s). The grid is recomputed when the
@@ -38,7 +38,15 @@ from __future__ import annotations
 import numpy as np
 from seal_msgs_py.frames import euler_rates_to_body_rates
 from seal_msgs_py.types import Disturbance, Trajectory
-from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, VehicleParams, flat_reference
+from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, U_RATES, U_T, X_EULER, X_P, X_V, X_W, X_YAW, VehicleParams, flat_reference
+
+#: fine-grid steps per shooting interval of the cached reference (grid step h = dt / GRID_STEPS): the
+#: nodes are GRID_STEPS grid steps apart, so every node has the same fractional grid offset
+GRID_STEPS = 5
+# columns of the cached grid: P, V (x's first 6), Euler angles, u, then [w_ref, w_cmd,ref] with rate states
+_G_PV, _G_EULER, _G_U, _G_RATES = slice(0, 6), slice(6, 9), slice(9, 9 + NU), slice(9 + NU, 15 + NU)
+# columns of rate_columns' result
+_RC_W, _RC_CMD = slice(0, 3), slice(3, 6)
 
 
 def predict_disturbance(dist: Disturbance | None, times: np.ndarray, force_max, rate_horizon: float, with_rate: bool = True):
@@ -70,7 +78,7 @@ def flat_at(traj: Trajectory, times: np.ndarray, dist: Disturbance | None, vp: V
 def rate_columns(euler: np.ndarray, u: np.ndarray, h: float, tau: float) -> np.ndarray:
     """``[w_ref (K, 3), w_cmd,ref (K, 3)]`` (K, 6) from Euler angles (K, 3) and inputs (K, 4) sampled every h [s]
     (module docstring)."""
-    w = euler_rates_to_body_rates(euler, u[:, 1:4])
+    w = euler_rates_to_body_rates(euler, u[:, U_RATES])
     wd = np.gradient(w, h, axis=0) if w.shape[0] > 1 else np.zeros_like(w)
     return np.concatenate([w, w + tau * wd], axis=1)
 
@@ -85,7 +93,7 @@ class HorizonReference:
         self.rate_horizon = float(rate_horizon)
         self.refresh, self.force_tol = float(refresh), float(force_tol)
         self.iterations = int(iterations)
-        self.h = dt / 5.0
+        self.h = dt / GRID_STEPS
         self.M = int(np.ceil((N * dt + refresh) / self.h)) + 2
         self.offsets = dt * np.arange(N + 1)
         self.rate_states = bool(rate_states)
@@ -121,8 +129,8 @@ class HorizonReference:
         tau = self.vp.rate_time_constant
         if self.refresh <= 0.0:
             P, V, euler, u = flat_at(traj, times, dist, self.vp, self.force_max, self.rate_horizon, self.iterations)
-            self.xref[:, 0:3] = P
-            self.xref[:, 3:6] = V
+            self.xref[:, X_P] = P
+            self.xref[:, X_V] = V
             if self.rate_states:
                 rc = rate_columns(euler, u, self.dt, tau)
         else:
@@ -135,25 +143,26 @@ class HorizonReference:
                 self._t_grid, self._traj = t, traj
                 self._f_grid = None if dist is None else dist.force.copy()
                 self.recomputed += 1
-            # nodes are 5 grid steps apart, so every node has the same fractional grid offset: slices, no gather
+            # nodes are GRID_STEPS grid steps apart, so every node has the same fractional grid offset: slices, no gather
+            S = GRID_STEPS
             s0 = (t - self._t_grid) / self.h
-            i0 = min(int(s0), self.M - 1 - 5 * self.N)
+            i0 = min(int(s0), self.M - 1 - S * self.N)
             fr = s0 - i0
             G = self._grid
-            stop = i0 + 5 * self.N + 1
-            val = G[i0:stop:5] * (1.0 - fr) + G[i0 + 1:stop + 1:5] * fr
-            self.xref[:, 0:6] = val[:, 0:6]
-            euler, u = val[:, 6:9], val[:, 9:13]
+            stop = i0 + S * self.N + 1
+            val = G[i0:stop:S] * (1.0 - fr) + G[i0 + 1:stop + 1:S] * fr
+            self.xref[:, _G_PV] = val[:, _G_PV]
+            euler, u = val[:, _G_EULER], val[:, _G_U]
             if self.rate_states:
-                rc = val[:, 13:19]
-        self.xref[:, 6:9] = euler
+                rc = val[:, _G_RATES]
+        self.xref[:, X_EULER] = euler
         shift = 2.0 * np.pi * np.round((yaw_now - euler[0, 2]) / (2.0 * np.pi))
         if shift != 0.0:
-            self.xref[:, 8] += shift
+            self.xref[:, X_YAW] += shift
         self.uref[:] = u[:self.N]
         if self.rate_states:
-            self.xref[:, 9:12] = rc[:, 0:3]
-            self.uref[:, 1:4] = rc[:self.N, 3:6]
-        T = self.uref[:, 0]
+            self.xref[:, X_W] = rc[:, _RC_W]
+            self.uref[:, U_RATES] = rc[:self.N, _RC_CMD]
+        T = self.uref[:, U_T]
         np.minimum(np.maximum(T, self.vp.thrust_min, out=T), self.vp.thrust_max, out=T)
         return self.xref, self.uref, self.force

@@ -82,7 +82,7 @@ from numba import njit
 from scipy.linalg import solve_continuous_are
 from seal_msgs_py.params import config_from_dict, package_config, param, read_yaml, ros_parameters_section
 from seal_msgs_py.types import Disturbance
-from seal_msgs_py.vehicle import NX, VehicleParams, flat_reference, nominal_jacobians
+from seal_msgs_py.vehicle import NU, NX, U_T, X_EULER, X_P, X_V, VehicleParams, flat_reference, nominal_jacobians
 
 __all__ = ["FrsConfig", "ReachableSet", "TrackingModel", "channel_shapes", "hover_lqr_gain", "load_tracking_model",
            "propagate_frs"]
@@ -164,7 +164,8 @@ def load_tracking_model(path=None) -> TrackingModel:
 def hover_lqr_gain(tracking: TrackingModel, vehicle: VehicleParams) -> np.ndarray:
     """LQR gain K (4, 9) of the hover linearisation at yaw 0: ``u - u_ref = K e``, ``Phi = A + B K`` Hurwitz."""
     x = np.zeros(NX)
-    u = np.array([vehicle.hover_thrust, 0.0, 0.0, 0.0])
+    u = np.zeros(NU)
+    u[U_T] = vehicle.hover_thrust
     A, B, _ = nominal_jacobians(x, u, vehicle)
     w = tracking.nmpc.weights
     Qw = np.diag(np.concatenate([w.position, w.velocity, w.attitude]))
@@ -422,7 +423,7 @@ def _propagate(Phi, dcols, bound, delta, epsilon, q0, lead, half, nodes, weights
         _step_into(Qe, Phi[0], dcols, bound, lead, epsilon, nodes, weights, Qe, Qc, E, Qd, S, T, work1, work2, U, Y)
     for k in range(K):
         out_full[k] = Qe
-        out_shapes[k] = Qe[:3, :3]
+        out_shapes[k] = Qe[:3, :3]  # the position block (X_P of the state layout)
         if half:
             _step_into(Qe, Phi[k], dcols, bound, 0.5 * delta, epsilon, nodes, weights, H, Qc, E, Qd, S, T, work1, work2,
                        U, Y)
@@ -454,7 +455,7 @@ class ReachableSet:
         self.last_shapes = np.zeros((0, 3, 3))  #: position blocks Q_pp^k of the last call [m^2]
         self.last_full = np.zeros((0, NX, NX))  #: full error shapes Q^k of the last call
         self._dcols = np.zeros((NX, 3))
-        self._dcols[3:6, :] = np.eye(3) / vehicle.mass
+        self._dcols[X_V, :] = np.eye(3) / vehicle.mass
 
     # ------------------------------------------------------------------ pieces (also for tests)
     def gains(self, yaw) -> np.ndarray:
@@ -464,9 +465,9 @@ class ReachableSet:
         T = np.zeros(yaw.shape + (NX, NX))
         Rz = np.zeros(yaw.shape + (3, 3))
         Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
-        T[..., 0:3, 0:3] = Rz
-        T[..., 3:6, 3:6] = Rz
-        T[..., 6:9, 6:9] = np.eye(3)
+        T[..., X_P, X_P] = Rz
+        T[..., X_V, X_V] = Rz
+        T[..., X_EULER, X_EULER] = np.eye(3)
         return self.gain @ np.swapaxes(T, -1, -2)
 
     def closed_loop(self, vel, acc, jerk, yaw, disturbance: Disturbance, _checked: bool = False):
@@ -480,7 +481,9 @@ class ReachableSet:
         force = np.broadcast_to(disturbance.force, (Kn, 3))
         euler, u = flat_reference(vel, acc, jerk, yaw_u, yaw_rate, force, np.zeros((Kn, 3)), self.vehicle,
                                   iterations=self.tracking.nmpc.flatness_iterations)
-        x = np.concatenate([np.zeros((Kn, 3)), vel, euler], axis=1)
+        x = np.zeros((Kn, NX))
+        x[:, X_V] = vel
+        x[:, X_EULER] = euler
         A, B, _ = nominal_jacobians(x, u, self.vehicle)
         Phi = A + B @ self.gains(euler[:, 2])
         return np.ascontiguousarray(Phi), self._dcols.copy()

@@ -15,7 +15,7 @@ from collections import deque
 import numpy as np
 from seal_msgs_py.types import State
 
-from .plant import OdometryNoise, fast_state
+from .plant import S_P, S_Q, S_V, S_W, OdometryNoise, fast_state
 
 
 class OdometryModel:
@@ -42,7 +42,7 @@ class OdometryModel:
         if not self._noisy:
             return fast_state(xs, ts)
         e = self._sig * self.rng.standard_normal(12)
-        q = xs[6:10]
+        q = xs[S_Q]
         a = e[6:9]
         ang = float(np.linalg.norm(a))
         if ang > 0:
@@ -52,4 +52,4 @@ class OdometryModel:
             x2, y2, z2, w2 = dq
             q = np.array([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
                           w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2, w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2])
-        return State(p=xs[0:3] + e[0:3], v=xs[3:6] + e[3:6], q=q, w=xs[10:13] + e[9:12], t=ts)
+        return State(p=xs[S_P] + e[0:3], v=xs[S_V] + e[3:6], q=q, w=xs[S_W] + e[9:12], t=ts)

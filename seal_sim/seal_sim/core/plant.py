@@ -59,11 +59,20 @@ import numpy as np
 from numba import njit
 from seal_msgs_py.params import config_from_dict, merge, package_config, param, read_yaml, ros_parameters_section, to_dict, unflatten
 from seal_msgs_py.types import Command, State
-from seal_msgs_py.vehicle import VehicleParams
+from seal_msgs_py.vehicle import U_RATES, U_T, VehicleParams
 
 from . import rate_loop as rl
 
 NX = 18  #: plant state size (p, v, q, w, T, 4 rotor thrusts)
+# Layout of the plant state vector (the simulator's own, quaternion attitude; the compiled kernels
+# index the same positions): index with these in Python code, e.g. ``x[S_V]``.
+S_P = slice(0, 3)  #: position [m, world ENU]
+S_V = slice(3, 6)  #: velocity [m/s, world]
+S_Q = slice(6, 10)  #: attitude quaternion (x, y, z, w), body -> world
+S_W = slice(10, 13)  #: body rates [rad/s, FLU]
+S_T = 13  #: actual collective thrust [N]
+S_ROTORS = slice(14, 18)  #: actual rotor thrusts [N] (px4_pid)
+S_Z = 2  #: height (the position's z)
 NCTRL = 13  #: rate-controller state: integrator (3), filtered angular acceleration (3), previous rates (3), rotor commands (4)
 
 # indices into the parameter vector of the kernel
@@ -540,16 +549,16 @@ def plant_rhs_numpy(x, cmd, wind, params: PlantParams) -> np.ndarray:
         raise ValueError("plant_rhs_numpy is the reference of the first_order rate loop")
     vp = params.vehicle
     x = np.asarray(x, float)
-    T_c = np.clip(cmd[0] / (1.0 + params.hover_thrust_error), vp.thrust_min, vp.thrust_max)
-    w_c = np.clip(np.asarray(cmd[1:4], float), -np.asarray(vp.body_rate_max), vp.body_rate_max)
-    q = x[6:10] / np.linalg.norm(x[6:10])
+    T_c = np.clip(cmd[U_T] / (1.0 + params.hover_thrust_error), vp.thrust_min, vp.thrust_max)
+    w_c = np.clip(np.asarray(cmd[U_RATES], float), -np.asarray(vp.body_rate_max), vp.body_rate_max)
+    q = x[S_Q] / np.linalg.norm(x[S_Q])
     R = quat_to_rot(q)
-    va = x[3:6] - np.asarray(wind, float)
+    va = x[S_V] - np.asarray(wind, float)
     ds = params.drag_scale
     F = -R @ np.diag(np.asarray(vp.drag) * ds) @ R.T @ va - ds * params.quad_drag * np.linalg.norm(va) * va
-    acc = (R[:, 2] * x[13] + F) / params.mass - np.array([0.0, 0.0, vp.gravity])
-    qdot = 0.5 * quat_multiply(x[6:10], np.r_[x[10:13], 0.0])
-    return np.concatenate([x[3:6], acc, qdot, (w_c - x[10:13]) / params.rate_tau, [(T_c - x[13]) / params.thrust_tau],
+    acc = (R[:, 2] * x[S_T] + F) / params.mass - np.array([0.0, 0.0, vp.gravity])
+    qdot = 0.5 * quat_multiply(x[S_Q], np.r_[x[S_W], 0.0])
+    return np.concatenate([x[S_V], acc, qdot, (w_c - x[S_W]) / params.rate_tau, [(T_c - x[S_T]) / params.thrust_tau],
                            np.zeros(x.shape[0] - 14)])
 
 
@@ -568,10 +577,10 @@ def fast_state(x: np.ndarray, t: float) -> State:
     quaternion is returned with w >= 0 like ``State`` does. About 1 us instead of ~10 us.
     """
     s = object.__new__(State)
-    y = x[0:13].copy()  # one copy; the fields are disjoint views of it
-    if y[9] < 0.0:
-        y[6:10] *= -1.0
-    s.p, s.v, s.q, s.w, s.t = y[0:3], y[3:6], y[6:10], y[10:13], float(t)
+    y = x[0:S_W.stop].copy()  # one copy; the fields are disjoint views of it
+    if y[S_Q.stop - 1] < 0.0:
+        y[S_Q] *= -1.0
+    s.p, s.v, s.q, s.w, s.t = y[S_P], y[S_V], y[S_Q], y[S_W], float(t)
     return s
 
 
@@ -611,11 +620,11 @@ class Plant:
         self._x[:] = state_to_vector(state, np.clip(T, vp.thrust_min, vp.thrust_max))
         self._t = state.t
         self._ctrl[:] = 0.0
-        self._ctrl[6:9] = self._x[10:13]
-        self._ctrl[9:13] = self._x[14:18]
+        self._ctrl[6:9] = self._x[S_W]
+        self._ctrl[9:13] = self._x[S_ROTORS]
         self._flags[:] = 0
-        if self._x[2] <= self.params.ground_z:
-            self._x[2] = self.params.ground_z
+        if self._x[S_Z] <= self.params.ground_z:
+            self._x[S_Z] = self.params.ground_z
             self._flags[0] = 1
         self._wind[:] = 0.0
         aero_force(self._x, self._wind, self._prm, self._aero)
@@ -637,12 +646,12 @@ class Plant:
     @property
     def thrust(self) -> float:
         """Actual (lagged, saturated) collective thrust [N]."""
-        return float(self._x[13])
+        return float(self._x[S_T])
 
     @property
     def rotor_thrusts(self) -> np.ndarray:
         """Actual rotor thrusts (4,) [N] (px4_pid; first_order leaves them at their start value)."""
-        return self._x[14:18].copy()
+        return self._x[S_ROTORS].copy()
 
     @property
     def aero_force(self) -> np.ndarray:
@@ -677,8 +686,8 @@ class Plant:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be finite and > 0, got {dt}")
         c = self._cmd
-        c[0] = cmd.thrust
-        c[1:4] = cmd.rates
+        c[U_T] = cmd.thrust
+        c[U_RATES] = cmd.rates
         if not math.isfinite(c[0] + c[1] + c[2] + c[3]):
             raise ValueError(f"command is not finite: thrust {cmd.thrust}, rates {cmd.rates}")
         w = wind if isinstance(wind, np.ndarray) and wind.dtype == np.float64 else np.asarray(wind, dtype=float)

@@ -51,6 +51,9 @@ from .plant import (
     R_HIT_T,
     R_MIN_DIST,
     R_OOB_T,
+    S_P,
+    S_V,
+    S_Z,
     Plant,
 )
 from .scenario import Scenario, randomised_plant_params
@@ -96,15 +99,15 @@ class Simulator:
         self.goal_index = 0
         self.min_distance = math.inf  #: [m] smallest centre-to-obstacle-surface distance so far
         self.min_ground_clearance = math.inf  #: [m] lowest centre height above the ground so far
-        self._wind_now = self.wind.velocity(self.plant._x[0:3])
+        self._wind_now = self.wind.velocity(self.plant._x[S_P])
         self._measured = self.odometry.reset(self.plant._x, 0.0, sc.dt)
         self._check_instant()
         return self._measured
 
     def _check_instant(self):
-        d, _, _ = obs.signed_distance(self.plant._x[0:3], self.arrays, 0.0)
+        d, _, _ = obs.signed_distance(self.plant._x[S_P], self.arrays, 0.0)
         self.min_distance = min(self.min_distance, d)
-        self.min_ground_clearance = min(self.min_ground_clearance, self.plant._x[2] - self.params.ground_z)
+        self.min_ground_clearance = min(self.min_ground_clearance, self.plant._x[S_Z] - self.params.ground_z)
 
     # ------------------------------------------------------------------ stepping
     def step(self, cmd: Command, dt: float = 0.01) -> State:
@@ -158,7 +161,7 @@ class Simulator:
         return self._measured
 
     def _event(self, kind: str, t: float, details: dict, position=None):
-        pos = self.plant._x[0:3] if position is None else position
+        pos = self.plant._x[S_P] if position is None else position
         self.events.append({"type": kind, "t": round(float(t), 6), "position": [float(v) for v in pos], "details": details})
 
     def _process(self, res: np.ndarray, t0: float):
@@ -175,7 +178,7 @@ class Simulator:
             if kind == KIND_MOVING:
                 o["id"] = self.arrays.moving_ids[idx]
             cands.append((float(res[R_HIT_T]), "collision", {"obstacle": o, "distance": float(res[R_HIT_DIST]),
-                                                             "speed": float(np.linalg.norm(x[3:6]))},
+                                                             "speed": float(np.linalg.norm(x[S_V]))},
                           res[R_HIT_POS:R_HIT_POS + 3].copy()))
         if not math.isnan(res[R_CRASH_T]) and (not cands or res[R_CRASH_T] < cands[0][0]):
             cands = [(float(res[R_CRASH_T]), "collision", {"obstacle": {"kind": KIND_NAMES[KIND_GROUND], "index": -1},
@@ -228,7 +231,7 @@ class Simulator:
         """
         x = self.plant._x
         R = self.plant.state.R
-        return self.plant.aero_force + R @ np.diag(self.params.vehicle.drag) @ R.T @ x[3:6]
+        return self.plant.aero_force + R @ np.diag(self.params.vehicle.drag) @ R.T @ x[S_V]
 
     @property
     def min_clearance(self) -> float:
