@@ -11,7 +11,10 @@ ground truth), landed and disarmed at the end, max tilt [deg] (SIH truth, the re
 second over the flight, the share of commands at a limit (thrust at ``thrust_min`` / ``thrust_max`` or a
 body rate at ``body_rate_max``, within 1 %), and the tracking error [m]: |odometry - the planner's
 trajectory in force| from the first goal on (the take-off reference excluded), both while the vehicle is
-active and airborne (``/seal/vehicle_status``; a vehicle that fell stands on the ground with idle commands). Last stdout line with
+active and airborne (``/seal/vehicle_status``; a vehicle that fell stands on the ground with idle commands), and
+the longest gap [s] between the stamps of two odometry messages recorded while active and airborne (from the
+take-off on; ``odom_gap_max_s``: PX4 or the bridge starved of CPU, or messages the recorder lost; 0.01 s at
+100 Hz when nothing is). Last stdout line with
 ``--json``: ``{"flights": N, "succeeded": k, "tracking_err_avg_m": .., "cmd_rate_hz_p50": ..,
 "commands_at_limit_pct": .., "landed_disarmed": k, "max_tilt_deg": ..}`` (``per_flight`` follows in the
 same object). Targets (issue): 5/5, tracking <= 0.10 m, >= 90 commands/s, < 5 % at a limit, tilt < 35 deg.
@@ -49,11 +52,17 @@ def flight_metrics(run_dir: Path, t_end: float | None = None) -> dict:
     t_goal = next((t for t, top, _m in rows if top == "/goal_pose"), None)
     vp = load_vehicle(vehicle_file("px4_sih"))  # the limits the flight stack flew with
     rmax = np.asarray(vp.body_rate_max, float)
-    errs, cmds, traj, flying = [], [], None, True
+    errs, cmds, traj, flying = [], [], None, False
+    odom_t, gap = None, 0.0
     for t, top, m in rows:
         if top == "/seal/vehicle_status":  # only what the NMPC flew counts (not idle commands on the ground)
             vs = json.loads(m.data)
             flying = bool(vs.get("active")) and bool(vs.get("airborne"))
+        if top == "/seal/odom" and flying and (t_end is None or t <= t_end):  # the take-off and its hover included
+            stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+            if odom_t is not None:
+                gap = max(gap, stamp - odom_t)
+            odom_t = stamp
         if t_goal is None or t < t_goal or (t_end is not None and t > t_end) or not flying:
             continue
         if top == "/seal/trajectory":
@@ -68,7 +77,8 @@ def flight_metrics(run_dir: Path, t_end: float | None = None) -> dict:
                   or bool(np.any(np.abs(c.rates) >= 0.99 * rmax)))
             cmds.append(at)
     return {"tracking_err_avg_m": float(np.mean(errs)) if errs else None,
-            "commands_at_limit_pct": 100.0 * float(np.mean(cmds)) if cmds else None, "commands": len(cmds)}
+            "commands_at_limit_pct": 100.0 * float(np.mean(cmds)) if cmds else None, "commands": len(cmds),
+            "odom_gap_max_s": gap}
 
 
 def run(flights: int = 5, scenario: str = "default", instance: int = 7, quick: bool = False) -> dict:

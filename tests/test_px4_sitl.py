@@ -16,20 +16,23 @@ Every test asserts the outcome, the reason the launcher reports, and no flip: ti
 truth (the referee's maximum while the graph runs, this test's own watch after it). What the bridge, the
 launcher and PX4's failsafes guarantee is asserted hard: the run ends with the right reason, the crash (if
 any) is seen on the ground truth, the vehicle is landed and disarmed at the end, a lost link ends the run
-within 2 s. Whether the NMPC tracks PX4 well enough to reach the goal without tipping over is the control
-loop's quality (tracking 0.1-0.2 m on PX4 SIH against ~0.02 m in seal_sim, so an obstacle pass can be touched;
-and about one flight in five at machine load 7-10 still ends in a vertical oscillation that saturates the
-rotors: the NMPC does not model their 50 ms thrust lag; ``seal_controller/README_mavlink.md``):
-a flight that failed that way is reported as an expected failure (xfail) with its numbers, not hidden and
-not red. The flights use the ``px4_sih`` vehicle file.
+within 2 s. So is the control loop's quality: the flight reaches the goal without a collision or a flip
+(``seal_bench.py px4``: 5 / 5 flights, tracking 0.06 m; ``seal_controller/README_mavlink.md``). The one
+failure that is reported as an expected failure (xfail, with its numbers) rather than red is a graph starved
+of CPU: the controller logged its odometry older than ``odom_timeout`` (another real-time job on the
+machine, e.g. a second graph pinned to the same core, stalled the bridge or the controller for a second);
+the flight stack then levels and holds, which is what it should do, but a vehicle in the middle of a
+manoeuvre can still be lost that way. The flights use the ``px4_sih`` vehicle file.
 """
 from __future__ import annotations
 
 import os
 import random
+import re
 import signal
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -60,11 +63,34 @@ def fly(px4, tmp_path, scenario="default", **kw):
                            bridge=px4["url"], px4_params="sitl", vehicle="px4_sih", domain_id=domain, **kw)
 
 
+def starved(s, before: float | None = None) -> list[str]:
+    """The controller's own reports of stale odometry in this run (``logs/controller.log``), those logged before
+    unix time ``before`` if given (a kill makes the odometry stale too): CPU starvation."""
+    log = Path(s["run_dir"]) / "logs" / "controller.log"
+    if not log.is_file():
+        return []
+    out = []
+    for ln in log.read_text(errors="replace").splitlines():
+        m = re.match(r"\[\w+\] \[([0-9.]+)\].*odometry is [0-9.]+ s old", ln)
+        if m and (before is None or float(m.group(1)) < before):
+            out.append(ln.strip()[-90:])
+    return out
+
+
+def lost_flight(s, what: str, before: float | None = None) -> None:
+    """The flight was lost (a crash, a flip or a failed take-off): xfail if the graph was starved of CPU (with the
+    controller's stale-odometry reports before ``before`` and the numbers), else a test failure."""
+    stale = starved(s, before)
+    if stale:
+        pytest.xfail(f"{what}: the graph was starved of CPU ({len(stale)} stale-odometry reports, e.g. "
+                     f"{stale[0]!r}): {describe(s)}")
+    pytest.fail(f"{what}, with fresh inputs throughout: {describe(s)}")
+
+
 def control_quality(s, what: str) -> None:
-    """xfail (with the numbers) when the flight failed on tracking quality: a crash or flip seen on SIH's truth."""
+    """A failed flight (a crash or flip on SIH's truth) fails the test unless the graph was starved (lost_flight)."""
     if not s["success"] or (s.get("max_tilt_deg") or 0.0) >= FLIP_DEG:
-        pytest.xfail(f"{what}: the flight stack does not yet track real PX4 well enough (0.1-0.2 m: an obstacle "
-                     f"touched, or a vertical oscillation saturating the rotors): {describe(s)}")
+        lost_flight(s, f"{what}: the flight failed")
 
 
 def describe(s) -> str:
@@ -94,7 +120,7 @@ def test_bridge_killed_in_flight_px4_failsafe_lands_without_a_flip(px4, tmp_path
     assert not s["success"], describe(s)
     if s["reason"].startswith(("take-off", "back on the ground")):  # never got to the kill: the bridge landed it
         assert s["landed_disarmed"], describe(s)
-        pytest.xfail(f"the take-off failed before the bridge could be killed (control quality): {describe(s)}")
+        lost_flight(s, "the take-off failed before the bridge could be killed")
     crashed_before = any(e["type"] == "collision" for e in s["events"])
     assert crashed_before or ("bridge" in s["reason"] and "died" in s["reason"]), describe(s)
     # no bridge, no telemetry through the graph: watch SIH's truth (and PX4's heartbeat there) until the disarm
@@ -102,7 +128,7 @@ def test_bridge_killed_in_flight_px4_failsafe_lands_without_a_flip(px4, tmp_path
     assert after["samples"] > 0 and after["armed"] is False, (after, describe(s))  # PX4's failsafe landed it
     assert after["max_tilt_deg"] < FLIP_DEG, (after, describe(s))  # no flip after the kill
     if crashed_before or (s["max_tilt_deg"] or 0.0) >= FLIP_DEG:
-        pytest.xfail(f"the flight crashed before the bridge was killed (control quality): {describe(s)}")
+        lost_flight(s, "the flight crashed before the bridge was killed", before=s.get("killed_unix", {}).get("bridge"))
 
 
 def test_px4_killed_in_flight_ends_the_run_with_link_lost_within_2s(px4, tmp_path):
@@ -128,9 +154,9 @@ def test_px4_killed_in_flight_ends_the_run_with_link_lost_within_2s(px4, tmp_pat
     s = fly(px4, tmp_path, truth="none")
     th.join(timeout=5.0)
     if s["reason"].startswith(("take-off", "back on the ground")) or any(e["type"] == "collision" for e in s["events"]):
-        pytest.xfail(f"the flight crashed before PX4 was killed (control quality): {describe(s)}")
+        lost_flight(s, "the flight crashed before PX4 was killed", before=killed.get("t"))
     assert "t" in killed, describe(s)
     assert s["reason"].startswith("link lost"), describe(s)
     assert 0.0 < s["ended_unix"] - killed["t"] < 2.0, (s["ended_unix"] - killed["t"], describe(s))
     if killed["tilt"] >= FLIP_DEG:
-        pytest.xfail(f"the flight tipped over before PX4 was killed (control quality): {describe(s)}")
+        lost_flight(s, "the flight tipped over before PX4 was killed", before=killed.get("t"))
