@@ -186,3 +186,25 @@ def test_bad_problem_data_is_rejected():
     # non-finite variables give an infinite cost, never NaN
     f, g = ob.Objective(pb)(np.full(pb.num_vars, np.nan))
     assert f == np.inf
+
+
+def test_cost_terms_are_declared_once_and_add_up_to_the_cost():
+    """COST_TERMS names the terms (Objective.terms), their weight fields (in ObjectiveProblem and in the
+    planner config) and the check statuses that retry them; the weighted terms are the whole cost."""
+    import dataclasses
+
+    from seal_planner.core.config import PlannerConfig
+
+    pb, x = _problem(2, w_energy=1.0)
+    obj = ob.Objective(pb)
+    terms = obj.terms(x)
+    assert tuple(terms) == ob.TERM_NAMES == tuple(t.name for t in ob.COST_TERMS)
+    problem_fields = {f.name for f in dataclasses.fields(ob.ObjectiveProblem)}
+    config_fields = {f.name for f in dataclasses.fields(PlannerConfig)}
+    for t in ob.COST_TERMS:
+        assert t.weight in problem_fields and (t.weight in config_fields or t.weight == "w_energy")
+    assert ob.RETRY_WEIGHTS == {"clearance_violated": "lambda_s", "dynamic_clearance_violated": "lambda_d",
+                                "limits_violated": "lambda_f"}
+    assert all(terms[n] > 0 for n in ("static", "dynamic", "velocity", "acceleration"))  # every penalty active
+    total = sum(getattr(pb, t.weight) * terms[t.name] for t in ob.COST_TERMS)
+    assert obj(x)[0] == pytest.approx(total, rel=1e-12)

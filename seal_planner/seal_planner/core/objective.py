@@ -51,8 +51,40 @@ from . import minco
 from .esdf import trilinear_distance_gradient, trilinear_reference
 from .moving_obstacle import OBS_COLUMNS, OBS_HALF_HEIGHT, OBS_RADIUS, axis_offset
 
-#: order of the entries of ``Objective.terms`` / the ``terms`` dict
-TERM_NAMES = ("energy", "time", "static", "dynamic", "velocity", "acceleration")
+
+@dataclass(frozen=True)
+class CostTerm:
+    """One term of the cost, declared once.
+
+    name: key of :meth:`Objective.terms` (its unweighted value); weight: the
+    :class:`ObjectiveProblem` (and ``PlannerConfig``) field that weights it; retry_status: the status
+    of the planner's post-optimisation check that raises this weight on a retry ("" = none).
+    Its per-sample kernel (penalties) is one of the ``_nb_*_penalty`` functions below.
+    """
+
+    name: str
+    weight: str
+    retry_status: str = ""
+
+
+#: every cost term, in the order of ``Objective.terms`` (a new penalty: a row here, a field in
+#: ObjectiveProblem / PlannerConfig, its entry in _PAR_FIELDS, and its small kernel in _nb_sample_penalties)
+COST_TERMS = (
+    CostTerm("energy", "w_energy"),
+    CostTerm("time", "rho"),
+    CostTerm("static", "lambda_s", "clearance_violated"),
+    CostTerm("dynamic", "lambda_d", "dynamic_clearance_violated"),
+    CostTerm("velocity", "lambda_f", "limits_violated"),
+    CostTerm("acceleration", "lambda_f", "limits_violated"),
+)
+TERM_NAMES = tuple(t.name for t in COST_TERMS)
+_T_ENERGY, _T_TIME, _T_STATIC, _T_DYNAMIC, _T_VELOCITY, _T_ACCELERATION = range(len(COST_TERMS))
+#: the weight a failed check raises on a retry, per check status
+RETRY_WEIGHTS = {t.retry_status: t.weight for t in COST_TERMS if t.retry_status}
+
+#: the problem's scalar settings in the order of the kernel's ``par`` vector (then the static-map flag)
+_PAR_FIELDS = ("d_s", "d_c", "v_max", "a_max", "rho", "w_energy", "lambda_s", "lambda_d", "lambda_f")
+_P_DS, _P_DC, _P_VMAX, _P_AMAX, _P_RHO, _P_WE, _P_LS, _P_LD, _P_LF, _P_STATIC = range(len(_PAR_FIELDS) + 1)
 
 
 @dataclass(kw_only=True)
@@ -133,8 +165,8 @@ class ObjectiveProblem:
         return 3 * (self.num_pieces - 1) + self.num_pieces
 
     def params_vector(self) -> np.ndarray:
-        return np.array([self.d_s, self.d_c, self.v_max, self.a_max, self.rho, self.w_energy,
-                         self.lambda_s, self.lambda_d, self.lambda_f, 0.0 if self.grid is None else 1.0])
+        """The kernel's ``par`` vector: the fields of ``_PAR_FIELDS``, then 1.0 with a static map."""
+        return np.array([float(getattr(self, f)) for f in _PAR_FIELDS] + [0.0 if self.grid is None else 1.0])
 
     # ------------------------------------------------------------------ variables
     def pack(self, q, T) -> np.ndarray:
@@ -166,8 +198,13 @@ def _nb_objective(x, head, tail, tmode, tlo, thi, delta, dq, par, grid, origin, 
     """
     M = T.shape[0]
     nq = M - 1
-    d_s, d_c, v_max, a_max, rho, w_e = par[0], par[1], par[2], par[3], par[4], par[5]
-    lam_s, lam_d, lam_f, use_static = par[6], par[7], par[8], par[9] > 0.5
+    rho, w_e = par[_P_RHO], par[_P_WE]
+    # the settings as locals once (the per-sample kernels below get them as scalars, not through par)
+    d_s, d_c, v_max, a_max = par[_P_DS], par[_P_DC], par[_P_VMAX], par[_P_AMAX]
+    lam_s, lam_d, lam_f, use_static = par[_P_LS], par[_P_LD], par[_P_LF], par[_P_STATIC] > 0.5
+    v2max = v_max * v_max
+    a2max = a_max * a_max
+    n_obs = obs.shape[0]
     grad[:] = 0.0
     for i in range(nq):
         for d in range(3):
@@ -181,22 +218,19 @@ def _nb_objective(x, head, tail, tmode, tlo, thi, delta, dq, par, grid, origin, 
     lam[:, :] = 0.0
     gT[:] = 0.0
     S[:] = 0.0
-    for i in range(6):
+    for i in range(len(terms)):
         terms[i] = 0.0
     energy = minco._nb_energy(c, T, w_e, lam, gT)
-    terms[0] = energy
+    terms[_T_ENERGY] = energy
     Tsum = 0.0
     for i in range(M):
         Tsum += T[i]
         gT[i] += rho
     cost = energy + rho * Tsum
-    terms[1] = Tsum
+    terms[_T_TIME] = Tsum
     kappa = int(math.floor(Tsum / delta))
     partial = 0.5 * (Tsum - kappa * delta)
     K = dq.shape[0]
-    n_obs = obs.shape[0]
-    v2max = v_max * v_max
-    a2max = a_max * a_max
     j = 0
     tstart = 0.0
     P_kappa = 0.0
@@ -208,20 +242,12 @@ def _nb_objective(x, head, tail, tmode, tlo, thi, delta, dq, par, grid, origin, 
                 tstart += T[j]
                 j += 1
             s = t_abs - tstart
-            if kappa == 0:
-                w = partial
-            elif k == 0:
-                w = 0.5 * delta
-            elif k == kappa:
-                w = 0.5 * delta + partial
-            else:
-                w = delta
+            w = _nb_trapezoid_weight(k, kappa, delta, partial)
         else:  # the end point P(T_sum), with the quantities of sample kappa + 1
             j = M - 1
             s = T[M - 1]
             t_abs = (kappa + 1) * delta
             w = partial
-        dqk = dq[min(k, K - 1)]
         r = 6 * j
         s2 = s * s
         s3 = s2 * s
@@ -230,64 +256,45 @@ def _nb_objective(x, head, tail, tmode, tlo, thi, delta, dq, par, grid, origin, 
         px, vx, ax, jx = _nb_piece_eval(c, r, 0, s, s2, s3, s4, s5)
         py, vy, ay, jy = _nb_piece_eval(c, r, 1, s, s2, s3, s4, s5)
         pz, vz, az, jz = _nb_piece_eval(c, r, 2, s, s2, s3, s4, s5)
-        gpx = 0.0
-        gpy = 0.0
-        gpz = 0.0
+        # ---- the penalties at this sample (GCOPTER's attachPenaltyFunctional): their weighted sum P, its
+        # gradient with respect to position, velocity and acceleration, and w times each unweighted term
+        dqk = dq[min(k, K - 1)]
         P = 0.0
-        # ---- static clearance
+        gpx = gpy = gpz = 0.0
         if use_static:
             dist, ex, ey, ez = trilinear_distance_gradient(grid, origin, res, px, py, pz)
-            psi = dqk + d_s - dist
-            if psi > 0.0:
-                pen = psi * psi * psi
+            pen, gg = _nb_clearance_penalty(dist, dqk + d_s, lam_s)
+            if pen > 0.0:
                 P += lam_s * pen
-                terms[2] += w * pen
-                gg = -lam_s * 3.0 * psi * psi
+                terms[_T_STATIC] += w * pen
                 gpx += gg * ex
                 gpy += gg * ey
                 gpz += gg * ez
-        # ---- dynamic obstacles (the capsule of moving_obstacle: squared distance to the axis segment)
         dr = dqk + d_c
         for mu in range(n_obs):
             if t_abs > obs_tmax[mu]:
                 continue
             dx, dy, dz = axis_offset(px, py, pz, obs[mu, 0] + obs[mu, 3] * t_abs, obs[mu, 1] + obs[mu, 4] * t_abs,
                                      obs[mu, 2] + obs[mu, 5] * t_abs, obs[mu, OBS_HALF_HEIGHT])
-            R = dr + obs[mu, OBS_RADIUS]
-            psi = R * R - (dx * dx + dy * dy + dz * dz)
-            if psi > 0.0:
-                pen = psi * psi * psi
+            pen, gg = _nb_capsule_penalty(dx, dy, dz, dr + obs[mu, OBS_RADIUS], lam_d)
+            if pen > 0.0:
                 P += lam_d * pen
-                terms[3] += w * pen
-                gg = -lam_d * 6.0 * psi * psi
+                terms[_T_DYNAMIC] += w * pen
                 gpx += gg * dx
                 gpy += gg * dy
                 gpz += gg * dz
-        # ---- feasibility
-        gvx = 0.0
-        gvy = 0.0
-        gvz = 0.0
-        vv = vx * vx + vy * vy + vz * vz - v2max
-        if vv > 0.0:
-            pen = vv * vv * vv
+        gvx = gvy = gvz = 0.0
+        pen, gg = _nb_limit_penalty(vx, vy, vz, v2max, lam_f)
+        if pen > 0.0:
             P += lam_f * pen
-            terms[4] += w * pen
-            gg = lam_f * 6.0 * vv * vv
-            gvx = gg * vx
-            gvy = gg * vy
-            gvz = gg * vz
-        gax = 0.0
-        gay = 0.0
-        gaz = 0.0
-        aa = ax * ax + ay * ay + az * az - a2max
-        if aa > 0.0:
-            pen = aa * aa * aa
+            terms[_T_VELOCITY] += w * pen
+            gvx, gvy, gvz = gg * vx, gg * vy, gg * vz
+        gax = gay = gaz = 0.0
+        pen, gg = _nb_limit_penalty(ax, ay, az, a2max, lam_f)
+        if pen > 0.0:
             P += lam_f * pen
-            terms[5] += w * pen
-            gg = lam_f * 6.0 * aa * aa
-            gax = gg * ax
-            gay = gg * ay
-            gaz = gg * az
+            terms[_T_ACCELERATION] += w * pen
+            gax, gay, gaz = gg * ax, gg * ay, gg * az
         if k == kappa:
             P_kappa = P
         if k == kappa + 1:
@@ -329,6 +336,47 @@ def _nb_objective(x, head, tail, tmode, tlo, thi, delta, dq, par, grid, origin, 
     if not math.isfinite(cost):
         return math.inf
     return cost
+
+
+@njit(cache=True, inline="always")
+def _nb_trapezoid_weight(k, kappa, delta, partial):
+    """Quadrature weight of regular sample k (eq. 13 with the partial last interval, module docstring)."""
+    if kappa == 0:
+        return partial
+    if k == 0:
+        return 0.5 * delta
+    if k == kappa:
+        return 0.5 * delta + partial
+    return delta
+
+
+# Per-term penalty kernels: scalars in, (unweighted penalty, d(weighted penalty)/d(argument) factor) out.
+@njit(cache=True, inline="always")
+def _nb_clearance_penalty(dist, clearance, lam_s):
+    """Static clearance (eqs. 18-19): ``max(clearance - dist, 0)^3`` and ``lam_s d/d dist`` of it."""
+    psi = clearance - dist
+    if psi > 0.0:
+        return psi * psi * psi, -lam_s * 3.0 * psi * psi
+    return 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def _nb_capsule_penalty(dx, dy, dz, R, lam_d):
+    """Moving obstacle (eqs. 20-22): ``max(R^2 - |d|^2, 0)^3`` for the offset d from the capsule's axis
+    (``R = d_r + r``) and the factor g of its weighted gradient ``g d``."""
+    psi = R * R - (dx * dx + dy * dy + dz * dz)
+    if psi > 0.0:
+        return psi * psi * psi, -lam_d * 6.0 * psi * psi
+    return 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def _nb_limit_penalty(x, y, z, limit2, lam_f):
+    """Feasibility (eq. 23): ``max(|x|^2 - limit^2, 0)^3`` and the factor g of its weighted gradient ``g x``."""
+    vv = x * x + y * y + z * z - limit2
+    if vv > 0.0:
+        return vv * vv * vv, lam_f * 6.0 * vv * vv
+    return 0.0, 0.0
 
 
 @njit(cache=True)

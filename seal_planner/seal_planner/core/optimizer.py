@@ -76,7 +76,7 @@ from .config import PlannerConfig, load_planner_config
 from .esdf import Esdf
 from .kinodynamic_astar import KinodynamicAstar
 from .minco import solve_coeffs
-from .objective import Objective, ObjectiveProblem
+from .objective import RETRY_WEIGHTS, Objective, ObjectiveProblem
 from .reachable_set import ReachableSet, TrackingModel, load_tracking_model
 from .replan import goal_accepted
 
@@ -474,7 +474,7 @@ class Planner:
             w = dict(weights)
             while not rep.ok and retries < cfg.max_retries and budget_left() > 0:
                 retries += 1
-                key = {"clearance_violated": "lambda_s", "dynamic_clearance_violated": "lambda_d"}.get(rep.status, "lambda_f")
+                key = RETRY_WEIGHTS[rep.status]
                 w[key] *= cfg.retry_weight_gain
                 pb, r = solve(r.x, dq, w)
                 q, T = pb.unpack(r.x)
