@@ -8,7 +8,9 @@
 Starts one OS process per node — the same executables as ``ros2 run`` — with
 ``use_sim_time`` and each node's YAML: ``sim_node`` (or, with ``--bridge``, the MAVLink
 bridge and the scenario's map publisher), ``observer_node``, ``controller_node``,
-``planner_node``. Waits until every node is up and odometry flows, sends the scenario's
+``planner_node``, each with ``autostart:=false``: the launcher drives their lifecycle (configure all,
+activate the flight stack, then the vehicle; :func:`bring_up`) and waits until every node is ``active``
+and odometry and commands flow, then sends the scenario's
 goals on ``/goal_pose`` one after the other, and ends on the last goal reached, a
 collision, the scenario's time limit, a node that died, the planner's proof that the goal is
 unreachable (``reason`` "no_path: ..." in ``summary.json``), or Ctrl-C. Every child is stopped
@@ -141,6 +143,9 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
     cmds["controller"] = [_executable("controller_node"), "--ros-args", *timed, *vparam]
     cmds["planner"] = [_executable("planner_node"), "--ros-args", *timed, *vparam, "-p", f"publish_viz:={viz}",
                        "-p", f"map_min:={_ros_list(lo)}", "-p", f"map_max:={_ros_list(hi)}"]
+    for k in cmds:  # the launcher drives the lifecycle (bring_up); a respawned node starts itself (respawn_argv)
+        if k in NODE_NAMES:
+            cmds[k] += ["-p", f"{AUTOSTART}false"]
     for spec in node_params:
         node, sep, kv = str(spec).partition(":")
         if not sep or ":=" not in kv or not kv.split(":=", 1)[0].strip():
@@ -149,6 +154,67 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
             raise ValueError(f"--param {spec!r}: no node {node!r} in this graph (nodes: {', '.join(sorted(cmds))})")
         cmds[node] += ["-p", kv]
     return cmds
+
+
+#: graph name -> ROS node name of every lifecycle node the launcher starts (the endpoint is no ROS node)
+NODE_NAMES = {"sim": "sim_node", "bridge": "mavlink_bridge", "map_publisher": "map_publisher", "observer": "observer_node",
+              "controller": "controller_node", "planner": "planner_node"}
+AUTOSTART = "autostart:="
+LAST_ACTIVE = ("sim", "bridge")  # the vehicle (simulator or PX4 link) is activated once the flight stack listens
+
+
+def respawn_argv(argv: list[str]) -> list[str]:
+    """The argv a respawned node starts with: ``autostart:=true``, so it configures and activates itself."""
+    return [f"{AUTOSTART}true" if a == f"{AUTOSTART}false" else a for a in argv]
+
+
+def bring_up(monitor, procs: dict, deadline: float) -> None:
+    """Drive every lifecycle node of ``procs`` (started with ``autostart:=false``) to ``active``.
+
+    Waits for each node's ``/<node>/change_state`` service, configures all of them at once (each warms
+    its kernels up and builds its core; in parallel, so the start-up costs the slowest node's), then
+    activates the flight stack and after it the simulator or the bridge, and checks
+    ``/<node>/get_state`` says ``active`` for every node. RuntimeError naming the node if one exits,
+    refuses a transition or is not done by wall time ``deadline``.
+    """
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    nodes = [k for k in procs if k in NODE_NAMES]
+    change = {k: monitor.create_client(ChangeState, f"/{NODE_NAMES[k]}/change_state") for k in nodes}
+    get = {k: monitor.create_client(GetState, f"/{NODE_NAMES[k]}/get_state") for k in nodes}
+
+    def wait(what: str, ready) -> None:
+        while not ready():
+            dead = [k for k, p in procs.items() if not p.alive()]
+            if dead:
+                raise RuntimeError(f"node(s) {dead} exited during start-up ({what})")
+            if time.time() > deadline:
+                raise RuntimeError(f"graph not up: {what} not done after the start-up timeout")
+            monitor.spin_for(0.1)
+
+    def call(group, clients, request, what: str) -> dict:
+        for k in group:
+            wait(f"{k}'s lifecycle services", clients[k].service_is_ready)
+        futs = {k: clients[k].call_async(request) for k in group}
+        wait(what, lambda: all(f.done() for f in futs.values()))
+        return {k: f.result() for k, f in futs.items()}
+
+    try:
+        first = [k for k in nodes if k not in LAST_ACTIVE]
+        for group, tid, what in ((nodes, Transition.TRANSITION_CONFIGURE, "configure"),
+                                 (first, Transition.TRANSITION_ACTIVATE, "activate"),
+                                 ([k for k in nodes if k in LAST_ACTIVE], Transition.TRANSITION_ACTIVATE, "activate")):
+            res = call(group, change, ChangeState.Request(transition=Transition(id=tid)), what)
+            failed = sorted(k for k, r in res.items() if not r.success)
+            if failed:
+                raise RuntimeError(f"node(s) {failed} refused to {what} (see their logs)")
+        states = {k: r.current_state.label for k, r in call(nodes, get, GetState.Request(), "get_state").items()}
+        if any(v != "active" for v in states.values()):
+            raise RuntimeError(f"graph not up: lifecycle states {states}")
+    finally:
+        for c in [*change.values(), *get.values()]:
+            monitor.destroy_client(c)
 
 
 def _scenario_vehicle(sc) -> str:
@@ -525,10 +591,11 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         for p in procs.values():
             p.start()
         _progress(f"started {', '.join(f'{k} (pid {p.pid})' for k, p in procs.items())}", quiet)
-        # ---- wait until every node is up and odometry and the clock flow
-        expected = ({"mavlink_bridge", "map_publisher"} if bridge else {"sim_node"}) | {"observer_node", "controller_node",
-                                                                                      "planner_node"}
+        # ---- configure and activate every node, then wait until odometry and the clock flow
+        expected = {NODE_NAMES[k] for k in procs if k in NODE_NAMES}
         deadline = time.time() + startup_timeout
+        bring_up(monitor, procs, deadline)
+        _progress(f"every node active after {time.time() - wall0:.1f} s wall", quiet)
         while time.time() < deadline:
             monitor.spin_for(0.2)
             dead = [k for k, p in procs.items() if not p.alive()]
@@ -585,6 +652,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                 tail = "\n    ".join(procs[k].tail(15))
                 print(f"[seal_launch] node '{k}' died (exit {procs[k].exit_code}); last log lines:\n    {tail}", file=sys.stderr)
                 if respawn and k not in killed and k not in VEHICLE_SIMS:
+                    procs[k].argv = respawn_argv(procs[k].argv)
                     procs[k].start()
                     ledger.restarted(k, time.monotonic())
                     if k not in NODE_OUTPUT:

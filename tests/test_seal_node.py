@@ -137,3 +137,65 @@ def test_clock_and_diagnostics(ctx):
         ex.shutdown()
         probe.destroy_node()
         node.destroy_node()
+
+
+@pytest.mark.ros
+def test_lifecycle_transitions_build_start_stop_and_destroy(ctx):
+    """autostart:=false: the constructor builds nothing; configure builds (no timer, nothing published),
+    activate starts the timers and enables the publishers, deactivate stops them, cleanup destroys what
+    configure made, and the node configures and activates again."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+    from seal_observer.observer_node import ObserverNode
+
+    node = ObserverNode(context=ctx, parameter_overrides=[Parameter("autostart", value=False)])
+    try:
+        state = lambda: node._state_machine.current_state[1]  # noqa: E731
+        n_pubs, n_subs = len(list(node.publishers)), len(list(node.subscriptions))
+        assert state() == "unconfigured" and not hasattr(node, "gpio") and not list(node.timers)
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS and state() == "inactive"
+        assert node.gpio is not None and not list(node.timers) and not node.active
+        assert len(list(node.publishers)) == n_pubs + 2 and len(list(node.subscriptions)) == n_subs + 3
+        assert not node.pub_force.is_activated and not node.pub_diag.is_activated
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS and state() == "active"
+        assert node.active and len(list(node.timers)) == 1 and node.pub_force.is_activated and node.pub_diag.is_activated
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS and state() == "inactive"
+        assert not list(node.timers) and not node.pub_force.is_activated and not node.active
+        assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS and state() == "unconfigured"
+        assert len(list(node.publishers)) == n_pubs and len(list(node.subscriptions)) == n_subs
+        node.bring_up()
+        assert state() == "active" and len(list(node.timers)) == 1
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.ros
+def test_a_failing_configure_is_reported_and_standalone_raises(ctx):
+    """A bad scenario fails sim_node's configure: with autostart (standalone) the ValueError reaches
+    run_node (exit 2, one line); driven by a manager the node stays unconfigured and says why."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+    from seal_sim.sim_node import SimNode
+
+    bad = [Parameter("scenario", value="no_such_scenario")]
+    with pytest.raises(ValueError, match="no_such_scenario"):
+        SimNode(context=ctx, parameter_overrides=bad)
+    node = SimNode(context=ctx, parameter_overrides=bad + [Parameter("autostart", value=False)])
+    try:
+        assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert node._state_machine.current_state[1] == "unconfigured" and not list(node.timers)
+    finally:
+        node.destroy_node()
+
+
+def test_launcher_passes_autostart_false_and_respawns_with_true():
+    import seal_launch
+    from seal_sim.core.scenario import load_scenario, scenario_path
+
+    path = str(scenario_path("default"))
+    for bridge in (None, "endpoint"):
+        cmds = seal_launch.node_commands(path, load_scenario(path), 1.0, True, bridge)
+        for k, argv in cmds.items():
+            assert ("autostart:=false" in argv) == (k in seal_launch.NODE_NAMES), (k, argv)
+            again = seal_launch.respawn_argv(argv)
+            assert "autostart:=false" not in again and ("autostart:=true" in again) == (k in seal_launch.NODE_NAMES)

@@ -123,27 +123,37 @@ NODES = {"sim_node": "sim_node", "observer_node": "observer_node", "controller_n
 @pytest.mark.ros
 def test_every_node_starts_together_on_an_empty_cache(tmp_path, ros_env):
     """All nodes started at once with an empty numba cache (a fresh install): none dies; each
-    compiles what it needs before it is built (the concurrent-cache race is retried)."""
+    compiles what it needs in its lifecycle configure, before it builds anything (the concurrent-cache
+    race is retried), and reaches ``active`` (standalone: autostart)."""
     env = {**ros_env, "NUMBA_CACHE_DIR": str(tmp_path / "numba_cache")}
     bridge_args = ["--ros-args", "-p", "url:=udpin:127.0.0.1:14631"]
     procs = {n: subprocess.Popen([str(Path(PY).parent / n)] + (bridge_args if n == "mavlink_bridge_node" else []),
                                  env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
              for n in NODES}
     import rclpy
+    from lifecycle_msgs.srv import GetState
     from rclpy.node import Node
 
     rclpy.init(args=["--ros-args", "-r", "__node:=warmup_probe"], domain_id=int(env["ROS_DOMAIN_ID"]))
     probe = Node("warmup_probe")
+    clients = {n: probe.create_client(GetState, f"/{n}/get_state") for n in NODES.values()}
+    states: dict[str, str] = {}
     try:
         deadline = time.monotonic() + 600.0  # a cold compile of every kernel on a busy 2-core machine
+        pending = {}
         while time.monotonic() < deadline:
             rclpy.spin_once(probe, timeout_sec=0.5)
-            up = set(probe.get_node_names())
-            if all(n in up for n in NODES.values()) or any(p.poll() is not None for p in procs.values()):
+            for n, cli in clients.items():  # the lifecycle state: 'active' once configured (warmed) and activated
+                if states.get(n) != "active" and n not in pending and cli.service_is_ready():
+                    pending[n] = cli.call_async(GetState.Request())
+            for n, fut in list(pending.items()):
+                if fut.done():
+                    states[n] = fut.result().current_state.label
+                    del pending[n]
+            if all(states.get(n) == "active" for n in NODES.values()) or any(p.poll() is not None for p in procs.values()):
                 break
         dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
-        up = set(probe.get_node_names())
-        missing = [exe for exe, n in NODES.items() if n not in up]
+        missing = [exe for exe, n in NODES.items() if states.get(n) != "active"]
     finally:
         probe.destroy_node()
         rclpy.shutdown()
@@ -158,7 +168,7 @@ def test_every_node_starts_together_on_an_empty_cache(tmp_path, ros_env):
                 p.kill()
                 outs[n] = p.communicate()[0]
     assert not dead, {n: (code, outs[n][-2000:]) for n, code in dead.items()}
-    assert not missing, {n: outs[n][-2000:] for n in missing}
+    assert not missing, ({n: outs[n][-2000:] for n in missing}, states)
     for n, p in procs.items():
         assert p.returncode == 0, f"{n} exited {p.returncode}:\n{outs[n][-2000:]}"
         assert "Traceback" not in outs[n], outs[n][-2000:]

@@ -48,24 +48,27 @@ class ControllerNode(SealNode):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, ControllerConfig, default_config_path(), **kwargs)
+
+    def setup(self):
         vp = self.vehicle
         self.sup = Supervisor(self.cfg, vp, nmpc=make_tracker(self.cfg, vp))  # tracker: nmpc | se3
-        q = convert.qos_profile
-        self.pub_cmd = self.create_publisher(TwistStamped, topics.CMD, q(topics.COMMAND))
-        self.pub_path = self.create_publisher(Path, topics.viz("nmpc_horizon"), q(topics.RELIABLE))
-        self.create_subscription(Odometry, topics.ODOM, self.on_odom, q(topics.SENSOR))
-        self.create_subscription(MultiDOFJointTrajectory, topics.TRAJECTORY, self.on_traj, q(topics.RELIABLE))
-        self.create_subscription(WrenchStamped, topics.DISTURBANCE, self.on_dist, q(topics.SENSOR))
-        self.create_subscription(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, self.on_rate_bound, q(topics.SENSOR))
-        self.create_subscription(String, topics.VEHICLE_STATUS, self.on_vehicle_status, q(topics.RELIABLE))
+        self.pub_cmd = self.publisher(TwistStamped, topics.CMD, topics.COMMAND)
+        self.pub_path = self.publisher(Path, topics.viz("nmpc_horizon"), topics.RELIABLE)
+        self.subscribe(Odometry, topics.ODOM, self.on_odom, topics.SENSOR)
+        self.subscribe(MultiDOFJointTrajectory, topics.TRAJECTORY, self.on_traj, topics.RELIABLE)
+        self.subscribe(WrenchStamped, topics.DISTURBANCE, self.on_dist, topics.SENSOR)
+        self.subscribe(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, self.on_rate_bound, topics.SENSOR)
+        self.subscribe(String, topics.VEHICLE_STATUS, self.on_vehicle_status, topics.RELIABLE)
         self.joiner = convert.DisturbanceJoiner()  # force + rate/bound pairs, either arrival order
         self.ticks = 0
         self.last_tick = -1.0  # node-clock time [s] at which the last tick ran (watchdog)
         self.last_odom_tick = -1.0  # measurement time [s] of the last odometry-triggered tick
         self.period = 1.0 / self.cfg.rate_hz
-        self.timer = self.create_timer(1.0 / self.cfg.rate_hz, self.on_timer)
         self.get_logger().info(f"NMPC ready: N={self.cfg.nmpc.horizon_steps}, dt={self.cfg.nmpc.dt} s, "
                                f"solver={self.cfg.nmpc.solver}, {self.cfg.rate_hz:.0f} Hz")
+
+    def start(self):
+        self.timer(self.period, self.on_timer)
 
     def on_odom(self, msg: Odometry):
         now = self.now()
@@ -78,7 +81,7 @@ class ControllerNode(SealNode):
         t = self.sup.measurement_time(state.t, now)
         # one tick per fresh odometry sample: compared in the odometry's own time base, never with the
         # node-clock time of a watchdog tick (a stamp that lags the node clock would then suppress ticks)
-        if t - self.last_odom_tick >= 0.5 * self.period or t < self.last_odom_tick - 1.0:  # (or the clock went back)
+        if self.active and (t - self.last_odom_tick >= 0.5 * self.period or t < self.last_odom_tick - 1.0):  # (or clock back)
             self.last_odom_tick = t
             self.tick(t)
 

@@ -12,9 +12,11 @@ at 5 Hz, ``seal_msgs_py.vehicle_status``), ``/seal/bridge/status`` (std_msgs/Str
 Services (std_srvs/Trigger): ``~/arm``, ``~/disarm``, ``~/takeoff``, ``~/land``.
 The vehicle runs in real time: do not run this node with ``use_sim_time`` against PX4.
 
-The take-off reference is built with seal_msgs_py's compiled trajectory kernels; ``run_node`` warms
-them up before the node spins (``seal_msgs_py.warmup``), so their first use (numba compilation or cache
-load, 0.3-2 s) never stalls the executor in the middle of a take-off.
+The take-off reference is built with seal_msgs_py's compiled trajectory kernels; ``configure`` warms
+them up (``SealNode.WARM``, ``seal_msgs_py.warmup``), so their first use (numba compilation or cache
+load, 0.3-2 s) never stalls the executor in the middle of a take-off. Lifecycle: ``configure`` opens the
+MAVLink link and makes the topics and services, ``activate`` starts the MAVLink I/O thread and the
+timers, ``deactivate`` stops them (:class:`seal_msgs_py.seal_node.SealNode`).
 """
 from __future__ import annotations
 
@@ -46,30 +48,46 @@ class MavlinkBridgeNode(SealNode):
 
     def __init__(self, **kwargs):
         super().__init__("mavlink_bridge", BridgeConfig, package_config("seal_controller", "mavlink_bridge.yaml"), **kwargs)
+
+    def setup(self):
         self.core = MavlinkBridge(self.cfg, self.vehicle)
-        q = convert.qos_profile
-        self.pub_odom = self.create_publisher(Odometry, topics.ODOM, q(topics.SENSOR))
-        self.pub_status = self.create_publisher(String, STATUS_TOPIC, q(topics.RELIABLE))
-        self.pub_goal = self.create_publisher(PoseStamped, topics.GOAL, q(topics.RELIABLE))
-        self.pub_traj = self.create_publisher(MultiDOFJointTrajectory, topics.TRAJECTORY, q(topics.RELIABLE))
-        self.create_subscription(TwistStamped, topics.CMD, self.on_cmd, q(topics.COMMAND))
-        self.create_subscription(Float64, TAKEOFF_TOPIC, self.on_takeoff_topic, q(topics.RELIABLE))
+        self.pub_odom = self.publisher(Odometry, topics.ODOM, topics.SENSOR)
+        self.pub_status = self.publisher(String, STATUS_TOPIC, topics.RELIABLE)
+        self.pub_goal = self.publisher(PoseStamped, topics.GOAL, topics.RELIABLE)
+        self.pub_traj = self.publisher(MultiDOFJointTrajectory, topics.TRAJECTORY, topics.RELIABLE)
+        self.subscribe(TwistStamped, topics.CMD, self.on_cmd, topics.COMMAND)
+        self.subscribe(Float64, TAKEOFF_TOPIC, self.on_takeoff_topic, topics.RELIABLE)
         for name, fn in (("arm", self.core.request_arm), ("disarm", self.core.request_disarm),
                          ("takeoff", self.core.request_takeoff), ("land", self.core.request_land)):
             self.create_service(Trigger, f"~/{name}", self._service(name, fn))
-        self.pub_vstatus = self.create_publisher(String, topics.VEHICLE_STATUS, q(topics.RELIABLE))
+        self.pub_vstatus = self.publisher(String, topics.VEHICLE_STATUS, topics.RELIABLE)
         self.takeoff_height = self.cfg.takeoff_altitude
         self.last_state = None
         self._last_vstatus, self._vstatus_t = None, -1e9
         # MAVLink I/O runs in its own thread so a slow ROS callback can never starve the setpoint
         # stream (PX4 leaves offboard after COM_OF_LOSS_T without setpoints); a lock guards the core
-        self.lock, self.stop, self.takeoff_pending = threading.Lock(), threading.Event(), False
+        self.lock, self.halt, self.takeoff_pending = threading.Lock(), threading.Event(), False
         self.liftoff_pending = False
-        self.io = threading.Thread(target=self.io_loop, name="mavlink_io", daemon=True)
-        self.create_timer(0.02, self.housekeeping)
-        self.create_timer(1.0, self.publish_status)
-        self.io.start()
+        self.io = None
         self.get_logger().info(f"MAVLink bridge on {self.core.link.url} (signing {'on' if self.core.link.signing else 'off'})")
+
+    def start(self):
+        self.halt.clear()
+        self.io = threading.Thread(target=self.io_loop, name="mavlink_io", daemon=True)
+        self.timer(0.02, self.housekeeping)
+        self.timer(1.0, self.publish_status)
+        self.io.start()
+
+    def stop(self):
+        self.halt.set()
+        if self.io is not None:
+            self.io.join(timeout=2.0)
+            self.io = None
+
+    def teardown(self):
+        core, self.core = getattr(self, "core", None), None
+        if core is not None:
+            core.close()
 
     def _service(self, name, fn):
         def handler(_req, res):
@@ -95,17 +113,17 @@ class MavlinkBridgeNode(SealNode):
 
     def io_loop(self):
         period = 0.5 / self.cfg.setpoint_rate_hz
-        while not self.stop.is_set():
+        while not self.halt.is_set():
             t_wall = time.monotonic()
             try:
                 with self.lock:
                     out = self.core.update(self.now())
                 self.dispatch(out)
             except Exception as e:  # noqa: BLE001 - the stream must outlive any bug or shutdown race
-                if self.stop.is_set() or not rclpy.ok():
+                if self.halt.is_set() or not rclpy.ok():
                     break
                 self.warn_once(f"io:{type(e).__name__}", f"MAVLink I/O error (continuing): {e!r}")
-            self.stop.wait(max(0.0, period - (time.monotonic() - t_wall)))
+            self.halt.wait(max(0.0, period - (time.monotonic() - t_wall)))
 
     def housekeeping(self):
         if self.takeoff_pending:  # before the status that makes the controller active: it has the reference then
@@ -166,9 +184,8 @@ class MavlinkBridgeNode(SealNode):
 
 
 def _close(node):
-    node.stop.set()
-    node.io.join(timeout=2.0)
-    node.core.close()
+    node.stop()
+    node.teardown()
 
 
 def main(args=None) -> int:

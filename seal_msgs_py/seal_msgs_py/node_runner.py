@@ -74,15 +74,23 @@ def unknown_parameters(node) -> list[str]:
     return sorted(k for k in overrides if k not in declared and not k.startswith("qos_overrides."))
 
 
+def check_declared(node) -> None:
+    """ValueError naming the parameter overrides ``node`` did not declare (:func:`unknown_parameters`)."""
+    unknown = unknown_parameters(node)
+    if unknown:
+        raise ValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} "
+                         f"(declared: {', '.join(sorted(node._parameters))})")
+
+
 def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Callable[[object], None] | None = None,
              executor: str | None = None, warm: tuple[str, ...] = ()) -> int:
     """Create the node with ``factory()`` and spin it until shutdown; returns the exit code.
 
     ``on_exit(node)`` runs before the node is destroyed (stop threads, close links).
-    ``warm``: the packages whose numba kernels the node calls (seal_msgs_py's always; default: the
-    factory's ``WARM`` attribute, see :class:`seal_msgs_py.seal_node.SealNode`): they are compiled or
-    loaded from the cache before ``factory()``, so no callback ever compiles, and a concurrent first
-    start retries instead of dying (:mod:`seal_msgs_py.warmup`).
+    ``warm``: packages whose numba kernels are compiled or loaded from the cache before ``factory()``
+    (:mod:`seal_msgs_py.warmup`; a concurrent first start retries instead of dying). A
+    :class:`seal_msgs_py.seal_node.SealNode` needs none: it warms its ``WARM`` packages in its
+    lifecycle ``configure``, before it builds anything, so no callback ever compiles.
     """
     import rclpy
     from rclpy.exceptions import ParameterException
@@ -93,14 +101,12 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
     node = None
     ex = None
     try:
-        warm_up_packages(tuple(warm) or tuple(getattr(factory, "WARM", ())), log=lambda m: print(f"{name}: {m}", file=sys.stderr, flush=True))
+        if warm:
+            warm_up_packages(tuple(warm), log=lambda m: print(f"{name}: {m}", file=sys.stderr, flush=True))
         rclpy.init(args=args)
         try:
             node = factory()
-            unknown = unknown_parameters(node)
-            if unknown:
-                raise ValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} "
-                                 f"(declared: {', '.join(sorted(node._parameters))})")
+            check_declared(node)
         except (ValueError, ParameterException) as e:  # configuration errors: a clear message, no traceback
             if not rclpy.ok():
                 return 0  # Ctrl-C while starting up

@@ -21,8 +21,8 @@ finds them without importing another package's internals, and they are called
 * by ``make setup`` at its end, through the ``seal_warmup`` console script (one process, before
   anything runs concurrently);
 * by the launcher before it starts the nodes, when :func:`cache_is_warm` says the cache is cold;
-* by every node at start (``node_runner.run_node``), before the node is constructed: a
-  warm cache loads in well under a second, and a node never compiles inside a callback.
+* by every node in its lifecycle ``configure`` (``seal_node.SealNode.WARM``), before it builds
+  anything: a warm cache loads in well under a second, and a node never compiles inside a callback.
 
 On a colcon install the cache lives next to the installed sources
 (``install/<pkg>/lib/python3.11/site-packages/<pkg>/__pycache__``): run

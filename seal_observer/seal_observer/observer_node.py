@@ -46,6 +46,8 @@ class ObserverNode(SealNode):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, ObserverConfig, default_config_path(), **kwargs)
+
+    def setup(self):
         vp = self.vehicle
         self.gpio = Gpio(self.cfg, vp)
         self.thrusts = AppliedThrust(vp.rate_delay)  # the thrust acting at each odometry stamp
@@ -53,15 +55,16 @@ class ObserverNode(SealNode):
         self.cmd_rx = None  # node-clock receipt times [s]
         self.odom_rx = None
         self.vstatus, self.vstatus_rx, self.held = None, -1.0, False
-        sensor = convert.qos_profile(topics.SENSOR)
-        self.pub_force = self.create_publisher(WrenchStamped, topics.DISTURBANCE, sensor)
-        self.pub_rate = self.create_publisher(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, sensor)
-        self.create_subscription(Odometry, topics.ODOM, self.on_odom, sensor)
-        self.create_subscription(TwistStamped, topics.CMD, self.on_cmd, convert.qos_profile(topics.COMMAND))
-        self.create_subscription(String, topics.VEHICLE_STATUS, self.on_vehicle_status, convert.qos_profile(topics.RELIABLE))
-        self.create_timer(self.cfg.status_period, self.on_timer)
+        self.pub_force = self.publisher(WrenchStamped, topics.DISTURBANCE, topics.SENSOR)
+        self.pub_rate = self.publisher(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, topics.SENSOR)
+        self.subscribe(Odometry, topics.ODOM, self.on_odom, topics.SENSOR)
+        self.subscribe(TwistStamped, topics.CMD, self.on_cmd, topics.COMMAND)
+        self.subscribe(String, topics.VEHICLE_STATUS, self.on_vehicle_status, topics.RELIABLE)
         self.get_logger().info(f"GPIO observer: lambda = {self.gpio.lam} rad/s, mass = {self.gpio.mass} kg, "
                                f"settling {self.gpio.settle_time:.2f} s")
+
+    def start(self):
+        self.timer(self.cfg.status_period, self.on_timer)
 
     def on_cmd(self, msg: TwistStamped):
         try:

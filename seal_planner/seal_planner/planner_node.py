@@ -43,25 +43,28 @@ class PlannerNode(SealNode):
 
     def __init__(self, **kwargs):
         super().__init__("planner_node", PlannerConfig, package_config("seal_planner", "planner.yaml"), **kwargs)
+
+    def setup(self):
         self.loop = PlannerLoop(self.cfg, self.vehicle)
         self.rp = self.loop.rp
-        self.get_logger().info("planner ready (kernels loaded)")  # by run_node (SealNode.WARM), then run by the constructor
+        self.get_logger().info("planner ready (kernels loaded)")  # by on_configure (SealNode.WARM), then run by the constructor
         self.odom_msg = None
         self.joiner = convert.DisturbanceJoiner()  # force + rate/bound of one stamp, either arrival order
-        q = convert.qos_profile
-        self.create_subscription(Odometry, topics.ODOM, self.on_odom, q(topics.SENSOR))
-        self.create_subscription(PointCloud2, topics.MAP_CLOUD, self.on_map, q(topics.LATCHED))
-        self.create_subscription(PointCloud2, topics.OBSTACLES, self.on_obstacles, q(topics.SENSOR))
-        self.create_subscription(WrenchStamped, topics.DISTURBANCE, self.on_dist, q(topics.SENSOR))
-        self.create_subscription(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, self.on_dist_rb, q(topics.SENSOR))
-        self.create_subscription(PoseStamped, topics.GOAL, self.on_goal, q(topics.RELIABLE))
-        self.pub_traj = self.create_publisher(MultiDOFJointTrajectory, topics.TRAJECTORY, q(topics.RELIABLE))
-        self.pub_state = self.create_publisher(String, topics.PLANNER_STATE, q(topics.RELIABLE))
+        self.subscribe(Odometry, topics.ODOM, self.on_odom, topics.SENSOR)
+        self.subscribe(PointCloud2, topics.MAP_CLOUD, self.on_map, topics.LATCHED)
+        self.subscribe(PointCloud2, topics.OBSTACLES, self.on_obstacles, topics.SENSOR)
+        self.subscribe(WrenchStamped, topics.DISTURBANCE, self.on_dist, topics.SENSOR)
+        self.subscribe(WrenchStamped, topics.DISTURBANCE_RATE_BOUND, self.on_dist_rb, topics.SENSOR)
+        self.subscribe(PoseStamped, topics.GOAL, self.on_goal, topics.RELIABLE)
+        self.pub_traj = self.publisher(MultiDOFJointTrajectory, topics.TRAJECTORY, topics.RELIABLE)
+        self.pub_state = self.publisher(String, topics.PLANNER_STATE, topics.RELIABLE)
         if self.cfg.publish_viz:
-            self.pub_path = self.create_publisher(Path, topics.viz("trajectory"), q(topics.RELIABLE))
-            self.pub_markers = self.create_publisher(MarkerArray, topics.viz("planner"), q(topics.RELIABLE))
-        self.create_timer(1.0 / self.cfg.update_rate, self.tick)
-        self.create_timer(1.0, self.publish_state)
+            self.pub_path = self.publisher(Path, topics.viz("trajectory"), topics.RELIABLE)
+            self.pub_markers = self.publisher(MarkerArray, topics.viz("planner"), topics.RELIABLE)
+
+    def start(self):
+        self.timer(1.0 / self.cfg.update_rate, self.tick)
+        self.timer(1.0, self.publish_state)
 
     # ------------------------------------------------------------------ inputs
     def _convert(self, fn, msg, what):

@@ -45,12 +45,13 @@ class MapPublisherNode(SealNode):
     def __init__(self, **kwargs):
         super().__init__("map_publisher", KnownMapConfig, package_config("seal_sim", "map_publisher.yaml"), vehicle=False,
                          **kwargs)
+
+    def setup(self):
         c = self.cfg
         self.map = KnownMap(c)
-        q = convert.qos_profile
-        self.p_map = self.create_publisher(PointCloud2, topics.MAP_CLOUD, q(topics.LATCHED))
-        self.p_obst = self.create_publisher(PointCloud2, topics.OBSTACLES, q(topics.SENSOR))
-        self.p_viz = self.create_publisher(MarkerArray, topics.viz("obstacles"), q(topics.RELIABLE))
+        self.p_map = self.publisher(PointCloud2, topics.MAP_CLOUD, topics.LATCHED)
+        self.p_obst = self.publisher(PointCloud2, topics.OBSTACLES, topics.SENSOR)
+        self.p_viz = self.publisher(MarkerArray, topics.viz("obstacles"), topics.RELIABLE)
         pp = self.map.scenario.plant_params
         self.clock = ScenarioClock(c, pp.ground_z)
         self.referee = (Referee(self.map, pp.vehicle.radius, pp.ground_z, c.flip_tilt_deg, c.impact_speed)
@@ -58,22 +59,27 @@ class MapPublisherNode(SealNode):
         self.truth = None
         self.truth_rx = -1e9
         if c.publish_events:
-            self.p_events = self.create_publisher(String, topics.EVENTS, q(topics.RELIABLE))
-            self.create_timer(1.0, self.publish_referee_status)
+            self.p_events = self.publisher(String, topics.EVENTS, topics.RELIABLE)
             if c.truth_url:
                 start = self.map.scenario.start.position
                 self.truth = SihTruth(c.truth_url, [float(start[0]), float(start[1]), pp.ground_z])
                 self._next_truth_open = 0.0
-                self.create_timer(0.01, self.poll_truth)
         if c.publish_events or self.clock.mode == "takeoff":
-            self.create_subscription(Odometry, topics.ODOM, self.on_odom, q(topics.SENSOR))
+            self.subscribe(Odometry, topics.ODOM, self.on_odom, topics.SENSOR)
         self.map_sent = False
-        self.create_timer(1.0 / c.obstacles_rate, self.tick)
-        if c.publish_viz:
-            self.create_timer(1.0 / c.markers_rate, self.viz)
         self.get_logger().info(f"known map of scenario '{self.map.scenario.name}': map {'on' if c.publish_map else 'off'}, "
                                f"{len(self.map.arrays.moving)} moving obstacles {'on' if c.publish_moving else 'off'}; "
                                f"scenario clock: {self._clock_text()}")
+
+    def start(self):
+        c = self.cfg
+        if c.publish_events:
+            self.timer(1.0, self.publish_referee_status)
+            if self.truth is not None:
+                self.timer(0.01, self.poll_truth)
+        self.timer(1.0 / c.obstacles_rate, self.tick)
+        if c.publish_viz:
+            self.timer(1.0 / c.markers_rate, self.viz)
 
     def _clock_text(self) -> str:
         if self.clock.mode == "takeoff":

@@ -17,19 +17,9 @@ is the scenario's (no ``vehicle_config``); ``config``, clock and logging: ``seal
 # ruff: noqa: E402 - the SIGINT guard must precede the slow imports
 from __future__ import annotations
 
-import signal
+from seal_msgs_py.sigint_guard import hold_sigint
 
-_INTERRUPTED = []
-
-
-def _note_sigint(signum, frame):
-    _INTERRUPTED.append(signum)
-
-
-try:  # Ctrl-C while rclpy/numba/scipy load (seconds on a busy machine): a clean exit, not a traceback
-    _PREV_SIGINT = signal.signal(signal.SIGINT, _note_sigint)
-except ValueError:  # imported from a non-main thread
-    _PREV_SIGINT = None
+_SIGINT = hold_sigint()  # Ctrl-C while rclpy/numba/scipy load: a clean exit, not a traceback
 
 import json
 import time
@@ -58,8 +48,7 @@ from .core.scenario import load_scenario
 from .core.simulator import Simulator
 from .loop_diagnostics import loop_report
 
-if _PREV_SIGINT is not None:
-    signal.signal(signal.SIGINT, _PREV_SIGINT)
+_SIGINT.release()
 
 
 class SimNode(SealNode):
@@ -68,6 +57,8 @@ class SimNode(SealNode):
     def __init__(self, **kwargs):
         super().__init__("sim_node", SimNodeConfig, package_config("seal_sim", "sim_node.yaml"), vehicle=False,
                          live={"real_time_factor": self._set_real_time_factor}, **kwargs)
+
+    def setup(self):
         c = self.cfg
         self.sim = Simulator(load_scenario(c.scenario, parse_overrides(c.overrides, "parameter 'overrides'")),
                              seed=None if c.seed < 0 else c.seed)
@@ -75,43 +66,47 @@ class SimNode(SealNode):
         pp = self.sim.params
         self.hold = CommandHold(pp.vehicle.hover_thrust, c.cmd_timeout, vehicle=pp.vehicle, hold_s=c.failsafe_hold_s,
                                 land_speed=c.failsafe_land_speed, ground_z=pp.ground_z)
-        q = convert.qos_profile
-        pub = self.create_publisher
-        self.p_clock = pub(ClockMsg, topics.CLOCK_TOPIC, q(topics.CLOCK))
-        self.p_odom = pub(Odometry, topics.ODOM, q(topics.SENSOR))
-        self.p_obst = pub(PointCloud2, topics.OBSTACLES, q(topics.SENSOR))
-        self.p_map = pub(PointCloud2, topics.MAP_CLOUD, q(topics.LATCHED))
-        self.p_events = pub(String, topics.EVENTS, q(topics.RELIABLE))
-        self.p_viz_obs = pub(MarkerArray, topics.viz("obstacles"), q(topics.RELIABLE))
-        self.p_viz_wind = pub(MarkerArray, topics.viz("wind_zones"), q(topics.LATCHED))
+        pub = self.publisher
+        self.p_clock = pub(ClockMsg, topics.CLOCK_TOPIC, topics.CLOCK)
+        self.p_odom = pub(Odometry, topics.ODOM, topics.SENSOR)
+        self.p_obst = pub(PointCloud2, topics.OBSTACLES, topics.SENSOR)
+        self.p_map = pub(PointCloud2, topics.MAP_CLOUD, topics.LATCHED)
+        self.p_events = pub(String, topics.EVENTS, topics.RELIABLE)
+        self.p_viz_obs = pub(MarkerArray, topics.viz("obstacles"), topics.RELIABLE)
+        self.p_viz_wind = pub(MarkerArray, topics.viz("wind_zones"), topics.LATCHED)
         if c.publish_truth:
-            self.p_true = pub(Odometry, topics.SIM_ODOM_TRUE, q(topics.SENSOR))
-            self.p_wind = pub(Vector3Stamped, topics.SIM_WIND, q(topics.SENSOR))
-            self.p_dist = pub(WrenchStamped, topics.SIM_DISTURBANCE_TRUE, q(topics.SENSOR))
-        self.create_subscription(TwistStamped, topics.CMD, self._on_cmd, q(topics.COMMAND))
+            self.p_true = pub(Odometry, topics.SIM_ODOM_TRUE, topics.SENSOR)
+            self.p_wind = pub(Vector3Stamped, topics.SIM_WIND, topics.SENSOR)
+            self.p_dist = pub(WrenchStamped, topics.SIM_DISTURBANCE_TRUE, topics.SENSOR)
+        self.subscribe(TwistStamped, topics.CMD, self._on_cmd, topics.COMMAND)
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.loop = LoopLatency()
         self.t_off = None
         self.pacer = Pacer(c.real_time_factor, self.dt, c.max_steps_per_callback)
         self.gates = {"odom": RateGate(c.odom_rate), "obst": RateGate(c.obstacles_rate), "viz": RateGate(c.markers_rate)}
         self._restart()
-        pts = self.sim.occupied_points(c.map_resolution)
-        self.p_map.publish(convert.points_to_cloud(pts, 0.0))
-        lo, hi = self.sim.bounds
+        self.map_cloud = convert.points_to_cloud(self.sim.occupied_points(c.map_resolution), 0.0)
+        self.get_logger().info(f"scenario '{self.sim.scenario.name}' ({self.sim.scenario.source}), seed {self.sim.seed}, "
+                               f"{self.map_cloud.width} occupied voxels, real_time_factor {c.real_time_factor}")
+
+    def start(self):
+        """Publish the map (transient-local) and the wind zones, then simulate from the present."""
+        c, (lo, hi) = self.cfg, self.sim.bounds
+        self.p_map.publish(self.map_cloud)
         if c.publish_viz:
             self.p_viz_wind.publish(markers.wind_zone_markers(self.sim.wind.zones, self.sim.wind.mean, lo, hi, 0.0))
-        period = min(max(self.dt / c.real_time_factor, 0.001), 0.02)
+        self.pacer.restart(self.sim.t, time.monotonic())
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(period, self._on_timer, clock=steady)
-        self.create_timer(1.0, self._report_loop, clock=steady)
-        self.get_logger().info(f"scenario '{self.sim.scenario.name}' ({self.sim.scenario.source}), seed {self.sim.seed}, "
-                               f"{len(pts)} occupied voxels, real_time_factor {c.real_time_factor}")
+        self.timer(min(max(self.dt / c.real_time_factor, 0.001), 0.02), self._on_timer, clock=steady)
+        self.timer(1.0, self._report_loop, clock=steady)
 
     def _set_real_time_factor(self, cfg: SimNodeConfig) -> None:
         """Live parameter: from now on simulated time runs at ``cfg.real_time_factor`` (re-anchored at the present)."""
+        self.cfg = cfg
+        if getattr(self, "pacer", None) is None:  # not configured yet: setup() reads self.cfg
+            return
         self.pacer.rtf = cfg.real_time_factor
         self.pacer.restart(self.sim.t, time.monotonic())
-        self.cfg = cfg
         self.get_logger().info(f"real_time_factor {cfg.real_time_factor}")
 
     def _restart(self):
@@ -190,7 +185,7 @@ class SimNode(SealNode):
 
 
 def main(args=None) -> int:
-    if _INTERRUPTED:  # Ctrl-C arrived while the module was loading
+    if _SIGINT.interrupted:  # Ctrl-C arrived while the module was loading
         return 0
     return run_node(SimNode, "sim_node", args)
 
