@@ -68,7 +68,8 @@ class CostTerm:
 
 
 #: every cost term, in the order of ``Objective.terms`` (a new penalty: a row here, a field in
-#: ObjectiveProblem / PlannerConfig, its entry in _PAR_FIELDS, and its small kernel in _nb_sample_penalties)
+#: ObjectiveProblem / PlannerConfig, its entry in _PAR_FIELDS, and its small kernel called from the
+#: sampling loop of _nb_objective)
 COST_TERMS = (
     CostTerm("energy", "w_energy"),
     CostTerm("time", "rho"),
