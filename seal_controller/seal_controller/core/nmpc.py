@@ -33,8 +33,9 @@ from collections import deque
 import numpy as np
 from seal_msgs_py.frames import euler_rates_to_body_rates
 from seal_msgs_py.types import Command, Disturbance, State, Trajectory
-from seal_msgs_py.vehicle import NU, VehicleParams, flat_reference, load_vehicle
+from seal_msgs_py.vehicle import NU, X_YAW, VehicleParams, flat_reference, load_vehicle
 
+from . import nmpc_kernels
 from .config import NmpcConfig, NmpcWeights, load_nmpc_config
 from .ocp import Ocp
 from .reference import HorizonReference
@@ -99,6 +100,9 @@ class Nmpc:
             self._Ud = np.zeros((NU, self.ocp.delay_steps), order="F")
         z = np.zeros(3)
         flat_reference(z, z, z, 0.0, 0.0, z, z, self.vp, iterations=self.cfg.flatness_iterations)  # numba warm-up
+        scratch = np.zeros(o.nw)
+        nmpc_kernels.shift_warm_start(scratch, self.N, NX, o.stride, 0.0, np.zeros(NX), X_YAW, self._viol)
+        nmpc_kernels.step_ok(scratch, scratch, scratch, np.zeros(o.ng), self.N, o.ng_stage, NX, 1.0, 1e-6)
 
     # ------------------------------------------------------------------ public
     @property
@@ -252,7 +256,13 @@ class Nmpc:
 
     def _step_ok(self) -> bool:
         """The new iterate is finite, inside the simple bounds (1e-6 slack) and its
-        dynamics residual ``max |g_gap|`` is below ``gap_tol`` (a failed QP leaves large gaps)."""
+        dynamics residual ``max |g_gap|`` is below ``gap_tol`` (a failed QP leaves large gaps);
+        compiled (:func:`.nmpc_kernels.step_ok`), :meth:`_step_ok_numpy` is the same in numpy."""
+        a = self._args
+        return bool(nmpc_kernels.step_ok(self._res["x"], a["lbx"], a["ubx"], self._res["g"], self.N,
+                                         self.ocp.ng_stage, self.nx, self.cfg.gap_tol, 1e-6))
+
+    def _step_ok_numpy(self) -> bool:
         w, a = self._res["x"], self._args
         if not math.isfinite(float(w.sum())):  # a sum is finite iff every term is (overflow would be inf too)
             return False
@@ -286,16 +296,16 @@ class Nmpc:
         return S[:, :NX], S[:self.N, NX:]
 
     def _warm_start(self, t, x0, xref, uref):
-        sh = self._shifted(t)
-        if sh is None:
-            X, U = self._X, self._U
-            X[:] = xref
-            U[:] = uref
-        else:
-            X, U = sh
-            turns = np.round((x0[8] - X[0, 8]) / (2.0 * np.pi))
-            if turns != 0.0:
-                X[:, 8] += 2.0 * np.pi * turns
+        """Initial guess: the previous solution shifted to ``t`` (compiled,
+        :func:`.nmpc_kernels.shift_warm_start`; :meth:`_shifted` is its numpy twin), else the reference;
+        node 0's state is the measured ``x0`` either way."""
+        if self._prev_w is not None and 0.0 <= (t - self._prev_t) / self.dt < self.N:
+            nmpc_kernels.shift_warm_start(self._prev_w, self.N, self.nx, self.ocp.stride, (t - self._prev_t) / self.dt,
+                                          x0, X_YAW, self._args["x0"])
+            return
+        X, U = self._X, self._U
+        X[:] = xref
+        U[:] = uref
         X[0] = x0
         self.ocp.join(X, U, out=self._args["x0"])
 

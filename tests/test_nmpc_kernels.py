@@ -1,0 +1,60 @@
+"""The NMPC's compiled per-tick helpers agree with their numpy twins in Nmpc."""
+import numpy as np
+import pytest
+from seal_controller.core import nmpc_kernels
+from seal_controller.core.nmpc import Nmpc
+from seal_msgs_py.vehicle import X_YAW
+
+
+@pytest.fixture(scope="module")
+def nm():
+    return Nmpc()
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_shift_warm_start_matches_the_numpy_shift(nm, seed):
+    rng = np.random.default_rng(seed)
+    o = nm.ocp
+    prev = rng.standard_normal(o.nw)
+    for s in (0.0, 0.37, 1.0, 2.5, nm.N - 1.2, nm.N - 1e-9):
+        nm._prev_w, nm._prev_t = prev.copy(), 10.0
+        x0 = rng.standard_normal(nm.nx)
+        x0[X_YAW] += 2.0 * np.pi * rng.integers(-3, 4)  # whole turns away from the guess
+        X, U = nm._shifted(10.0 + s * nm.dt)
+        X, U = X.copy(), U.copy()
+        X[:, X_YAW] += 2.0 * np.pi * np.round((x0[X_YAW] - X[0, X_YAW]) / (2.0 * np.pi))
+        X[0] = x0
+        want = o.join(X, U)
+        got = np.full(o.nw, np.nan)
+        nmpc_kernels.shift_warm_start(prev, nm.N, nm.nx, o.stride, s, x0, X_YAW, got)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_step_ok_matches_the_numpy_check(nm, seed):
+    rng = np.random.default_rng(seed)
+    a, r = nm._args, nm._res
+    lb, ub = a["lbx"], a["ubx"]
+    base = np.clip(rng.standard_normal(nm.ocp.nw), np.maximum(lb, -1e3), np.minimum(ub, 1e3))
+    cases = []
+    for kind in ("ok", "nan_w", "below", "above", "gap", "nan_gap", "gap_just_ok"):
+        w = base.copy()
+        g = 1e-3 * rng.standard_normal(r["g"].size)
+        i = int(rng.integers(nm.ocp.nw))
+        if kind == "nan_w":
+            w[i] = np.nan
+        elif kind == "below":
+            w[i] = lb[i] - 1e-3 if np.isfinite(lb[i]) else np.nan
+        elif kind == "above":
+            w[i] = ub[i] + 1e-3 if np.isfinite(ub[i]) else np.inf
+        elif kind == "gap":
+            g[int(rng.integers(nm.nx))] = 2.0 * nm.cfg.gap_tol
+        elif kind == "nan_gap":
+            g[0] = np.nan
+        elif kind == "gap_just_ok":
+            g[1] = 0.999 * nm.cfg.gap_tol
+        cases.append((kind, w, g))
+    for kind, w, g in cases:
+        r["x"][:], r["g"][:] = w, g
+        assert nm._step_ok() == nm._step_ok_numpy(), kind
+        assert nm._step_ok() == (kind in ("ok", "gap_just_ok")), kind
