@@ -104,12 +104,12 @@ def test_monte_carlo_errors_stay_inside_the_windowed_radius_at_every_instant():
 
 
 def test_degraded_plan_is_capped_only_near_the_narrow_part_of_its_path():
-    from seal_planner.core.optimizer import Planner
+    from seal_planner.core.backend import local_radius_cap
 
     P = np.stack([np.linspace(0.0, 10.0, 101), np.zeros(101), np.full(101, 1.5)], 1)
     clearance = np.where(np.abs(P[:, 0] - 5.0) < 0.3, 0.62, 2.0)  # a slot at x = 5
     X = np.stack([np.linspace(0.0, 10.0, 21), np.full(21, 0.1), np.full(21, 1.5)], 1)
-    cap = Planner.local_radius_cap(X, (P, clearance), d_s=0.3, window=1.0)
+    cap = local_radius_cap(X, (P, clearance), d_s=0.3, window=1.0)
     near = np.abs(X[:, 0] - 5.0) <= 1.3 + 1e-9
     np.testing.assert_allclose(cap[near], 0.32)
     np.testing.assert_allclose(cap[~near], 1.7)

@@ -8,6 +8,7 @@ import pytest
 from seal_msgs_py.trajectory import Trajectory
 from seal_msgs_py.types import Obstacle
 from seal_planner.core import moving_obstacle as mo
+from seal_planner.core.backend import check_trajectory
 from seal_planner.core.esdf import Esdf
 from seal_planner.core.objective import Objective, ObjectiveProblem
 from seal_planner.core.optimizer import Planner
@@ -101,7 +102,7 @@ def test_kernel_check_front_end_and_replanner_agree_on_random_obstacles(seed, pl
         truth = mo.obstacle_distance(P, T0 + rel, o)  # the replanner's (vectorised) distance
         # post-optimisation check of the planner
         obs, tmax = mo.pack([o], T0, 100.0)
-        rep = planner._check(traj, np.array([r_default]), None, (obs, tmax), T0, {})
+        rep = check_trajectory(cfg, r_default, traj, np.array([r_default]), None, (obs, tmax), T0)
         assert rep.min_dynamic_clearance == pytest.approx(float(truth.min()), abs=1e-9)
         # the front end's compiled distance at the same times
         front = np.array([mo.min_surface_distance(obs, tmax, *P[i], rel[i]) for i in range(rel.size)])

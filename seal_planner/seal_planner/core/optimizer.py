@@ -64,7 +64,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from seal_msgs_py.trajectory import Trajectory
@@ -72,16 +72,13 @@ from seal_msgs_py.types import Disturbance, State
 from seal_msgs_py.vehicle import VehicleParams, load_vehicle
 
 from . import lbfgs, moving_obstacle
+from .backend import Backend
 from .config import PlannerConfig, load_planner_config
 from .esdf import Esdf
 from .kinodynamic_astar import KinodynamicAstar
-from .minco import solve_coeffs
-from .objective import RETRY_WEIGHTS, Objective, ObjectiveProblem
+from .objective import Objective, ObjectiveProblem
 from .reachable_set import ReachableSet, TrackingModel, load_tracking_model
 from .replan import goal_accepted
-
-#: [m] a degraded plan's radius cap at a sample looks at the front-end path this far beyond its nearest point
-LOCAL_CAP_WINDOW = 1.0
 
 
 @dataclass
@@ -130,7 +127,6 @@ class PlanResult:
     max_acceleration: float = math.nan
     astar_positions: np.ndarray | None = None
     candidate: Trajectory | None = None
-    timings: dict = field(default_factory=dict)
     unreachable: bool = False
     frs_clearance: float = math.nan
     clearance_cap: float = math.inf
@@ -139,15 +135,20 @@ class PlanResult:
 
 
 @dataclass
-class CheckReport:
-    ok: bool
-    status: str
-    message: str
-    min_clearance: float
-    min_margin: float
-    min_dynamic_clearance: float
-    max_speed: float
-    max_acceleration: float
+class _Request:
+    """A validated :meth:`Planner.plan` request: start (3, 3) p, v, a and yaw, goal (3,), t0 [s], the map,
+    the packed moving obstacles at t0, the (clipped) disturbance estimate, and the FRS's initial error."""
+
+    head: np.ndarray
+    yaw: float
+    goal: np.ndarray
+    t0: float
+    esdf: Esdf
+    obstacles: tuple
+    dist: Disturbance
+    clipped: bool
+    initial_error: float
+    error_lead: float
 
 
 class Planner:
@@ -244,79 +245,102 @@ class Planner:
               error_lead=None) -> PlanResult:
         cfg = self.config
         try:
-            initial_error = float(initial_error)
-            if not (math.isfinite(initial_error) and initial_error >= 0.0):
-                raise ValueError(f"initial_error must be finite and >= 0, got {initial_error}")
-            initial_error = min(initial_error, cfg.max_initial_error)
-            error_lead = float(cfg.replan.latency if error_lead is None else error_lead)
-            if not (math.isfinite(error_lead) and 0.0 <= error_lead <= 10.0):
-                raise ValueError(f"error_lead must be in [0, 10] s, got {error_lead}")
-            head, yaw_val = self._parse_start(start, yaw)
-            goal = np.asarray(goal, float).reshape(-1)
-            if goal.shape != (3,) or not np.all(np.isfinite(goal)):
-                raise ValueError(f"goal must be 3 finite numbers, got {goal}")
-            if not math.isfinite(float(t0)):
-                raise ValueError("t0 must be finite")
-            if not isinstance(esdf, Esdf):
-                raise ValueError(f"esdf must be an Esdf, got {type(esdf).__name__}")
-            dist, clipped = self._plausible_disturbance(self._parse_disturbance(disturbance))
-            obs = self._obstacle_arrays(obstacles, float(t0))
+            rq = self._request(start, goal, t0, esdf, obstacles, disturbance, yaw, initial_error, error_lead)
         except (ValueError, TypeError) as e:
             return PlanResult(None, "invalid_input", False, message=str(e),
                               total_ms=1e3 * (time.perf_counter() - t_start))
         note = (f"disturbance estimate clipped to the plausibility limits ({cfg.max_disturbance_force} N force, "
-                f"{cfg.max_disturbance_bound} N bound); ") if clipped else ""
-        # ---- front end
+                f"{cfg.max_disturbance_bound} N bound); ") if rq.clipped else ""
         t = time.perf_counter()
-        frs_ms = 0.0
         r_ego = self.vehicle.radius
         c_base = r_ego + cfg.d_s
         c_frs = c_base
-        if cfg.frs and np.any(dist.bound > 0):
-            tf = time.perf_counter()
-            c_frs = max(self._hover_radius(dist, yaw_val) + cfg.d_s, c_base)
-            frs_ms += 1e3 * (time.perf_counter() - tf)
+        if cfg.frs and np.any(rq.dist.bound > 0):
+            c_frs = max(self._hover_radius(rq.dist, rq.yaw) + cfg.d_s, c_base)
+        frs_ms = 1e3 * (time.perf_counter() - t)
 
         def failed(status, message, **kw):
             return PlanResult(None, status, False, message=note + message, frs_ms=frs_ms, frs_clearance=c_frs,
-                              disturbance_clipped=clipped, total_ms=1e3 * (time.perf_counter() - t_start), **kw)
+                              disturbance_clipped=rq.clipped, total_ms=1e3 * (time.perf_counter() - t_start), **kw)
 
-        if not bool(esdf.is_inside_map(goal[None])[0]):
-            return failed("goal_outside_map", f"goal {np.round(goal, 2).tolist()} is outside the map")
-        d_goal = float(esdf.distance(goal[None])[0])
+        if not bool(esdf.is_inside_map(rq.goal[None])[0]):
+            return failed("goal_outside_map", f"goal {np.round(rq.goal, 2).tolist()} is outside the map")
+        d_goal = float(esdf.distance(rq.goal[None])[0])
         if not goal_accepted(d_goal, r_ego, cfg.d_s):
             return failed("goal_in_collision", f"goal is {d_goal:.3f} m from obstacles (< r_ego + d_s = {c_base:.3f} m)")
-        c1 = min(c_frs, d_goal)
-        movers = obs if cfg.dynamic_front_end and obs[0].shape[0] else None
-        attempts = [(c1, movers)]
-        if c1 > c_base + 1e-9:
-            attempts.append((c_base, movers))
-        if movers is not None:
-            attempts.append((c_base, None))
+        t = time.perf_counter()
         try:
-            for c, o in attempts:
-                ar = self.astar.search(head[0], head[1], head[2], goal, esdf, c, o, c - cfg.d_s + cfg.d_c)
-                if ar.success or ar.status not in ("no_path", "budget_exhausted"):
-                    break
-                if ar.unreachable and c <= c_base + 1e-9:
-                    break  # proven at the smallest clearance; the movers do not change a static proof
+            ar, c = self._front_end(rq, min(c_frs, d_goal), c_base)
         except ValueError as e:  # the front end rejects malformed input up front
             return failed("invalid_input", f"front end: {e}")
         astar_ms = 1e3 * (time.perf_counter() - t)
         if not ar.success or ar.positions.shape[0] < 1:
             return failed(ar.status, f"front end: {ar.message}", astar_ms=astar_ms,
                           unreachable=bool(ar.unreachable and ar.status == "no_path"))
+        res = self._back_end(rq, ar, c, c_frs, c_base, d_goal)
+        res.message = note + res.message
+        res.frs_clearance = c_frs
+        res.disturbance_clipped = rq.clipped
+        res.reached_goal = bool(ar.reached_goal)
+        res.astar_positions = ar.positions
+        res.astar_ms = astar_ms
+        res.frs_ms += frs_ms
+        res.total_ms = 1e3 * (time.perf_counter() - t_start)
+        return res
+
+    def _request(self, start, goal, t0, esdf, obstacles, disturbance, yaw, initial_error, error_lead) -> _Request:
+        """The validated request of :meth:`plan` (ValueError / TypeError on bad input)."""
+        cfg = self.config
+        initial_error = float(initial_error)
+        if not (math.isfinite(initial_error) and initial_error >= 0.0):
+            raise ValueError(f"initial_error must be finite and >= 0, got {initial_error}")
+        error_lead = float(cfg.replan.latency if error_lead is None else error_lead)
+        if not (math.isfinite(error_lead) and 0.0 <= error_lead <= 10.0):
+            raise ValueError(f"error_lead must be in [0, 10] s, got {error_lead}")
+        head, yaw_val = self._parse_start(start, yaw)
+        goal = np.asarray(goal, float).reshape(-1)
+        if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+            raise ValueError(f"goal must be 3 finite numbers, got {goal}")
+        if not math.isfinite(float(t0)):
+            raise ValueError("t0 must be finite")
+        if not isinstance(esdf, Esdf):
+            raise ValueError(f"esdf must be an Esdf, got {type(esdf).__name__}")
+        dist, clipped = self._plausible_disturbance(self._parse_disturbance(disturbance))
+        return _Request(head, yaw_val, goal, float(t0), esdf, self._obstacle_arrays(obstacles, float(t0)), dist,
+                        clipped, min(initial_error, cfg.max_initial_error), error_lead)
+
+    def _front_end(self, rq: _Request, c1: float, c_base: float):
+        """Kinodynamic A* with clearance c1 (with the movers), then the baseline clearance, then without the
+        movers (module docstring, step 1); (result, clearance of the last attempt)."""
+        cfg = self.config
+        movers = rq.obstacles if cfg.dynamic_front_end and rq.obstacles[0].shape[0] else None
+        attempts = [(c1, movers)]
+        if c1 > c_base + 1e-9:
+            attempts.append((c_base, movers))
+        if movers is not None:
+            attempts.append((c_base, None))
+        for c, o in attempts:
+            ar = self.astar.search(rq.head[0], rq.head[1], rq.head[2], rq.goal, rq.esdf, c, o, c - cfg.d_s + cfg.d_c)
+            if ar.success or ar.status not in ("no_path", "budget_exhausted"):
+                break
+            if ar.unreachable and c <= c_base + 1e-9:
+                break  # proven at the smallest clearance; the movers do not change a static proof
+        return ar, c
+
+    def _back_end(self, rq: _Request, ar, c: float, c_frs: float, c_base: float, d_goal: float) -> PlanResult:
+        """The back end on the front-end path, degraded when the FRS clearance does not fit (module docstring)."""
+        cfg, esdf = self.config, rq.esdf
         cap = math.inf
         why = ""
         local = None  # degraded: the FRS radius is capped where the path is narrow, not along the whole plan
         if c < c_frs - 1e-9:
             cap = self._fitting_clearance(ar.positions, esdf, c_base, c_frs)
             local = self._path_clearance(ar.positions, esdf, c_base)
-            why = (f"the goal is {d_goal:.2f} m from obstacles" if c1 < c_frs - 1e-9 and c >= c1 - 1e-9
-                   else "no path with it")
-        res = self.optimize_path(head, ar.positions, ar.times, float(t0), esdf, obs, dist, yaw_val,
-                                 radius_cap=math.inf if local else cap - cfg.d_s, radius_cap_path=local,
-                                 initial_error=initial_error, error_lead=error_lead)
+            why = (f"the goal is {d_goal:.2f} m from obstacles" if min(c_frs, d_goal) < c_frs - 1e-9
+                   and c >= min(c_frs, d_goal) - 1e-9 else "no path with it")
+        args = (rq.head, ar.positions, ar.times, rq.t0, esdf, rq.obstacles, rq.dist, rq.yaw)
+        res = self.optimize_path(*args, radius_cap=math.inf if local else cap - cfg.d_s, radius_cap_path=local,
+                                 initial_error=rq.initial_error, error_lead=rq.error_lead)
         if (not res.success and res.status == "clearance_violated" and cfg.frs and not math.isfinite(cap)
                 and res.frs_radii is not None):
             # the radius at speed does not fit where the seed passes: degrade to what the seed has
@@ -324,24 +348,13 @@ class Planner:
             cap = self._fitting_clearance(ar.positions, esdf, c_base, c_top)
             if cap < c_top - 1e-9:
                 why = "the optimised trajectory's FRS clearance does not fit along the path"
-                res = self.optimize_path(head, ar.positions, ar.times, float(t0), esdf, obs, dist, yaw_val,
-                                         radius_cap_path=self._path_clearance(ar.positions, esdf, c_base),
-                                         initial_error=initial_error, error_lead=error_lead)
+                res = self.optimize_path(*args, radius_cap_path=self._path_clearance(ar.positions, esdf, c_base),
+                                         initial_error=rq.initial_error, error_lead=rq.error_lead)
         if math.isfinite(cap):
             res.degraded = True
             res.clearance_cap = cap
-            note += (f"FRS clearance {c_frs:.2f} m does not fit ({why}): degraded to the largest clearance that fits, "
-                     f"{cap:.2f} m; ")
-        res.message = note + res.message
-        res.frs_clearance = c_frs
-        res.disturbance_clipped = clipped
-        res.reached_goal = bool(ar.reached_goal)
-        res.astar_positions = ar.positions
-        res.astar_ms = astar_ms
-        res.frs_ms += frs_ms
-        res.total_ms = 1e3 * (time.perf_counter() - t_start)
-        res.timings = dict(astar_ms=res.astar_ms, optimize_ms=res.optimize_ms, frs_ms=res.frs_ms,
-                           check_ms=res.check_ms, total_ms=res.total_ms)
+            res.message = (f"FRS clearance {c_frs:.2f} m does not fit ({why}): degraded to the largest clearance that "
+                           f"fits, {cap:.2f} m; ") + res.message
         return res
 
     @staticmethod
@@ -354,21 +367,6 @@ class Planner:
         """(points (N, 3) [m], clearance (N,) [m]) of a front-end path: its ESDF distance per point, at least c_lo."""
         P = np.asarray(path, float).reshape(-1, 3)
         return P, np.maximum(esdf.distance(P), c_lo)
-
-    @staticmethod
-    def local_radius_cap(samples, path_clearance, d_s: float, window: float = LOCAL_CAP_WINDOW) -> np.ndarray:
-        """Cap (K,) [m] of the FRS radius at sample positions (K, 3) [m] of a degraded plan.
-
-        The cap at a sample is the smallest clearance of the path points within ``window`` [m] beyond
-        the nearest one, minus d_s: where the path is narrow the radius shrinks to what fits there,
-        elsewhere the full FRS radius stays (a cap that bound along the whole plan left the true
-        tracking error outside the radius far from the narrow place).
-        """
-        P, c = path_clearance
-        X = np.asarray(samples, float).reshape(-1, 3)
-        D = np.linalg.norm(X[:, None, :] - P[None, :, :], axis=2)
-        near = D <= D.min(axis=1, keepdims=True) + window
-        return np.min(np.where(near, c[None, :], np.inf), axis=1) - d_s
 
     def optimize_path(self, head, path, path_times, t0: float, esdf: Esdf | None, obstacles=(),
                       disturbance: Disturbance | None = None, yaw: float = 0.0, radius_cap: float = math.inf,
@@ -384,107 +382,24 @@ class Planner:
         instead of one cap for the whole plan.
         """
         t_start = time.perf_counter()
-        cfg = self.config
         head = np.asarray(head, float).reshape(3, 3)
         disturbance = self._parse_disturbance(disturbance)
         if not isinstance(obstacles, tuple) or len(obstacles) != 2 or not isinstance(obstacles[0], np.ndarray):
             obstacles = self._obstacle_arrays(obstacles, t0)
-        q0, T0 = self._seed(head, np.asarray(path, float).reshape(-1, 3), np.asarray(path_times, float).reshape(-1))
-        tail = np.array([np.asarray(path, float).reshape(-1, 3)[-1], np.zeros(3), np.zeros(3)])
-        M = T0.shape[0]
-        lo = np.maximum(cfg.time_lower_ratio * T0, cfg.min_piece_duration)
-        hi = np.maximum(cfg.time_upper_ratio * T0, lo * 1.5)
-        T0 = np.clip(T0, lo * 1.01, hi * 0.99)
-        timing = dict(optimize=0.0, frs=0.0)
-
-        def frs_of(q, T, n_extra=2):
-            tf = time.perf_counter()
-            traj = self._trajectory(head, tail, q, T, t0, yaw)
-            K = int(math.ceil(traj.duration / cfg.delta)) + n_extra
-            tk = t0 + cfg.delta * np.arange(K)
-            if cfg.frs:
-                (p, v, a, j), _ = traj.sample(tk, orders=(0, 1, 2, 3), yaw_orders=())
-                cap = max(radius_cap, self.vehicle.radius)
-                if radius_cap_path is not None:
-                    cap = np.maximum(np.minimum(self.local_radius_cap(p, radius_cap_path, cfg.d_s), cap), self.vehicle.radius)
-                dq = np.minimum(self.frs.radii(v, a, j, np.full(K, yaw), disturbance, q0=initial_error, lead=error_lead,
-                                               window=self.frs.config.sample_window), cap)
-            else:
-                dq = np.full(K, self.vehicle.radius)
-            timing["frs"] += time.perf_counter() - tf
-            return dq
-
-        weights = dict(lambda_s=cfg.lambda_s, lambda_d=cfg.lambda_d, lambda_f=cfg.lambda_f)
-        totals = dict(iterations=0, evaluations=0, rounds=0)
-
-        def budget_left():  # the budget covers the L-BFGS rounds only (not the FRS or the check)
-            return math.inf if cfg.deterministic else cfg.time_budget - timing["optimize"]
-
-        def solve(x0, dq, w):
-            to = time.perf_counter()
-            pb = ObjectiveProblem(head=head, tail=tail, num_pieces=M, delta=cfg.delta, dq=dq,
-                                  **{**self._problem_settings(), **w}, time_map=cfg.time_map, t_lo=lo, t_hi=hi,
-                                  grid=None if esdf is None else esdf.grid,
-                                  origin=np.zeros(3) if esdf is None else esdf.origin,
-                                  resolution=1.0 if esdf is None else esdf.resolution,
-                                  obstacles=obstacles[0], obstacle_tmax=obstacles[1])
-            if x0 is None:
-                x0 = pb.pack(q0, T0)
-            obj = Objective(pb)
-            prm = lbfgs.LbfgsParams(mem_size=cfg.mem_size, g_epsilon=cfg.g_epsilon, past=cfg.past,
-                                    delta=cfg.rel_decrease, max_iterations=cfg.max_iterations,
-                                    time_budget=math.inf if cfg.deterministic else max(budget_left(), 1e-4))
-            r = lbfgs.minimize(obj, x0, prm)
-            totals["iterations"] += r.iterations
-            totals["evaluations"] += r.evaluations
-            totals["rounds"] += 1
-            timing["optimize"] += time.perf_counter() - to
-            return pb, r
-
-        def finish(status, success, message, traj=None, dq=None, rep=None, r=None, candidate=None):
-            return PlanResult(traj if success else None, status, success, message=message,
-                              iterations=totals["iterations"], evaluations=totals["evaluations"], rounds=totals["rounds"],
-                              lbfgs_status="" if r is None else r.status_name,
-                              optimize_ms=1e3 * timing["optimize"], frs_ms=1e3 * timing["frs"],
-                              check_ms=1e3 * timing.get("check", 0.0),
-                              total_ms=1e3 * (time.perf_counter() - t_start), frs_radii=dq,
-                              min_clearance=math.nan if rep is None else rep.min_clearance,
-                              min_margin=math.nan if rep is None else rep.min_margin,
-                              min_dynamic_clearance=math.inf if rep is None else rep.min_dynamic_clearance,
-                              max_speed=math.nan if rep is None else rep.max_speed,
-                              max_acceleration=math.nan if rep is None else rep.max_acceleration,
-                              candidate=candidate)
-
-        try:
-            dq = frs_of(q0, T0)
-            pb, r = solve(None, dq, weights)
-            if r.status == lbfgs.LBFGSERR_INVALID_FUNCVAL:
-                return finish("optimizer_failed", False, "the cost is not finite at the seed", r=r, dq=dq)
-            q, T = pb.unpack(r.x)
-            if cfg.frs:
-                dq_new = frs_of(q, T)
-                n = min(dq.shape[0], dq_new.shape[0])
-                if np.max(np.abs(dq_new[:n] - dq[:n])) > cfg.frs_tolerance and budget_left() > 0:
-                    pb, r = solve(r.x, dq_new, weights)
-                    q, T = pb.unpack(r.x)
-                dq = dq_new
-            traj = self._trajectory(head, tail, q, T, t0, yaw)
-            rep = self._check(traj, dq, esdf, obstacles, t0, timing)
-            retries = 0
-            w = dict(weights)
-            while not rep.ok and retries < cfg.max_retries and budget_left() > 0:
-                retries += 1
-                key = RETRY_WEIGHTS[rep.status]
-                w[key] *= cfg.retry_weight_gain
-                pb, r = solve(r.x, dq, w)
-                q, T = pb.unpack(r.x)
-                traj = self._trajectory(head, tail, q, T, t0, yaw)
-                rep = self._check(traj, dq, esdf, obstacles, t0, timing)
-        except ValueError as e:  # singular MINCO system, non-finite FRS, ...
-            return finish("optimizer_failed", False, str(e))
-        if not rep.ok:
-            return finish(rep.status, False, rep.message, dq=dq, rep=rep, r=r, candidate=traj)
-        return finish("success", True, f"L-BFGS {r.status_name} after {totals['iterations']} iterations", traj, dq, rep, r)
+        be = Backend(self, head, path, path_times, t0, esdf, obstacles, disturbance, yaw, radius_cap, radius_cap_path,
+                     initial_error, error_lead)
+        out = be.run()
+        rep, r, times = out.report, out.lbfgs, be.times
+        return PlanResult(out.trajectory, out.status, out.success, message=out.message, iterations=be.iterations,
+                          evaluations=be.evaluations, rounds=be.rounds, lbfgs_status="" if r is None else r.status_name,
+                          optimize_ms=1e3 * times.optimize, frs_ms=1e3 * times.frs, check_ms=1e3 * times.check,
+                          total_ms=1e3 * (time.perf_counter() - t_start), frs_radii=out.frs_radii,
+                          min_clearance=math.nan if rep is None else rep.min_clearance,
+                          min_margin=math.nan if rep is None else rep.min_margin,
+                          min_dynamic_clearance=math.inf if rep is None else rep.min_dynamic_clearance,
+                          max_speed=math.nan if rep is None else rep.max_speed,
+                          max_acceleration=math.nan if rep is None else rep.max_acceleration,
+                          candidate=out.candidate)
 
     # ------------------------------------------------------------------ pieces
     def _problem_settings(self) -> dict:
@@ -548,89 +463,3 @@ class Planner:
     def _obstacle_arrays(self, obstacles, t0: float):
         """Packed obstacles at t0 (:func:`moving_obstacle.pack`, covered for ``prediction_horizon``)."""
         return moving_obstacle.pack(obstacles, t0, self.config.prediction_horizon)
-
-    def _seed(self, head, path, times):
-        """Initial waypoints (M-1, 3) and durations (M,) from the front-end path."""
-        cfg = self.config
-        if path.shape[0] != times.shape[0] or path.shape[0] < 1:
-            raise ValueError("path and times must have the same length >= 1")
-        P = np.vstack([head[0], path]) if np.linalg.norm(path[0] - head[0]) > 1e-6 else path
-        tt = np.concatenate([[0.0], times]) if P.shape[0] > path.shape[0] else times
-        seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
-        s = np.concatenate([[0.0], np.cumsum(seg)])
-        L = float(s[-1])
-        tt = np.maximum.accumulate(tt - tt[0])
-        if L < 1e-3:
-            return np.zeros((0, 3)), np.array([max(float(tt[-1]), 0.5)])
-        M = int(np.clip(round(L / cfg.segment_length), 1, cfg.max_pieces))
-        sw = np.linspace(0.0, L, M + 1)
-        Q = np.stack([np.interp(sw, s, P[:, d]) for d in range(3)], axis=1)
-        tw = np.interp(sw, s, tt)
-        T = np.maximum(np.diff(tw), cfg.min_piece_duration)
-        return Q[1:-1], T
-
-    @staticmethod
-    def _trajectory(head, tail, q, T, t0, yaw) -> Trajectory:
-        c = solve_coeffs(q, T, head, tail)
-        return Trajectory(durations=T, coeffs=c.reshape(-1, 6, 3), t0=t0, yaw=yaw)
-
-    def _check(self, traj: Trajectory, dq, esdf, obstacles, t0: float, timing) -> CheckReport:
-        """The post-optimisation check of the module docstring."""
-        tc = time.perf_counter()
-        cfg = self.config
-        r_ego = self.vehicle.radius
-        tol = cfg.clearance_tolerance
-        rel = np.append(np.arange(0.0, traj.duration, cfg.check_dt), traj.duration)
-        t = t0 + rel
-        p, v, a = traj.position(t), traj.velocity(t), traj.acceleration(t)
-        dqt = np.interp(rel, cfg.delta * np.arange(dq.shape[0]), dq)
-        status, msg = "success", ""
-        min_clear = min_margin = math.inf
-        if esdf is not None:
-            d = esdf.distance(p)
-            min_clear = float(d.min())
-            req = dqt + cfg.d_s - tol
-            if d[0] < req[0]:  # the start is already too close: never closer than at the start
-                req = np.minimum(req, d[0] - 1e-6)
-            req = np.maximum(req, r_ego)
-            min_margin = float(np.min(d - dqt - cfg.d_s))
-            bad = np.flatnonzero(d < req)
-            if bad.size:
-                i = bad[0]
-                status = "clearance_violated"
-                msg = (f"static clearance {d[i]:.3f} m < required {req[i]:.3f} m at t0 + {rel[i]:.2f} s "
-                       f"(p = {np.round(p[i], 2).tolist()})")
-        min_dyn = math.inf
-        arr, tmax = obstacles
-        for mu in range(arr.shape[0]):
-            o = arr[mu]
-            inside = rel <= tmax[mu]
-            if not np.any(inside):
-                continue
-            centres = o[None, moving_obstacle.OBS_CENTRE] + rel[inside, None] * o[None, moving_obstacle.OBS_VELOCITY]
-            dist = moving_obstacle.surface_distances(p[inside], centres, o[moving_obstacle.OBS_RADIUS],
-                                                     o[moving_obstacle.OBS_HALF_HEIGHT])
-            min_dyn = min(min_dyn, float(dist.min()))
-            req = dqt[inside] + cfg.d_c - tol
-            if dist[0] < req[0] and rel[inside][0] == 0.0:
-                req = np.minimum(req, dist[0] - 1e-6)
-            req = np.maximum(req, r_ego)
-            bad = np.flatnonzero(dist < req)
-            if bad.size and status == "success":
-                i = bad[0]
-                status = "dynamic_clearance_violated"
-                msg = (f"moving obstacle {mu}: clearance {dist[i]:.3f} m < required {req[i]:.3f} m "
-                       f"at t0 + {rel[inside][i]:.2f} s")
-        vn = np.linalg.norm(v, axis=1)
-        an = np.linalg.norm(a, axis=1)
-        vmax, amax = float(vn.max()), float(an.max())
-        # a start beyond a limit (a gust, a measured state) may keep its own value, never more
-        v_lim = max(cfg.v_max * (1 + cfg.limit_tolerance), vn[0] * (1 + 1e-6))
-        a_lim = max(cfg.a_max * (1 + cfg.limit_tolerance), an[0] * (1 + 1e-6))
-        if status == "success":
-            if vmax > v_lim:
-                status, msg = "limits_violated", f"speed {vmax:.2f} m/s > {v_lim:.2f} m/s"
-            elif amax > a_lim:
-                status, msg = "limits_violated", f"acceleration {amax:.2f} m/s^2 > {a_lim:.2f} m/s^2"
-        timing["check"] = timing.get("check", 0.0) + time.perf_counter() - tc
-        return CheckReport(status == "success", status, msg, min_clear, min_margin, min_dyn, vmax, amax)
