@@ -58,3 +58,27 @@ def test_step_ok_matches_the_numpy_check(nm, seed):
         r["x"][:], r["g"][:] = w, g
         assert nm._step_ok() == nm._step_ok_numpy(), kind
         assert nm._step_ok() == (kind in ("ok", "gap_just_ok")), kind
+
+
+@pytest.mark.parametrize("rate_states", [False, True])
+def test_reference_grid_kernel_matches_numpy(rate_states):
+    """HorizonReference's compiled node interpolation (and force prediction) against the numpy version."""
+    from experiment_ablation import figure_eight
+    from seal_controller.core.reference import HorizonReference, predict_disturbance
+    from seal_msgs_py.types import Disturbance
+    from seal_msgs_py.vehicle import load_vehicle
+
+    vp = load_vehicle()
+    traj = figure_eight(laps=0.3)
+    ref = HorizonReference(20, 0.05, vp, [15.0, 15.0, 15.0], 0.5, 0.1, 0.3, 2, rate_states=rate_states)
+    rng = np.random.default_rng(1)
+    for t in np.linspace(0.5, traj.duration - 1.0, 25):
+        d = Disturbance(force=rng.normal(0.0, 3.0, 3), force_rate=rng.normal(0.0, 20.0, 3), t=t - 0.03)
+        yaw = float(rng.uniform(-10.0, 10.0))
+        xr, ur, F = (a.copy() for a in ref.compute(traj, t, d, yaw_now=yaw))
+        xn, un = ref.nodes_from_grid_numpy(t, yaw)
+        np.testing.assert_allclose(xr, xn, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ur, un, rtol=0, atol=1e-12)
+        Fn, _ = predict_disturbance(d, t + ref.offsets[:20], ref.force_max, ref.rate_horizon, with_rate=False)
+        np.testing.assert_allclose(F, Fn, rtol=0, atol=1e-12)
+        assert abs(xr[0, X_YAW] - yaw) <= np.pi + 1e-9

@@ -36,6 +36,7 @@ make the lagged rates follow them, ``w_cmd,ref = w_ref + tau dw_ref/dt`` (``tau`
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from seal_msgs_py.frames import euler_rates_to_body_rates
 from seal_msgs_py.types import Disturbance, Trajectory
 from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, U_RATES, U_T, X_EULER, X_P, X_V, X_W, X_YAW, VehicleParams, flat_reference
@@ -83,6 +84,47 @@ def rate_columns(euler: np.ndarray, u: np.ndarray, h: float, tau: float) -> np.n
     return np.concatenate([w, w + tau * wd], axis=1)
 
 
+@njit(cache=True)
+def _nb_force(f, fdot, t_stamp, t0, dt, fmax, horizon, out):  # pragma: no cover - compiled
+    """``out[k] = clip(f + tau_k fdot, -fmax, fmax)``, ``tau_k = min(max(t0 + k dt - t_stamp, 0), horizon)``
+    (predict_disturbance's force at the N node times, without temporaries)."""
+    for k in range(out.shape[0]):
+        tau = min(max(t0 + dt * k - t_stamp, 0.0), horizon)
+        for i in range(3):
+            out[k, i] = min(max(f[i] + tau * fdot[i], -fmax[i]), fmax[i])
+
+
+_GPV0, _GEU0, _GU0, _GR0 = _G_PV.start, _G_EULER.start, _G_U.start, _G_RATES.start
+_XEU0, _XW0, _UR0 = X_EULER.start, X_W.start, U_RATES.start
+
+
+@njit(cache=True)
+def _nb_nodes_from_grid(G, i0, fr, N, rate_states, yaw_now, tmin, tmax, xref, uref):  # pragma: no cover
+    """The N + 1 nodes interpolated from the grid rows ``i0 + GRID_STEPS k`` (fraction ``fr`` towards the next
+    row) into ``xref``/``uref``, as :meth:`HorizonReference.nodes_from_grid_numpy` does (yaw within pi of
+    ``yaw_now``, thrust clipped to ``[tmin, tmax]``)."""
+    for k in range(N + 1):
+        r = i0 + GRID_STEPS * k
+        for c in range(6):
+            xref[k, c] = G[r, _GPV0 + c] * (1.0 - fr) + G[r + 1, _GPV0 + c] * fr
+        for c in range(3):
+            xref[k, _XEU0 + c] = G[r, _GEU0 + c] * (1.0 - fr) + G[r + 1, _GEU0 + c] * fr
+        if rate_states:
+            for c in range(3):
+                xref[k, _XW0 + c] = G[r, _GR0 + c] * (1.0 - fr) + G[r + 1, _GR0 + c] * fr
+        if k < N:
+            for c in range(NU):
+                uref[k, c] = G[r, _GU0 + c] * (1.0 - fr) + G[r + 1, _GU0 + c] * fr
+            if rate_states:
+                for c in range(3):
+                    uref[k, _UR0 + c] = G[r, _GR0 + 3 + c] * (1.0 - fr) + G[r + 1, _GR0 + 3 + c] * fr
+            uref[k, 0] = min(max(uref[k, 0], tmin), tmax)
+    shift = 2.0 * np.pi * np.round((yaw_now - xref[0, _XEU0 + 2]) / (2.0 * np.pi))
+    if shift != 0.0:
+        for k in range(N + 1):
+            xref[k, _XEU0 + 2] += shift
+
+
 class HorizonReference:
     """Reference states (N+1, 9 or 12), inputs (N, 4) and model disturbance (N, 3) for the horizon."""
 
@@ -103,6 +145,10 @@ class HorizonReference:
         self.recomputed = 0  #: grid evaluations so far (statistics)
         self.invalidate()
         Trajectory.hold(np.zeros(3), 0.0).sample(0.0)  # numba warm-up (cache load or compile) before the first tick
+        z3 = np.zeros(3)
+        _nb_force(z3, z3, 0.0, 0.0, dt, self.force_max, 0.0, np.zeros((N, NF)))
+        _nb_nodes_from_grid(np.zeros((self.M + 1, 15 + NU)), 0, 0.0, N, self.rate_states, 0.0, 0.0, 1.0,
+                            np.zeros_like(self.xref), np.zeros_like(self.uref))
 
     def invalidate(self):
         """Forget the cached grid (next call recomputes)."""
@@ -124,16 +170,13 @@ class HorizonReference:
         The returned arrays are this object's buffers (overwritten by the next call).
         """
         times = t + self.offsets
-        F, _ = predict_disturbance(dist, times[:self.N], self.force_max, self.rate_horizon, with_rate=False)
-        self.force[:] = F
-        tau = self.vp.rate_time_constant
-        if self.refresh <= 0.0:
-            P, V, euler, u = flat_at(traj, times, dist, self.vp, self.force_max, self.rate_horizon, self.iterations)
-            self.xref[:, X_P] = P
-            self.xref[:, X_V] = V
-            if self.rate_states:
-                rc = rate_columns(euler, u, self.dt, tau)
+        if dist is None:
+            self.force[:] = 0.0
         else:
+            _nb_force(dist.force, dist.force_rate, float(dist.t), float(t), self.dt, self.force_max, self.rate_horizon,
+                      self.force)
+        tau = self.vp.rate_time_constant
+        if self.refresh > 0.0:
             if self._stale(traj, t, times[-1], dist):
                 gt = t + self.h * np.arange(self.M + 1)
                 cols = flat_at(traj, gt, dist, self.vp, self.force_max, self.rate_horizon, self.iterations)
@@ -143,26 +186,41 @@ class HorizonReference:
                 self._t_grid, self._traj = t, traj
                 self._f_grid = None if dist is None else dist.force.copy()
                 self.recomputed += 1
-            # nodes are GRID_STEPS grid steps apart, so every node has the same fractional grid offset: slices, no gather
-            S = GRID_STEPS
+            # nodes are GRID_STEPS grid steps apart, so every node has the same fractional grid offset
             s0 = (t - self._t_grid) / self.h
-            i0 = min(int(s0), self.M - 1 - S * self.N)
-            fr = s0 - i0
-            G = self._grid
-            stop = i0 + S * self.N + 1
-            val = G[i0:stop:S] * (1.0 - fr) + G[i0 + 1:stop + 1:S] * fr
-            self.xref[:, _G_PV] = val[:, _G_PV]
-            euler, u = val[:, _G_EULER], val[:, _G_U]
-            if self.rate_states:
-                rc = val[:, _G_RATES]
+            i0 = min(int(s0), self.M - 1 - GRID_STEPS * self.N)
+            _nb_nodes_from_grid(self._grid, i0, s0 - i0, self.N, self.rate_states, float(yaw_now),
+                                self.vp.thrust_min, self.vp.thrust_max, self.xref, self.uref)
+            return self.xref, self.uref, self.force
+        P, V, euler, u = flat_at(traj, times, dist, self.vp, self.force_max, self.rate_horizon, self.iterations)
+        self.xref[:, X_P] = P
+        self.xref[:, X_V] = V
+        self._finish(euler, u, rate_columns(euler, u, self.dt, tau) if self.rate_states else None, yaw_now)
+        return self.xref, self.uref, self.force
+
+    def nodes_from_grid_numpy(self, t: float, yaw_now: float = 0.0):
+        """The cached-grid interpolation of :meth:`compute` in numpy (the reference :func:`_nb_nodes_from_grid`
+        is tested against); needs a grid (a :meth:`compute` call with ``refresh > 0`` before)."""
+        S = GRID_STEPS
+        s0 = (t - self._t_grid) / self.h
+        i0 = min(int(s0), self.M - 1 - S * self.N)
+        fr = s0 - i0
+        G = self._grid
+        stop = i0 + S * self.N + 1
+        val = G[i0:stop:S] * (1.0 - fr) + G[i0 + 1:stop + 1:S] * fr
+        self.xref[:, _G_PV] = val[:, _G_PV]
+        self._finish(val[:, _G_EULER], val[:, _G_U], val[:, _G_RATES] if self.rate_states else None, yaw_now)
+        return self.xref, self.uref
+
+    def _finish(self, euler, u, rc, yaw_now):
+        """Euler angles (yaw within pi of ``yaw_now``), inputs (thrust clipped) and rate columns into the buffers."""
         self.xref[:, X_EULER] = euler
         shift = 2.0 * np.pi * np.round((yaw_now - euler[0, 2]) / (2.0 * np.pi))
         if shift != 0.0:
             self.xref[:, X_YAW] += shift
         self.uref[:] = u[:self.N]
-        if self.rate_states:
+        if rc is not None:
             self.xref[:, X_W] = rc[:, _RC_W]
             self.uref[:, U_RATES] = rc[:self.N, _RC_CMD]
         T = self.uref[:, U_T]
         np.minimum(np.maximum(T, self.vp.thrust_min, out=T), self.vp.thrust_max, out=T)
-        return self.xref, self.uref, self.force
