@@ -378,7 +378,7 @@ class Planner:
         the FRS radii are capped at this (never below ``r_ego``; a degraded plan); initial_error
         [m, m/s], error_lead [s]: the FRS's initial error ball and how long before ``t0`` it was
         measured (see :meth:`plan`). radius_cap_path: (points (N, 3), clearance (N,)) [m] of the front-end
-        path: cap each sample's radius at the clearance of the path near it (:meth:`local_radius_cap`)
+        path: cap each sample's radius at the clearance of the path near it (:func:`backend.local_radius_cap`)
         instead of one cap for the whole plan.
         """
         t_start = time.perf_counter()
