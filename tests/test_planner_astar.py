@@ -6,16 +6,11 @@ import math
 import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
+from seal_planner.core.astar_guide import guide_distance
+from seal_planner.core.astar_heuristic import heuristic, shot_coefficients
 from seal_planner.core.esdf import Esdf
-from seal_planner.core.kinodynamic_astar import (
-    AstarConfig,
-    KinodynamicAstar,
-    acceleration_grid,
-    guide_distance,
-    heuristic,
-    quartic_real_roots,
-    shot_coefficients,
-)
+from seal_planner.core.kinodynamic_astar import AstarConfig, KinodynamicAstar, acceleration_grid
+from seal_planner.core.quartic import quartic_real_roots
 
 RES = 0.1
 CLEAR = 0.6
