@@ -180,7 +180,7 @@ def test_injected_solver_failure_uses_shifted_solution_then_hover(monkeypatch):
     def boom():
         raise RuntimeError("injected failure")
 
-    monkeypatch.setattr(nmpc, "_eval", boom)
+    monkeypatch.setattr(nmpc.backend, "solve", boom)
     statuses = []
     for k in range(1, 7):
         c = nmpc.solve(s, traj, 0.01 * k)
@@ -194,7 +194,7 @@ def test_injected_solver_failure_uses_shifted_solution_then_hover(monkeypatch):
     assert c.thrust == pytest.approx(VP.hover_thrust)
     assert c.rates[0] == pytest.approx(-nmpc.cfg.level_gain * 0.1)  # levels the roll
     # NaN from the solver is a failure too; recovery after the fault clears
-    monkeypatch.setattr(nmpc, "_eval", lambda: nmpc._res["x"].fill(np.nan))
+    monkeypatch.setattr(nmpc.backend, "solve", lambda: (nmpc.backend.res["x"].fill(np.nan), ("rti_step", 1))[1])
     c = nmpc.solve(s, traj, 0.1)
     assert nmpc.last_stats["status"] == "fallback_hover" and np.isfinite(c.thrust)
     monkeypatch.undo()

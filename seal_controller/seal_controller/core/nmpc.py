@@ -33,19 +33,15 @@ from collections import deque
 import numpy as np
 from seal_msgs_py.frames import euler_rates_to_body_rates
 from seal_msgs_py.types import Command, Disturbance, State, Trajectory
-from seal_msgs_py.vehicle import NU, X_YAW, VehicleParams, flat_reference, load_vehicle
+from seal_msgs_py.vehicle import NU, U_RATES, U_T, X_EULER, X_W, X_YAW, VehicleParams, flat_reference, load_vehicle
 
 from . import nmpc_kernels
 from .config import NmpcConfig, NmpcWeights, load_nmpc_config
 from .ocp import Ocp
 from .reference import HorizonReference
+from .solver_backend import USABLE_STATUS, SolveStats, SolveStatus, make_backend
 
 __all__ = ["Nmpc", "NmpcConfig", "NmpcWeights", "load_nmpc_config"]
-
-#: sqpmethod / ipopt return statuses that mean "the returned iterate is usable"
-_OK_STATUS = frozenset({"rti_step", "Solve_Succeeded", "Maximum_Iterations_Exceeded", "Solved_To_Acceptable_Level",
-                        "Search_Direction_Becomes_Too_Small", "Maximum_Iterations_Reached"})
-
 
 class Nmpc:
     """NMPC tracker. ``Nmpc(config, vehicle=None)``; vehicle defaults to ``load_vehicle()``.
@@ -53,10 +49,12 @@ class Nmpc:
     After each :meth:`solve`: ``last_prediction = (states (N+1, nx), inputs (N, 4))`` (the
     solution the command came from: p v euler [w] / T and the rate inputs, world ENU; nx = 12
     with the ``rate_lag`` model, 9 with ``euler_rates``), ``last_reference``
-    the same shapes for the reference, and ``last_stats`` (dict: ``solve_ms``, ``status`` in
-    ``ok | fallback_shifted | fallback_hover``, ``solver_status``, ``iterations``, ``cost``,
-    ``reference_recomputed``, ``failures`` (consecutive), ``nlp_ms`` (the CasADi call alone),
+    the same shapes for the reference, and ``last_stats``
+    (:class:`~seal_controller.core.solver_backend.SolveStats`: ``solve_ms``, ``status`` (``SolveStatus``
+    ok | fallback_shifted | fallback_hover), ``solver_status``, ``iterations``, ``cost``,
+    ``reference_recomputed``, ``failures`` (consecutive), ``nlp_ms`` (the backend's solve alone),
     ``solve_cpu_ms`` (thread CPU time of the call: what it costs on a machine shared with other jobs)).
+    The solver itself is ``backend`` (:mod:`.solver_backend`: CasADi RTI, SQP or IPOPT).
     """
 
     def __init__(self, config: NmpcConfig | None = None, vehicle: VehicleParams | None = None):
@@ -64,24 +62,14 @@ class Nmpc:
         self.vp = vehicle if vehicle is not None else load_vehicle()
         self.ocp = Ocp(self.cfg, self.vp)
         self.N, self.dt = self.cfg.horizon_steps, self.cfg.dt
-        self.solver = self.ocp.make_solver()
+        #: the OCP's solver (:mod:`.solver_backend`); the NMPC writes ``backend.args`` and reads ``backend.res``
+        self.backend = make_backend(self.ocp, self.cfg.solver)
         self.reference = HorizonReference(self.N, self.dt, self.vp, self.cfg.force_max, self.cfg.force_rate_horizon,
                                           self.cfg.reference_refresh, self.cfg.reference_force_tol,
                                           self.cfg.flatness_iterations, rate_states=self.ocp.rate_states)
         o = self.ocp
         NX = self.nx = o.nx
-        self._args = {
-            "x0": np.zeros(o.nw), "p": np.zeros(o.np), "lbx": o.lbx.copy(), "ubx": o.ubx.copy(),
-            "lbg": o.lbg.copy(), "ubg": o.ubg.copy(), "lam_x0": np.zeros(o.nw), "lam_g0": np.zeros(o.ng),
-        }
-        self._res = {name: np.zeros(self.solver.numel_out(i)) for i, name in enumerate(self.solver.name_out())}
-        self._use_buffer = self.cfg.solver == "rti"
-        if self._use_buffer:
-            self._buf, self._eval = self.solver.buffer()
-            for i, name in enumerate(self.solver.name_in()):
-                self._buf.set_arg(i, memoryview(self._args[name]))
-            for i, name in enumerate(self.solver.name_out()):
-                self._buf.set_res(i, memoryview(self._res[name]))
+        self._args, self._res = self.backend.args, self.backend.res
         self._rate_max = np.asarray(self.vp.body_rate_max, float)
         self._prev_w: np.ndarray | None = None  # the previous accepted solution (a view of _prev_buf)
         self._prev_t = 0.0
@@ -93,7 +81,7 @@ class Nmpc:
         self._pred = None  # ("w", decision vector) or ("xu", X, U): what last_prediction shows
         self._pad = np.zeros((self.N + 1, NX + NU))  # previous solution, one row per node (u_N := u_{N-1})
         self._shift_cache = (None, None, None, None)
-        self.last_stats: dict = {}
+        self.last_stats = SolveStats.before_first()  #: statistics of the last solve
         #: (stamp [s], [T, w_cmd]) of the commands returned over the last dead time (delay compensation)
         self._sent: deque = deque(maxlen=max(8, int(4 * self.vp.rate_delay / 0.005) + 8))
         if self.ocp.delay_fn is not None:
@@ -175,7 +163,7 @@ class Nmpc:
         if self.ocp.delay_fn is not None:
             x0 = self._predict_delay(x0, t, disturbance)
             tp = t + self.vp.rate_delay
-            euler0 = x0[6:9]
+            euler0 = x0[X_EULER]
         o, a = self.ocp, self._args
         recomputed = self.reference.recomputed
         xref, uref, force = self.reference.compute(reference, tp, disturbance, yaw_now=float(euler0[2]))
@@ -190,11 +178,11 @@ class Nmpc:
         o.tilt_bounds(a["lbx"], a["ubx"], euler0)
 
         w, solver_status, iterations = self._call_solver()
-        ok = solver_status in _OK_STATUS  # includes the step check (finite, bounds, gaps)
+        ok = solver_status in USABLE_STATUS  # includes the step check (finite, bounds, gaps)
         cmd = None
         if ok:
             iu = NX
-            cmd = self._command(w[iu], w[iu + 1:iu + NU], euler0, t)
+            cmd = self._command(w[iu + U_T], w[iu + U_RATES.start:iu + U_RATES.stop], euler0, t)
             ok = cmd is not None
         if ok:
             self._failures = 0
@@ -202,19 +190,17 @@ class Nmpc:
             self._prev_w = self._prev_buf
             self._prev_t = tp
             self._pred = ("w", self._prev_w)
-            status = "ok"
+            status = SolveStatus.OK
         else:
             self._failures += 1
             cmd, status = self._fallback(state, euler0, t, tp)
         if self.ocp.delay_fn is not None:
             self._sent.append((t, np.array([cmd.thrust, *cmd.rates])))
-        self.last_stats = {
-            "solve_ms": (time.perf_counter() - tic) * 1e3, "status": status, "solver_status": solver_status,
-            "iterations": iterations, "cost": float(self._res["f"][0]) if ok else float("nan"),
-            "reference_recomputed": self.reference.recomputed != recomputed or self.cfg.reference_refresh <= 0.0,
-            "failures": self._failures, "nlp_ms": self._nlp_ms,
-            "solve_cpu_ms": (time.thread_time() - tic_cpu) * 1e3,  # CPU time of this thread (excludes preemption)
-        }
+        self.last_stats = SolveStats(
+            solve_ms=(time.perf_counter() - tic) * 1e3, status=status, solver_status=solver_status, iterations=iterations,
+            cost=float(self._res["f"][0]) if ok else float("nan"),
+            reference_recomputed=self.reference.recomputed != recomputed or self.cfg.reference_refresh <= 0.0,
+            failures=self._failures, nlp_ms=self._nlp_ms, solve_cpu_ms=(time.thread_time() - tic_cpu) * 1e3)
         return cmd
 
     def hover_command(self, state: State | None = None, t: float = 0.0) -> Command:
@@ -230,29 +216,16 @@ class Nmpc:
 
     # ------------------------------------------------------------------ internals
     def _call_solver(self):
-        """Run the solver on ``self._args``; returns ``(w (nw,), status str, iterations)``.
-
-        The RTI path never asks CasADi for ``stats()`` (about 0.4 ms per call here, and
-        sqpmethod's status does not reveal a failed QP anyway): the step is checked
-        instead (:meth:`_step_ok`).
-        """
+        """Run the backend on ``self._args``; returns ``(w (nw,), status str, iterations)``, the status with
+        ``_invalid`` appended when the iterate fails :meth:`_step_ok` (a failed QP passes as "rti_step")."""
         tic = time.perf_counter()
         try:
-            if self._use_buffer:
-                self._eval()
-            else:
-                sol = self.solver(**self._args)
-                for k in self._res:
-                    self._res[k][:] = np.asarray(sol[k]).ravel()
+            status, iterations = self.backend.solve()
         except RuntimeError as e:  # CasADi raises on ill-posed input or internal errors
             self._nlp_ms = (time.perf_counter() - tic) * 1e3
             return self._res["x"], f"exception: {str(e).splitlines()[-1][:120]}", 0
         self._nlp_ms = (time.perf_counter() - tic) * 1e3
-        if self._use_buffer:
-            return self._res["x"], "rti_step" if self._step_ok() else "rti_step_invalid", 1
-        st = self.solver.stats()
-        status = str(st.get("return_status", "unknown"))
-        return self._res["x"], status if self._step_ok() else status + "_invalid", int(st.get("iter_count", -1))
+        return self._res["x"], status if self._step_ok() else status + "_invalid", iterations
 
     def _step_ok(self) -> bool:
         """The new iterate is finite, inside the simple bounds (1e-6 slack) and its
@@ -329,7 +302,7 @@ class Nmpc:
                 U[:, k] = sent[j][1]
             else:
                 if default is None:
-                    default = np.r_[self.vp.hover_thrust, x0[9:12]]
+                    default = np.r_[self.vp.hover_thrust, x0[X_W]]
                 U[:, k] = default
         F = disturbance.force if disturbance is not None else np.zeros(3)
         xd = np.asarray(self.ocp.delay_fn(x0, U, F), float).ravel()
@@ -353,10 +326,10 @@ class Nmpc:
                 cmd = self._command(U[0, 0], U[0, 1:], euler0, t)
                 if cmd is not None:
                     self._pred = ("xu", X.copy(), U.copy())
-                    return cmd, "fallback_shifted"
+                    return cmd, SolveStatus.FALLBACK_SHIFTED
         self._prev_w = None
         self.reference.invalidate()
         self._pred = None
-        return self.hover_command(state, t), "fallback_hover"
+        return self.hover_command(state, t), SolveStatus.FALLBACK_HOVER
 
 

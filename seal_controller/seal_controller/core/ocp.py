@@ -51,10 +51,12 @@ import math
 
 import casadi as cs
 import numpy as np
-from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, VehicleParams, nominal_dynamics_casadi, rate_lag_dynamics_casadi
+from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, X_EULER, VehicleParams, nominal_dynamics_casadi, rate_lag_dynamics_casadi
 
 from .config import NmpcConfig
 
+#: roll and pitch within a stage's state (the tilt bounds)
+_TILT = slice(X_EULER.start, X_EULER.start + 2)
 #: gcc flags of ``codegen: cached`` (part of the cache key)
 CODEGEN_FLAGS = ("-fPIC", "-shared", "-O1")
 
@@ -146,7 +148,7 @@ class Ocp:
             eu = uk - ur[k * NU:(k + 1) * NU]
             J += 0.5 * cs.dot(qd * ex, ex) + 0.5 * cs.dot(rd * eu, eu)
             g.append(self.step_fn(xk, uk, Fp[k * NF:(k + 1) * NF]) - xn)
-            phi, th = xk[6], xk[7]
+            phi, th = xk[X_EULER.start], xk[X_EULER.start + 1]
             if self.exact_rates:
                 g.append(cs.vertcat(uk[1] - cs.sin(th) * uk[3],
                                 cs.cos(phi) * uk[2] + cs.sin(phi) * cs.cos(th) * uk[3],
@@ -169,8 +171,8 @@ class Ocp:
                 self.ubx[iu.start + 1:iu.stop] = self.rate_box
         for k in range(1, N + 1):
             o = self.ix(k).start
-            self.lbx[o + 6:o + 8] = -vp.tilt_max
-            self.ubx[o + 6:o + 8] = vp.tilt_max
+            self.lbx[o + _TILT.start:o + _TILT.stop] = -vp.tilt_max
+            self.ubx[o + _TILT.start:o + _TILT.stop] = vp.tilt_max
         wmax = np.asarray(vp.body_rate_max, float)
         self.lbg = np.zeros(self.ng)
         self.ubg = np.zeros(self.ng)
@@ -250,8 +252,8 @@ class Ocp:
             if getattr(self, "_tilt_relaxed", False):
                 for k in range(1, self.N + 1):
                     o = self.ix(k).start
-                    lbx[o + 6:o + 8] = -tilt
-                    ubx[o + 6:o + 8] = tilt
+                    lbx[o + _TILT.start:o + _TILT.stop] = -tilt
+                    ubx[o + _TILT.start:o + _TILT.stop] = tilt
                 self._tilt_relaxed = False
             return
         # Euler rates the bounds allow for roll and pitch (exact mode: a conservative half of the body limit)
@@ -259,8 +261,8 @@ class Ocp:
         for k in range(1, self.N + 1):
             o = self.ix(k).start
             bnd = np.maximum(tilt, (a - k * self.dt * rate) * 1.01 + 1e-3)
-            lbx[o + 6:o + 8] = -bnd
-            ubx[o + 6:o + 8] = bnd
+            lbx[o + _TILT.start:o + _TILT.stop] = -bnd
+            ubx[o + _TILT.start:o + _TILT.stop] = bnd
         self._tilt_relaxed = True
 
     # ------------------------------------------------------------------ solvers
