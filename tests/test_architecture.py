@@ -47,7 +47,7 @@ def test_cores_never_import_ros():
     assert not offenders, "core modules import ROS:\n" + "\n".join(offenders)
 
 
-ROS_ADAPTERS = ("convert.py", "node_runner.py", "ros_params.py", "seal_node.py")  # seal_msgs_py's ROS-facing modules (messages, main(), parameters, node base)
+ROS_ADAPTERS = ("convert.py", "node_runner.py", "ros_params.py", "seal_node.py", "managed.py")  # ROS-facing: messages, main(), parameters, node base
 
 
 def test_seal_msgs_py_is_ros_free_except_its_ros_adapters():

@@ -188,6 +188,37 @@ def test_a_failing_configure_is_reported_and_standalone_raises(ctx):
         node.destroy_node()
 
 
+@pytest.mark.ros
+def test_a_configure_that_fails_halfway_leaves_nothing_behind(ctx):
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from seal_msgs_py.managed import ManagedNode
+    from std_msgs.msg import String
+
+    from seal_msgs_py import topics
+
+    class Half(ManagedNode):
+        fail = True
+
+        def setup(self):
+            self.pub = self.publisher(String, "/seal_node_test", topics.RELIABLE)
+            self.subscribe(String, "/seal_node_test_in", lambda m: None, topics.RELIABLE)
+            if self.fail:
+                raise ValueError("bad input halfway")
+
+    node = Half("half_node", context=ctx)
+    try:
+        n_pub, n_sub = len(list(node.publishers)), len(list(node.subscriptions))
+        assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
+        assert (len(list(node.publishers)), len(list(node.subscriptions))) == (n_pub, n_sub)
+        with pytest.raises(ValueError, match="halfway"):
+            node.bring_up()
+        node.fail = False
+        node.bring_up()
+        assert node.active and node.pub.is_activated and len(list(node.publishers)) == n_pub + 1
+    finally:
+        node.destroy_node()
+
+
 def test_launcher_passes_autostart_false_and_respawns_with_true():
     import seal_launch
     from seal_sim.core.scenario import load_scenario, scenario_path

@@ -1,4 +1,4 @@
-"""``SealNode``: what every SEAL-py ROS 2 node shares (lifecycle, clock, bounded logging, configuration, diagnostics).
+"""``SealNode``: what every SEAL-py ROS 2 node shares (configuration, lifecycle, clock, bounded logging, diagnostics).
 
 A node subclasses :class:`SealNode` and passes its config dataclass and its package's default
 YAML; the base then gives it
@@ -18,15 +18,13 @@ YAML; the base then gives it
 * **diagnostics** :meth:`publish_diagnostic`: one ``diagnostic_msgs/DiagnosticStatus`` on
   ``/diagnostics``;
 * **warm-up**: the class attribute ``WARM`` names the packages whose numba kernels the node calls;
-  ``on_configure`` compiles or loads them (:func:`seal_msgs_py.warmup.warm_up_packages`) before
-  :meth:`setup` builds anything, so no callback ever compiles;
-* **lifecycle** (a ``rclpy.lifecycle`` managed node, services ``/<node>/change_state``,
-  ``/<node>/get_state``, ...): the constructor only declares and validates the parameters (a bad value
-  fails there, exit code 2 under ``run_node``); ``configure`` warms the kernels up and calls the
-  node's :meth:`setup` (its core, publishers, subscriptions, services); ``activate`` enables the
-  publishers (``rclpy.lifecycle`` publishers: nothing is sent while inactive) and calls :meth:`start`
-  (timers, threads, first messages); ``deactivate`` stops them again (:meth:`stop`), ``cleanup`` destroys
-  what :meth:`setup` made (:meth:`teardown` first) and ``shutdown`` does both.
+  ``configure`` compiles or loads them (:func:`seal_msgs_py.warmup.warm_up_packages`) before
+  ``setup`` builds anything, so no callback ever compiles;
+* **lifecycle** (:class:`seal_msgs_py.managed.ManagedNode`, an ``rclpy.lifecycle`` node): the
+  constructor only declares and validates the parameters (a bad value fails there, exit code 2
+  under ``run_node``); ``configure`` warms the kernels up and calls the node's ``setup`` (its core,
+  publishers, subscriptions, services); ``activate`` enables the publishers and calls ``start``
+  (timers, threads, first messages); ``deactivate``, ``cleanup`` and ``shutdown`` undo them.
 
 **Standalone or managed: the** ``autostart`` **parameter** (bool, default ``true``, read-only). With
 ``true`` the node configures and activates itself in its constructor, so ``ros2 run <pkg> <node>``
@@ -48,21 +46,18 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
 from . import convert, topics
+from .managed import ManagedNode
 from .node_log import OnceLog, RejectLog
 from .node_runner import check_declared
 from .ros_params import declare_node_config, restart_hint
 from .vehicle import load_vehicle
-from .warmup import warm_up_packages
-
-SUCCESS, FAILURE, ERROR = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE, TransitionCallbackReturn.ERROR
 
 VEHICLE_PARAM = "vehicle_config"
 
 
-class SealNode(LifecycleNode):
+class SealNode(ManagedNode):
     """Base of every SEAL-py node (see the module docstring).
 
     Parameters
@@ -80,12 +75,10 @@ class SealNode(LifecycleNode):
     **kwargs
         Passed to ``rclpy.lifecycle.LifecycleNode`` (``context``, ``parameter_overrides``, ...).
 
-    A subclass builds itself in :meth:`setup` and starts its timers in :meth:`start`, not in its
-    constructor (which calls this one last, after setting what ``setup`` needs).
+    A subclass builds itself in ``setup`` and starts its timers in ``start``
+    (:class:`~seal_msgs_py.managed.ManagedNode`), not in its constructor, which only calls this one.
     """
 
-    #: packages whose compiled kernels the node calls (seal_msgs_py's are always warmed)
-    WARM: tuple[str, ...] = ()
     #: whether the node publishes on /diagnostics (``self.pub_diag``)
     DIAGNOSTICS = True
 
@@ -95,10 +88,6 @@ class SealNode(LifecycleNode):
         logger = self.get_logger()
         self._once = OnceLog(logger.warning, logger.info)
         self.rejects = RejectLog(logger.warning)
-        self._made: dict[str, list] = {}  # entities made by setup() (cleanup destroys them)
-        self._started: list = []  # timers made by start() (deactivate destroys them)
-        self._failure: BaseException | None = None  # what made the last transition fail
-        self.active = False  # lifecycle state 'active'
         auto = ParameterDescriptor(description="configure and activate at start (false: wait for the lifecycle "
                                    "transitions, e.g. from the launcher)", read_only=True,
                                    additional_constraints=restart_hint("autostart"))
@@ -111,104 +100,6 @@ class SealNode(LifecycleNode):
         check_declared(self)  # a typo in a -p name fails here, before anything is built
         if self.autostart:
             self.bring_up()
-
-    def bring_up(self) -> None:
-        """Configure and activate now (``autostart``); re-raises what made a transition fail."""
-        for step, trigger in (("configure", self.trigger_configure), ("activate", self.trigger_activate)):
-            if trigger() != SUCCESS:
-                err, self._failure = self._failure, None
-                if err is not None:
-                    raise err
-                raise RuntimeError(f"{self.get_name()}: {step} failed")
-
-    # ------------------------------------------------------------------ the node's parts (subclasses)
-    def setup(self) -> None:
-        """Build the core, publishers, subscriptions and services (``configure``)."""
-
-    def start(self) -> None:
-        """Start timers and threads, publish what is sent once (``activate``); timers through :meth:`timer`."""
-
-    def stop(self) -> None:
-        """Stop what :meth:`start` started besides its timers (``deactivate``)."""
-
-    def teardown(self) -> None:
-        """Release what :meth:`setup` holds besides ROS entities (``cleanup``, ``shutdown``)."""
-
-    def publisher(self, msg_type, topic: str, qos):
-        """A lifecycle publisher (silent while the node is inactive); ``qos`` a ``seal_msgs_py.topics`` spec."""
-        return self.create_lifecycle_publisher(msg_type, topic, convert.qos_profile(qos))
-
-    def subscribe(self, msg_type, topic: str, callback, qos):
-        """A subscription; ``qos`` a ``seal_msgs_py.topics`` spec."""
-        return self.create_subscription(msg_type, topic, callback, convert.qos_profile(qos))
-
-    def timer(self, period_s: float, callback, clock=None):
-        """A timer made in :meth:`start`: destroyed again by ``deactivate``."""
-        t = self.create_timer(period_s, callback, clock=clock)
-        self._started.append(t)
-        return t
-
-    # ------------------------------------------------------------------ lifecycle transitions
-    def _entities(self) -> dict[str, list]:
-        return {"publisher": list(self.publishers), "subscription": list(self.subscriptions),
-                "service": list(self.services), "client": list(self.clients), "timer": list(self.timers)}
-
-    def _failed(self, step: str, e: BaseException):
-        self._failure = e
-        if not self.autostart:  # standalone, run_node prints it (one line for a ValueError)
-            self.get_logger().error(f"{step} failed: {' '.join(str(e).split())}")
-        return FAILURE if isinstance(e, ValueError) else ERROR
-
-    def on_configure(self, state):
-        before = {k: set(map(id, v)) for k, v in self._entities().items()}
-        try:
-            warm_up_packages(self.WARM, log=self.get_logger().info)
-            self.setup()
-        except Exception as e:  # noqa: BLE001 - reported, the node stays unconfigured
-            return self._failed("configure", e)
-        finally:
-            self._made = {k: [x for x in v if id(x) not in before[k]] for k, v in self._entities().items()}
-        return SUCCESS
-
-    def on_activate(self, state):
-        try:
-            ret = super().on_activate(state)  # the lifecycle publishers
-            self.start()
-            self.active = True
-        except Exception as e:  # noqa: BLE001
-            return self._failed("activate", e)
-        return ret
-
-    def on_deactivate(self, state):
-        self.active = False
-        self._stop_started()
-        return super().on_deactivate(state)
-
-    def _stop_started(self) -> None:
-        self.stop()
-        for t in self._started:
-            self.destroy_timer(t)
-        self._started = []
-
-    def on_cleanup(self, state):
-        self.teardown()
-        for kind, items in self._made.items():
-            destroy = self.destroy_lifecycle_publisher if kind == "publisher" else getattr(self, f"destroy_{kind}")
-            for x in items:
-                destroy(x)
-        self._made = {}
-        return SUCCESS
-
-    def on_shutdown(self, state):
-        self.active = False
-        if self._started:
-            self._stop_started()
-        self.teardown()
-        return SUCCESS
-
-    def on_error(self, state):
-        self.get_logger().error(f"lifecycle error in state '{state.label}'")
-        return SUCCESS
 
     def _string_param(self, name: str, description: str) -> str:
         d = ParameterDescriptor(description=description, read_only=True, additional_constraints=restart_hint(name))
