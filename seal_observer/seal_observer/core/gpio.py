@@ -346,6 +346,10 @@ class Gpio:
             if abs(dtm - self._noise_dt) > 0.05 * self._noise_dt:  # refresh rho on a 5 % change of the mean dt
                 self._refresh_noise_ratio(dtm)
             return Update.OK
+        return self._record(code, t, t_prev)
+
+    def _record(self, code: int, t: float, t_prev: float) -> Update:
+        """Count a sample the estimate did not simply use (code != 0) and say why in :attr:`last_event`."""
         result = _CODES[code]
         if code < 0:
             self.n_rejected += 1

@@ -304,6 +304,37 @@ def _line_search(fun, x, f, g, step, d, xp, gp, step_min, step_max, prm: LbfgsPa
             step = step_max
 
 
+class _Counted:
+    """``fun`` counting its evaluations."""
+
+    def __init__(self, fun):
+        self.fun, self.evals = fun, 0
+
+    def __call__(self, x):
+        self.evals += 1
+        return self.fun(x)
+
+
+def _stop_code(prm: LbfgsParams, x, f: float, g, k: int, pf, deadline) -> int | None:
+    """The stop tests after accepted iteration k, in order: gradient, relative decrease over ``past``
+    iterations (``pf`` holds their costs; updated here), iteration count, deadline. None: go on."""
+    gnorm = float(np.max(np.abs(g)))
+    xnorm = float(np.max(np.abs(x)))
+    if gnorm / max(1.0, xnorm) < prm.g_epsilon:
+        return LBFGS_CONVERGENCE
+    if prm.past > 0:
+        if k >= prm.past:
+            rate = (pf[k % prm.past] - f) / max(1.0, abs(f))
+            if rate < prm.delta:
+                return LBFGS_STOP
+        pf[k % prm.past] = f
+    if prm.max_iterations and k >= prm.max_iterations:
+        return LBFGSERR_MAXIMUMITERATION
+    if deadline is not None and time.perf_counter() > deadline:
+        return LBFGS_TIMEOUT
+    return None
+
+
 def minimize(fun, x0, params: LbfgsParams | None = None, callback=None, step_bound=None) -> LbfgsResult:
     """Minimise ``fun`` from ``x0`` with L-BFGS.
 
@@ -319,23 +350,15 @@ def minimize(fun, x0, params: LbfgsParams | None = None, callback=None, step_bou
     if code:
         return LbfgsResult(x, math.nan, np.full(n, math.nan), code, 0, 0)
     deadline = None if math.isinf(prm.time_budget) else time.perf_counter() + prm.time_budget
-    evals = 0
-
-    def counted(xx):
-        nonlocal evals
-        evals += 1
-        return fun(xx)
-
+    counted = _Counted(fun)
     f, g = counted(x)
     f = float(f)
     g = np.array(g, dtype=float).reshape(-1)
     if not (math.isfinite(f) and np.all(np.isfinite(g))):
-        return LbfgsResult(x, f, g, LBFGSERR_INVALID_FUNCVAL, 0, evals)
+        return LbfgsResult(x, f, g, LBFGSERR_INVALID_FUNCVAL, 0, counted.evals)
     m = prm.mem_size
-    S = np.zeros((m, n))
-    Y = np.zeros((m, n))
-    YS = np.zeros(m)
-    alpha = np.zeros(m)
+    S, Y = np.zeros((m, n)), np.zeros((m, n))
+    YS, alpha = np.zeros(m), np.zeros(m)
     pf = np.zeros(max(prm.past, 1))
     if prm.past > 0:
         pf[0] = f
@@ -344,7 +367,7 @@ def minimize(fun, x0, params: LbfgsParams | None = None, callback=None, step_bou
     gnorm = float(np.max(np.abs(g)))
     xnorm = float(np.max(np.abs(x)))
     if gnorm / max(1.0, xnorm) <= prm.g_epsilon:
-        return LbfgsResult(x, f, g, LBFGS_CONVERGENCE, 0, evals)
+        return LbfgsResult(x, f, g, LBFGS_CONVERGENCE, 0, counted.evals)
     step = 1.0 / float(np.linalg.norm(d))
     k = 1
     while True:
@@ -359,23 +382,12 @@ def minimize(fun, x0, params: LbfgsParams | None = None, callback=None, step_bou
             # keep the best point: the line search may have found an Armijo point before failing
             if not (f <= fp):
                 x, f, g = xp, fp, gp
-            return LbfgsResult(x, f, g, ls, k if f < fp else k - 1, evals)
+            return LbfgsResult(x, f, g, ls, k if f < fp else k - 1, counted.evals)
         if callback is not None and callback(x, f, g, k):
-            return LbfgsResult(x, f, g, LBFGS_CANCELED, k, evals)
-        gnorm = float(np.max(np.abs(g)))
-        xnorm = float(np.max(np.abs(x)))
-        if gnorm / max(1.0, xnorm) < prm.g_epsilon:
-            return LbfgsResult(x, f, g, LBFGS_CONVERGENCE, k, evals)
-        if prm.past > 0:
-            if k >= prm.past:
-                rate = (pf[k % prm.past] - f) / max(1.0, abs(f))
-                if rate < prm.delta:
-                    return LbfgsResult(x, f, g, LBFGS_STOP, k, evals)
-            pf[k % prm.past] = f
-        if prm.max_iterations and k >= prm.max_iterations:
-            return LbfgsResult(x, f, g, LBFGSERR_MAXIMUMITERATION, k, evals)
-        if deadline is not None and time.perf_counter() > deadline:
-            return LbfgsResult(x, f, g, LBFGS_TIMEOUT, k, evals)
+            return LbfgsResult(x, f, g, LBFGS_CANCELED, k, counted.evals)
+        stop = _stop_code(prm, x, f, g, k, pf, deadline)
+        if stop is not None:
+            return LbfgsResult(x, f, g, stop, k, counted.evals)
         k += 1
         _nb_update_direction(x, xp, g, gp, S, Y, YS, alpha, state, prm.cautious_factor, d)
         step = 1.0

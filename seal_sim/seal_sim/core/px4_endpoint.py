@@ -512,81 +512,93 @@ class Px4Endpoint:
         return True, ""
 
     def _on_command(self, m) -> None:
+        """COMMAND_LONG / COMMAND_INT: the supported commands (each acknowledged by its handler), others UNSUPPORTED."""
         self.counters["commands"] += 1
         cmd = m.command
         p = [x if math.isfinite(x) else 0.0 for x in (m.param1, m.param2, m.param3, m.param4)]  # NaN = unused
         p7 = m.z if m.get_type() == "COMMAND_INT" else m.param7
-        A, DENY, TEMP, UNSUP = (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_TEMPORARILY_REJECTED,
-                                M.MAV_RESULT_UNSUPPORTED)
-        if cmd == M.MAV_CMD_DO_SET_MODE:
-            if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                self._ack(m, cmd, DENY)
-                return
-            ok, reason = self._request_mode(int(p[1]), int(p[2]))
-            if not ok:
-                self.statustext(M.MAV_SEVERITY_CRITICAL, reason)
-            self._ack(m, cmd, A if ok else DENY)
-        elif cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = int(round(p[1])) == FORCE_MAGIC
-            if p[0] > 0.5:
-                reason = self._arm_check() if not force else ""
-                if reason:
-                    self.statustext(M.MAV_SEVERITY_CRITICAL, reason)
-                    self._ack(m, cmd, TEMP)
-                    return
-                if not self.armed:
-                    self.armed, self.armed_t, self.took_off = True, self.t, False
-                    self._est_at_arm = float((self.state.p + self._est_err - self.local_origin)[2])  # the bridge's ground anchor
-                    self.hold_p = self.plant.state.p.copy()
-                    self.statustext(M.MAV_SEVERITY_INFO, "Armed by external command")
-                self._ack(m, cmd, A)
-            else:
-                if self.armed and not self.landed and not force:
-                    self.statustext(M.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
-                    self._ack(m, cmd, DENY)
-                    return
-                self._disarm("Disarmed by external command")
-                self._ack(m, cmd, A)
-        elif cmd == M.MAV_CMD_NAV_TAKEOFF:
-            if not self.armed:
-                self.statustext(M.MAV_SEVERITY_CRITICAL, "Takeoff denied: disarmed")
-                self._ack(m, cmd, TEMP)
-                return
-            alt = (p7 - self.cfg.home_alt) if math.isfinite(p7) else self.params["MIS_TAKEOFF_ALT"]
-            if not alt > 0.5:
-                self._ack(m, cmd, DENY)
-                return
-            self.hold_p = self.plant.state.p.copy()
-            self.takeoff_z = self.home[2] + alt
-            self.mode = MODES["AUTO.TAKEOFF"]
-            self._ack(m, cmd, A)
-        elif cmd == M.MAV_CMD_NAV_LAND:
-            self._set_mode("AUTO.LAND")
-            self._ack(m, cmd, A)
-        elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            name = STREAM_IDS.get(int(p[0]))
-            if name is None:
-                self._ack(m, cmd, UNSUP)
-                return
-            iv = p[1]
-            if iv == 0:
-                self.rates[name] = float(getattr(self.cfg.streams, name))
-            else:
-                self.rates[name] = 0.0 if iv < 0 else min(1e6 / iv, self.cfg.rate_hz)
-            self._ack(m, cmd, A)
-        elif cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
-            msg_id = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd != M.MAV_CMD_REQUEST_MESSAGE else int(p[0])
-            if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-                self._ack(m, cmd, A)
-                self._send_autopilot_version()
-            elif msg_id in STREAM_IDS:
-                self._ack(m, cmd, A)
-                self._send(STREAM_IDS[msg_id])
-            else:
-                self._ack(m, cmd, UNSUP)
-        else:
+        handler = {M.MAV_CMD_DO_SET_MODE: self._cmd_set_mode, M.MAV_CMD_COMPONENT_ARM_DISARM: self._cmd_arm_disarm,
+                   M.MAV_CMD_NAV_TAKEOFF: self._cmd_takeoff, M.MAV_CMD_NAV_LAND: self._cmd_land,
+                   M.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_message_interval,
+                   M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
+                   M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._cmd_request_message}.get(cmd)
+        if handler is None:
             self.counters["unsupported"] += 1
-            self._ack(m, cmd, UNSUP)
+            self._ack(m, cmd, M.MAV_RESULT_UNSUPPORTED)
+            return
+        handler(m, cmd, p, p7)
+
+    def _cmd_set_mode(self, m, cmd, p, p7) -> None:
+        if not int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            self._ack(m, cmd, M.MAV_RESULT_DENIED)
+            return
+        ok, reason = self._request_mode(int(p[1]), int(p[2]))
+        if not ok:
+            self.statustext(M.MAV_SEVERITY_CRITICAL, reason)
+        self._ack(m, cmd, M.MAV_RESULT_ACCEPTED if ok else M.MAV_RESULT_DENIED)
+
+    def _cmd_arm_disarm(self, m, cmd, p, p7) -> None:
+        force = int(round(p[1])) == FORCE_MAGIC
+        if p[0] > 0.5:
+            reason = self._arm_check() if not force else ""
+            if reason:
+                self.statustext(M.MAV_SEVERITY_CRITICAL, reason)
+                self._ack(m, cmd, M.MAV_RESULT_TEMPORARILY_REJECTED)
+                return
+            if not self.armed:
+                self.armed, self.armed_t, self.took_off = True, self.t, False
+                self._est_at_arm = float((self.state.p + self._est_err - self.local_origin)[2])  # the bridge's ground anchor
+                self.hold_p = self.plant.state.p.copy()
+                self.statustext(M.MAV_SEVERITY_INFO, "Armed by external command")
+            self._ack(m, cmd, M.MAV_RESULT_ACCEPTED)
+            return
+        if self.armed and not self.landed and not force:
+            self.statustext(M.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
+            self._ack(m, cmd, M.MAV_RESULT_DENIED)
+            return
+        self._disarm("Disarmed by external command")
+        self._ack(m, cmd, M.MAV_RESULT_ACCEPTED)
+
+    def _cmd_takeoff(self, m, cmd, p, p7) -> None:
+        if not self.armed:
+            self.statustext(M.MAV_SEVERITY_CRITICAL, "Takeoff denied: disarmed")
+            self._ack(m, cmd, M.MAV_RESULT_TEMPORARILY_REJECTED)
+            return
+        alt = (p7 - self.cfg.home_alt) if math.isfinite(p7) else self.params["MIS_TAKEOFF_ALT"]
+        if not alt > 0.5:
+            self._ack(m, cmd, M.MAV_RESULT_DENIED)
+            return
+        self.hold_p = self.plant.state.p.copy()
+        self.takeoff_z = self.home[2] + alt
+        self.mode = MODES["AUTO.TAKEOFF"]
+        self._ack(m, cmd, M.MAV_RESULT_ACCEPTED)
+
+    def _cmd_land(self, m, cmd, p, p7) -> None:
+        self._set_mode("AUTO.LAND")
+        self._ack(m, cmd, M.MAV_RESULT_ACCEPTED)
+
+    def _cmd_message_interval(self, m, cmd, p, p7) -> None:
+        name = STREAM_IDS.get(int(p[0]))
+        if name is None:
+            self._ack(m, cmd, M.MAV_RESULT_UNSUPPORTED)
+            return
+        iv = p[1]
+        if iv == 0:
+            self.rates[name] = float(getattr(self.cfg.streams, name))
+        else:
+            self.rates[name] = 0.0 if iv < 0 else min(1e6 / iv, self.cfg.rate_hz)
+        self._ack(m, cmd, M.MAV_RESULT_ACCEPTED)
+
+    def _cmd_request_message(self, m, cmd, p, p7) -> None:
+        msg_id = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION if cmd != M.MAV_CMD_REQUEST_MESSAGE else int(p[0])
+        if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            self._ack(m, cmd, M.MAV_RESULT_ACCEPTED)
+            self._send_autopilot_version()
+        elif msg_id in STREAM_IDS:
+            self._ack(m, cmd, M.MAV_RESULT_ACCEPTED)
+            self._send(STREAM_IDS[msg_id])
+        else:
+            self._ack(m, cmd, M.MAV_RESULT_UNSUPPORTED)
 
     def _arm_check(self) -> str:
         if not self.prearm_ok:
