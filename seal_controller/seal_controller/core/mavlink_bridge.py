@@ -635,98 +635,111 @@ class MavlinkBridge:
         self._events.append(text)
 
     def _handle(self, m, now: float) -> None:
+        """One received message: HEARTBEAT picks and supervises the vehicle; the rest of the target's messages
+        go to their handler in :attr:`_HANDLERS` (the others are counted)."""
         typ = m.get_type()
         if typ == "BAD_DATA" or typ.startswith("UNKNOWN"):
             return  # counted by the link
-        src = m.get_srcSystem()
         if typ == "HEARTBEAT":
-            if m.autopilot != M.MAV_AUTOPILOT_PX4 or m.type in (M.MAV_TYPE_GCS, M.MAV_TYPE_ONBOARD_CONTROLLER):
-                if src != self.target:
-                    self.counters["other_system"] += 1
-                return
-            if self.target == 0:
-                self.target = src
-                self._event(f"vehicle found: system {src} (PX4)")
-            if src != self.target or m.get_srcComponent() != self.cfg.target_component:
-                self.counters["other_system"] += 1
-                return
-            was_armed, old_mode = self.armed, self.custom_mode
-            self.last_hb = now
-            self.armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
-            self.custom_mode = int(m.custom_mode)
-            self.system_status = int(m.system_status)
-            if not self.link_ok:
-                self._link_up(now)
-            if old_mode != self.custom_mode:
-                self._event(f"vehicle mode {px4_mode_name(old_mode)} -> {self.mode_name}")
-            if was_armed != self.armed:
-                self._event("vehicle armed" if self.armed else "vehicle disarmed" + self._recent_text(now, 3.0))
+            self._on_heartbeat(m, now)
             return
-        if src != self.target:
+        if m.get_srcSystem() != self.target:
             self.counters["other_system"] += 1
             return
-        if typ == "COMMAND_ACK":
-            self._on_ack(m, now)
-        elif typ == "STATUSTEXT":
-            text = m.text.decode(errors="replace") if isinstance(m.text, bytes) else str(m.text)
-            text = text.rstrip("\x00")
-            self.statustexts.append((now, int(m.severity), text))
-            self._event(f"PX4: {text}")
-        elif typ == "SYS_STATUS":
-            self.prearm_ok = bool(m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK) \
-                if m.onboard_control_sensors_present & M.MAV_SYS_STATUS_PREARM_CHECK else None
-            self.battery_v = m.voltage_battery / 1000.0 if m.voltage_battery != 0xFFFF else math.nan
-            self.battery_pct = int(m.battery_remaining)
-        elif typ == "EXTENDED_SYS_STATE":
-            if m.landed_state != self.landed_state:
-                self._event(f"landed state: {LANDED_NAMES.get(m.landed_state, m.landed_state)}")
-            self.landed_state = int(m.landed_state)
-        elif typ == "ODOMETRY":
-            self._on_odometry(m, now)
-        elif typ == "ATTITUDE_QUATERNION":
-            q = np.array([m.q2, m.q3, m.q4, m.q1], float)
-            w = np.array([m.rollspeed, m.pitchspeed, m.yawspeed], float)
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))) or abs(np.linalg.norm(q) - 1) > 0.05:
-                self.counters["invalid"] += 1
-                return
-            q_enu = frames.quat_ned_frd_to_enu_flu(q)
-            self._att = (now, q_enu, frames.frd_to_flu(w))
-            self._q = q_enu
-            self._yaw = float(frames.quat_to_euler(q_enu)[2])
-        elif typ == "LOCAL_POSITION_NED":
-            if now - self._last_odom_rx < 0.5 or self._att is None or now - self._att[0] > 0.2:
-                return
-            p = np.array([m.x, m.y, m.z], float)
-            v = np.array([m.vx, m.vy, m.vz], float)
-            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
-                self.counters["invalid"] += 1
-                return
-            self._emit_odometry(frames.ned_to_enu(p), frames.ned_to_enu(v), self._att[1], self._att[2],
-                                self._tm.map(m.time_boot_ms * 1e-3, now))
-        elif typ == "HOME_POSITION":
-            h = np.array([m.x, m.y, m.z], float)
-            if np.all(np.isfinite(h)):
-                self.home = frames.ned_to_enu(h)
-                self._update_anchor(home=self.home)
-        elif typ == "PARAM_VALUE":
-            pid = (m.param_id.decode(errors="ignore") if isinstance(m.param_id, bytes) else str(m.param_id)).rstrip("\x00")
-            if pid in self.px4_params and pid not in self.params_written:
-                got, want = param_from_wire(m.param_value, m.param_type), self.px4_params[pid]
-                if (got == want) if isinstance(want, int) else abs(float(got) - want) <= 1e-6 * max(1.0, abs(want)):
-                    self.params_written[pid] = got
-                    self._event(f"PX4 parameter {pid} = {got} confirmed")
-                    if len(self.params_written) == len(self.px4_params):
-                        self._event(f"PX4 parameter set '{self.cfg.px4_params}' written ({len(self.px4_params)} parameters)")
-            if pid == "MPC_THR_HOVER" and 0.0 < m.param_value < 1.0 and self.vehicle_hover_throttle is None:
-                self.vehicle_hover_throttle = float(m.param_value)
-                if self.cfg.hover_throttle <= 0.0:
-                    self._event(f"hover throttle: PX4's MPC_THR_HOVER = {self.vehicle_hover_throttle:.3f}")
-                    self.hover_throttle = self.vehicle_hover_throttle
-                elif abs(self.vehicle_hover_throttle - self.hover_throttle) > 0.02:
-                    self._event(f"warning: vehicle MPC_THR_HOVER = {self.vehicle_hover_throttle:.3f} differs from "
-                                f"the bridge's hover_throttle {self.hover_throttle:.3f}")
-        else:
+        handler = self._HANDLERS.get(typ)
+        if handler is None:
             self.counters["ignored"] += 1
+            return
+        handler(self, m, now)
+
+    def _on_heartbeat(self, m, now: float) -> None:
+        src = m.get_srcSystem()
+        if m.autopilot != M.MAV_AUTOPILOT_PX4 or m.type in (M.MAV_TYPE_GCS, M.MAV_TYPE_ONBOARD_CONTROLLER):
+            if src != self.target:
+                self.counters["other_system"] += 1
+            return
+        if self.target == 0:
+            self.target = src
+            self._event(f"vehicle found: system {src} (PX4)")
+        if src != self.target or m.get_srcComponent() != self.cfg.target_component:
+            self.counters["other_system"] += 1
+            return
+        was_armed, old_mode = self.armed, self.custom_mode
+        self.last_hb = now
+        self.armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+        self.custom_mode = int(m.custom_mode)
+        self.system_status = int(m.system_status)
+        if not self.link_ok:
+            self._link_up(now)
+        if old_mode != self.custom_mode:
+            self._event(f"vehicle mode {px4_mode_name(old_mode)} -> {self.mode_name}")
+        if was_armed != self.armed:
+            self._event("vehicle armed" if self.armed else "vehicle disarmed" + self._recent_text(now, 3.0))
+
+    def _on_statustext(self, m, now: float) -> None:
+        text = m.text.decode(errors="replace") if isinstance(m.text, bytes) else str(m.text)
+        text = text.rstrip("\x00")
+        self.statustexts.append((now, int(m.severity), text))
+        self._event(f"PX4: {text}")
+
+    def _on_sys_status(self, m, now: float) -> None:
+        self.prearm_ok = bool(m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK) \
+            if m.onboard_control_sensors_present & M.MAV_SYS_STATUS_PREARM_CHECK else None
+        self.battery_v = m.voltage_battery / 1000.0 if m.voltage_battery != 0xFFFF else math.nan
+        self.battery_pct = int(m.battery_remaining)
+
+    def _on_extended_sys_state(self, m, now: float) -> None:
+        if m.landed_state != self.landed_state:
+            self._event(f"landed state: {LANDED_NAMES.get(m.landed_state, m.landed_state)}")
+        self.landed_state = int(m.landed_state)
+
+    def _on_attitude(self, m, now: float) -> None:
+        q = np.array([m.q2, m.q3, m.q4, m.q1], float)
+        w = np.array([m.rollspeed, m.pitchspeed, m.yawspeed], float)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))) or abs(np.linalg.norm(q) - 1) > 0.05:
+            self.counters["invalid"] += 1
+            return
+        q_enu = frames.quat_ned_frd_to_enu_flu(q)
+        self._att = (now, q_enu, frames.frd_to_flu(w))
+        self._q = q_enu
+        self._yaw = float(frames.quat_to_euler(q_enu)[2])
+
+    def _on_local_position(self, m, now: float) -> None:
+        """LOCAL_POSITION_NED + the latest attitude: the odometry when PX4 sends no ODOMETRY."""
+        if now - self._last_odom_rx < 0.5 or self._att is None or now - self._att[0] > 0.2:
+            return
+        p = np.array([m.x, m.y, m.z], float)
+        v = np.array([m.vx, m.vy, m.vz], float)
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+            self.counters["invalid"] += 1
+            return
+        self._emit_odometry(frames.ned_to_enu(p), frames.ned_to_enu(v), self._att[1], self._att[2],
+                            self._tm.map(m.time_boot_ms * 1e-3, now))
+
+    def _on_home(self, m, now: float) -> None:
+        h = np.array([m.x, m.y, m.z], float)
+        if np.all(np.isfinite(h)):
+            self.home = frames.ned_to_enu(h)
+            self._update_anchor(home=self.home)
+
+    def _on_param_value(self, m, now: float) -> None:
+        """PARAM_VALUE: confirms the parameter set written at link-up; reads MPC_THR_HOVER."""
+        pid = (m.param_id.decode(errors="ignore") if isinstance(m.param_id, bytes) else str(m.param_id)).rstrip("\x00")
+        if pid in self.px4_params and pid not in self.params_written:
+            got, want = param_from_wire(m.param_value, m.param_type), self.px4_params[pid]
+            if (got == want) if isinstance(want, int) else abs(float(got) - want) <= 1e-6 * max(1.0, abs(want)):
+                self.params_written[pid] = got
+                self._event(f"PX4 parameter {pid} = {got} confirmed")
+                if len(self.params_written) == len(self.px4_params):
+                    self._event(f"PX4 parameter set '{self.cfg.px4_params}' written ({len(self.px4_params)} parameters)")
+        if pid == "MPC_THR_HOVER" and 0.0 < m.param_value < 1.0 and self.vehicle_hover_throttle is None:
+            self.vehicle_hover_throttle = float(m.param_value)
+            if self.cfg.hover_throttle <= 0.0:
+                self._event(f"hover throttle: PX4's MPC_THR_HOVER = {self.vehicle_hover_throttle:.3f}")
+                self.hover_throttle = self.vehicle_hover_throttle
+            elif abs(self.vehicle_hover_throttle - self.hover_throttle) > 0.02:
+                self._event(f"warning: vehicle MPC_THR_HOVER = {self.vehicle_hover_throttle:.3f} differs from "
+                            f"the bridge's hover_throttle {self.hover_throttle:.3f}")
 
     def _on_odometry(self, m, now: float) -> None:
         q_wxyz = np.asarray(m.q, float)
@@ -1003,3 +1016,8 @@ class MavlinkBridge:
                           rx_bad_signature=self.link.rx_bad_signature, tx=self.link.tx_messages,
                           time_resets=self._tm.resets),
         )
+
+    #: message type -> handler of the target vehicle's messages (HEARTBEAT is handled before the target check)
+    _HANDLERS = {"COMMAND_ACK": _on_ack, "STATUSTEXT": _on_statustext, "SYS_STATUS": _on_sys_status,
+                 "EXTENDED_SYS_STATE": _on_extended_sys_state, "ODOMETRY": _on_odometry, "ATTITUDE_QUATERNION": _on_attitude,
+                 "LOCAL_POSITION_NED": _on_local_position, "HOME_POSITION": _on_home, "PARAM_VALUE": _on_param_value}
