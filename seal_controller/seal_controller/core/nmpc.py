@@ -146,42 +146,15 @@ class Nmpc:
             disturbance or time.
         """
         tic, tic_cpu = time.perf_counter(), time.thread_time()
-        if not (isinstance(state, State) and isinstance(reference, Trajectory)
-                and (disturbance is None or isinstance(disturbance, Disturbance))):
-            raise ValueError(f"Nmpc.solve: expected (State, Trajectory, t, Disturbance | None), got ({type(state).__name__}, "
-                             f"{type(reference).__name__}, t, {type(disturbance).__name__})")
-        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not math.isfinite(t):
-            raise ValueError(f"Nmpc.solve: time {t!r} is not a finite number")
-        if not math.isfinite(float(np.sum(state.p) + np.sum(state.v) + np.sum(state.q))):
-            state.check_finite()  # raises ValueError naming the field
-        if disturbance is not None and not math.isfinite(float(np.sum(disturbance.force) + np.sum(disturbance.force_rate))):
-            disturbance.check_finite()
-        euler0 = state.euler
-        NX = self.nx
-        x0 = np.concatenate([state.p, state.v, euler0, state.w] if self.ocp.rate_states else [state.p, state.v, euler0])
-        tp = t  # the time the OCP starts at: the measurement, or the end of the dead time
-        if self.ocp.delay_fn is not None:
-            x0 = self._predict_delay(x0, t, disturbance)
-            tp = t + self.vp.rate_delay
-            euler0 = x0[X_EULER]
-        o, a = self.ocp, self._args
+        self._check_inputs(state, reference, t, disturbance)
+        x0, tp, euler0 = self._initial_state(state, t, disturbance)
         recomputed = self.reference.recomputed
-        xref, uref, force = self.reference.compute(reference, tp, disturbance, yaw_now=float(euler0[2]))
-        p = a["p"]
-        n1, n2 = (self.N + 1) * NX, (self.N + 1) * NX + self.N * NU
-        p[:n1] = xref.ravel()
-        p[n1:n2] = uref.ravel()
-        p[n2:] = force.ravel()
-        self._warm_start(tp, x0, xref, uref)
-        a["lbx"][:NX] = x0
-        a["ubx"][:NX] = x0
-        o.tilt_bounds(a["lbx"], a["ubx"], euler0)
-
+        self._load_problem(reference, tp, x0, euler0, disturbance)
         w, solver_status, iterations = self._call_solver()
         ok = solver_status in USABLE_STATUS  # includes the step check (finite, bounds, gaps)
         cmd = None
         if ok:
-            iu = NX
+            iu = self.nx  # u_0 follows x_0 in w
             cmd = self._command(w[iu + U_T], w[iu + U_RATES.start:iu + U_RATES.stop], euler0, t)
             ok = cmd is not None
         if ok:
@@ -202,6 +175,44 @@ class Nmpc:
             reference_recomputed=self.reference.recomputed != recomputed or self.cfg.reference_refresh <= 0.0,
             failures=self._failures, nlp_ms=self._nlp_ms, solve_cpu_ms=(time.thread_time() - tic_cpu) * 1e3)
         return cmd
+
+    @staticmethod
+    def _check_inputs(state, reference, t, disturbance) -> None:
+        """ValueError for a wrong type or a non-finite state, disturbance or time (nothing is changed)."""
+        if not (isinstance(state, State) and isinstance(reference, Trajectory)
+                and (disturbance is None or isinstance(disturbance, Disturbance))):
+            raise ValueError(f"Nmpc.solve: expected (State, Trajectory, t, Disturbance | None), got ({type(state).__name__}, "
+                             f"{type(reference).__name__}, t, {type(disturbance).__name__})")
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)) or not math.isfinite(t):
+            raise ValueError(f"Nmpc.solve: time {t!r} is not a finite number")
+        if not math.isfinite(float(np.sum(state.p) + np.sum(state.v) + np.sum(state.q))):
+            state.check_finite()  # raises ValueError naming the field
+        if disturbance is not None and not math.isfinite(float(np.sum(disturbance.force) + np.sum(disturbance.force_rate))):
+            disturbance.check_finite()
+
+    def _initial_state(self, state: State, t: float, disturbance):
+        """``(x0 (nx,), tp, euler0)``: the OCP's initial state at the time it starts, ``tp`` = the measurement
+        time ``t``, or ``t + rate_delay`` with the state predicted over the dead time; euler0 the attitude at tp."""
+        euler0 = state.euler
+        x0 = np.concatenate([state.p, state.v, euler0, state.w] if self.ocp.rate_states else [state.p, state.v, euler0])
+        if self.ocp.delay_fn is None:
+            return x0, t, euler0
+        x0 = self._predict_delay(x0, t, disturbance)
+        return x0, t + self.vp.rate_delay, x0[X_EULER]
+
+    def _load_problem(self, reference: Trajectory, tp: float, x0, euler0, disturbance) -> None:
+        """Parameters (reference states, inputs, force), warm start and bounds of this tick into the backend's args."""
+        NX, a = self.nx, self._args
+        xref, uref, force = self.reference.compute(reference, tp, disturbance, yaw_now=float(euler0[2]))
+        p = a["p"]
+        n1, n2 = (self.N + 1) * NX, (self.N + 1) * NX + self.N * NU
+        p[:n1] = xref.ravel()
+        p[n1:n2] = uref.ravel()
+        p[n2:] = force.ravel()
+        self._warm_start(tp, x0, xref, uref)
+        a["lbx"][:NX] = x0
+        a["ubx"][:NX] = x0
+        self.ocp.tilt_bounds(a["lbx"], a["ubx"], euler0)
 
     def hover_command(self, state: State | None = None, t: float = 0.0) -> Command:
         """Level hover: thrust ``m g`` [N]; body rates ``-level_gain [phi, theta, 0]`` from ``state``
