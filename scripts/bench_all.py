@@ -103,11 +103,13 @@ MEASURES = {
 @dataclasses.dataclass(frozen=True)
 class Target:
     """One target of a benchmark: ``text`` as written for readers, ``key`` the JSON value shown
-    next to it, ``check(result, run) -> bool | str`` (a string = not judged, with that reason)."""
+    next to it (or ``value(result)`` when given), ``check(result, run) -> bool | str`` (a string =
+    not judged, with that reason)."""
 
     text: str
     key: str
     check: Callable[[dict, dict], bool | str]
+    value: Callable[[dict], object] | None = None
 
 
 def _cmp(key: str, op: str, bound: float) -> Callable[[dict, dict], bool | str]:
@@ -148,6 +150,34 @@ def _at_low_load(key: str, bound: float, load_max: float) -> Callable[[dict, dic
     return check
 
 
+def _not_injected(result: dict) -> list[str]:
+    return [
+        k
+        for k, r in (result.get("results") or {}).items()
+        if str(r.get("injected", "")).startswith("not injected")
+    ]
+
+
+def _all_injected(result: dict, _run: dict) -> bool | str:
+    if not isinstance(result.get("results"), dict):
+        return "no per-case 'results' in the result"
+    return not _not_injected(result)
+
+
+def _injected_count(result: dict) -> str:
+    cases = result.get("results") or {}
+    missed = _not_injected(result)
+    return f"{len(cases) - len(missed)} of {len(cases)}" + (
+        f" (not: {', '.join(missed)})" if missed else ""
+    )
+
+
+def _shown(t: Target, result) -> object:
+    if not isinstance(result, dict):
+        return None
+    return t.value(result) if t.value is not None else result.get(t.key)
+
+
 def _value(text: str, key: str, op: str, bound: float) -> Target:
     """Target: the result's ``key`` compared with ``bound`` (``op`` one of >=, <=, <, ==)."""
     return Target(text, key, _cmp(key, op, bound))
@@ -181,6 +211,12 @@ TARGETS: dict[str, list[Target]] = {
         _value("0 collisions", "collisions", "==", 0),
         _value("0 NaN commands", "nan_commands", "==", 0),
         _every("a summary for every case", "summaries_written", "cases"),
+        Target(
+            "every case's fault injected (a case the graph never reached tests nothing)",
+            "injected",
+            _all_injected,
+            _injected_count,
+        ),
     ],
     "soak": [
         _value("no node death", "deaths", "==", 0),
@@ -223,6 +259,12 @@ def add_arguments(p):
         default="",
         help=f"write the report as Markdown to this path (no path: {DEFAULT_MARKDOWN.name} "
         "at the repository top)",
+    )
+    p.add_argument(
+        "--render",
+        action="store_true",
+        help="rewrite the --markdown file (default BENCHMARKS.md) from its embedded report, "
+        "judged against the current targets; runs nothing",
     )
     p.add_argument(
         "--update",
@@ -411,9 +453,7 @@ def judge(name: str, row: dict) -> list[dict]:
             text = "not met"
         else:
             text = f"not judged: {verdict}"
-        out.append(
-            {"target": t.text, "key": t.key, "value": (result or {}).get(t.key), "verdict": text}
-        )
+        out.append({"target": t.text, "key": t.key, "value": _shown(t, result), "verdict": text})
     return out
 
 
@@ -423,9 +463,12 @@ def run(
     only: str = "",
     markdown: str = "",
     update: bool = False,
+    render: bool = False,
     timeout_s: float = 3600.0,
     runner: Callable[[str, list[str], float], dict] = run_one,
 ) -> dict:
+    if render:
+        return rerender(Path(markdown or DEFAULT_MARKDOWN))
     names = chosen(only, with_px4)
     if timeout_s <= 0:
         raise ValueError(f"--timeout-s must be > 0, got {timeout_s}")
@@ -497,6 +540,18 @@ def merged(old: dict | None, new: dict) -> dict:
     return {**new, "benchmarks": {n: rows[n] for n in order}, "merged_from": old.get("date")}
 
 
+def rerender(path: Path) -> dict:
+    """Rewrite ``path`` from the report embedded in it, the stored results judged against the
+    current ``TARGETS`` (after a change of the targets or of the layout); runs no benchmark."""
+    report = read_report(path)
+    if report is None:
+        raise ValueError(f"{path}: no embedded report to render (write one with --markdown)")
+    for name, row in report["benchmarks"].items():
+        row["targets"] = judge(name, row)
+    path.write_text(to_markdown(report))
+    return {**report, "markdown": str(path)}
+
+
 def _verdicts(row: dict) -> str:
     if row.get("result") is None:
         return f"FAILED ({row.get('error')})"
@@ -528,7 +583,7 @@ def _section(name: str, row: dict) -> list[str]:
         _describe(name),
         "",
         f"Command: `{row['command']}`  ",
-        f"Run {row.get('date', '?')} at commit `{str(row.get('commit'))[:12]}`, niceness "
+        f"Finished {row.get('date', '?')} at commit `{str(row.get('commit'))[:12]}`, niceness "
         f"{row.get('nice', '?')}{' (--quick options)' if row.get('quick') else ''}.  ",
         f"Wall time {row['wall_s']} s; load average (1 / 5 / 15 min) before "
         f"{_load(row['load_avg_before'])}, after {_load(row['load_avg_after'])}.",
@@ -607,7 +662,7 @@ def to_markdown(report: dict) -> str:
         f"* Commit: `{g['commit']}` ({g['subject']}); tracked files with uncommitted changes: "
         f"{g['uncommitted_files']}",
         "",
-        "| benchmark | targets | run | wall [s] | load before -> after (1 min) |",
+        "| benchmark | targets | finished | wall [s] | load before -> after (1 min) |",
         "|---|---|---|---|---|",
     ]
     for name, row in report["benchmarks"].items():

@@ -47,7 +47,8 @@ def test_targets_are_judged_against_the_values():
     assert verdicts["speedup_p50"].startswith("not judged")  # key missing
     faults = {"cases": 3, "passed": 2, "collisions": 0, "nan_commands": 0, "summaries_written": 3}
     verdicts = [t["verdict"] for t in bench_all.judge("faults", {"result": faults})]
-    assert verdicts == ["not met", "met", "met", "met"]
+    assert verdicts[:4] == ["not met", "met", "met", "met"]
+    assert verdicts[4].startswith("not judged")  # no per-case results
     soak = {"deaths": 0, "rss_growth_mb_per_min_max": 0.05, "dropped_ticks": 0}
     busy = {"result": soak, "load_avg_before": [5.0, 5, 5], "load_avg_after": [1.0, 1, 1]}
     calm = {"result": soak, "load_avg_before": [1.5, 1, 1], "load_avg_after": [1.0, 1, 1]}
@@ -151,3 +152,30 @@ def test_read_report_of_a_file_without_one():
 
     assert bench_all.read_report(Path("/nonexistent/B.md")) is None
     assert bench_all.read_report(Path(__file__)) is None
+
+
+def test_faults_target_every_fault_injected_and_rerender(tmp_path):
+    faults = {
+        "cases": 2,
+        "passed": 2,
+        "collisions": 0,
+        "nan_commands": 0,
+        "summaries_written": 2,
+        "results": {
+            "a": {"injected": "SIGKILL x"},
+            "b": {"injected": "not injected (the flight never started)"},
+        },
+    }
+    last = bench_all.judge("faults", {"result": faults})[-1]
+    assert last["verdict"] == "not met" and last["value"] == "1 of 2 (not: b)"
+    out = tmp_path / "B.md"
+    bench_all.run(only="faults", markdown=str(out), runner=fake_runner({"faults": faults}))
+    report = bench_all.read_report(out)
+    report["benchmarks"]["faults"]["targets"] = []  # as written before a target existed
+    out.write_text(bench_all.to_markdown(report))
+    assert "1 of 2 (not: b)" not in out.read_text()
+    again = bench_all.run(markdown=str(out), render=True)
+    assert again["benchmarks"]["faults"]["targets"][-1]["verdict"] == "not met"
+    assert "1 of 2 (not: b)" in out.read_text()
+    with pytest.raises(ValueError, match="no embedded report"):
+        bench_all.run(markdown=str(tmp_path / "none.md"), render=True)
