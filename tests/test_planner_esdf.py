@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from seal_planner.core.esdf import Esdf, trilinear_distance_gradient, trilinear_reference
+from reference.planner import trilinear_reference
+from seal_planner.core.esdf import Esdf, trilinear_distance_gradient
 
 RES = 0.1
 

@@ -4,10 +4,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sl
+from reference.planner import expm_taylor
 from seal_msgs_py.params import config_from_dict
 from seal_msgs_py.types import Disturbance
 from seal_msgs_py.vehicle import load_vehicle, nominal_jacobians
-from seal_planner.core.reachable_set import FrsConfig, ReachableSet, TrackingWeights, _expm_taylor, channel_shapes, load_tracking_model
+from seal_planner.core.reachable_set import FrsConfig, ReachableSet, TrackingWeights, channel_shapes, load_tracking_model
 
 VP = load_vehicle()
 TRACKING = load_tracking_model()  # the controller's NMPC weights and flatness iterations
@@ -75,7 +76,7 @@ def test_matrix_exponential_kernel():
     rng = np.random.default_rng(0)
     for scale in (0.01, 1.0, 8.0):
         M = rng.normal(size=(9, 9)) * scale
-        np.testing.assert_allclose(_expm_taylor(M), sl.expm(M), rtol=1e-10, atol=1e-12 * np.abs(sl.expm(M)).max())
+        np.testing.assert_allclose(expm_taylor(M), sl.expm(M), rtol=1e-10, atol=1e-12 * np.abs(sl.expm(M)).max())
 
 
 def test_yaw_rotated_gain_is_the_lqr_gain_at_that_yaw():

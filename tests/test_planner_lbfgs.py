@@ -5,6 +5,7 @@ import time
 
 import numpy as np
 import pytest
+from reference.planner import two_loop_reference
 from scipy.optimize import minimize as sp_minimize
 from scipy.optimize import rosen, rosen_der
 from seal_planner.core import lbfgs
@@ -179,7 +180,7 @@ def test_compiled_two_loop_matches_numpy_reference():
         assert lbfgs._nb_update_direction(xn, x, gn, g, S, Y, YS, alpha, state, 1e-6, d)
         pairs.append((xn - x, gn - g))
         x, g = xn, gn
-        assert np.allclose(d, lbfgs.two_loop_reference(g, pairs[-m:]), rtol=1e-12, atol=1e-12)
+        assert np.allclose(d, two_loop_reference(g, pairs[-m:]), rtol=1e-12, atol=1e-12)
     # a pair with negative curvature fails the cautious test and is skipped
     xn = x + 1e-3 * g
     gn = g - g

@@ -1,6 +1,7 @@
 """MINCO s = 3: the map (q, T) -> c, its adjoint gradients, jerk energy, the time diffeomorphism."""
 import numpy as np
 import pytest
+from reference import planner as rp
 from scipy.integrate import quad
 from scipy.optimize import minimize
 from seal_msgs_py.trajectory import Trajectory
@@ -32,8 +33,8 @@ def _central_diff(fun, x, h=1e-6):
 @pytest.mark.parametrize("M", [1, 2, 5, 9])
 def test_banded_solvers_agree_with_dense(M):
     head, tail, q, T = _random_problem(M, M)
-    dense = np.linalg.solve(mc.minco_matrix(T), mc.minco_rhs(head, tail, q))
-    ref = mc.MincoS3(head, tail).set(q, T)
+    dense = np.linalg.solve(rp.minco_matrix(T), rp.minco_rhs(head, tail, q))
+    ref = rp.MincoS3(head, tail).set(q, T)
     fast = mc.solve_coeffs(q, T, head, tail)
     scale = np.max(np.abs(dense))
     assert np.max(np.abs(ref - dense)) < 1e-10 * scale
@@ -50,14 +51,14 @@ def test_map_gradient_matches_central_differences(seed):
     wT = rng.normal(size=M)
 
     def K(q_, T_):
-        return float(np.sum(W * mc.MincoS3(head, tail).set(q_, T_)) + wT @ T_)
+        return float(np.sum(W * rp.MincoS3(head, tail).set(q_, T_)) + wT @ T_)
 
     gq_fd = _central_diff(lambda qq: K(qq, T), q.copy())
     gT_fd = _central_diff(lambda tt: K(q, tt), T.copy())
-    ref = mc.MincoS3(head, tail)
+    ref = rp.MincoS3(head, tail)
     ref.set(q, T)
     gq_ref, gT_ref = ref.propagate(W, wT)
-    _, gq_nb, gT_nb = mc.propagate_gradient(q, T, head, tail, W, wT)
+    _, gq_nb, gT_nb = rp.propagate_gradient(q, T, head, tail, W, wT)
     for gq, gT in ((gq_ref, gT_ref), (gq_nb, gT_nb)):
         assert _rel_err(gq, gq_fd) < 1e-5
         assert _rel_err(gT, gT_fd) < 1e-5
@@ -67,7 +68,7 @@ def test_map_gradient_matches_central_differences(seed):
 def test_energy_closed_form_and_gradient(seed):
     M = 4
     head, tail, q, T = _random_problem(seed, M)
-    m = mc.MincoS3(head, tail)
+    m = rp.MincoS3(head, tail)
     c = m.set(q, T).reshape(M, 6, 3)
     E, gc, gT = m.energy()
     # closed form == quadrature of |jerk|^2
@@ -80,13 +81,13 @@ def test_energy_closed_form_and_gradient(seed):
     assert abs(E - Eq) < 1e-9 * max(1.0, abs(Eq))
     assert traj.num_pieces == M
     # partials at fixed c against central differences
-    gc_fd = _central_diff(lambda cc: mc.jerk_energy(cc, T)[0], c.reshape(-1, 3).copy())
-    gT_fd = _central_diff(lambda tt: mc.jerk_energy(c, tt)[0], T.copy())
+    gc_fd = _central_diff(lambda cc: rp.jerk_energy(cc, T)[0], c.reshape(-1, 3).copy())
+    gT_fd = _central_diff(lambda tt: rp.jerk_energy(c, tt)[0], T.copy())
     assert _rel_err(gc, gc_fd) < 1e-5
     assert _rel_err(gT, gT_fd) < 1e-5
     # total gradient through the MINCO map (both implementations)
     def Etot(q_, T_):
-        mm = mc.MincoS3(head, tail)
+        mm = rp.MincoS3(head, tail)
         mm.set(q_, T_)
         return mm.energy()[0]
 
@@ -95,7 +96,7 @@ def test_energy_closed_form_and_gradient(seed):
     gq, gTt = m.propagate(gc, gT)
     assert _rel_err(gq, gq_fd) < 1e-5
     assert _rel_err(gTt, gTt_fd) < 1e-5
-    _, gq_nb, gT_nb = mc.propagate_gradient(q, T, head, tail, gc, gT)
+    _, gq_nb, gT_nb = rp.propagate_gradient(q, T, head, tail, gc, gT)
     assert _rel_err(gq_nb, gq_fd) < 1e-5
     assert _rel_err(gT_nb, gTt_fd) < 1e-5
 
@@ -132,7 +133,7 @@ def test_multi_piece_is_the_minimum_jerk_interpolant():
         V = np.vstack([head[1], va[0], tail[1]])
         A = np.vstack([head[2], va[1], tail[2]])
         tr = Trajectory.from_hermite(times, P, V, A)
-        return mc.jerk_energy(tr.coeffs, T)[0]
+        return rp.jerk_energy(tr.coeffs, T)[0]
 
     tr = Trajectory(durations=T, coeffs=c)
     z_minco = np.concatenate([tr.velocity(times[1:-1]).ravel(), tr.acceleration(times[1:-1]).ravel()])
@@ -192,7 +193,7 @@ def test_rational_time_map_is_c2_at_zero():
 
 def test_bad_input_is_rejected():
     head, tail, q, T = _random_problem(0, 3)
-    m = mc.MincoS3(head, tail)
+    m = rp.MincoS3(head, tail)
     with pytest.raises(ValueError):
         m.set(q, np.array([1.0, -1.0, 1.0]))
     with pytest.raises(ValueError):

@@ -2,6 +2,7 @@
 term alone and of the whole cost, continuity in T, penalty geometry."""
 import numpy as np
 import pytest
+from reference.planner import reference_objective
 from seal_planner.core import minco
 from seal_planner.core import objective as ob
 from seal_planner.core.esdf import Esdf
@@ -63,7 +64,7 @@ def test_kernel_matches_reference(seed, time_map):
     pb, x = _problem(seed, M=3 + seed % 4, time_map=time_map)
     obj = ob.Objective(pb)
     f, g = obj(x)
-    fr, gr = obj.reference(x)
+    fr, gr = reference_objective(x, obj.problem)
     assert np.isfinite(f) and f > 0
     assert abs(f - fr) <= 1e-10 * abs(fr)
     assert _rel(g, gr) < 1e-9
@@ -97,7 +98,7 @@ def test_each_term_alone_central_differences(term, seed):
     f, g = obj(x)
     assert f > 0, term
     assert _rel(g, _fd(lambda xx: obj(xx)[0], x)) < 1e-5
-    fr, gr = obj.reference(x)
+    fr, gr = reference_objective(x, obj.problem)
     assert abs(f - fr) <= 1e-10 * abs(fr) and _rel(g, gr) < 1e-9
 
 

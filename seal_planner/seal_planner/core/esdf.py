@@ -41,8 +41,8 @@ Between voxel centres the distance is the trilinear interpolant of the eight sur
 centre values; :meth:`Esdf.distance_and_gradient` returns it with its exact analytic gradient
 (the gradient of the piecewise-trilinear function, discontinuous across the planes through
 voxel centres). :func:`trilinear_distance_gradient` is the same math as a scalar ``@njit``
-function for compiled cost functions; :func:`trilinear_reference` is a plain numpy version
-kept for tests. Non-finite query points give ``d = nan`` and ``g = nan`` (never a silent
+function for compiled cost functions; ``trilinear_reference`` in ``tests/reference/planner.py``
+is a plain numpy version the tests compare it with. Non-finite query points give ``d = nan`` and ``g = nan`` (never a silent
 "free"); the :class:`Esdf` methods reject them with ``ValueError`` instead.
 """
 from __future__ import annotations
@@ -53,7 +53,7 @@ import numpy as np
 from numba import njit
 from scipy.ndimage import distance_transform_edt
 
-__all__ = ["Esdf", "trilinear_distance_gradient", "trilinear_distance", "query_batch", "trilinear_reference"]
+__all__ = ["Esdf", "trilinear_distance_gradient", "trilinear_distance", "query_batch"]
 
 
 # --------------------------------------------------------------------------- compiled kernels
@@ -140,41 +140,6 @@ def query_batch(grid, origin, resolution, points, out_d, out_g):
             out_g[n, 0] = gx
             out_g[n, 1] = gy
             out_g[n, 2] = gz
-
-
-def trilinear_reference(grid, origin, resolution, points):
-    """Plain-numpy reference of :func:`trilinear_distance_gradient` over ``points`` (K, 3): (d (K,), g (K, 3))."""
-    grid = np.asarray(grid, float)
-    points = np.asarray(points, float).reshape(-1, 3)
-    n = np.array(grid.shape)
-    u = (points - origin) / resolution
-    uc = np.clip(u, 0.0, n - 1.0)
-    i0 = np.minimum(np.floor(uc).astype(int), np.maximum(n - 2, 0))
-    i1 = np.minimum(i0 + 1, n - 1)
-    t = uc - i0
-    d = np.zeros(len(points))
-    g = np.zeros((len(points), 3))
-    for corner in range(8):
-        bits = [(corner >> a) & 1 for a in range(3)]
-        idx = tuple(np.where(bits[a], i1[:, a], i0[:, a]) for a in range(3))
-        val = grid[idx]
-        w = [np.where(bits[a], t[:, a], 1.0 - t[:, a]) for a in range(3)]
-        dw = [np.where(bits[a], 1.0, -1.0) for a in range(3)]
-        d += val * w[0] * w[1] * w[2]
-        g[:, 0] += val * dw[0] * w[1] * w[2]
-        g[:, 1] += val * w[0] * dw[1] * w[2]
-        g[:, 2] += val * w[0] * w[1] * dw[2]
-    g /= resolution
-    g[(u != uc) | (n[None, :] == 1)] = 0.0
-    off = (u - uc) * resolution
-    out = np.linalg.norm(off, axis=1)
-    m = out > 0
-    d[m] -= out[m]
-    g[m] -= off[m] / out[m, None]
-    bad = ~np.all(np.isfinite(points), axis=1)
-    d[bad] = np.nan
-    g[bad] = np.nan
-    return d, g
 
 
 # --------------------------------------------------------------------------- construction

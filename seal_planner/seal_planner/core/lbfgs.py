@@ -21,8 +21,8 @@ with the engineering choices of LBFGS-Lite, the optimiser used by the paper):
   ``callback(x, f, g, k) -> bool`` (True cancels).
 
 The per-iteration vector work (pair update and two-loop recursion) is one small
-``@njit(cache=True)`` kernel, :func:`_nb_update_direction`; :func:`two_loop_reference` is the
-plain numpy version the tests compare it with. Everything else is numpy.
+``@njit(cache=True)`` kernel, :func:`_nb_update_direction`; ``two_loop_reference`` in
+``tests/reference/planner.py`` is the plain numpy version the tests compare it with. Everything else is numpy.
 
 Return codes keep LBFGS-Lite's names and values; ``LBFGS_TIMEOUT`` (3) is an addition. The
 result always holds the best accepted point: on a line-search failure the solver returns
@@ -231,27 +231,6 @@ def _nb_update_direction(x, xp, g, gp, S, Y, YS, alpha, state, cautious_factor, 
                 d[i] += b * S[j, i]
             j = (j + 1) % m
     return stored
-
-
-def two_loop_reference(g, pairs, ys_yy=None) -> np.ndarray:
-    """Plain numpy two-loop recursion: d = -H g for pairs [(s, y), ...] oldest first.
-
-    H_0 = (s.y / y.y) I of the newest pair (or ``ys_yy`` = that ratio given explicitly).
-    """
-    d = -np.asarray(g, float).copy()
-    if not pairs:
-        return d
-    alphas = []
-    for s, y in reversed(pairs):
-        a = (s @ d) / (y @ s)
-        alphas.append(a)
-        d = d - a * y
-    s_new, y_new = pairs[-1]
-    d = d * ((s_new @ y_new) / (y_new @ y_new) if ys_yy is None else ys_yy)
-    for (s, y), a in zip(pairs, reversed(alphas)):
-        b = (y @ d) / (y @ s)
-        d = d + (a - b) * s
-    return d
 
 
 def _line_search(fun, x, f, g, step, d, xp, gp, step_min, step_max, prm: LbfgsParams, deadline):

@@ -23,7 +23,7 @@ row    constraint
 
 With this row order the diagonal is never structurally zero and the band LU needs no
 pivoting (the same choice as the MINCO reference implementation); the numpy reference
-:class:`MincoS3` uses LAPACK ``dgbtrf`` (partial pivoting) instead, so the two
+``MincoS3`` (``tests/reference/planner.py``) uses LAPACK ``dgbtrf`` (partial pivoting) instead, so the two
 implementations check each other. The factorisation is done once per evaluation and
 reused for the adjoint solve ``A^T Lambda = dK/dc``; then
 
@@ -44,13 +44,13 @@ diffeomorphism: ``"rational"`` ``T = tau^2/2 + tau + 1`` (tau > 0),
 ``T = lo + (hi - lo) (1 + tau / sqrt(1 + tau^2)) / 2``, range (lo, hi) per piece (C^inf).
 
 The ``_nb_*`` functions are the ``@njit(cache=True)`` kernels the objective compiles into
-its single evaluation function; :class:`MincoS3` is the plain numpy/scipy reference.
+its single evaluation function; ``MincoS3`` in ``tests/reference/planner.py`` is the plain numpy/scipy reference
+the tests compare them with.
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.linalg import lapack
 
 BW = 6  #: number of sub- (= super-) diagonals of A(T)
 TIME_MAPS = ("rational", "bounded")
@@ -114,166 +114,6 @@ def _nb_time_map(tau, mode, lo, hi, T, dT):
             s = np.sqrt(1.0 + t * t)
             T[i] = lo[i] + (hi[i] - lo[i]) * 0.5 * (1.0 + t / s)
             dT[i] = (hi[i] - lo[i]) * 0.5 / (s * s * s)
-
-
-# =========================================================================== dense reference matrix
-def minco_matrix(T) -> np.ndarray:
-    """The dense system matrix A(T) (6M, 6M) of the module docstring (reference / tests)."""
-    T = np.asarray(T, float)
-    M = T.shape[0]
-    A = np.zeros((6 * M, 6 * M))
-    A[0, 0], A[1, 1], A[2, 2] = 1.0, 1.0, 2.0
-    for i in range(M):
-        t = T[i]
-        pw = t ** np.arange(6)
-        pos = pw
-        vel = np.array([0, 1, 2 * t, 3 * t**2, 4 * t**3, 5 * t**4], float)
-        acc = np.array([0, 0, 2, 6 * t, 12 * t**2, 20 * t**3], float)
-        c0 = 6 * i
-        if i < M - 1:
-            r = 6 * i
-            A[r + 3, c0 + 3:c0 + 6] = [6.0, 24.0 * t, 60.0 * t * t]
-            A[r + 3, c0 + 9] = -6.0
-            A[r + 4, c0 + 4:c0 + 6] = [24.0, 120.0 * t]
-            A[r + 4, c0 + 10] = -24.0
-            A[r + 5, c0:c0 + 6] = pos
-            A[r + 6, c0:c0 + 6] = pos
-            A[r + 6, c0 + 6] = -1.0
-            A[r + 7, c0:c0 + 6] = vel
-            A[r + 7, c0 + 7] = -1.0
-            A[r + 8, c0:c0 + 6] = acc
-            A[r + 8, c0 + 8] = -2.0
-        else:
-            A[6 * M - 3, c0:c0 + 6] = pos
-            A[6 * M - 2, c0:c0 + 6] = vel
-            A[6 * M - 1, c0:c0 + 6] = acc
-    return A
-
-
-def minco_rhs(head, tail, q) -> np.ndarray:
-    """Right-hand side b(q) (6M, 3) for head/tail (3, 3) and inner waypoints q (M-1, 3)."""
-    head, tail = np.asarray(head, float), np.asarray(tail, float)
-    q = np.asarray(q, float).reshape(-1, 3)
-    M = q.shape[0] + 1
-    b = np.zeros((6 * M, 3))
-    b[0:3] = head
-    for i in range(M - 1):
-        b[6 * i + 5] = q[i]
-    b[6 * M - 3:6 * M] = tail
-    return b
-
-
-def boundary_derivatives(c, T) -> np.ndarray:
-    """(dA/dT_i) c restricted to the rows that depend on T_i: (M, 6, 3).
-
-    For an inner boundary i, the six rows 6i+3..6i+8 give snap, crackle, vel, vel, acc, jerk
-    of piece i at T_i; for the last piece only the three tail rows (vel, acc, jerk) are used
-    (entries 0..2 of its block).
-    """
-    c = np.asarray(c, float).reshape(-1, 6, 3)
-    T = np.asarray(T, float)
-    M = c.shape[0]
-    out = np.zeros((M, 6, 3))
-    for i in range(M):
-        ci, t = c[i], T[i]
-        vel = ci[1] + 2 * ci[2] * t + 3 * ci[3] * t**2 + 4 * ci[4] * t**3 + 5 * ci[5] * t**4
-        acc = 2 * ci[2] + 6 * ci[3] * t + 12 * ci[4] * t**2 + 20 * ci[5] * t**3
-        jerk = 6 * ci[3] + 24 * ci[4] * t + 60 * ci[5] * t**2
-        snap = 24 * ci[4] + 120 * ci[5] * t
-        crackle = 120 * ci[5]
-        if i < M - 1:
-            out[i] = [snap, crackle, vel, vel, acc, jerk]
-        else:
-            out[i, :3] = [vel, acc, jerk]
-    return out
-
-
-def jerk_energy(c, T):
-    """Jerk energy sum_i J_i and its partials at fixed c: (E, dE/dc (6M, 3), dE/dT (M,))."""
-    c = np.asarray(c, float).reshape(-1, 6, 3)
-    T = np.asarray(T, float)
-    c3, c4, c5 = c[:, 3], c[:, 4], c[:, 5]
-    t1, t2, t3, t4, t5 = T, T**2, T**3, T**4, T**5
-    d = lambda a, b: np.sum(a * b, axis=1)  # noqa: E731
-    E = np.sum(36 * d(c3, c3) * t1 + 144 * d(c3, c4) * t2 + 192 * d(c4, c4) * t3 + 240 * d(c3, c5) * t3
-               + 720 * d(c4, c5) * t4 + 720 * d(c5, c5) * t5)
-    gc = np.zeros_like(c)
-    gc[:, 3] = 72 * c3 * t1[:, None] + 144 * c4 * t2[:, None] + 240 * c5 * t3[:, None]
-    gc[:, 4] = 144 * c3 * t2[:, None] + 384 * c4 * t3[:, None] + 720 * c5 * t4[:, None]
-    gc[:, 5] = 240 * c3 * t3[:, None] + 720 * c4 * t4[:, None] + 1440 * c5 * t5[:, None]
-    jerk_end = 6 * c3 + 24 * c4 * t1[:, None] + 60 * c5 * t2[:, None]
-    gT = np.sum(jerk_end**2, axis=1)
-    return float(E), gc.reshape(-1, 3), gT
-
-
-class MincoS3:
-    """Plain numpy/scipy reference of the s = 3 MINCO map (LAPACK banded LU with pivoting).
-
-    ``MincoS3(head, tail)`` with head/tail (3, 3) rows p, v, a; :meth:`set` (q (M-1, 3), T (M,))
-    solves for ``c``; :meth:`propagate` maps partial gradients w.r.t. (c, T) to total gradients
-    w.r.t. (q, T), reusing the factorisation of the last :meth:`set`.
-    """
-
-    def __init__(self, head, tail):
-        self.head = np.asarray(head, float).reshape(3, 3).copy()
-        self.tail = np.asarray(tail, float).reshape(3, 3).copy()
-        self.c = None
-        self.T = None
-
-    def set(self, q, T) -> np.ndarray:
-        """Solve A(T) c = b(q); returns c (6M, 3). Raises ValueError on bad input or a singular system."""
-        T = np.asarray(T, float).reshape(-1)
-        q = np.asarray(q, float).reshape(-1, 3)
-        if q.shape[0] != T.shape[0] - 1:
-            raise ValueError(f"need M-1 = {T.shape[0] - 1} inner waypoints, got {q.shape[0]}")
-        if not (np.all(np.isfinite(T)) and np.all(T > 0) and np.all(np.isfinite(q))):
-            raise ValueError("durations must be finite and > 0, waypoints finite")
-        A = minco_matrix(T)
-        n = A.shape[0]
-        ab = np.zeros((3 * BW + 1, n))
-        for j in range(n):
-            for i in range(max(0, j - BW), min(n, j + BW + 1)):
-                ab[2 * BW + i - j, j] = A[i, j]
-        lu, piv, info = lapack.dgbtrf(ab, BW, BW)
-        if info != 0:
-            raise ValueError(f"MINCO system is singular (dgbtrf info {info})")
-        self._lu, self._piv = lu, piv
-        c, info = lapack.dgbtrs(lu, BW, BW, minco_rhs(self.head, self.tail, q), piv)[:2]
-        if info != 0:
-            raise ValueError(f"dgbtrs failed (info {info})")
-        self.c, self.T, self.q = c, T.copy(), q.copy()
-        return c
-
-    @property
-    def num_pieces(self) -> int:
-        return int(self.T.shape[0])
-
-    def coeffs(self) -> np.ndarray:
-        """Coefficients as (M, 6, 3), the layout of ``seal_msgs_py`` ``Trajectory.coeffs``."""
-        return self.c.reshape(-1, 6, 3).copy()
-
-    def energy(self):
-        """(E, dE/dc (6M, 3), dE/dT (M,)) of the current trajectory (partials at fixed c)."""
-        return jerk_energy(self.c, self.T)
-
-    def propagate(self, gc, gT):
-        """Total gradients (dK/dq (M-1, 3), dK/dT (M,)) from partials gc (6M, 3), gT (M,)."""
-        gc = np.asarray(gc, float).reshape(-1, 3)
-        lam, info = lapack.dgbtrs(self._lu, BW, BW, gc, self._piv, trans=1)[:2]
-        if info != 0:
-            raise ValueError(f"adjoint dgbtrs failed (info {info})")
-        M = self.num_pieces
-        gq = lam[[6 * i + 5 for i in range(M - 1)]].copy()
-        dA = boundary_derivatives(self.c, self.T)
-        gT_tot = np.asarray(gT, float).copy()
-        for i in range(M):
-            if i < M - 1:
-                rows = lam[6 * i + 3:6 * i + 9]
-                gT_tot[i] -= np.sum(rows * dA[i])
-            else:
-                rows = lam[6 * M - 3:6 * M]
-                gT_tot[i] -= np.sum(rows * dA[i, :3])
-        return gq, gT_tot
 
 
 # =========================================================================== njit kernels
@@ -505,19 +345,3 @@ def solve_coeffs(q, T, head, tail) -> np.ndarray:
     if not _nb_solve_coeffs(T, np.ascontiguousarray(head, float), np.ascontiguousarray(tail, float), q, band, c):
         raise ValueError("MINCO system is singular")
     return c
-
-
-def propagate_gradient(q, T, head, tail, gc, gT):
-    """Compiled path: total gradients (dK/dq (M-1, 3), dK/dT (M,)) of a cost K(c, T) with partials
-    gc (6M, 3) and gT (M,) at the trajectory (q, T); also returns c (6M, 3). For tests/tools."""
-    T = np.ascontiguousarray(T, dtype=float).reshape(-1)
-    q = np.ascontiguousarray(q, dtype=float).reshape(-1, 3)
-    M = T.shape[0]
-    band = np.zeros((6 * M, 2 * BW + 1))
-    c = np.zeros((6 * M, 3))
-    if not _nb_solve_coeffs(T, np.ascontiguousarray(head, float), np.ascontiguousarray(tail, float), q, band, c):
-        raise ValueError("MINCO system is singular")
-    lam = np.array(gc, dtype=float).reshape(6 * M, 3)
-    gT_tot = np.array(gT, dtype=float).reshape(M)
-    _nb_propagate(band, c, T, lam, gT_tot)
-    return c, lam[5:6 * M - 3:6].copy(), gT_tot

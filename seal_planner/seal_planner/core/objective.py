@@ -35,9 +35,9 @@ them between optimisations (optimizer module). Samples beyond the end of the ``d
 use its last value.
 
 :class:`Objective` evaluates everything (band fill, band LU, energy, sampling, adjoint) in a
-single ``@njit(cache=True)`` call with preallocated work arrays; :meth:`Objective.reference`
-is the plain numpy/scipy implementation (LAPACK band LU, vectorised sampling) the tests
-compare it with.
+single ``@njit(cache=True)`` call with preallocated work arrays; ``reference_objective`` in
+``tests/reference/planner.py`` is the plain numpy/scipy implementation (LAPACK band LU,
+vectorised sampling) the tests compare it with.
 """
 from __future__ import annotations
 
@@ -48,7 +48,7 @@ import numpy as np
 from numba import njit
 
 from . import minco
-from .esdf import trilinear_distance_gradient, trilinear_reference
+from .esdf import trilinear_distance_gradient
 from .moving_obstacle import OBS_COLUMNS, OBS_HALF_HEIGHT, OBS_RADIUS, axis_offset
 
 
@@ -431,121 +431,3 @@ class Objective:
         self(x)
         self.evaluations -= 1
         return dict(zip(TERM_NAMES, self._terms.tolist()))
-
-    def coefficients(self, x):
-        """(coeffs (M, 6, 3), T (M,)) of the trajectory at x (numpy reference path)."""
-        q, T = self.problem.unpack(x)
-        m = minco.MincoS3(self.problem.head, self.problem.tail)
-        return m.set(q, T).reshape(-1, 6, 3), T
-
-    def reference(self, x):
-        """Plain numpy/scipy evaluation of the same cost: (cost, gradient); for tests."""
-        return reference_objective(x, self.problem)
-
-
-# =========================================================================== numpy reference
-def _poly_eval(c, s):
-    """p, v, a, jerk (K, 3) of pieces c (K, 6, 3) at local times s (K,)."""
-    pw = s[:, None] ** np.arange(6)[None, :]  # (K, 6)
-    k = np.arange(6)
-    d1 = np.zeros_like(pw)
-    d1[:, 1:] = k[1:] * pw[:, :-1]
-    d2 = np.zeros_like(pw)
-    d2[:, 2:] = (k[2:] * (k[2:] - 1)) * pw[:, :-2]
-    d3 = np.zeros_like(pw)
-    d3[:, 3:] = (k[3:] * (k[3:] - 1) * (k[3:] - 2)) * pw[:, :-3]
-    ev = lambda basis: np.einsum("kn,knd->kd", basis, c)  # noqa: E731
-    return ev(pw), ev(d1), ev(d2), ev(d3), (pw, d1, d2)
-
-
-def sample_penalties_reference(p, v, a, t_abs, dq, pb: ObjectiveProblem):
-    """Vectorised penalties at samples: P (K,) weighted sum, gp, gv, ga (K, 3), unweighted terms (K, 4)."""
-    K = p.shape[0]
-    P = np.zeros(K)
-    gp = np.zeros((K, 3))
-    gv = np.zeros((K, 3))
-    ga = np.zeros((K, 3))
-    raw = np.zeros((K, 4))
-    if pb.grid is not None:
-        dist, grad = trilinear_reference(pb.grid, pb.origin, pb.resolution, p)
-        psi = dq + pb.d_s - dist
-        on = psi > 0
-        raw[on, 0] = psi[on] ** 3
-        gp[on] += (-3.0 * pb.lambda_s * psi[on] ** 2)[:, None] * grad[on]
-    dr = dq + pb.d_c
-    for mu in range(pb.obstacles.shape[0]):
-        o = pb.obstacles[mu]
-        rel = p - (o[None, 0:3] + t_abs[:, None] * o[None, 3:6])
-        dz = rel[:, 2]
-        dz = np.where(dz > o[7], dz - o[7], np.where(dz < -o[7], dz + o[7], 0.0))
-        vec = np.stack([rel[:, 0], rel[:, 1], dz], axis=1)
-        psi = (dr + o[6]) ** 2 - np.sum(vec**2, axis=1)
-        on = (psi > 0) & (t_abs <= pb.obstacle_tmax[mu])
-        raw[on, 1] += psi[on] ** 3
-        gp[on] += (-6.0 * pb.lambda_d * psi[on] ** 2)[:, None] * vec[on]
-    vv = np.sum(v**2, axis=1) - pb.v_max**2
-    on = vv > 0
-    raw[on, 2] = vv[on] ** 3
-    gv[on] = (6.0 * pb.lambda_f * vv[on] ** 2)[:, None] * v[on]
-    aa = np.sum(a**2, axis=1) - pb.a_max**2
-    on = aa > 0
-    raw[on, 3] = aa[on] ** 3
-    ga[on] = (6.0 * pb.lambda_f * aa[on] ** 2)[:, None] * a[on]
-    P = pb.lambda_s * raw[:, 0] + pb.lambda_d * raw[:, 1] + pb.lambda_f * (raw[:, 2] + raw[:, 3])
-    return P, gp, gv, ga, raw
-
-
-def reference_objective(x, pb: ObjectiveProblem):
-    """Numpy/scipy reference of :class:`Objective`: (cost, gradient (n,))."""
-    x = np.asarray(x, float)
-    M = pb.num_pieces
-    nq = 3 * (M - 1)
-    q, T = pb.unpack(x)
-    dT = minco.dtime_dtau(x[nq:], pb.time_map, pb.t_lo, pb.t_hi)
-    mc = minco.MincoS3(pb.head, pb.tail)
-    c = mc.set(q, T)
-    E, gc, gT = mc.energy()
-    cost = pb.w_energy * E
-    gc = pb.w_energy * gc
-    gT = pb.w_energy * gT
-    Tsum = float(np.sum(T))
-    cost += pb.rho * Tsum
-    gT = gT + pb.rho
-    kappa = int(math.floor(Tsum / pb.delta))
-    partial = 0.5 * (Tsum - kappa * pb.delta)
-    knots = np.concatenate([[0.0], np.cumsum(T)])
-    k = np.arange(kappa + 1)
-    t_abs = k * pb.delta
-    # piece of each sample: the same rule as the kernel (t >= knot -> next piece)
-    j = np.zeros(kappa + 1, dtype=int)
-    for i in range(1, M):
-        j[t_abs >= knots[i]] = i
-    s = t_abs - knots[j]
-    w = np.full(kappa + 1, pb.delta)
-    if kappa == 0:
-        w[0] = partial
-    else:
-        w[0] = 0.5 * pb.delta
-        w[-1] = 0.5 * pb.delta + partial
-    # append the end sample
-    j = np.append(j, M - 1)
-    s = np.append(s, T[-1])
-    t_abs = np.append(t_abs, (kappa + 1) * pb.delta)
-    w = np.append(w, partial)
-    dq = pb.dq[np.minimum(np.arange(kappa + 2), pb.dq.shape[0] - 1)]
-    C = c.reshape(M, 6, 3)[j]
-    p, v, a, jk, (b0, b1, b2) = _poly_eval(C, s)
-    P, gp, gv, ga, _ = sample_penalties_reference(p, v, a, t_abs, dq, pb)
-    cost += float(np.sum(w * P))
-    gcs = (np.einsum("kn,kd->knd", b0, w[:, None] * gp) + np.einsum("kn,kd->knd", b1, w[:, None] * gv)
-           + np.einsum("kn,kd->knd", b2, w[:, None] * ga))
-    gc3 = gc.reshape(M, 6, 3).copy()
-    np.add.at(gc3, j, gcs)
-    dts = w * (np.sum(gp * v, axis=1) + np.sum(gv * a, axis=1) + np.sum(ga * jk, axis=1))
-    # regular samples: d t_local / d T_i = -1 for i < j
-    for kk in range(kappa + 1):
-        gT[: j[kk]] -= dts[kk]
-    gT[M - 1] += dts[-1]  # end sample: local time = T_{M-1}
-    gT += 0.5 * (P[kappa] + P[-1])
-    gq, gT_tot = mc.propagate(gc3.reshape(-1, 3), gT)
-    return cost, np.concatenate([gq.ravel(), gT_tot * dT])

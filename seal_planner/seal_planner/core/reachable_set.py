@@ -227,14 +227,6 @@ def _expm_into(M, out, work1, work2):
     out[:, :] = work1
 
 
-def _expm_taylor(M):
-    """exp(M) with the kernel's method (for tests)."""
-    M = np.ascontiguousarray(M, dtype=float)
-    out, w1, w2 = np.empty_like(M), np.empty_like(M), np.empty_like(M)
-    _expm_into(M, out, w1, w2)
-    return out
-
-
 @njit(cache=True)
 def _trace(Q):
     s = 0.0
