@@ -326,11 +326,6 @@ class Esdf:
         with np.errstate(invalid="ignore"):
             return np.all((p >= self.bounds_min) & (p <= self.bounds_max), axis=1)
 
-    def index_of(self, points) -> np.ndarray:
-        """Integer voxel indices (K, 3) of points (K, 3) (not clamped: may lie outside the grid)."""
-        p = self._points(points)
-        return np.floor((p - self.bounds_min) / self.resolution).astype(np.int64)
-
     def voxel_centers(self, index) -> np.ndarray:
         """World positions (K, 3) [m] of voxel centres for integer indices (K, 3)."""
         return self.origin + self.resolution * np.asarray(index, dtype=np.float64)
