@@ -217,6 +217,32 @@ def bring_up(monitor, procs: dict, deadline: float) -> None:
             monitor.destroy_client(c)
 
 
+def wait_graph_up(monitor, procs: dict, startup_timeout: float, quiet: bool, wall0: float) -> None:
+    """Configure and activate every node (:func:`bring_up`), then wait until odometry, commands and the
+    planner's state flow; RuntimeError saying what is missing after ``startup_timeout`` [s, wall]."""
+    from seal_msgs_py import topics
+
+    expected = {NODE_NAMES[k] for k in procs if k in NODE_NAMES}
+    deadline = time.time() + startup_timeout
+    bring_up(monitor, procs, deadline)
+    _progress(f"every node active after {time.time() - wall0:.1f} s wall", quiet)
+    while time.time() < deadline:
+        monitor.spin_for(0.2)
+        dead = [k for k, p in procs.items() if not p.alive()]
+        if dead:
+            raise RuntimeError(f"node(s) {dead} exited during start-up")
+        names = set(monitor.get_node_names())
+        if expected <= names and monitor.odom and {topics.CMD, topics.PLANNER_STATE} <= set(monitor.first_seen):
+            break  # nodes discovered, odometry and commands flow, the planner has loaded its kernels
+    else:
+        names = set(monitor.get_node_names())
+        raise RuntimeError(f"graph not up after {startup_timeout:.0f} s: missing nodes {sorted(expected - names)}, "
+                           f"odometry {'ok' if monitor.odom else 'missing'}, commands "
+                           f"{'ok' if topics.CMD in monitor.first_seen else 'missing'}, planner state "
+                           f"{'ok' if topics.PLANNER_STATE in monitor.first_seen else 'missing'}")
+    _progress(f"graph up after {time.time() - wall0:.1f} s wall", quiet)
+
+
 def _scenario_vehicle(sc) -> str:
     """The scenario's own vehicle file for the flight stack ("" = the default vehicle.yaml)."""
     from seal_sim.core.scenario import vehicle_file as scenario_vehicle_file
@@ -552,7 +578,6 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
 
-    from seal_msgs_py import topics
 
     # the launcher owns SIGINT/SIGTERM (no rclpy handler: it would shut the context down under the
     # monitor and lose the run): both raise KeyboardInterrupt, and the run ends through the normal
@@ -591,26 +616,7 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         for p in procs.values():
             p.start()
         _progress(f"started {', '.join(f'{k} (pid {p.pid})' for k, p in procs.items())}", quiet)
-        # ---- configure and activate every node, then wait until odometry and the clock flow
-        expected = {NODE_NAMES[k] for k in procs if k in NODE_NAMES}
-        deadline = time.time() + startup_timeout
-        bring_up(monitor, procs, deadline)
-        _progress(f"every node active after {time.time() - wall0:.1f} s wall", quiet)
-        while time.time() < deadline:
-            monitor.spin_for(0.2)
-            dead = [k for k, p in procs.items() if not p.alive()]
-            if dead:
-                raise RuntimeError(f"node(s) {dead} exited during start-up")
-            names = set(monitor.get_node_names())
-            if expected <= names and monitor.odom and {topics.CMD, topics.PLANNER_STATE} <= set(monitor.first_seen):
-                break  # nodes discovered, odometry and commands flow, the planner has loaded its kernels
-        else:
-            names = set(monitor.get_node_names())
-            raise RuntimeError(f"graph not up after {startup_timeout:.0f} s: missing nodes {sorted(expected - names)}, "
-                               f"odometry {'ok' if monitor.odom else 'missing'}, commands "
-                               f"{'ok' if topics.CMD in monitor.first_seen else 'missing'}, planner state "
-                               f"{'ok' if topics.PLANNER_STATE in monitor.first_seen else 'missing'}")
-        _progress(f"graph up after {time.time() - wall0:.1f} s wall", quiet)
+        wait_graph_up(monitor, procs, startup_timeout, quiet, wall0)
         if bridge:  # the scenario clock (endpoint, map publisher/referee) starts at the take-off: nothing to restart
             take_off(monitor, sc)
             _progress("took off through the bridge; the scenario clock started at the take-off", quiet)
