@@ -14,6 +14,7 @@ from seal_planner.core.quartic import quartic_real_roots
 
 RES = 0.1
 CLEAR = 0.6
+LIMITS = dict(v_max=3.0, a_max=6.0)  # the search's limits these tests were written for (the planner seeds slower)
 
 
 def forest(seed, size=(20.0, 10.0, 3.0), trees=25, res=RES):
@@ -131,7 +132,7 @@ def forests():
 
 
 def test_random_forests_collision_free_within_limits(forests):
-    cfg = AstarConfig(time_budget=math.inf)  # correctness here; speed is the benchmark's business
+    cfg = AstarConfig(**LIMITS, time_budget=math.inf)  # correctness here; speed is the benchmark's business
     astar = KinodynamicAstar(cfg)
     rng = np.random.default_rng(5)
     n_ok = 0
@@ -158,7 +159,7 @@ def test_random_forests_collision_free_within_limits(forests):
 
 
 def test_local_horizon_stops_short_with_a_valid_partial_path(forests):
-    cfg = AstarConfig(horizon=5.0, shot_distance=3.0, time_budget=math.inf)
+    cfg = AstarConfig(**LIMITS, horizon=5.0, shot_distance=3.0, time_budget=math.inf)
     res = KinodynamicAstar(cfg).search([1.0, 5.0, 1.5], [0, 0, 0], [0, 0, 0], [19.0, 5.0, 1.5], forests[0], CLEAR)
     assert res.status == "success" and not res.reached_goal
     assert np.linalg.norm(res.positions[-1] - [1.0, 5.0, 1.5]) >= 5.0
@@ -182,7 +183,7 @@ def wall_map(u_trap=False):
 @pytest.mark.parametrize("u_trap", [False, True])
 def test_whole_map_search_gets_around_long_walls_and_u_traps(u_trap):
     esdf = wall_map(u_trap)
-    cfg = AstarConfig(time_budget=math.inf, max_expansions=200000)
+    cfg = AstarConfig(**LIMITS, time_budget=math.inf, max_expansions=200000)
     start, goal = np.array([8.0, 6.0, 1.5]), np.array([14.0, 6.0, 1.5])
     res = KinodynamicAstar(cfg).search(start, [0, 0, 0], [0, 0, 0], goal, esdf, CLEAR)
     assert res.reached_goal, res.message
@@ -200,7 +201,7 @@ def test_start_inside_the_clearance_escapes_without_getting_closer():
     start = np.array([4.55, 3.0, 1.5])  # 0.25 m from the post, clearance 0.6
     d0 = esdf.distance(start[None])[0]
     assert 0.2 < d0 < CLEAR
-    cfg = AstarConfig(time_budget=math.inf)
+    cfg = AstarConfig(**LIMITS, time_budget=math.inf)
     res = KinodynamicAstar(cfg).search(start, [0, 0, 0], [0, 0, 0], [1.0, 3.0, 1.5], esdf, CLEAR)
     assert res.reached_goal, res.message
     d = assert_valid_path(res, esdf, start, [0, 0, 0], cfg, floor=d0)
@@ -208,7 +209,7 @@ def test_start_inside_the_clearance_escapes_without_getting_closer():
 
 
 def test_start_velocity_and_acceleration_are_continued(forests):
-    cfg = AstarConfig(time_budget=math.inf)
+    cfg = AstarConfig(**LIMITS, time_budget=math.inf)
     v0, a0 = np.array([2.0, 0.5, 0.0]), np.array([1.5, 0.0, 0.0])
     res = KinodynamicAstar(cfg).search([1.0, 5.0, 1.5], v0, a0, [19.0, 5.0, 1.5], forests[1], CLEAR)
     assert_valid_path(res, forests[1], [1.0, 5.0, 1.5], v0, cfg)
@@ -223,7 +224,7 @@ def test_start_velocity_and_acceleration_are_continued(forests):
 
 def test_failure_statuses_are_results_not_exceptions(forests):
     esdf = forests[0]
-    astar = KinodynamicAstar(AstarConfig(time_budget=math.inf))
+    astar = KinodynamicAstar(AstarConfig(**LIMITS, time_budget=math.inf))
     occ = esdf.occupancy
     tree = np.argwhere(occ[:, :, 15])[0]
     inside = esdf.voxel_centers(np.array([[tree[0], tree[1], 15]]))[0]
@@ -239,18 +240,18 @@ def test_failure_statuses_are_results_not_exceptions(forests):
     box[30:50, 10:30, 2:28] = True
     box[33:47, 13:27, 5:25] = False  # hollow inside
     small = Esdf.from_occupancy(box, [RES / 2] * 3, RES)
-    r = KinodynamicAstar(AstarConfig(max_expansions=100000, time_budget=math.inf)).search(
+    r = KinodynamicAstar(AstarConfig(**LIMITS, max_expansions=100000, time_budget=math.inf)).search(
         [1.0, 2.0, 1.5], [0, 0, 0], [0, 0, 0], [4.0, 2.0, 1.5], small, CLEAR)
     assert r.status == "no_path" and not r.reached_goal and r.expanded > 10
     # budgets
     wall = wall_map(True)
-    r = KinodynamicAstar(AstarConfig(max_expansions=5)).search([8.0, 6.0, 1.5], [0, 0, 0], [0, 0, 0],
+    r = KinodynamicAstar(AstarConfig(**LIMITS, max_expansions=5)).search([8.0, 6.0, 1.5], [0, 0, 0], [0, 0, 0],
                                                                 [14.0, 6.0, 1.5], wall, CLEAR)
     assert r.status == "budget_exhausted" and r.expanded == 5 and "expansion" in r.message
-    r = KinodynamicAstar(AstarConfig(time_budget=1e-5)).search([8.0, 6.0, 1.5], [0, 0, 0], [0, 0, 0],
+    r = KinodynamicAstar(AstarConfig(**LIMITS, time_budget=1e-5)).search([8.0, 6.0, 1.5], [0, 0, 0], [0, 0, 0],
                                                                     [14.0, 6.0, 1.5], wall, CLEAR)
     assert r.status == "budget_exhausted" and "time" in r.message
-    r = KinodynamicAstar(AstarConfig(max_nodes=50)).search([8.0, 6.0, 1.5], [0, 0, 0], [0, 0, 0],
+    r = KinodynamicAstar(AstarConfig(**LIMITS, max_nodes=50)).search([8.0, 6.0, 1.5], [0, 0, 0], [0, 0, 0],
                                                             [14.0, 6.0, 1.5], wall, CLEAR)
     assert r.status == "budget_exhausted" and "storage" in r.message
     # already there
@@ -259,7 +260,7 @@ def test_failure_statuses_are_results_not_exceptions(forests):
 
 
 def test_bad_input_raises_value_error(forests):
-    astar = KinodynamicAstar(AstarConfig())
+    astar = KinodynamicAstar(AstarConfig(**LIMITS))
     with pytest.raises(ValueError, match="start_p"):
         astar.search([np.nan, 0, 0], [0, 0, 0], [0, 0, 0], [1, 1, 1], forests[0], CLEAR)
     with pytest.raises(ValueError, match="goal_p"):
@@ -283,7 +284,7 @@ def test_guide_distance_and_its_effect_on_a_u_trap():
     start, goal = np.array([8.0, 6.0, 1.5]), np.array([14.0, 6.0, 1.5])
     runs = {}
     for after in (0, 10**9):
-        cfg = AstarConfig(time_budget=math.inf, max_expansions=200000, guide_after_expansions=after)
+        cfg = AstarConfig(**LIMITS, time_budget=math.inf, max_expansions=200000, guide_after_expansions=after)
         res = KinodynamicAstar(cfg).search(start, [0, 0, 0], [0, 0, 0], goal, esdf, CLEAR)
         assert res.reached_goal
         assert_valid_path(res, esdf, start, [0, 0, 0], cfg)

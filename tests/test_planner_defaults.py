@@ -69,3 +69,12 @@ def test_moved_keys_say_where_they_went(tmp_path, over, match):
 def test_astar_budget_is_in_seconds():
     cfg = load_planner_config()
     assert cfg.astar.time_budget == pytest.approx(0.1) and cfg.time_budget == pytest.approx(0.08)
+
+
+def test_the_shipped_planner_yaml_sets_what_the_dataclasses_default_to():
+    """One value per setting: a planner built without the YAML (PlannerConfig()) is the shipped planner."""
+    from seal_msgs_py.params import flatten, to_dict
+    from seal_planner.core.config import PlannerConfig
+
+    defaults, shipped = flatten(to_dict(PlannerConfig())), flatten(to_dict(load_planner_config()))
+    assert {k: (v, shipped.get(k)) for k, v in defaults.items() if v != shipped.get(k)} == {}

@@ -156,8 +156,8 @@ class AstarConfig:
     MOVED_KEYS: ClassVar[dict[str, str]] = {
         "time_budget_ms": "the budget is 'time_budget' in seconds like every duration (100 ms: time_budget: 0.1)"}
 
-    v_max: float = param(3.0, unit="m/s", gt=0.0, hi=30.0, doc="speed limit |v|")
-    a_max: float = param(6.0, unit="m/s^2", gt=0.0, hi=50.0, doc="acceleration limit |a| (inputs and shot)")
+    v_max: float = param(2.5, unit="m/s", gt=0.0, hi=30.0, doc="speed limit |v| (below the optimiser's: the seed leaves it room)")
+    a_max: float = param(3.0, unit="m/s^2", gt=0.0, hi=50.0, doc="acceleration limit |a| (inputs and shot)")
     primitive_durations: list[float] = param([1.0, 0.5], unit="s", gt=0.0, hi=10.0, doc="durations of the motion primitives")
     acceleration_samples: int = param(5, lo=2, hi=11, doc="acceleration levels per axis in [-a_max, a_max]")
     resolution: float = param(0.35, unit="m", gt=0.0, hi=10.0, doc="position cell of the node hash")
@@ -171,7 +171,7 @@ class AstarConfig:
     max_expansions: int = param(20000, lo=1, hi=10_000_000, doc="expansion budget (both searches together)")
     first_search_share: float = param(0.5, gt=0.0, hi=1.0, doc="share of max_expansions the first search may use; "
                                       "the rest is for the half-resolution retry")
-    time_budget: float = param(0.05, unit="s", gt=0.0, allow_inf=True, hi=10.0, doc="wall-clock budget of one search")
+    time_budget: float = param(0.1, unit="s", gt=0.0, allow_inf=True, hi=10.0, doc="wall-clock budget of one search")
     max_nodes: int = param(100000, lo=16, hi=10_000_000, doc="node storage (allocated once per instance)")
     min_start_distance: float = param(0.0, unit="m", lo=0.0, hi=10.0, doc="start closer than this to obstacles -> start_in_collision")
     output_dt: float = param(0.1, unit="s", gt=0.0, hi=10.0, doc="time step of the sampled path in the result")
