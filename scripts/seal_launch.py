@@ -207,8 +207,9 @@ def bring_up(monitor, procs: dict, deadline: float) -> None:
                                  ([k for k in nodes if k in LAST_ACTIVE], Transition.TRANSITION_ACTIVATE, "activate")):
             res = call(group, change, ChangeState.Request(transition=Transition(id=tid)), what)
             failed = sorted(k for k, r in res.items() if not r.success)
-            if failed:
-                raise RuntimeError(f"node(s) {failed} refused to {what} (see their logs)")
+            if failed:  # the node logged why: its last lines
+                why = "; ".join(f"{k}: {' '.join(procs[k].tail(1)) or 'no log'}" for k in failed)
+                raise RuntimeError(f"node(s) {failed} refused to {what} ({why})")
         states = {k: r.current_state.label for k, r in call(nodes, get, GetState.Request(), "get_state").items()}
         if any(v != "active" for v in states.values()):
             raise RuntimeError(f"graph not up: lifecycle states {states}")

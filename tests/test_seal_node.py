@@ -230,3 +230,16 @@ def test_launcher_passes_autostart_false_and_respawns_with_true():
             assert ("autostart:=false" in argv) == (k in seal_launch.NODE_NAMES), (k, argv)
             again = seal_launch.respawn_argv(argv)
             assert "autostart:=false" not in again and ("autostart:=true" in again) == (k in seal_launch.NODE_NAMES)
+
+
+@pytest.mark.ros
+def test_launcher_reports_a_node_that_refuses_to_configure(ros_env, tmp_path):
+    """The launcher drives the lifecycle: a node whose configure fails (here the simulator, given a scenario
+    file that does not exist) ends the run at once with the node's own reason, and every node is stopped."""
+    import seal_launch
+
+    s = seal_launch.run(scenario="default", out=str(tmp_path), quiet=True, headless=True, record=False, plot=False,
+                        node_params=["sim:scenario:=/nonexistent_scenario.yaml"], startup_timeout=120.0)
+    assert not s["success"]
+    assert "['sim'] refused to configure" in s["reason"] and "nonexistent_scenario.yaml" in s["reason"], s["reason"]
+    assert all(n["exit_code"] is not None for n in s["nodes"].values()), s["nodes"]
