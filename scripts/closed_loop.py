@@ -140,156 +140,271 @@ def fly(scenario, planner: str = "seal", use_observer: bool = True, seed: int | 
     this many control ticks (None: when the episode ends). vehicle: the flight stack's vehicle (a shipped
     name or YAML, as ``seal_launch.py --vehicle``; None: the scenario's). ``keep_trace`` also returns ``commands``:
     per tick ``(t, thrust, rates)`` exactly as sent to the plant."""
-    from seal_msgs_py.types import Command
-    from seal_observer.core.applied_thrust import AppliedThrust
-    from seal_planner.core.replan import Mode
     from seal_sim.core.scenario import load_scenario
-    from seal_sim.core.simulator import Simulator
-
-    from seal_msgs_py import convert
 
     sc = load_scenario(scenario, overrides=overrides)
     goals = [np.asarray(g, float) for g in sc.goals]
     if not goals:
         raise ValueError(f"{sc.source}: field 'goals': a closed-loop flight needs at least one goal")
-    vehicle, pcfg, loop, obs, sup = flight_stack(sc, planner, tracker, vehicle)
-    rp = loop.rp
-    period = 1.0 / pcfg.update_rate if planner_period is None else float(planner_period)
-    sim = Simulator(sc, seed=seed)
-    s = sim.reset()
-    loop.on_map(convert.cloud_to_points(convert.points_to_cloud(sim.occupied_points(pcfg.map_resolution), 0.0)))
-    joiner = convert.DisturbanceJoiner()
-    thrusts = AppliedThrust(vehicle.rate_delay)  # the commands the observer received
-    cmd = Command(thrust=vehicle.hover_thrust, t=0.0)
-    pending: list = []  # (t0, message, planner trajectory) published, not yet delivered
-    delivered = None  # the planner trajectory whose message the controller tracks
-    goal_i, t_goal = -1, None
-    next_plan = 0.0
-    errs, covered, with_radius, plan_ms = [], 0, 0, []
-    settled_plans, zero_bound_plans, path_len, p_prev = 0, 0, 0.0, None
-    trace = {k: [] for k in TRACE_KEYS} if keep_trace else None
-    commands = []
-    trajectories, plans = [], []  # plans: per new trajectory, when and why it was planned and its FRS radii
+    flight = _Flight(sc, goals, planner, tracker, vehicle, use_observer=use_observer, seed=seed,
+                     planner_period=planner_period, settle_timeout=settle_timeout, keep_trace=keep_trace)
     ticks = 0
     wall0 = time.time()
-    while not sim.done and (max_ticks is None or ticks < max_ticks):
-        t = sim.t
-        state = convert.odometry_to_state(convert.state_to_odometry(s))  # what every node receives
-        # ---- observer_node
-        if use_observer and len(thrusts) and obs.update_state(state, thrusts.at(state.t)) >= 0:
-            for m, half in zip(convert.disturbance_to_msgs(obs.disturbance()), (joiner.force, joiner.rate_bound)):
-                half(m)
-        dist = joiner.latest()
-        # ---- controller_node and planner_node inputs
-        sup.on_odometry(state, t)
-        loop.on_odometry(state)
-        if dist is not None:
-            sup.on_disturbance(dist, t)
-            loop.on_disturbance(dist)
-        # ---- goals (the launcher): the first once the observer settled, the next when the planner reached one
-        if goal_i < 0 and (not use_observer or obs.settled or t >= settle_timeout - 1e-9):
-            goal_i, t_goal = 0, t
-            loop.on_goal(convert.pose_stamped_to_goal(convert.pose_stamped(goals[0], t))[0])
-        elif 0 <= goal_i < len(goals) - 1 and rp.mode == Mode.GOAL_REACHED and sim.goal_index > goal_i:
-            goal_i += 1
-            loop.on_goal(convert.pose_stamped_to_goal(convert.pose_stamped(goals[goal_i], t))[0])
-        # ---- planner_node timer
-        if t >= next_plan - 1e-9:
-            next_plan = t + period
-            loop.on_obstacles(convert.cloud_to_obstacles(convert.obstacles_to_cloud(sim.moving_obstacles(t), t)))
-            t_p = time.perf_counter()
-            res = loop.tick(t)
-            if res.ran:
-                plan_ms.append((time.perf_counter() - t_p) * 1e3)
-            rejected = [text for level, text in res.logs if level == "error" and "rejected" in text]
-            if rejected:
-                raise ValueError(f"{sc.source}: {rejected[0]}")
-            if use_observer and res.planned and obs.settled:  # the planner ran on this estimate
-                settled_plans += 1
-                zero_bound_plans += res.disturbance is None or not np.any(np.asarray(res.disturbance.bound) > 0)
-            if rp.mode == Mode.EMERGENCY_STOP and rp.stop_code == "no_path":
-                break  # the goal is proven unreachable: the episode ends (reason "no_path")
-            new = res.trajectory
-            if new is not None:
-                pending.append((new.t0, convert.trajectory_to_msg(new), new))
-                trajectories.append(new)
-                if keep_trace:
-                    plans.append({"t": t, "t0": new.t0, "message": rp.message,
-                                  "frs_radii": None if rp.radii is None else np.array(rp.radii)})
-        # ---- trajectory delivery (latency model), controller_node tick
-        while pending and t >= pending[0][0] - 1e-9:
-            _, msg, delivered = pending.pop(0)
-            sup.on_trajectory(convert.msg_to_trajectory(msg), msg.header.frame_id)
-        out = sup.tick(sup.measurement_time(state.t, t))
-        if out.command is not None and out.command.is_finite():  # the node publishes nothing else
-            cmd = convert.msg_to_command(convert.command_to_msg(out.command))
-            thrusts.add(cmd.t, cmd.thrust)
-        ref = sup.trajectory if sup.trajectory is not None else sup.hold
-        ts = sim.true_state
-        radius = None
-        if t_goal is not None:
-            e = float(np.linalg.norm(ts.p - ref.position(t))) if ref is not None else 0.0
-            errs.append(e)
-            if p_prev is not None:
-                path_len += float(np.linalg.norm(ts.p - p_prev))
-            p_prev = ts.p.copy()
-            if rp.radii is not None and delivered is not None and delivered is rp.trajectory:
-                k = int(round((t - delivered.t0) / pcfg.delta))
-                if 0 <= k < len(rp.radii):
-                    radius = float(rp.radii[k])
-                    with_radius += 1
-                    covered += e <= radius - vehicle.radius + 1e-9
-        if keep_trace:
-            commands.append((t, cmd.thrust, np.array(cmd.rates)))
-            trace["t"].append(t)
-            trace["p"].append(ts.p.copy())
-            trace["p_ref"].append(ref.position(t) if ref is not None else ts.p.copy())
-            trace["radius"].append(np.nan if radius is None else radius)
-            trace["v"].append(ts.v.copy())
-            trace["thrust"].append(cmd.thrust)
-            trace["rates"].append(np.array(cmd.rates))
-            trace["F_hat"].append(dist.force.copy() if dist is not None else np.full(3, np.nan))
-            trace["bound"].append(dist.bound.copy() if dist is not None else np.full(3, np.nan))
-            trace["F_true"].append(sim.disturbance_force)
-            trace["mode"].append(out.mode)
-        s = sim.step(cmd, CONTROL_DT)
+    while not flight.sim.done and (max_ticks is None or ticks < max_ticks):
+        if not flight.tick():
+            break  # the goal is proven unreachable: the episode ends (reason "no_path")
         ticks += 1
         if progress is not None and ticks % 500 == 0:
-            progress(sim.t, sc.time_limit)
-    summary = sim.summary()
-    ev = summary["events"]
-    out = {
-        "success": bool(summary["success"]),
-        "collision": any(e["type"] == "collision" for e in ev),
-        "reached_goal": summary["goals_reached"] >= len(goals),
-        "time_s": float(sim.t - (t_goal if t_goal is not None else sim.t)),
-        "t_goal_s": t_goal,
-        "min_clearance_m": float(summary["min_clearance"]),
-        "tracking_err_avg_m": float(np.mean(errs)) if errs else None,
-        "tracking_err_max_m": float(np.max(errs)) if errs else None,
-        "frs_coverage": (covered / with_radius) if with_radius else None,
-        "replans": max(rp.replans - 1, 0),
-        "path_length_m": path_len,
-        "plans_after_settled": settled_plans if use_observer else None,
-        "zero_bound_plans": zero_bound_plans if use_observer else None,
-        "planner": planner,
-        "observer": use_observer,
-        "plan_ms_p50": float(np.percentile(plan_ms, 50)) if plan_ms else None,
-        "plan_ms_p99": float(np.percentile(plan_ms, 99)) if plan_ms else None,
-        "planner_mode": rp.mode.value,
-        "planner_message": rp.message,
-        "reason": _end_reason(ev, rp, summary["goals_reached"] >= len(goals)),
-        "events": ev,
-        "wall_s": time.time() - wall0,
-    }
-    out["real_time_factor"] = float(sim.t) / max(out["wall_s"], 1e-9)
-    if keep_trace:
-        out["trace"] = {k: np.asarray(v) for k, v in trace.items()}
-        out["commands"] = commands
-        out["trajectories"] = trajectories
-        out["plans"] = plans
-        out["scenario"] = sc
-        out["limits"] = {"d_s": pcfg.d_s, "d_c": pcfg.d_c, "frs": pcfg.frs, "delta": pcfg.delta, "v_max": pcfg.v_max,
-                         "r_ego": vehicle.radius, "thrust_min": vehicle.thrust_min, "thrust_max": vehicle.thrust_max,
-                         "body_rate_max": list(vehicle.body_rate_max)}
-    return out
+            progress(flight.sim.t, sc.time_limit)
+    return flight.result(wall0)
+
+
+def _frs_radius(rp, delivered, t: float, delta: float) -> float | None:
+    """The FRS radius d_q [m] in force at ``t``: the planner's radius for the knot of the trajectory the
+    controller tracks (``delivered``), if that is the planner's current one; None otherwise."""
+    if rp.radii is None or delivered is None or delivered is not rp.trajectory:
+        return None
+    k = int(round((t - delivered.t0) / delta))
+    return float(rp.radii[k]) if 0 <= k < len(rp.radii) else None
+
+
+class _Metrics:
+    """The running sums behind the returned metrics (module docstring), counted from the first goal on."""
+
+    def __init__(self):
+        self.errs: list[float] = []  # per tick |p_true - p_ref| [m]
+        self.covered = 0  # ticks with an FRS radius whose error is within d_q - r_ego
+        self.with_radius = 0  # ticks with an FRS radius
+        self.path_len = 0.0  # [m] true flown path
+        self.p_prev = None
+        self.plan_ms: list[float] = []  # wall time of each planner run [ms]
+        self.settled_plans = 0  # planner runs after the observer settled
+        self.zero_bound_plans = 0  # ... of them with no estimate or b_bar = 0 on every axis
+
+    def add_plan(self, dist) -> None:
+        """A planner run after the observer settled, on estimate ``dist`` (None: none)."""
+        self.settled_plans += 1
+        self.zero_bound_plans += dist is None or not np.any(np.asarray(dist.bound) > 0)
+
+    def add_tick(self, p, p_ref, radius: float | None, r_ego: float) -> None:
+        """One control tick: true position p (3,) [m], reference p_ref (3,) (None: no reference, error 0)."""
+        e = float(np.linalg.norm(p - p_ref)) if p_ref is not None else 0.0
+        self.errs.append(e)
+        if self.p_prev is not None:
+            self.path_len += float(np.linalg.norm(p - self.p_prev))
+        self.p_prev = p.copy()
+        if radius is not None:
+            self.with_radius += 1
+            self.covered += e <= radius - r_ego + 1e-9
+
+
+class _Trace:
+    """What ``keep_trace`` returns: the per-tick series (``TRACE_KEYS``), the commands as sent, the plans."""
+
+    def __init__(self):
+        self.series = {k: [] for k in TRACE_KEYS}
+        self.commands: list = []  # per tick (t, thrust, rates)
+        self.plans: list = []  # per new trajectory: when and why it was planned and its FRS radii
+
+    def add_plan(self, t: float, new, rp) -> None:
+        self.plans.append({"t": t, "t0": new.t0, "message": rp.message,
+                           "frs_radii": None if rp.radii is None else np.array(rp.radii)})
+
+    def add_tick(self, t: float, ts, p_ref, radius, cmd, dist, f_true, mode) -> None:
+        """One tick: true state ts, reference position p_ref (None: none), FRS radius (None: none), the command
+        sent, the joined estimate (None: none yet), the simulator's disturbance force, the controller's mode."""
+        self.commands.append((t, cmd.thrust, np.array(cmd.rates)))
+        s = self.series
+        s["t"].append(t)
+        s["p"].append(ts.p.copy())
+        s["p_ref"].append(p_ref if p_ref is not None else ts.p.copy())
+        s["radius"].append(np.nan if radius is None else radius)
+        s["v"].append(ts.v.copy())
+        s["thrust"].append(cmd.thrust)
+        s["rates"].append(np.array(cmd.rates))
+        s["F_hat"].append(dist.force.copy() if dist is not None else np.full(3, np.nan))
+        s["bound"].append(dist.bound.copy() if dist is not None else np.full(3, np.nan))
+        s["F_true"].append(f_true)
+        s["mode"].append(mode)
+
+    def result(self) -> dict:
+        return {"trace": {k: np.asarray(v) for k, v in self.series.items()}, "commands": self.commands}
+
+
+class _Flight:
+    """One lockstep episode: the simulator and the nodes' loop classes, stepped one control tick at a time
+    in the documented order (module docstring)."""
+
+    def __init__(self, sc, goals, planner: str, tracker: str, vehicle, *, use_observer: bool, seed, planner_period,
+                 settle_timeout: float, keep_trace: bool):
+        from seal_msgs_py.types import Command
+        from seal_observer.core.applied_thrust import AppliedThrust
+        from seal_sim.core.simulator import Simulator
+
+        from seal_msgs_py import convert
+
+        self.sc, self.goals, self.planner, self.use_observer = sc, goals, planner, use_observer
+        self.settle_timeout = settle_timeout
+        self.vehicle, self.pcfg, self.loop, self.obs, self.sup = flight_stack(sc, planner, tracker, vehicle)
+        self.rp = self.loop.rp
+        self.period = 1.0 / self.pcfg.update_rate if planner_period is None else float(planner_period)
+        self.sim = Simulator(sc, seed=seed)
+        self.s = self.sim.reset()
+        self.loop.on_map(convert.cloud_to_points(convert.points_to_cloud(
+            self.sim.occupied_points(self.pcfg.map_resolution), 0.0)))
+        self.joiner = convert.DisturbanceJoiner()
+        self.thrusts = AppliedThrust(self.vehicle.rate_delay)  # the commands the observer received
+        self.cmd = Command(thrust=self.vehicle.hover_thrust, t=0.0)
+        self.pending: list = []  # (t0, message, planner trajectory) published, not yet delivered
+        self.delivered = None  # the planner trajectory whose message the controller tracks
+        self.goal_i, self.t_goal = -1, None
+        self.next_plan = 0.0
+        self.trajectories: list = []
+        self.metrics = _Metrics()
+        self.trace = _Trace() if keep_trace else None
+
+    def tick(self) -> bool:
+        """One control tick; False when the episode ends before the plant step (the goal proven unreachable)."""
+        from seal_msgs_py import convert
+
+        t = self.sim.t
+        state = convert.odometry_to_state(convert.state_to_odometry(self.s))  # what every node receives
+        dist = self._observe(state)
+        self._node_inputs(state, dist, t)
+        self._send_goal(t)
+        if t >= self.next_plan - 1e-9 and not self._plan(t):
+            return False
+        out = self._control(state, t)
+        ref = self.sup.trajectory if self.sup.trajectory is not None else self.sup.hold
+        ts = self.sim.true_state
+        radius = None
+        if self.t_goal is not None:
+            radius = _frs_radius(self.rp, self.delivered, t, self.pcfg.delta)
+            self.metrics.add_tick(ts.p, ref.position(t) if ref is not None else None, radius, self.vehicle.radius)
+        if self.trace is not None:
+            self.trace.add_tick(t, ts, ref.position(t) if ref is not None else None, radius, self.cmd, dist,
+                                self.sim.disturbance_force, out.mode)
+        self.s = self.sim.step(self.cmd, CONTROL_DT)
+        return True
+
+    def _observe(self, state):
+        """observer_node: update the observer with the thrust acting at the odometry's stamp and join its two
+        disturbance messages; returns the latest complete estimate (None: none yet)."""
+        from seal_msgs_py import convert
+
+        if self.use_observer and len(self.thrusts) and self.obs.update_state(state, self.thrusts.at(state.t)) >= 0:
+            for m, half in zip(convert.disturbance_to_msgs(self.obs.disturbance()),
+                               (self.joiner.force, self.joiner.rate_bound)):
+                half(m)
+        return self.joiner.latest()
+
+    def _node_inputs(self, state, dist, t: float) -> None:
+        """The controller_node's and planner_node's odometry and disturbance subscriptions."""
+        self.sup.on_odometry(state, t)
+        self.loop.on_odometry(state)
+        if dist is not None:
+            self.sup.on_disturbance(dist, t)
+            self.loop.on_disturbance(dist)
+
+    def _send_goal(self, t: float) -> None:
+        """The launcher: the first goal once the observer settled (or at once / after the settle timeout),
+        the next one when the planner reached the previous."""
+        from seal_planner.core.replan import Mode
+
+        from seal_msgs_py import convert
+
+        if self.goal_i < 0 and (not self.use_observer or self.obs.settled or t >= self.settle_timeout - 1e-9):
+            self.goal_i, self.t_goal = 0, t
+        elif (0 <= self.goal_i < len(self.goals) - 1 and self.rp.mode == Mode.GOAL_REACHED
+              and self.sim.goal_index > self.goal_i):
+            self.goal_i += 1
+        else:
+            return
+        self.loop.on_goal(convert.pose_stamped_to_goal(convert.pose_stamped(self.goals[self.goal_i], t))[0])
+
+    def _plan(self, t: float) -> bool:
+        """The planner_node timer: the moving obstacles, one planner tick, its new trajectory published;
+        False when the goal is proven unreachable."""
+        from seal_planner.core.replan import Mode
+
+        from seal_msgs_py import convert
+
+        self.next_plan = t + self.period
+        self.loop.on_obstacles(convert.cloud_to_obstacles(convert.obstacles_to_cloud(self.sim.moving_obstacles(t), t)))
+        t_p = time.perf_counter()
+        res = self.loop.tick(t)
+        if res.ran:
+            self.metrics.plan_ms.append((time.perf_counter() - t_p) * 1e3)
+        rejected = [text for level, text in res.logs if level == "error" and "rejected" in text]
+        if rejected:
+            raise ValueError(f"{self.sc.source}: {rejected[0]}")
+        if self.use_observer and res.planned and self.obs.settled:  # the planner ran on this estimate
+            self.metrics.add_plan(res.disturbance)
+        if self.rp.mode == Mode.EMERGENCY_STOP and self.rp.stop_code == "no_path":
+            return False
+        new = res.trajectory
+        if new is not None:
+            self.pending.append((new.t0, convert.trajectory_to_msg(new), new))
+            self.trajectories.append(new)
+            if self.trace is not None:
+                self.trace.add_plan(t, new, self.rp)
+        return True
+
+    def _control(self, state, t: float):
+        """Trajectory delivery (the latency model), then the controller_node tick; returns the Supervisor's output."""
+        from seal_msgs_py import convert
+
+        while self.pending and t >= self.pending[0][0] - 1e-9:
+            _, msg, self.delivered = self.pending.pop(0)
+            self.sup.on_trajectory(convert.msg_to_trajectory(msg), msg.header.frame_id)
+        out = self.sup.tick(self.sup.measurement_time(state.t, t))
+        if out.command is not None and out.command.is_finite():  # the node publishes nothing else
+            self.cmd = convert.msg_to_command(convert.command_to_msg(out.command))
+            self.thrusts.add(self.cmd.t, self.cmd.thrust)
+        return out
+
+    def result(self, wall0: float) -> dict:
+        """The returned metrics (module docstring); ``wall0``: ``time.time()`` when the flight started."""
+        sim, rp, m, use_observer = self.sim, self.rp, self.metrics, self.use_observer
+        summary = sim.summary()
+        ev = summary["events"]
+        reached = summary["goals_reached"] >= len(self.goals)
+        out = {
+            "success": bool(summary["success"]),
+            "collision": any(e["type"] == "collision" for e in ev),
+            "reached_goal": reached,
+            "time_s": float(sim.t - (self.t_goal if self.t_goal is not None else sim.t)),
+            "t_goal_s": self.t_goal,
+            "min_clearance_m": float(summary["min_clearance"]),
+            "tracking_err_avg_m": float(np.mean(m.errs)) if m.errs else None,
+            "tracking_err_max_m": float(np.max(m.errs)) if m.errs else None,
+            "frs_coverage": (m.covered / m.with_radius) if m.with_radius else None,
+            "replans": max(rp.replans - 1, 0),
+            "path_length_m": m.path_len,
+            "plans_after_settled": m.settled_plans if use_observer else None,
+            "zero_bound_plans": m.zero_bound_plans if use_observer else None,
+            "planner": self.planner,
+            "observer": use_observer,
+            "plan_ms_p50": float(np.percentile(m.plan_ms, 50)) if m.plan_ms else None,
+            "plan_ms_p99": float(np.percentile(m.plan_ms, 99)) if m.plan_ms else None,
+            "planner_mode": rp.mode.value,
+            "planner_message": rp.message,
+            "reason": _end_reason(ev, rp, reached),
+            "events": ev,
+            "wall_s": time.time() - wall0,
+        }
+        out["real_time_factor"] = float(sim.t) / max(out["wall_s"], 1e-9)
+        if self.trace is not None:
+            out.update(self.trace.result())
+            out["trajectories"] = self.trajectories
+            out["plans"] = self.trace.plans
+            out["scenario"] = self.sc
+            out["limits"] = self._limits()
+        return out
+
+    def _limits(self) -> dict:
+        """The planner's clearances and the vehicle's limits the trace is checked against (plots)."""
+        pcfg, vehicle = self.pcfg, self.vehicle
+        return {"d_s": pcfg.d_s, "d_c": pcfg.d_c, "frs": pcfg.frs, "delta": pcfg.delta, "v_max": pcfg.v_max,
+                "r_ego": vehicle.radius, "thrust_min": vehicle.thrust_min, "thrust_max": vehicle.thrust_max,
+                "body_rate_max": list(vehicle.body_rate_max)}
