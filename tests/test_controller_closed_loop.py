@@ -70,10 +70,13 @@ def test_rate_aware_nmpc_on_the_slowest_px4_plant_in_5_mps_wind(nmpc):
 def test_se3_tracks_a_circle(plant):
     """The geometric SE(3) peer on a 3 m circle at 2 m/s in calm air: average < 3 cm, maximum < 5 cm
     (measured 1.3 cm / 1.4 cm on the first-order plant)."""
-    from seal_controller.core.se3 import Se3Tracker
+    from seal_controller.core.config import load_controller_config
+    from seal_controller.core.se3 import make_tracker
+    from seal_msgs_py.vehicle import load_vehicle
 
     traj = circle(laps=0.75)
-    r = closed_loop(traj, with_observer=False, nmpc=Se3Tracker(), settle=1.0, duration=traj.duration + 1.0,
+    se3 = make_tracker(load_controller_config(overrides={"tracker": "se3"}), load_vehicle())
+    r = closed_loop(traj, with_observer=False, nmpc=se3, settle=1.0, duration=traj.duration + 1.0,
                     plant=plant, diverge=_diverged(traj))
     assert r["diverged"] is None and r["events"] == [] and set(r["status"]) == {"ok"}
     assert r["stats"]["avg_m"] < 0.03 and r["stats"]["max_m"] < 0.05, r["stats"]

@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 from seal_msgs_py.types import Command, Disturbance, State, Trajectory
-from seal_msgs_py.vehicle import VehicleParams, load_vehicle
+from seal_msgs_py.vehicle import VehicleParams
 
 from .config import Se3Config
 
@@ -36,9 +36,11 @@ from .config import Se3Config
 class Se3Tracker:
     """Geometric tracker with the :class:`~seal_controller.core.nmpc.Nmpc` interface (module docstring)."""
 
-    def __init__(self, config: Se3Config | None = None, vehicle: VehicleParams | None = None, level_gain: float = 2.0):
-        self.cfg = config if config is not None else Se3Config()
-        self.vp = vehicle if vehicle is not None else load_vehicle()
+    def __init__(self, config: Se3Config, vehicle: VehicleParams, level_gain: float):
+        """config: the gains (``ControllerConfig.se3``); level_gain [1/s]: the level-hover gain
+        (``nmpc.level_gain``, shared with the NMPC's fallback); :func:`make_tracker` passes both."""
+        self.cfg = config
+        self.vp = vehicle
         self.kp = np.asarray(self.cfg.position_gain, float)
         self.kv = np.asarray(self.cfg.velocity_gain, float)
         self.kr = np.asarray(self.cfg.attitude_gain, float)
