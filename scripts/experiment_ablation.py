@@ -155,73 +155,98 @@ def closed_loop(traj: Trajectory, *, wind=(0.0, 0.0, 0.0), sigma2: float = 0.0, 
     """
     from seal_controller.core.nmpc import Nmpc, load_nmpc_config
     from seal_msgs_py.vehicle import load_vehicle
-    from seal_sim.core.scenario import load_scenario, scenario_path
-    from seal_sim.core.simulator import Simulator
+    from seal_observer.core.applied_thrust import AppliedThrust
 
     vp = load_vehicle()
     p0 = traj.position(traj.t0) if start is None else np.asarray(start, float)
+    sim = _plant_sim(scenario, wind, sigma2, seed, p0, plant, plant_randomise)
+    if nmpc is None:
+        nmpc = Nmpc(load_nmpc_config(overrides=nmpc_overrides), vp)
+    nmpc.reset()
+    update, disturbance = make_observer(vp) if with_observer else (None, None)
+    # the thrust acting at each odometry stamp (the vehicle's dead time, as observer_node pairs them)
+    applied = AppliedThrust(getattr(nmpc, "vp", vp).rate_delay)
+    dt = 0.01
+    out = _buffers(int(round((traj.duration if duration is None else duration) / dt)))
+    status: dict[str, int] = {}
+    s = sim.reset()
+    for k in range(len(out["t"])):
+        t = s.t  # the measurement time of the odometry (= sim.t without odometry latency), as controller_node ticks
+        d = disturbance() if with_observer else None
+        cmd = nmpc.solve(s, traj, t, d)
+        applied.add(cmd.t, cmd.thrust)
+        _count_solve(out, k, status, nmpc.last_stats, timer)
+        s = sim.step(cmd, dt)
+        if with_observer:
+            update(s, applied.at(s.t))
+        if record:
+            _record_tick(out, k, sim, traj, d, vp)
+        why = diverge(sim, cmd) if diverge is not None else None
+        if why is not None:
+            out["diverged"] = {"t": float(sim.t), "reason": why}
+        if sim.done or why is not None:
+            out = {name: (v[:k + 1] if isinstance(v, np.ndarray) else v) for name, v in out.items()}  # ticks flown
+            break
+    _finish(out, settle, status, sim.events)
+    return out
+
+
+def _plant_sim(scenario: str, wind, sigma2: float, seed: int, p0, plant: dict | None, plant_randomise: dict | None):
+    """The seal_sim ``Simulator`` of shipped scenario ``scenario`` with this wind, seed, start position p0 (3,) [m]
+    and plant overrides / per-seed ranges (``closed_loop``); no time limit of its own (3600 s)."""
+    from seal_sim.core.scenario import load_scenario, scenario_path
+    from seal_sim.core.simulator import Simulator
+
     over = {"wind.mean": [float(x) for x in wind], "wind.sigma2": float(sigma2), "seed": int(seed),
             "start.position": [float(x) for x in p0], "time_limit": 3600.0}
     if plant:
         over["plant_overrides"] = dict(plant)
     if plant_randomise:
         over["plant_randomise"] = dict(plant_randomise)
-    sim = Simulator(load_scenario(scenario_path(scenario), overrides=over))
-    if nmpc is None:
-        nmpc = Nmpc(load_nmpc_config(overrides=nmpc_overrides), vp)
-    nmpc.reset()
-    update, disturbance = make_observer(vp) if with_observer else (None, None)
-    from seal_observer.core.applied_thrust import AppliedThrust
+    return Simulator(load_scenario(scenario_path(scenario), overrides=over))
 
-    # the thrust acting at each odometry stamp (the vehicle's dead time, as observer_node pairs them)
-    applied = AppliedThrust(getattr(nmpc, "vp", vp).rate_delay)
-    dt = 0.01
-    T = traj.duration if duration is None else duration
-    K = int(round(T / dt))
+
+def _buffers(K: int) -> dict:
+    """The per-tick arrays ``closed_loop`` fills (K ticks; zeros where ``record`` is off) and ``diverged``."""
     out = {k: np.zeros((K, 3)) for k in ("p", "p_ref", "force_true", "force_hat")}
     out["t"] = np.zeros(K)
     out["solve_ms"] = np.zeros(K)
     out["solve_cpu_ms"] = np.zeros(K)
-    status: dict[str, int] = {}
     out["diverged"] = None
-    s = sim.reset()
-    for k in range(K):
-        t = s.t  # the measurement time of the odometry (= sim.t without odometry latency), as controller_node ticks
-        d = disturbance() if with_observer else None
-        cmd = nmpc.solve(s, traj, t, d)
-        applied.add(cmd.t, cmd.thrust)
-        st = nmpc.last_stats
-        out["solve_ms"][k] = st["solve_ms"]
-        out["solve_cpu_ms"][k] = st.get("solve_cpu_ms", np.nan)
-        if timer is not None:
-            timer(st["solve_ms"])
-        status[st["status"]] = status.get(st["status"], 0) + 1
-        s = sim.step(cmd, dt)
-        if with_observer:
-            update(s, applied.at(s.t))
-        if record:
-            ts = sim.true_state
-            out["t"][k] = sim.t
-            out["p"][k] = ts.p
-            out["p_ref"][k] = traj.position(sim.t)
-            if d is not None:
-                out["force_hat"][k] = d.force
-            out["force_true"][k] = _model_disturbance(sim, vp)
-        why = diverge(sim, cmd) if diverge is not None else None
-        if why is not None:
-            out["diverged"] = {"t": float(sim.t), "reason": why}
-        if sim.done or why is not None:
-            n = k + 1  # ticks flown (the comprehension's own names must not shadow the tick index)
-            out = {name: (v[:n] if isinstance(v, np.ndarray) else v) for name, v in out.items()}
-            break
+    return out
+
+
+def _count_solve(out: dict, k: int, status: dict, st: dict, timer) -> None:
+    """Tick k's solve statistics ``st`` (the tracker's ``last_stats``): times into ``out``, status counted."""
+    out["solve_ms"][k] = st["solve_ms"]
+    out["solve_cpu_ms"][k] = st.get("solve_cpu_ms", np.nan)
+    if timer is not None:
+        timer(st["solve_ms"])
+    status[st["status"]] = status.get(st["status"], 0) + 1
+
+
+def _record_tick(out: dict, k: int, sim, traj: Trajectory, d, vp) -> None:
+    """Tick k after the plant step: time, true and reference position, the estimate d (None: none) and the
+    disturbance the nominal model misses."""
+    ts = sim.true_state
+    out["t"][k] = sim.t
+    out["p"][k] = ts.p
+    out["p_ref"][k] = traj.position(sim.t)
+    if d is not None:
+        out["force_hat"][k] = d.force
+    out["force_true"][k] = _model_disturbance(sim, vp)
+
+
+def _finish(out: dict, settle: float, status: dict, events) -> None:
+    """Add the tracking error, its statistics after ``settle`` s (all ticks if none is that late), the
+    solve-status counts and the simulator's events (without the scenario's own time limit)."""
     out["err"] = np.linalg.norm(out["p"] - out["p_ref"], axis=1)
     mask = out["t"] >= settle
     e = out["err"][mask] if np.any(mask) else out["err"]
     out["stats"] = {"avg_m": float(np.mean(e)), "min_m": float(np.min(e)), "max_m": float(np.max(e)),
                     "rmse_m": float(np.sqrt(np.mean(e**2)))}
     out["status"] = status
-    out["events"] = [ev for ev in sim.events if ev["type"] != "time_limit"]
-    return out
+    out["events"] = [ev for ev in events if ev["type"] != "time_limit"]
 
 
 def _model_disturbance(sim, vp):
@@ -274,18 +299,8 @@ def run(quick: bool = False, seeds: int = 3, laps: float = 2.0, winds=WINDS, sig
             for seed in range(seeds):
                 i_run += 1
                 tag = f"w{wind:.2f}_{'obs' if with_obs else 'base'}_s{seed}_laps{laps:g}_v{vmax:g}_sig{sigma2:g}"
-                cache = rundir / f"{tag}.npz"
-                resumed = resume and cache.is_file()
-                if resumed:  # a finished run of an interrupted experiment with the same parameters
-                    z = np.load(cache)
-                    err, p_xy, pref_xy, nfail = z["err"], z["p_xy"], z["pref_xy"], int(z["fails"])
-                else:
-                    r = closed_loop(traj, wind=(0.0, wind, 0.0), sigma2=sigma2, seed=seed, with_observer=with_obs,
-                                    nmpc=nmpc, settle=settle)
-                    err = r["err"][r["t"] >= settle]
-                    p_xy, pref_xy = r["p"][:, :2], r["p_ref"][:, :2]
-                    nfail = sum(v for k, v in r["status"].items() if k != "ok")
-                    np.savez(cache, err=err, p_xy=p_xy, pref_xy=pref_xy, fails=nfail)
+                err, p_xy, pref_xy, nfail, resumed = _flight(traj, wind, with_obs, seed, sigma2=sigma2, nmpc=nmpc,
+                                                             settle=settle, cache=rundir / f"{tag}.npz", resume=resume)
                 errs.append(err)
                 fails += nfail
                 if seed == 0:
@@ -294,9 +309,9 @@ def run(quick: bool = False, seeds: int = 3, laps: float = 2.0, winds=WINDS, sig
                       f"seed {seed}: avg {np.mean(err):.3f} m max {np.max(err):.3f} m "
                       f"({'resumed' if resumed else f'{time.perf_counter() - tic:.0f} s'})", file=sys.stderr, flush=True)
             e = np.concatenate(errs)
-            key = "with_observer" if with_obs else "without_observer"
-            cond[key] = {"avg_m": float(np.mean(e)), "min_m": float(np.min(e)), "max_m": float(np.max(e)),
-                         "fallback_ticks": int(fails)}
+            cond["with_observer" if with_obs else "without_observer"] = {
+                "avg_m": float(np.mean(e)), "min_m": float(np.min(e)), "max_m": float(np.max(e)),
+                "fallback_ticks": int(fails)}
             pooled[(wind, with_obs)] = e
         cond["reduction_pct"] = 100.0 * (1.0 - cond["with_observer"]["avg_m"] / cond["without_observer"]["avg_m"])
         conditions.append(cond)
@@ -309,6 +324,23 @@ def run(quick: bool = False, seeds: int = 3, laps: float = 2.0, winds=WINDS, sig
     if plot:
         result["plots"] = _plots(outdir, winds, xy, pooled)
     return result
+
+
+def _flight(traj: Trajectory, wind: float, with_obs: bool, seed: int, *, sigma2: float, nmpc, settle: float,
+            cache: Path, resume: bool):
+    """One ablation flight (wind [m/s] along +y), or with ``resume`` its result cached in ``cache`` by an
+    interrupted experiment with the same parameters. Returns ``(err after settle (K,) [m], p_xy (K, 2),
+    pref_xy (K, 2), fallback ticks, resumed)``."""
+    if resume and cache.is_file():
+        z = np.load(cache)
+        return z["err"], z["p_xy"], z["pref_xy"], int(z["fails"]), True
+    r = closed_loop(traj, wind=(0.0, wind, 0.0), sigma2=sigma2, seed=seed, with_observer=with_obs, nmpc=nmpc,
+                    settle=settle)
+    err = r["err"][r["t"] >= settle]
+    p_xy, pref_xy = r["p"][:, :2], r["p_ref"][:, :2]
+    nfail = sum(v for k, v in r["status"].items() if k != "ok")
+    np.savez(cache, err=err, p_xy=p_xy, pref_xy=pref_xy, fails=nfail)
+    return err, p_xy, pref_xy, nfail, False
 
 
 def _print_table(conditions, avg_red):
