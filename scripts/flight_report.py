@@ -158,53 +158,17 @@ def plot_flight(path, scenario, odom, trajectories, obstacle_tracks, events, tit
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.patheffects as pe
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle, Polygon, Rectangle
 
     fig, (ax_xy, ax_xz) = plt.subplots(2, 1, figsize=(11, 9), gridspec_kw={"height_ratios": [2, 1]})
     flown = np.array([p for _, p in odom]) if odom else np.zeros((0, 3))
     if scenario is not None:
-        # the side view shows only what is near the flown corridor in y (walls along the path would hide it)
-        y_lo, y_hi = ((float(flown[:, 1].min()) - 1.5, float(flown[:, 1].max()) + 1.5) if len(flown) else (-np.inf, np.inf))
-        for box in scenario.static_boxes:
-            lo, hi = np.asarray(box.min, float), np.asarray(box.max, float)
-            ax_xy.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], color="0.45"))
-            if hi[1] >= y_lo and lo[1] <= y_hi:
-                ax_xz.add_patch(Rectangle(lo[[0, 2]], *(hi - lo)[[0, 2]], color="0.45", alpha=0.25))
-        for cyl in scenario.static_cylinders:
-            c = np.asarray(cyl.center, float)
-            ax_xy.add_patch(Circle(c, cyl.radius, color="0.45"))
-            if c[1] + cyl.radius >= y_lo and c[1] - cyl.radius <= y_hi:
-                ax_xz.add_patch(Rectangle((c[0] - cyl.radius, cyl.z_min), 2 * cyl.radius, cyl.z_max - cyl.z_min,
-                                          color="0.45", alpha=0.25))
-        for mv in scenario.obstacles.moving:
-            w = np.asarray(mv.waypoints, float)
-            ax_xy.plot(w[:, 0], w[:, 1], "--", color="tab:red", lw=0.8, alpha=0.6, label="moving obstacle route")
-        for z in scenario.wind.zones:
-            lo, hi = np.asarray(z.min, float), np.asarray(z.max, float)
-            ax_xy.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], color="tab:cyan", alpha=0.15, label="wind zone"))
-            vel = np.asarray(z.velocity, float)
-            ax_xy.arrow(*((lo[:2] + hi[:2]) / 2), *(vel[:2] * 0.3), width=0.06, color="tab:cyan")
-        mean = np.asarray(scenario.wind.mean, float)
-        if np.linalg.norm(mean[:2]) > 0:
-            ax_xy.annotate(f"mean wind {np.linalg.norm(mean):.1f} m/s", xy=(0.99, 0.02), xycoords="axes fraction",
-                           ha="right", fontsize=8, color="tab:cyan")
-        lo, hi = scenario.bounds
-        ax_xy.set_xlim(lo[0], hi[0])
-        ax_xy.set_ylim(lo[1], hi[1])
-        ax_xz.set_xlim(lo[0], hi[0])
-        ax_xz.set_ylim(min(lo[2], 0.0), hi[2])
+        _draw_scene(ax_xy, ax_xz, scenario, flown)
     for track in (obstacle_tracks or {}).values():
         tr = np.asarray(track)
         if len(tr):
             ax_xy.plot(tr[:, 0], tr[:, 1], ":", color="tab:red", lw=1.5, label="moving obstacle (seen)")
-    for i, (P, R) in enumerate(tubes or []):
-        P, R = np.asarray(P, float), np.asarray(R, float)
-        lab = "FRS tube d_q (plans in force)" if i == 0 else None
-        ax_xy.add_patch(Polygon(_tube_polygon(P, R, (0, 1)), closed=True, color="tab:orange", alpha=0.3, lw=0, label=lab))
-        ax_xz.add_patch(Polygon(np.vstack([P[:, [0, 2]] + [0, 1] * R[:, None], (P[:, [0, 2]] - [0, 1] * R[:, None])[::-1]]),
-                                closed=True, color="tab:orange", alpha=0.3, lw=0))
+    _draw_tubes(ax_xy, ax_xz, tubes or [])
     for i, tr in enumerate(trajectories[:-1]):
         P = tr.position(np.linspace(tr.t0, tr.t_end, 200))
         ax_xy.plot(P[:, 0], P[:, 1], "-", color="tab:blue", lw=0.7, alpha=0.4, label="planned (replans)" if i == 0 else None)
@@ -213,16 +177,94 @@ def plot_flight(path, scenario, odom, trajectories, obstacle_tracks, events, tit
         ax_xy.plot(flown[:, 0], flown[:, 1], "-", color="tab:green", lw=1.4, label="flown")
         ax_xz.plot(flown[:, 0], flown[:, 2], "-", color="tab:green", lw=1.4)
         ax_xy.plot(*flown[0, :2], "o", color="k", label="start")
-    if trajectories:  # the final plan on top: bold, dashed, outlined, its start marked
-        tr = trajectories[-1]
-        P = tr.position(np.linspace(tr.t0, tr.t_end, 200))
-        halo = [pe.Stroke(linewidth=4.5, foreground="white"), pe.Normal()]
-        lab = f"final plan (from t = {tr.t0 - t_origin:.1f} s)"
-        ax_xy.plot(P[:, 0], P[:, 1], "--", color="navy", lw=2.4, path_effects=halo, label=lab, zorder=5)
-        ax_xz.plot(P[:, 0], P[:, 2], "--", color="navy", lw=2.4, path_effects=halo, zorder=5)
-        ax_xy.plot(*P[0, :2], "s", color="navy", ms=7, mec="white", zorder=6)
-        ax_xz.plot(P[0, 0], P[0, 2], "s", color="navy", ms=7, mec="white", zorder=6)
-    for i, c in enumerate(closest or []):
+    if trajectories:
+        _draw_final_plan(ax_xy, ax_xz, trajectories[-1], t_origin)
+    _draw_closest(ax_xy, ax_xz, closest or [])
+    _draw_collisions_and_goals(ax_xy, ax_xz, events, scenario.goals if scenario is not None else [])
+    _label_axes(ax_xy, ax_xz, title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def _draw_scene(ax_xy, ax_xz, scenario, flown: np.ndarray) -> None:
+    """The scenario's static obstacles, moving-obstacle routes, wind and bounds (``plot_flight``)."""
+    _draw_static(ax_xy, ax_xz, scenario, flown)
+    for mv in scenario.obstacles.moving:
+        w = np.asarray(mv.waypoints, float)
+        ax_xy.plot(w[:, 0], w[:, 1], "--", color="tab:red", lw=0.8, alpha=0.6, label="moving obstacle route")
+    _draw_wind(ax_xy, scenario.wind)
+    lo, hi = scenario.bounds
+    ax_xy.set_xlim(lo[0], hi[0])
+    ax_xy.set_ylim(lo[1], hi[1])
+    ax_xz.set_xlim(lo[0], hi[0])
+    ax_xz.set_ylim(min(lo[2], 0.0), hi[2])
+
+
+def _draw_static(ax_xy, ax_xz, scenario, flown: np.ndarray) -> None:
+    """Static boxes and cylinders: all in the top view; in the side view only those near the flown path
+    (flown (K, 3) [m]), within 1.5 m of its y range (walls along the path would hide it)."""
+    from matplotlib.patches import Circle, Rectangle
+
+    y_lo, y_hi = ((float(flown[:, 1].min()) - 1.5, float(flown[:, 1].max()) + 1.5) if len(flown) else (-np.inf, np.inf))
+    for box in scenario.static_boxes:
+        lo, hi = np.asarray(box.min, float), np.asarray(box.max, float)
+        ax_xy.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], color="0.45"))
+        if hi[1] >= y_lo and lo[1] <= y_hi:
+            ax_xz.add_patch(Rectangle(lo[[0, 2]], *(hi - lo)[[0, 2]], color="0.45", alpha=0.25))
+    for cyl in scenario.static_cylinders:
+        c = np.asarray(cyl.center, float)
+        ax_xy.add_patch(Circle(c, cyl.radius, color="0.45"))
+        if c[1] + cyl.radius >= y_lo and c[1] - cyl.radius <= y_hi:
+            ax_xz.add_patch(Rectangle((c[0] - cyl.radius, cyl.z_min), 2 * cyl.radius, cyl.z_max - cyl.z_min,
+                                      color="0.45", alpha=0.25))
+
+
+def _draw_wind(ax_xy, wind) -> None:
+    """Wind zones (box and an arrow along the zone's wind) and the mean wind's speed (top view)."""
+    from matplotlib.patches import Rectangle
+
+    for z in wind.zones:
+        lo, hi = np.asarray(z.min, float), np.asarray(z.max, float)
+        ax_xy.add_patch(Rectangle(lo[:2], *(hi - lo)[:2], color="tab:cyan", alpha=0.15, label="wind zone"))
+        vel = np.asarray(z.velocity, float)
+        ax_xy.arrow(*((lo[:2] + hi[:2]) / 2), *(vel[:2] * 0.3), width=0.06, color="tab:cyan")
+    mean = np.asarray(wind.mean, float)
+    if np.linalg.norm(mean[:2]) > 0:
+        ax_xy.annotate(f"mean wind {np.linalg.norm(mean):.1f} m/s", xy=(0.99, 0.02), xycoords="axes fraction",
+                       ha="right", fontsize=8, color="tab:cyan")
+
+
+def _draw_tubes(ax_xy, ax_xz, tubes) -> None:
+    """The FRS tubes ``[(P (n, 3), R (n,))]``: a band of half-width R around P in both views."""
+    from matplotlib.patches import Polygon
+
+    for i, (P, R) in enumerate(tubes):
+        P, R = np.asarray(P, float), np.asarray(R, float)
+        lab = "FRS tube d_q (plans in force)" if i == 0 else None
+        ax_xy.add_patch(Polygon(_tube_polygon(P, R, (0, 1)), closed=True, color="tab:orange", alpha=0.3, lw=0, label=lab))
+        ax_xz.add_patch(Polygon(np.vstack([P[:, [0, 2]] + [0, 1] * R[:, None], (P[:, [0, 2]] - [0, 1] * R[:, None])[::-1]]),
+                                closed=True, color="tab:orange", alpha=0.3, lw=0))
+
+
+def _draw_final_plan(ax_xy, ax_xz, tr, t_origin: float) -> None:
+    """The final plan on top: bold, dashed, outlined, its start marked (label: its start time after t_origin)."""
+    import matplotlib.patheffects as pe
+
+    P = tr.position(np.linspace(tr.t0, tr.t_end, 200))
+    halo = [pe.Stroke(linewidth=4.5, foreground="white"), pe.Normal()]
+    lab = f"final plan (from t = {tr.t0 - t_origin:.1f} s)"
+    ax_xy.plot(P[:, 0], P[:, 1], "--", color="navy", lw=2.4, path_effects=halo, label=lab, zorder=5)
+    ax_xz.plot(P[:, 0], P[:, 2], "--", color="navy", lw=2.4, path_effects=halo, zorder=5)
+    ax_xy.plot(*P[0, :2], "s", color="navy", ms=7, mec="white", zorder=6)
+    ax_xz.plot(P[0, 0], P[0, 2], "s", color="navy", ms=7, mec="white", zorder=6)
+
+
+def _draw_closest(ax_xy, ax_xz, closest) -> None:
+    """Each moving obstacle where it was at the vehicle's closest approach, joined to the vehicle, with the gap."""
+    from matplotlib.patches import Circle, Rectangle
+
+    for i, c in enumerate(closest):
         o, v = np.asarray(c["position"], float), np.asarray(c["vehicle"], float)
         ax_xy.add_patch(Circle(o[:2], c["radius"], color="tab:red", alpha=0.55, zorder=4,
                                label="moving obstacle at closest approach" if i == 0 else None))
@@ -234,14 +276,22 @@ def plot_flight(path, scenario, odom, trajectories, obstacle_tracks, events, tit
         h = c.get("height")
         if h:
             ax_xz.add_patch(Rectangle((o[0] - c["radius"], o[2] - h / 2), 2 * c["radius"], h, color="tab:red", alpha=0.35))
+
+
+def _draw_collisions_and_goals(ax_xy, ax_xz, events, goals) -> None:
+    """A red cross at each collision event's position (both views), a star at each goal (top view)."""
     for e in events:
         if e.get("type") == "collision" and e.get("position") is not None:
             p = np.asarray(e["position"], float)
             ax_xy.plot(p[0], p[1], "x", color="red", ms=14, mew=3, label="collision", zorder=8)
             ax_xz.plot(p[0], p[2], "x", color="red", ms=14, mew=3, zorder=8)
-    for g in (scenario.goals if scenario is not None else []):
+    for g in goals:
         g = np.asarray(g, float)
         ax_xy.plot(g[0], g[1], "*", color="gold", ms=16, mec="k", label="goal", zorder=7)
+
+
+def _label_axes(ax_xy, ax_xz, title: str) -> None:
+    """Axis labels, the side view's note, one legend entry per label (top view) and the title."""
     ax_xy.set_aspect("equal")
     ax_xy.set_xlabel("x [m] (east)")
     ax_xy.set_ylabel("y [m] (north)")
@@ -252,6 +302,3 @@ def plot_flight(path, scenario, odom, trajectories, obstacle_tracks, events, tit
     uniq = dict(zip(lab, h))
     ax_xy.legend(uniq.values(), uniq.keys(), loc="upper left", fontsize=7.5, framealpha=0.85)
     ax_xy.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
