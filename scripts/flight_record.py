@@ -301,46 +301,14 @@ def from_graph(scenario, monitor, t0: float | None, mcap_path=None, bridge: bool
     ``t0`` the time the first goal was sent and ``t_end`` the end of the run (the run's clock; None:
     the first / last odometry); what was recorded while the nodes shut down is left out."""
     rec = FlightRecord(title=title, source="graph (bridge)" if bridge else "graph (sim)")
-    vp = getattr(scenario, "plant_params", None)
-    vp = vp.vehicle if vp is not None else None
-    if vp is not None:
-        rec.limits.update({"r_ego": vp.radius, "thrust_min": vp.thrust_min, "thrust_max": vp.thrust_max,
-                           "body_rate_max": list(vp.body_rate_max)})
-    plan_recs = [st["plan"] for st in getattr(monitor, "planner_states", []) if isinstance(st.get("plan"), dict)]
-    reasons = {round(float(st["plan"]["t0"]), 4): _reason(st.get("message", ""))
-               for st in getattr(monitor, "planner_states", []) if isinstance(st.get("plan"), dict)}
-    if plan_recs:
-        last = plan_recs[-1]
-        rec.limits.update({k: last[k] for k in ("d_s", "d_c", "delta", "frs", "v_max") if k in last})
-        rec.limits["r_ego"] = last.get("r_ego", rec.limits.get("r_ego"))
-    series = {}
-    if mcap_path is not None and Path(mcap_path).is_file():
-        try:
-            series = read_mcap_series(mcap_path, t0)
-        except Exception as e:  # noqa: BLE001 - a damaged log leaves the monitor's records
-            rec.missing["log"] = f"flight.mcap not readable: {e}"
-    else:
-        rec.missing["log"] = "no flight.mcap (run with --no-record): command and disturbance panels need it"
-    odom = series.get("/seal/sim/odom_true") or series.get("/seal/odom")
-    if odom:
-        T = np.array([s for s, _ in odom])
-        P = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for _, m in odom])
-        V = np.array([_v3(m.twist.twist.linear) for _, m in odom])  # body frame: its norm is the speed
-    elif hasattr(monitor, "odom_series"):  # the launcher's monitor: the whole flight, thinned evenly past 16k samples
-        a = monitor.odom_series.array()
-        T, P, V = a[:, 0], a[:, 1:4], None
-    else:
-        T = np.array([s for s, _ in getattr(monitor, "odom", [])], float)
-        P = np.array([p for _, p in getattr(monitor, "odom", [])], float).reshape(-1, 3)
-        V = None
+    plan_states = [st for st in getattr(monitor, "planner_states", []) if isinstance(st.get("plan"), dict)]
+    _graph_limits(rec, scenario, [st["plan"] for st in plan_states])
+    series = _read_log(rec, mcap_path, t0)
+    T, P, V = _odometry(series, monitor)
     if t0 is None:
         t0 = float(T[0]) if len(T) else 0.0
     rec.t_origin = float(t0)
     t_end = np.inf if t_end is None else float(t_end)
-
-    def inside(s):
-        return t0 <= s <= t_end
-
     keep = (T >= t0) & (T <= t_end)
     T, P = T[keep], P[keep]
     rec.t, rec.p = T - t0, P
@@ -348,34 +316,9 @@ def from_graph(scenario, monitor, t0: float | None, mcap_path=None, bridge: bool
         rec.speed = np.linalg.norm(V[keep], axis=1)
     elif len(T) > 1:
         rec.speed = np.r_[0.0, np.linalg.norm(np.diff(P, axis=0), axis=1) / np.maximum(np.diff(T), 1e-6)]
-    cmd = [(s, m) for s, m in series.get("/seal/cmd", []) if inside(s)]
-    if cmd:
-        rec.t_cmd = np.array([s for s, _ in cmd]) - t0
-        rec.thrust = np.array([m.twist.linear.z for _, m in cmd])
-        rec.rates = np.array([_v3(m.twist.angular) for _, m in cmd])
-    dist = [(s, m) for s, m in series.get("/seal/disturbance", []) if inside(s)]
-    if dist:
-        rec.t_dist = np.array([s for s, _ in dist]) - t0
-        rec.F_hat = np.array([_v3(m.wrench.force) for _, m in dist])
-        rb = {round(s, 6): _v3(m.wrench.torque) for s, m in series.get("/seal/disturbance/rate_bound", [])}
-        rec.bound = np.array([rb.get(round(s, 6), [np.nan] * 3) for s, _ in dist])
-    true = [(s, m) for s, m in series.get("/seal/sim/disturbance_true", []) if inside(s)]
-    if true:
-        rec.t_true = np.array([s for s, _ in true]) - t0
-        rec.F_true = np.array([_v3(m.wrench.force) for _, m in true])
-    elif series:
-        rec.missing["truth"] = ("no true disturbance in bridge mode" if bridge else
-                                "no true disturbance (the simulator publishes it unless --headless)")
+    _logged_series(rec, series, t0, t_end, bridge)
     trajectories = [tr for tr in getattr(monitor, "trajectories", [])]
-    by_t0 = {round(float(p["t0"]), 4): p for p in plan_recs}
-    radii = []
-    for tr in trajectories:
-        p = by_t0.get(round(float(tr.t0), 4))
-        radii.append(None if p is None or p.get("frs_radii") is None else np.asarray(p["frs_radii"], float))
-    rec.plans = [{"t": float(tr.t0) - t0, "why": reasons.get(round(float(tr.t0), 4), "not from the planner"),
-                  "frs": r is not None and bool(rec.limits.get("frs", True))}
-                 for tr, r in zip(trajectories, radii) if t0 <= tr.t0 <= t_end]  # (bridge mode: the take-off is before)
-    rec.trajectories = trajectories
+    radii = _graph_plans(rec, trajectories, plan_states, t0, t_end)
     for e in getattr(monitor, "events", []):
         ts = e.get("stamp", e.get("t"))
         if ts is not None:
@@ -385,6 +328,91 @@ def from_graph(scenario, monitor, t0: float | None, mcap_path=None, bridge: bool
     if not series.get("/seal/obstacles") and scenario is not None and scenario.obstacles.moving:
         rec.missing["moving"] = "no /seal/obstacles recorded"
     return rec
+
+
+def _graph_limits(rec: FlightRecord, scenario, plans: list[dict]) -> None:
+    """``rec.limits`` from the scenario's vehicle, then from the newest of the planner's plan records."""
+    vp = getattr(scenario, "plant_params", None)
+    vp = vp.vehicle if vp is not None else None
+    if vp is not None:
+        rec.limits.update({"r_ego": vp.radius, "thrust_min": vp.thrust_min, "thrust_max": vp.thrust_max,
+                           "body_rate_max": list(vp.body_rate_max)})
+    if plans:
+        last = plans[-1]
+        rec.limits.update({k: last[k] for k in ("d_s", "d_c", "delta", "frs", "v_max") if k in last})
+        rec.limits["r_ego"] = last.get("r_ego", rec.limits.get("r_ego"))
+
+
+def _read_log(rec: FlightRecord, mcap_path, t0: float | None) -> dict:
+    """The run's logged series (``read_mcap_series`` from t0); {} with the reason in ``rec.missing`` when
+    there is no readable log."""
+    if mcap_path is not None and Path(mcap_path).is_file():
+        try:
+            return read_mcap_series(mcap_path, t0)
+        except Exception as e:  # noqa: BLE001 - a damaged log leaves the monitor's records
+            rec.missing["log"] = f"flight.mcap not readable: {e}"
+    else:
+        rec.missing["log"] = "no flight.mcap (run with --no-record): command and disturbance panels need it"
+    return {}
+
+
+def _odometry(series: dict, monitor):
+    """``(T (K,) [s, run clock], P (K, 3) [m], V (K, 3) body-frame velocity [m/s] or None)``: from the log's
+    odometry (true, else estimated), else from the monitor's."""
+    odom = series.get("/seal/sim/odom_true") or series.get("/seal/odom")
+    if odom:
+        T = np.array([s for s, _ in odom])
+        P = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for _, m in odom])
+        V = np.array([_v3(m.twist.twist.linear) for _, m in odom])  # body frame: its norm is the speed
+        return T, P, V
+    if hasattr(monitor, "odom_series"):  # the launcher's monitor: the whole flight, thinned evenly past 16k samples
+        a = monitor.odom_series.array()
+        return a[:, 0], a[:, 1:4], None
+    T = np.array([s for s, _ in getattr(monitor, "odom", [])], float)
+    P = np.array([p for _, p in getattr(monitor, "odom", [])], float).reshape(-1, 3)
+    return T, P, None
+
+
+def _logged_series(rec: FlightRecord, series: dict, t0: float, t_end: float, bridge: bool) -> None:
+    """Commands, the disturbance estimate with its bound and the true disturbance within [t0, t_end] into
+    ``rec`` (times since t0); a missing true disturbance named in ``rec.missing``."""
+    def inside(topic):
+        return [(s, m) for s, m in series.get(topic, []) if t0 <= s <= t_end]
+
+    cmd = inside("/seal/cmd")
+    if cmd:
+        rec.t_cmd = np.array([s for s, _ in cmd]) - t0
+        rec.thrust = np.array([m.twist.linear.z for _, m in cmd])
+        rec.rates = np.array([_v3(m.twist.angular) for _, m in cmd])
+    dist = inside("/seal/disturbance")
+    if dist:
+        rec.t_dist = np.array([s for s, _ in dist]) - t0
+        rec.F_hat = np.array([_v3(m.wrench.force) for _, m in dist])
+        rb = {round(s, 6): _v3(m.wrench.torque) for s, m in series.get("/seal/disturbance/rate_bound", [])}
+        rec.bound = np.array([rb.get(round(s, 6), [np.nan] * 3) for s, _ in dist])
+    true = inside("/seal/sim/disturbance_true")
+    if true:
+        rec.t_true = np.array([s for s, _ in true]) - t0
+        rec.F_true = np.array([_v3(m.wrench.force) for _, m in true])
+    elif series:
+        rec.missing["truth"] = ("no true disturbance in bridge mode" if bridge else
+                                "no true disturbance (the simulator publishes it unless --headless)")
+
+
+def _graph_plans(rec: FlightRecord, trajectories, plan_states: list[dict], t0: float, t_end: float) -> list:
+    """Match each trajectory to the planner's plan record by its start t0: ``rec.plans`` / ``rec.trajectories``
+    set; returns the FRS radii (n,) [m] per trajectory (None: no record or no FRS)."""
+    reasons = {round(float(st["plan"]["t0"]), 4): _reason(st.get("message", "")) for st in plan_states}
+    by_t0 = {round(float(st["plan"]["t0"]), 4): st["plan"] for st in plan_states}
+    radii = []
+    for tr in trajectories:
+        p = by_t0.get(round(float(tr.t0), 4))
+        radii.append(None if p is None or p.get("frs_radii") is None else np.asarray(p["frs_radii"], float))
+    rec.plans = [{"t": float(tr.t0) - t0, "why": reasons.get(round(float(tr.t0), 4), "not from the planner"),
+                  "frs": r is not None and bool(rec.limits.get("frs", True))}
+                 for tr, r in zip(trajectories, radii) if t0 <= tr.t0 <= t_end]  # (bridge mode: the take-off is before)
+    rec.trajectories = trajectories
+    return radii
 
 
 def _obstacle_tracks(samples, T) -> dict:
