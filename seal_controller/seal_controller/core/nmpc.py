@@ -220,7 +220,7 @@ class Nmpc:
         rates = np.zeros(3)
         if state is not None and state.is_finite():
             e = state.euler
-            rates[:2] = -self.cfg.level_gain * e[:2]
+            rates[:2] = -self.cfg.level_gain * e[:2]  # roll and pitch back to level, no yaw rate
             rates = np.clip(rates, -self._rate_max, self._rate_max)
         return Command(thrust=float(np.clip(self.vp.hover_thrust, self.vp.thrust_min, self.vp.thrust_max)),
                        rates=rates, t=t)
@@ -334,7 +334,7 @@ class Nmpc:
             sh = self._shifted(tp)
             if sh is not None:
                 X, U = sh
-                cmd = self._command(U[0, 0], U[0, 1:], euler0, t)
+                cmd = self._command(U[0, U_T], U[0, U_RATES], euler0, t)
                 if cmd is not None:
                     self._pred = ("xu", X.copy(), U.copy())
                     return cmd, SolveStatus.FALLBACK_SHIFTED

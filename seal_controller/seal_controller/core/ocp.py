@@ -51,7 +51,7 @@ import math
 
 import casadi as cs
 import numpy as np
-from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, X_EULER, VehicleParams, nominal_dynamics_casadi, rate_lag_dynamics_casadi
+from seal_msgs_py.vehicle import NF, NU, NX, NX_RATE, U_RATES, X_EULER, VehicleParams, nominal_dynamics_casadi, rate_lag_dynamics_casadi
 
 from .config import NmpcConfig
 
@@ -150,9 +150,10 @@ class Ocp:
             g.append(self.step_fn(xk, uk, Fp[k * NF:(k + 1) * NF]) - xn)
             phi, th = xk[X_EULER.start], xk[X_EULER.start + 1]
             if self.exact_rates:
-                g.append(cs.vertcat(uk[1] - cs.sin(th) * uk[3],
-                                cs.cos(phi) * uk[2] + cs.sin(phi) * cs.cos(th) * uk[3],
-                                -cs.sin(phi) * uk[2] + cs.cos(phi) * cs.cos(th) * uk[3]))  # noqa: E128
+                er = uk[U_RATES]  # Euler-angle rates phi_dot, theta_dot, psi_dot
+                g.append(cs.vertcat(er[0] - cs.sin(th) * er[2],
+                                cs.cos(phi) * er[1] + cs.sin(phi) * cs.cos(th) * er[2],
+                                -cs.sin(phi) * er[1] + cs.cos(phi) * cs.cos(th) * er[2]))  # noqa: E128
             hdiag[self.ix(k)] = q
             hdiag[self.iu(k)] = r
         ex = w[self.ix(N)] - xr[N * nx:]
@@ -257,7 +258,7 @@ class Ocp:
                 self._tilt_relaxed = False
             return
         # Euler rates the bounds allow for roll and pitch (exact mode: a conservative half of the body limit)
-        rate = self.rate_box[:2] if not self.exact_rates else 0.5 * np.asarray(self.vp.body_rate_max[:2], float)
+        rate = self.rate_box[:2] if not self.exact_rates else 0.5 * np.asarray(self.vp.body_rate_max[:2], float)  # roll, pitch
         for k in range(1, self.N + 1):
             o = self.ix(k).start
             bnd = np.maximum(tilt, (a - k * self.dt * rate) * 1.01 + 1e-3)
