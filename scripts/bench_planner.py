@@ -102,21 +102,14 @@ def sample_pairs(esdf, n, rng, clearance, lo, hi, min_distance, max_distance, z=
 
 def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_distance=20.0, size=(40.0, 20.0),
         astar_budget=0.0, time_map="", quick=False, plot=""):
-    from seal_msgs_py.types import Obstacle
     from seal_msgs_py.vehicle import load_vehicle
-    from seal_planner.core.config import load_planner_config
     from seal_planner.core.optimizer import Planner
 
     if quick:
         plans = min(plans, 20)
     t_build = time.perf_counter()
     vehicle = load_vehicle()
-    over = {"frs": bool(frs)}
-    if astar_budget > 0:
-        over["astar.time_budget"] = float(astar_budget)
-    if time_map:
-        over["time_map"] = time_map
-    cfg = load_planner_config(overrides=over)
+    cfg = _planner_config(frs, astar_budget, time_map)
     esdf, arr, lo, hi = build_forest(size=tuple(size), density=density, seed=seed)
     print(f"map {esdf.shape.tolist()} voxels, {len(arr.cylinders)} cylinders, {len(arr.boxes)} boxes, "
           f"built in {time.perf_counter() - t_build:.1f} s", file=sys.stderr)
@@ -125,56 +118,20 @@ def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_
     rng = np.random.default_rng(seed + 1)
     warm = 3
     pairs = sample_pairs(esdf, plans + warm, rng, vehicle.radius + cfg.d_s + 0.5, lo, hi, min_distance, max_distance)
-
-    def moving_obstacle(a, b, t0):
-        # a cylinder crossing the straight line start-goal at its middle, 2 s after t0
-        mid = 0.5 * (a + b)
-        n = np.array([-(b - a)[1], (b - a)[0], 0.0])
-        n /= max(np.linalg.norm(n), 1e-9)
-        v = 1.0 * n
-        return Obstacle(id=1, position=mid - 2.0 * v + [0, 0, 0.5], velocity=v, radius=0.4, height=3.0, t=t0)
-
     for i in range(warm):
         a, b = pairs[i]
-        planner.plan(np.array([a, np.zeros(3), np.zeros(3)]), b, 0.0, esdf, [moving_obstacle(a, b, 0.0)], dist)
+        planner.plan(np.array([a, np.zeros(3), np.zeros(3)]), b, 0.0, esdf, [_moving_obstacle(a, b, 0.0)], dist)
     rows, trajs = [], []
     for i, (a, b) in enumerate(pairs[warm:]):
-        t0 = 10.0 * i
-        c0 = time.process_time()
-        res = planner.plan(np.array([a, np.zeros(3), np.zeros(3)]), b, t0, esdf, [moving_obstacle(a, b, t0)], dist)
-        cpu_ms = 1e3 * (time.process_time() - c0)
-        exact = math.nan
+        row, res = _timed_plan(planner, a, b, 10.0 * i, esdf, arr, dist)
+        rows.append(row)
         if res.success:
-            tr = res.trajectory
-            pts = tr.position(tr.sample_times(0.01))
-            exact = float(np.min(exact_clearance(arr, pts)))
-            trajs.append((tr, res))
-        rows.append(dict(success=res.success, status=res.status, total_ms=res.total_ms, cpu_ms=cpu_ms, astar_ms=res.astar_ms,
-                         optimize_ms=res.optimize_ms, frs_ms=res.frs_ms, iterations=res.iterations,
-                         evaluations=res.evaluations, exact_clearance=exact, reached_goal=res.reached_goal,
-                         min_margin=res.min_margin))
+            trajs.append((res.trajectory, res))
         print(f"plan {i + 1}/{len(pairs) - warm}: {res.status} {res.total_ms:.1f} ms "
               f"(A* {res.astar_ms:.1f}, FRS {res.frs_ms:.1f}, opt {res.optimize_ms:.1f}, {res.iterations} it, "
-              f"{res.evaluations} ev) clearance {exact:.3f} m", file=sys.stderr)
-    ok = [r for r in rows if r["success"]]
-    col = lambda key, rs=rows: np.array([r[key] for r in rs], float)  # noqa: E731
-    statuses = {}
-    for r in rows:
-        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+              f"{res.evaluations} ev) clearance {row['exact_clearance']:.3f} m", file=sys.stderr)
     out = {
-        "plans": len(rows),
-        "success_rate": len(ok) / max(len(rows), 1),
-        "plan_ms_p50": float(np.percentile(col("total_ms"), 50)),
-        "plan_ms_p99": float(np.percentile(col("total_ms"), 99)),
-        "astar_ms_p50": float(np.percentile(col("astar_ms"), 50)),
-        "optimize_ms_p50": float(np.percentile(col("optimize_ms"), 50)),
-        "frs_ms_p50": float(np.percentile(col("frs_ms"), 50)),
-        "lbfgs_iters_p50": float(np.percentile(col("iterations"), 50)),
-        "objective_evals_p50": float(np.percentile(col("evaluations"), 50)),
-        "min_clearance_m": float(np.min(col("exact_clearance", ok))) if ok else math.nan,
-        "plan_cpu_ms_p50": float(np.percentile(col("cpu_ms"), 50)),
-        "plan_cpu_ms_p99": float(np.percentile(col("cpu_ms"), 99)),
-        "statuses": statuses,
+        **_statistics(rows),
         "frs": bool(frs),
         "astar_time_budget_ms": 1e3 * cfg.astar.time_budget,
         "time_map": cfg.time_map,
@@ -188,6 +145,71 @@ def run(plans=100, seed=0, density=0.08, wind=5.0, frs=1, min_distance=8.0, max_
         _plot(plot, esdf, arr, trajs[:12], lo, hi)
         out["plot"] = plot
     return out
+
+
+def _planner_config(frs, astar_budget: float, time_map: str):
+    """The shipped planner config with ``frs`` (1: SEAL, 0: fixed clearance), an A* wall-clock budget [s]
+    (0: the shipped one) and a time map ('': the shipped one)."""
+    from seal_planner.core.config import load_planner_config
+
+    over = {"frs": bool(frs)}
+    if astar_budget > 0:
+        over["astar.time_budget"] = float(astar_budget)
+    if time_map:
+        over["time_map"] = time_map
+    return load_planner_config(overrides=over)
+
+
+def _moving_obstacle(a, b, t0: float):
+    """A cylinder crossing the straight line start a - goal b (3,) [m] at its middle, 2 s after t0, at 1 m/s."""
+    from seal_msgs_py.types import Obstacle
+
+    mid = 0.5 * (a + b)
+    n = np.array([-(b - a)[1], (b - a)[0], 0.0])
+    n /= max(np.linalg.norm(n), 1e-9)
+    v = 1.0 * n
+    return Obstacle(id=1, position=mid - 2.0 * v + [0, 0, 0.5], velocity=v, radius=0.4, height=3.0, t=t0)
+
+
+def _timed_plan(planner, a, b, t0: float, esdf, arr, dist):
+    """One plan from rest at a to b at t0 with the crossing obstacle; returns ``(row, PlanResult)``: the row has
+    the result's timings and counts, its process CPU time and the exact clearance [m] (NaN when it failed)."""
+    c0 = time.process_time()
+    res = planner.plan(np.array([a, np.zeros(3), np.zeros(3)]), b, t0, esdf, [_moving_obstacle(a, b, t0)], dist)
+    cpu_ms = 1e3 * (time.process_time() - c0)
+    exact = math.nan
+    if res.success:
+        tr = res.trajectory
+        exact = float(np.min(exact_clearance(arr, tr.position(tr.sample_times(0.01)))))
+    row = dict(success=res.success, status=res.status, total_ms=res.total_ms, cpu_ms=cpu_ms, astar_ms=res.astar_ms,
+               optimize_ms=res.optimize_ms, frs_ms=res.frs_ms, iterations=res.iterations,
+               evaluations=res.evaluations, exact_clearance=exact, reached_goal=res.reached_goal,
+               min_margin=res.min_margin)
+    return row, res
+
+
+def _statistics(rows: list[dict]) -> dict:
+    """The JSON's per-plan statistics (percentiles of the timings and counts, success, clearance, statuses)."""
+    ok = [r for r in rows if r["success"]]
+    col = lambda key, rs=rows: np.array([r[key] for r in rs], float)  # noqa: E731
+    statuses = {}
+    for r in rows:
+        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    return {
+        "plans": len(rows),
+        "success_rate": len(ok) / max(len(rows), 1),
+        "plan_ms_p50": float(np.percentile(col("total_ms"), 50)),
+        "plan_ms_p99": float(np.percentile(col("total_ms"), 99)),
+        "astar_ms_p50": float(np.percentile(col("astar_ms"), 50)),
+        "optimize_ms_p50": float(np.percentile(col("optimize_ms"), 50)),
+        "frs_ms_p50": float(np.percentile(col("frs_ms"), 50)),
+        "lbfgs_iters_p50": float(np.percentile(col("iterations"), 50)),
+        "objective_evals_p50": float(np.percentile(col("evaluations"), 50)),
+        "min_clearance_m": float(np.min(col("exact_clearance", ok))) if ok else math.nan,
+        "plan_cpu_ms_p50": float(np.percentile(col("cpu_ms"), 50)),
+        "plan_cpu_ms_p99": float(np.percentile(col("cpu_ms"), 99)),
+        "statuses": statuses,
+    }
 
 
 def _plot(path, esdf, arr, trajs, lo, hi):
