@@ -70,8 +70,7 @@ def run(minutes: float = 10.0, sample_s: float = 60.0, real_time_factor: float =
         raise ValueError(f"--minutes must be in (0, 1440], got {minutes}")
     if not (1.0 <= sample_s <= 600.0):
         raise ValueError(f"--sample-s must be in [1, 600], got {sample_s}")
-    import flight_report as fr
-    from live_graph import LauncherRun, Probe, process_tree, rss_kb
+    from live_graph import LauncherRun, Probe
 
     from seal_msgs_py import topics
 
@@ -80,39 +79,65 @@ def run(minutes: float = 10.0, sample_s: float = 60.0, real_time_factor: float =
         run_ = LauncherRun(_soak_scenario(minutes, tmp), tmp, ["--real-time-factor", str(real_time_factor)])
         probe = Probe(run_.domain_id, "seal_bench_soak")
         batches: list[tuple[float, list[float]]] = []  # (wall s since start, loop latencies [ms])
-
-        def on_diag(msg):
-            for st in msg.status:
-                lat = fr.loop_latency_ms([{"name": st.name, **{kv.key: kv.value for kv in st.values}}])
-                if lat.size:
-                    batches.append((time.monotonic() - run_.t0, lat.tolist()))
-
-        probe.subscribe(topics.DIAGNOSTICS, on_diag)
+        probe.subscribe(topics.DIAGNOSTICS, _latency_collector(batches, run_.t0))
         rss: dict[str, list[tuple[float, float]]] = {}
-        t0 = run_.t0
-        hard_end = t0 + minutes * 60.0 / real_time_factor + 600.0  # start-up, the last leg, shutdown
-        next_sample = t0
+        hard_end = run_.t0 + minutes * 60.0 / real_time_factor + 600.0  # start-up, the last leg, shutdown
         try:
-            while time.monotonic() < hard_end and run_.alive():
-                now = time.monotonic()
-                if now >= next_sample:
-                    for pid, name in process_tree(run_.pid).items():
-                        kb = rss_kb(pid)
-                        if kb is None or name in ("bash", "sh"):
-                            continue
-                        rss.setdefault("launcher" if pid == run_.pid else name, []).append((now - t0, float(kb)))
-                    if progress:
-                        cur = {k: round(v[-1][1] / 1024, 1) for k, v in rss.items()}
-                        print(f"[soak {int((now - t0) // 60)}:{int((now - t0) % 60):02d}] RSS MB {cur}", file=sys.stderr, flush=True)
-                    next_sample += sample_s
-                time.sleep(min(1.0, max(0.05, next_sample - time.monotonic())))
-            overran = run_.alive()
-            run_.wait(0.0 if overran else 120.0)  # past its time limit: stopped like Ctrl-C
+            overran = _sample_until_done(run_, rss, hard_end, sample_s, progress)
         finally:
             probe.close()
-        wall_s = time.monotonic() - t0
+        wall_s = time.monotonic() - run_.t0
         summary = run_.summary()
         tail = run_.log_tail()
+    return _soak_result(minutes, wall_s, batches, rss, summary, tail, overran)
+
+
+def _latency_collector(batches: list, t0: float):
+    """A /diagnostics callback appending ``(s since t0, the command loop's latencies [ms])`` to ``batches``."""
+    import flight_report as fr
+
+    def on_diag(msg):
+        for st in msg.status:
+            lat = fr.loop_latency_ms([{"name": st.name, **{kv.key: kv.value for kv in st.values}}])
+            if lat.size:
+                batches.append((time.monotonic() - t0, lat.tolist()))
+
+    return on_diag
+
+
+def _sample_until_done(run_, rss: dict, hard_end: float, sample_s: float, progress: bool) -> bool:
+    """Sample the run's RSS every ``sample_s`` s until it ends or ``hard_end`` (monotonic clock), then wait for
+    it (stopped like Ctrl-C if still running). Returns whether it overran."""
+    t0 = run_.t0
+    next_sample = t0
+    while time.monotonic() < hard_end and run_.alive():
+        now = time.monotonic()
+        if now >= next_sample:
+            _sample_rss(run_.pid, rss, now - t0)
+            if progress:
+                cur = {k: round(v[-1][1] / 1024, 1) for k, v in rss.items()}
+                print(f"[soak {int((now - t0) // 60)}:{int((now - t0) % 60):02d}] RSS MB {cur}", file=sys.stderr, flush=True)
+            next_sample += sample_s
+        time.sleep(min(1.0, max(0.05, next_sample - time.monotonic())))
+    overran = run_.alive()
+    run_.wait(0.0 if overran else 120.0)  # past its time limit: stopped like Ctrl-C
+    return overran
+
+
+def _sample_rss(launcher_pid: int, rss: dict, t: float) -> None:
+    """Append ``(t [s], RSS [kB])`` per process of the launcher's tree (shells left out) to ``rss[name]``."""
+    from live_graph import process_tree, rss_kb
+
+    for pid, name in process_tree(launcher_pid).items():
+        kb = rss_kb(pid)
+        if kb is None or name in ("bash", "sh"):
+            continue
+        rss.setdefault("launcher" if pid == launcher_pid else name, []).append((t, float(kb)))
+
+
+def _soak_result(minutes: float, wall_s: float, batches: list, rss: dict, summary: dict | None, tail,
+                 overran: bool) -> dict:
+    """The JSON object (module docstring) from the latency batches, the RSS samples and the launcher's summary."""
     per_min: dict[int, list[float]] = {}
     for t, lat in batches:
         per_min.setdefault(int(t // 60.0), []).extend(lat)
