@@ -53,21 +53,7 @@ def run(samples: int = 20000, dt: float = 0.01, jitter: float = 0.0, seed: int =
     print(f"observer bench: {samples} updates at dt = {dt} s, jitter {jitter}", file=sys.stderr)
     for k in range(warm):  # compiles / loads the numba kernels, fills the statistics window
         obs.update(t[k], v[k], R[k], T[k])
-    clock = time.perf_counter_ns
-    upd = np.empty(samples)
-    dist = np.empty(samples)
-    codes = np.empty(samples, dtype=int)
-    for i in range(samples):
-        k = warm + i
-        a = clock()
-        codes[i] = obs.update(t[k], v[k], R[k], T[k])
-        b = clock()
-        obs.disturbance()
-        c = clock()
-        upd[i] = (b - a) * 1e-3
-        dist[i] = (c - b) * 1e-3
-    if np.any(codes != 0):
-        raise RuntimeError(f"unexpected non-OK updates: {np.unique(codes)}")
+    upd, dist = _timed_updates(obs, (t, v, R, T), warm, samples)
     # CPU time of the updates alone (a fresh observer, same samples): on a loaded machine the
     # wall-clock mean includes preemption; process time does not
     obs2 = Gpio(load_observer_config(), load_vehicle())
@@ -89,25 +75,51 @@ def run(samples: int = 20000, dt: float = 0.01, jitter: float = 0.0, seed: int =
         "bandwidth": obs.lam,
     }
     if plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        path = Path(plot)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig, ax = plt.subplots(figsize=(6, 3.5))
-        hi = np.percentile(upd, 99.9)
-        ax.hist(np.clip(upd, 0, hi), bins=100, color="tab:blue")
-        for q, ls in ((50, "-"), (99, "--")):
-            ax.axvline(np.percentile(upd, q), color="k", ls=ls, label=f"p{q} {np.percentile(upd, q):.1f} us")
-        ax.set_xlabel("Gpio.update [us] (clipped at p99.9)")
-        ax.set_ylabel("samples")
-        ax.set_title(f"GPIO update, {samples} samples, dt {dt} s, jitter {jitter}")
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        result["plot"] = str(path)
-        print(f"wrote {path}", file=sys.stderr)
+        result["plot"] = _plot(Path(plot), upd, samples, dt, jitter)
+        print(f"wrote {result['plot']}", file=sys.stderr)
     return result
+
+
+def _timed_updates(obs, inputs, warm: int, samples: int):
+    """Wall time [us] of each ``update`` and of the ``disturbance()`` after it, for samples
+    ``warm .. warm + samples - 1`` of ``inputs = (t, v, R, T)``; any non-OK update is a RuntimeError."""
+    t, v, R, T = inputs
+    clock = time.perf_counter_ns
+    upd = np.empty(samples)
+    dist = np.empty(samples)
+    codes = np.empty(samples, dtype=int)
+    for i in range(samples):
+        k = warm + i
+        a = clock()
+        codes[i] = obs.update(t[k], v[k], R[k], T[k])
+        b = clock()
+        obs.disturbance()
+        c = clock()
+        upd[i] = (b - a) * 1e-3
+        dist[i] = (c - b) * 1e-3
+    if np.any(codes != 0):
+        raise RuntimeError(f"unexpected non-OK updates: {np.unique(codes)}")
+    return upd, dist
+
+
+def _plot(path: Path, upd: np.ndarray, samples: int, dt: float, jitter: float) -> str:
+    """Histogram of the update times [us] (clipped at p99.9, p50 / p99 marked) written to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    hi = np.percentile(upd, 99.9)
+    ax.hist(np.clip(upd, 0, hi), bins=100, color="tab:blue")
+    for q, ls in ((50, "-"), (99, "--")):
+        ax.axvline(np.percentile(upd, q), color="k", ls=ls, label=f"p{q} {np.percentile(upd, q):.1f} us")
+    ax.set_xlabel("Gpio.update [us] (clipped at p99.9)")
+    ax.set_ylabel("samples")
+    ax.set_title(f"GPIO update, {samples} samples, dt {dt} s, jitter {jitter}")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return str(path)
