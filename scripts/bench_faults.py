@@ -86,75 +86,109 @@ def _wrench(t, f, frame="world"):
 
 def _inject(kind: str, run, probe, clock) -> str:
     """Apply the fault; returns what was done (one line)."""
-    from seal_msgs_py import topics
-
     if kind.startswith("kill:"):
         node = kind.split(":", 1)[1]
         return f"SIGKILL {node}: {run.signal_node(node, signal.SIGKILL)} process(es)"
     if kind.startswith("stop:"):
-        node = kind.split(":", 1)[1]
-        n = run.signal_node(node, signal.SIGSTOP)
-        time.sleep(2.0)
-        run.signal_node(node, signal.SIGCONT)
-        return f"SIGSTOP {node} for 2 s: {n} process(es)"
-    if kind == "bad_events":
-        for text in ("[1, 2]", "{not json", "null", '"text"'):
-            probe.publish(topics.EVENTS, _string(text))
-        return "4 malformed events"
-    if kind == "bad_diagnostics":
-        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-
-        st = [DiagnosticStatus(name="seal_sim: command loop", message="x",
-                               values=[KeyValue(key="latency_us", value="abc,1e99"), KeyValue(key="t_first", value="x")]),
-              DiagnosticStatus(name="controller", message="x", values=[KeyValue(key="solve_ms", value="fast")])]
-        for _ in range(5):
-            probe.publish(topics.DIAGNOSTICS, DiagnosticArray(status=st))
-        return "5 malformed diagnostics arrays"
+        return _pause_node(run, kind.split(":", 1)[1])
     if kind in ("nan_disturbance", "huge_disturbance"):
-        val = (math.nan,) * 3 if kind == "nan_disturbance" else (1e6, -1e6, 1e6)
-        dur = 2.0 if kind == "nan_disturbance" else 3.0
-        end = time.monotonic() + dur
-        n = 0
-        while time.monotonic() < end:
-            t = clock()
-            probe.publish(topics.DISTURBANCE, _wrench(t, val))
-            probe.publish(topics.DISTURBANCE_RATE_BOUND, _wrench(t, val))
-            n += 1
-            time.sleep(0.02)
-        return f"{n} disturbance pairs of {val[0]:g} N over {dur:g} s"
-    if kind == "huge_trajectory":
-        from seal_msgs_py.types import Trajectory
-
-        from seal_msgs_py import convert
-
-        tr = Trajectory.hold([12.0, 0.0, 1.2], clock(), duration=2499.0)
-        m = convert.trajectory_to_msg(tr, dt=0.05)
-        m.points = (list(m.points) * 2)[:50_000] if len(m.points) < 50_000 else list(m.points)[:50_000]
-        probe.publish(topics.TRAJECTORY, m)
-        return f"one trajectory of {len(m.points)} points"
-    if kind == "goal_flood":
-        from seal_msgs_py import convert
-
-        end, n = time.monotonic() + 5.0, 0
-        while time.monotonic() < end:
-            probe.publish(topics.GOAL, convert.pose_stamped([22.5, 0.0, 1.2], clock()))
-            n += 1
-            time.sleep(0.001)
-        return f"{n} goals in 5 s"
+        return _bad_disturbance(probe, clock, nan=kind == "nan_disturbance")
     if kind == "ctrl_c":
         run.proc.send_signal(signal.SIGINT)
         return "SIGINT to the launcher"
     if kind == "udp_garbage":
-        port = _bridge_port(run)
-        if port is None:
-            return "bridge port not found: nothing sent"
-        n = 0
-        for _ in range(3000):
-            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # a new source port each time
-                s.sendto(b"\xfd", ("127.0.0.1", port))
-                n += 1
-        return f"{n} 1-byte datagrams from {n} source ports to udp {port}"
-    raise ValueError(f"unknown injector {kind!r}")
+        return _udp_garbage(run)
+    injectors = {"bad_events": _bad_events, "bad_diagnostics": _bad_diagnostics, "huge_trajectory": _huge_trajectory,
+                 "goal_flood": _goal_flood}
+    if kind not in injectors:
+        raise ValueError(f"unknown injector {kind!r}")
+    return injectors[kind](probe, clock)
+
+
+def _pause_node(run, node: str) -> str:
+    """SIGSTOP the node's processes for 2 s, then SIGCONT."""
+    n = run.signal_node(node, signal.SIGSTOP)
+    time.sleep(2.0)
+    run.signal_node(node, signal.SIGCONT)
+    return f"SIGSTOP {node} for 2 s: {n} process(es)"
+
+
+def _bad_events(probe, clock) -> str:
+    """Malformed /seal/events: a JSON list, broken JSON, null, a bare string."""
+    from seal_msgs_py import topics
+
+    for text in ("[1, 2]", "{not json", "null", '"text"'):
+        probe.publish(topics.EVENTS, _string(text))
+    return "4 malformed events"
+
+
+def _bad_diagnostics(probe, clock) -> str:
+    """/diagnostics arrays whose latency batch, window and solve time do not parse (5 of them)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from seal_msgs_py import topics
+
+    st = [DiagnosticStatus(name="seal_sim: command loop", message="x",
+                           values=[KeyValue(key="latency_us", value="abc,1e99"), KeyValue(key="t_first", value="x")]),
+          DiagnosticStatus(name="controller", message="x", values=[KeyValue(key="solve_ms", value="fast")])]
+    for _ in range(5):
+        probe.publish(topics.DIAGNOSTICS, DiagnosticArray(status=st))
+    return "5 malformed diagnostics arrays"
+
+
+def _bad_disturbance(probe, clock, nan: bool) -> str:
+    """A NaN (2 s) or 1e6 N (3 s) force, rate and bound on both disturbance topics at 50 Hz."""
+    from seal_msgs_py import topics
+
+    val = (math.nan,) * 3 if nan else (1e6, -1e6, 1e6)
+    dur = 2.0 if nan else 3.0
+    end = time.monotonic() + dur
+    n = 0
+    while time.monotonic() < end:
+        t = clock()
+        probe.publish(topics.DISTURBANCE, _wrench(t, val))
+        probe.publish(topics.DISTURBANCE_RATE_BOUND, _wrench(t, val))
+        n += 1
+        time.sleep(0.02)
+    return f"{n} disturbance pairs of {val[0]:g} N over {dur:g} s"
+
+
+def _huge_trajectory(probe, clock) -> str:
+    """One valid-looking trajectory message of 50,000 points (a hold, its points repeated)."""
+    from seal_msgs_py.types import Trajectory
+
+    from seal_msgs_py import convert, topics
+
+    tr = Trajectory.hold([12.0, 0.0, 1.2], clock(), duration=2499.0)
+    m = convert.trajectory_to_msg(tr, dt=0.05)
+    m.points = (list(m.points) * 2)[:50_000] if len(m.points) < 50_000 else list(m.points)[:50_000]
+    probe.publish(topics.TRAJECTORY, m)
+    return f"one trajectory of {len(m.points)} points"
+
+
+def _goal_flood(probe, clock) -> str:
+    """Goals as fast as the probe publishes them (1 ms apart) for 5 s."""
+    from seal_msgs_py import convert, topics
+
+    end, n = time.monotonic() + 5.0, 0
+    while time.monotonic() < end:
+        probe.publish(topics.GOAL, convert.pose_stamped([22.5, 0.0, 1.2], clock()))
+        n += 1
+        time.sleep(0.001)
+    return f"{n} goals in 5 s"
+
+
+def _udp_garbage(run) -> str:
+    """3000 1-byte datagrams at the bridge's UDP port, each from a new source port."""
+    port = _bridge_port(run)
+    if port is None:
+        return "bridge port not found: nothing sent"
+    n = 0
+    for _ in range(3000):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # a new source port each time
+            s.sendto(b"\xfd", ("127.0.0.1", port))
+            n += 1
+    return f"{n} 1-byte datagrams from {n} source ports to udp {port}"
 
 
 def _bridge_port(run) -> int | None:
