@@ -198,19 +198,24 @@ class RespawnLedger:
             n["open"]["respawned"] = True
             n["open"]["t_restart"] = float(t)
 
-    def output(self, name: str, t: float | None) -> None:
+    def output(self, name: str, t: float | None) -> float | None:
         """``name``'s output topic last had a message at ``t`` (None: never): if that is after the
-        restart of an open outage, the node is back (at ``t``)."""
+        restart of an open outage, the node is back (at ``t``); returns that outage's downtime [s], else None."""
         n = self._nodes.get(name)
         d = n["open"] if n is not None else None
         if t is not None and d is not None and d["respawned"] and t >= d["t_restart"]:
-            self.back(name, t)
+            return self.back(name, t)
+        return None
 
-    def back(self, name: str, t: float) -> None:
+    def back(self, name: str, t: float) -> float | None:
+        """The node is back at ``t``: closes its open outage and returns the downtime [s] (None if none was open)."""
         n = self._node(name)
-        if n["open"] is not None:
-            n["open"]["back"] = True
-            self._close(n, t)
+        if n["open"] is None:
+            return None
+        n["open"]["back"] = True
+        d = n["open"]
+        self._close(n, t)
+        return d["downtime_s"]
 
     def _close(self, n: dict, t: float) -> None:
         d = n["open"]

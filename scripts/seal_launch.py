@@ -667,7 +667,9 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
                     died.remove(k)
                     _progress(f"respawned {k}", quiet)
             for k in procs:
-                ledger.output(k, monitor.last_rx.get(NODE_OUTPUT.get(k, "")))
+                down = ledger.output(k, monitor.last_rx.get(NODE_OUTPUT.get(k, "")))
+                if down is not None:
+                    print(f"[seal_launch] node '{k}' back ({NODE_OUTPUT[k]} again) after {down:.2f} s", file=sys.stderr)
             gone = [k for k in VEHICLE_SIMS if k in died]
             if respawn and gone:
                 reason = (f"{VEHICLE_SIMS[gone[0]]} died (exit {procs[gone[0]].exit_code}) and is not respawned: a new one "

@@ -37,10 +37,13 @@ def test_respawn_accounting_and_a_simulator_death_end_the_run(tmp_path, ros_env)
         time.sleep(0.5)
         n_dead = seen["cmd"]
         wait_for(lambda: seen["cmd"] > n_dead + 50, "the respawned controller sent no commands")
+        wait_for(lambda: any("node 'controller' back" in ln for ln in run.log_tail(100_000)), "the launcher never saw the controller back")
         assert run.signal_node("observer_node", signal.SIGKILL) >= 1
         time.sleep(0.5)
         n_dead = seen["dist"]
         wait_for(lambda: seen["dist"] > n_dead + 50, "the respawned observer published no estimate")
+        # the launcher's monitor has counted it back too (its own subscription may lag this probe's on a busy machine)
+        wait_for(lambda: any("node 'observer' back" in ln for ln in run.log_tail(100_000)), "the launcher never saw the observer back")
         assert run.signal_node("sim_node", signal.SIGKILL) >= 1
         code = run.wait(120)
     finally:
