@@ -98,47 +98,20 @@ def _numpy_reference_rtf(params, arrays, seconds: float, dt: float) -> float:
 
 def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, cylinders: int = 60,
         dt: float = 0.01, plot: str = "", rate_loop: str = "first_order", **_) -> dict:
-    from seal_msgs_py.types import Command
     from seal_sim.core.scenario import load_scenario
     from seal_sim.core.simulator import Simulator
 
-    ov = {"stop_on_collision": False, "stop_at_goal": False, "time_limit": 1e5, "plant_overrides": {"rate_loop": rate_loop}}
-    if cylinders > 0:
-        ov.update({"map.min": [-50.0, -50.0, 0.0], "map.max": [50.0, 50.0, 10.0],
-                   "obstacles.random": {"seed": 5, "region_min": [-8.0, -8.0], "region_max": [8.0, 8.0],
-                                        "density": cylinders / 256.0, "box_fraction": 0.0, "min_gap": 0.3,
-                                        "radius": [0.2, 0.4], "keep_clear": 0.6},
-                   "start.position": [0.0, 0.0, 1.5], "goals": []})
+    ov = _overrides(cylinders, rate_loop)
     sc = load_scenario(scenario, ov)
     t0 = time.perf_counter()
     sim = Simulator(sc, seed=1)
-    vp = sc.plant_params.vehicle
     n_steps = int(round(seconds / dt))
-    # a gentle, varying command so the vehicle moves about (precomputed: no cost inside the loop)
-    k = np.arange(n_steps)
-    cmds = [Command(thrust=vp.hover_thrust * (1.0 + 0.02 * np.sin(0.01 * i)),
-                    rates=[0.3 * np.sin(0.013 * i), 0.3 * np.cos(0.011 * i), 0.1]) for i in k]
+    cmds = _commands(sc.plant_params.vehicle, n_steps)
     sim.step(cmds[0], dt)  # first call (compiled code loaded from cache or compiled)
     first_call = time.perf_counter() - t0
-    best = best_cpu = np.inf
-    for r in range(repeats):
-        sim.reset()
-        t, tc = time.perf_counter(), time.process_time()
-        for c in cmds:
-            sim.step(c, dt)
-        el = time.perf_counter() - t
-        best, best_cpu = min(best, el), min(best_cpu, time.process_time() - tc)
-        print(f"repeat {r + 1}/{repeats}: {seconds / el:.0f}x real time", file=sys.stderr)
-    # the compiled tick alone (plant + geometry, no wind/odometry/event bookkeeping)
+    best, best_cpu = _best_of(sim, cmds, dt, repeats, seconds)
     p, a = sim.plant, sim.arrays
-    wind = np.array([0.0, 3.0, 0.0])
-    bounds = np.r_[sim.bounds[0], sim.bounds[1]]
-    geo = a.packed()
-    sim.reset()
-    t = time.perf_counter()
-    for c in cmds:
-        p.step_checked(c, wind, dt, geo, bounds)
-    kernel = time.perf_counter() - t
+    kernel = _kernel_seconds(sim, cmds, dt)
     numpy_rtf = _numpy_reference_rtf(load_scenario(scenario, {**ov, "plant_overrides": {}}).plant_params, a,
                                      min(seconds, 2.0), dt)
     n_obs = a.boxes.shape[0] + a.cylinders.shape[0] + a.moving.shape[0]
@@ -161,3 +134,52 @@ def run(scenario: str = "forest_wind", seconds: float = 60.0, repeats: int = 3, 
         "rate_loop": rate_loop,
         "note": "wall time on a shared 2-core machine (see load_avg_1min); best of the repeats",
     }
+
+
+def _overrides(cylinders: int, rate_loop: str) -> dict:
+    """Scenario overrides of the benchmark: no episode end, the rate loop, and with ``cylinders`` > 0 a
+    100 m map with that many random cylinders (seeded) in the middle 16 m x 16 m around the start."""
+    ov = {"stop_on_collision": False, "stop_at_goal": False, "time_limit": 1e5, "plant_overrides": {"rate_loop": rate_loop}}
+    if cylinders > 0:
+        ov.update({"map.min": [-50.0, -50.0, 0.0], "map.max": [50.0, 50.0, 10.0],
+                   "obstacles.random": {"seed": 5, "region_min": [-8.0, -8.0], "region_max": [8.0, 8.0],
+                                        "density": cylinders / 256.0, "box_fraction": 0.0, "min_gap": 0.3,
+                                        "radius": [0.2, 0.4], "keep_clear": 0.6},
+                   "start.position": [0.0, 0.0, 1.5], "goals": []})
+    return ov
+
+
+def _commands(vp, n_steps: int) -> list:
+    """A gentle, varying command per tick so the vehicle moves about (precomputed: no cost inside the loop)."""
+    from seal_msgs_py.types import Command
+
+    k = np.arange(n_steps)
+    return [Command(thrust=vp.hover_thrust * (1.0 + 0.02 * np.sin(0.01 * i)),
+                    rates=[0.3 * np.sin(0.013 * i), 0.3 * np.cos(0.011 * i), 0.1]) for i in k]
+
+
+def _best_of(sim, cmds, dt: float, repeats: int, seconds: float) -> tuple[float, float]:
+    """Best wall and process-CPU time [s] over ``repeats`` runs of the whole simulator step from reset."""
+    best = best_cpu = np.inf
+    for r in range(repeats):
+        sim.reset()
+        t, tc = time.perf_counter(), time.process_time()
+        for c in cmds:
+            sim.step(c, dt)
+        el = time.perf_counter() - t
+        best, best_cpu = min(best, el), min(best_cpu, time.process_time() - tc)
+        print(f"repeat {r + 1}/{repeats}: {seconds / el:.0f}x real time", file=sys.stderr)
+    return best, best_cpu
+
+
+def _kernel_seconds(sim, cmds, dt: float) -> float:
+    """Wall time [s] of the compiled tick alone (plant + geometry, no wind/odometry/event bookkeeping)."""
+    p, a = sim.plant, sim.arrays
+    wind = np.array([0.0, 3.0, 0.0])
+    bounds = np.r_[sim.bounds[0], sim.bounds[1]]
+    geo = a.packed()
+    sim.reset()
+    t = time.perf_counter()
+    for c in cmds:
+        p.step_checked(c, wind, dt, geo, bounds)
+    return time.perf_counter() - t
