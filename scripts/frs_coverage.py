@@ -304,6 +304,28 @@ def plot(res: dict, path) -> None:
 def run(quick: bool = False, cases: str | None = None, seeds: str = "0,1,2", variants: str | None = None,
         jobs: int = 1, out: str | None = None, plot_path: str | None = None) -> dict:
     """Fly every case x seed x variant; returns the breakdown (module docstring)."""
+    specs, vars_ = _specs(quick, cases, seeds, variants)
+    recs = _fly_all(specs, jobs)
+    by = {v: _pool([r for r in recs if r["variant"] == v]) for v in vars_}
+    res = {"cases": recs, "by_variant": by, "terms": _terms(by)}
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(json.dumps(res, indent=1))
+    if plot_path:
+        try:
+            plot(res, plot_path)
+            print(f"plot: {plot_path}", file=sys.stderr)
+        except Exception as e:  # noqa: BLE001 - the numbers stand without the picture
+            print(f"[frs_coverage] plot failed: {e}", file=sys.stderr)
+    for v, b in by.items():
+        print(f"{v:<20} coverage {b['coverage']:.4f}  uncovered {b['uncovered']:>5}/{b['ticks']:<6} mean radius "
+              f"{b['mean_radius_m']:.3f} m  phases {b['phases']}  discretisation {b['discretisation']}", file=sys.stderr)
+    return res
+
+
+def _specs(quick: bool, cases: str | None, seeds: str, variants: str | None) -> tuple[list[dict], list[str]]:
+    """The runs ``[{case, seed, variant}]`` (case-major) and the variants, from the comma-separated options
+    (``robust``: every robustness plant; ``quick``: forest_px4_6.5, as_is + ideal, seed 0 unless given)."""
     names = list(DEFAULT_CASES) if not cases else [c.strip() for c in cases.split(",") if c.strip()]
     if "robust" in names:  # shorthand: every robustness plant
         names = [c for c in names if c != "robust"] + [c for c in CASES if c.startswith("robust_")]
@@ -314,25 +336,33 @@ def run(quick: bool = False, cases: str | None = None, seeds: str = "0,1,2", var
     if bad:
         raise ValueError(f"unknown case/variant {bad}; cases {list(CASES)}, variants {list(VARIANTS)}")
     seed_list = [int(s) for s in str(seeds).split(",") if s.strip()]
-    specs = [{"case": c, "seed": s, "variant": v} for c in names for s in seed_list for v in vars_]
+    return [{"case": c, "seed": s, "variant": v} for c in names for s in seed_list for v in vars_], vars_
+
+
+def _fly_all(specs: list[dict], jobs: int) -> list[dict]:
+    """``fly_case`` of every spec, in order (``jobs`` > 1: in that many processes), progress on stderr."""
     recs = []
+
+    def done(rec):
+        recs.append(rec)
+        print(f"[frs_coverage] {len(recs)}/{len(specs)} {rec['case']} s{rec['seed']} {rec['variant']}: "
+              f"{rec['coverage']}", file=sys.stderr, flush=True)
+
     if jobs > 1:
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(jobs) as ex:
-            it = ex.map(fly_case, specs)
-            for rec in it:
-                recs.append(rec)
-                print(f"[frs_coverage] {len(recs)}/{len(specs)} {rec['case']} s{rec['seed']} {rec['variant']}: "
-                      f"{rec['coverage']}", file=sys.stderr, flush=True)
+            for rec in ex.map(fly_case, specs):
+                done(rec)
     else:
         for sp in specs:
-            recs.append(fly_case(sp))
-            rec = recs[-1]
-            print(f"[frs_coverage] {len(recs)}/{len(specs)} {rec['case']} s{rec['seed']} {rec['variant']}: "
-                  f"{rec['coverage']}", file=sys.stderr, flush=True)
-    by = {v: _pool([r for r in recs if r["variant"] == v]) for v in vars_}
+            done(fly_case(sp))
+    return recs
 
+
+def _terms(by: dict) -> dict:
+    """The coverage breakdown (module docstring) from the pooled variants ``by``: coverage gained between
+    variant pairs, and the uncovered fractions by cause (None where a variant was not flown)."""
     def gain(a, b):
         return None if a not in by or b not in by or by[a]["coverage"] is None or by[b]["coverage"] is None \
             else by[a]["coverage"] - by[b]["coverage"]
@@ -347,20 +377,7 @@ def run(quick: bool = False, cases: str | None = None, seeds: str = "0,1,2", var
     ideal = by.get("ideal")
     terms["initial_set_latency"] = ideal["start_of_plan"] / ideal["ticks"] if ideal and ideal["ticks"] else None
     terms["linearisation"] = ideal["steady"] / ideal["ticks"] if ideal and ideal["ticks"] else None
-    res = {"cases": recs, "by_variant": by, "terms": terms}
-    if out:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(json.dumps(res, indent=1))
-    if plot_path:
-        try:
-            plot(res, plot_path)
-            print(f"plot: {plot_path}", file=sys.stderr)
-        except Exception as e:  # noqa: BLE001 - the numbers stand without the picture
-            print(f"[frs_coverage] plot failed: {e}", file=sys.stderr)
-    for v, b in by.items():
-        print(f"{v:<20} coverage {b['coverage']:.4f}  uncovered {b['uncovered']:>5}/{b['ticks']:<6} mean radius "
-              f"{b['mean_radius_m']:.3f} m  phases {b['phases']}  discretisation {b['discretisation']}", file=sys.stderr)
-    return res
+    return terms
 
 
 def main(argv=None) -> int:
