@@ -120,6 +120,15 @@ def declare_node_config(node, cls, path, node_name: str | None = None,
         d = descriptor(key, tp, meta, read_only=key not in live)
         d.type = node.describe_parameter(key).type
         node.set_descriptor(key, d)
+    node.add_on_set_parameters_callback(_on_set_callback(cls, flat, live, cfg))
+    return cfg
+
+
+def _on_set_callback(cls, flat: dict, live: Mapping[str, Callable[[Any], None]], cfg):
+    """The on-set-parameters callback of :func:`declare_node_config`: a parameter that is no config field
+    passes, a change of a field not in ``live`` is refused (restart hint), the others are validated like
+    the YAML on the current config and handed to their ``live`` callbacks (once per callback), which may
+    refuse them with a ValueError."""
     state = {"cfg": cfg}
 
     def on_set(parameters) -> SetParametersResult:
@@ -143,6 +152,5 @@ def declare_node_config(node, cls, path, node_name: str | None = None,
         state["cfg"] = new
         return SetParametersResult(successful=True)
 
-    node.add_on_set_parameters_callback(on_set)
-    return cfg
+    return on_set
 
