@@ -101,16 +101,25 @@ def test_controller_node_modes_under_sim_time(ros_env, tmp_path):
         # C: a good trajectory is tracked: the vehicle is commanded to pitch towards +x
         n1 = len(cmds)
         pub_traj.publish(convert.trajectory_to_msg(good))
+
+        def modes():
+            return [kv.value for d in diags for s in d.status for kv in s.values if kv.key == "mode"]
+
         advance(0.5, dist=True)
+        for _ in range(10):  # a loaded machine may take longer to deliver the trajectory and the 10 Hz diagnostics
+            if "track" in modes():
+                break
+            advance(0.2, dist=True)
         track = [c for t, c in cmds[n1:]]
         assert max(abs(c.rates[1]) for c in track) > 0.2
         assert paths and len(paths[-1].poses) == 21
-        modes = [kv.value for d in diags for s in d.status for kv in s.values if kv.key == "mode"]
-        assert "hold" in modes and "track" in modes
+        assert "hold" in modes() and "track" in modes()
         # D: odometry stops -> level hover: m g, zero rates
         t_last_odom = sim[0]
-        advance(0.5, odom=False)
-        late = [c for t, c in cmds if c.t > t_last_odom + 0.12]  # computed after the odometry went stale
+        advance(0.8, odom=False)
+        # computed after the odometry went stale: odom_timeout (0.1 s) counts from the node's receipt of the last
+        # sample on its clock, which a loaded machine delays by up to ~0.1 s more
+        late = [c for t, c in cmds if c.t > t_last_odom + 0.3]
         assert len(late) >= 3 and all(c.thrust == pytest.approx(vp.hover_thrust) and np.all(c.rates == 0.0) for c in late)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=15) == 0

@@ -31,6 +31,7 @@ previous trajectory stays in force.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 from seal_msgs_py.types import Command, Disturbance, State, Trajectory
@@ -41,12 +42,24 @@ from .config import ControllerConfig
 from .nmpc import Nmpc
 
 
+class Mode(StrEnum):
+    """The supervisor's modes (module docstring); a ``str``, so it compares equal to its name."""
+
+    NO_ODOMETRY = "no_odometry"
+    STALE_ODOMETRY = "stale_odometry"
+    HOLD = "hold"
+    TRACK = "track"
+    ERROR = "error"
+    HELD = "held"
+    TAKEOFF = "takeoff"
+
+
 @dataclass
 class TickResult:
     """Outcome of one tick: the command (None = publish nothing), the mode and new warnings."""
 
     command: Command | None
-    mode: str
+    mode: Mode
     warnings: list[str] = field(default_factory=list)
     using_disturbance: bool = False
 
@@ -67,7 +80,7 @@ class Supervisor:
         self.hold: Trajectory | None = None
         self.disturbance: Disturbance | None = None
         self.disturbance_rx = -1.0
-        self.mode = "no_odometry"
+        self.mode = Mode.NO_ODOMETRY
 
     def on_odometry(self, state: State, now: float):
         state.check_finite()
@@ -101,16 +114,16 @@ class Supervisor:
     def tick(self, now: float) -> TickResult:
         warnings = []
         if self.state is None:
-            return self._result(None, "no_odometry", warnings)
+            return self._result(None, Mode.NO_ODOMETRY, warnings)
         if now - self.state_rx > self.cfg.odom_timeout:
-            return self._result(self.nmpc.hover_command(None, now), "stale_odometry", warnings,
+            return self._result(self.nmpc.hover_command(None, now), Mode.STALE_ODOMETRY, warnings,
                                 f"odometry is {now - self.state_rx:.3f} s old (> {self.cfg.odom_timeout} s): level hover")
         if is_held(self.vehicle_status, self.vehicle_status_rx, now):
             self.hold = None
             self._takeoff_t0 = None
             vs = self.vehicle_status
             why = f"vehicle not active ({'armed' if vs.armed else 'disarmed'}, {vs.landed_state}, {vs.mode or 'mode ?'})"
-            return self._result(Command(thrust=float(self.vp.thrust_min), rates=np.zeros(3), t=now), "held", warnings,
+            return self._result(Command(thrust=float(self.vp.thrust_min), rates=np.zeros(3), t=now), Mode.HELD, warnings,
                                 f"{why}: idle command, NMPC held")
         vs = self.vehicle_status
         if (vs is not None and now - self.vehicle_status_rx <= STALE_S and not vs.airborne
@@ -120,9 +133,9 @@ class Supervisor:
             ramp = min(1.0, max(0.0, (now - self._takeoff_t0) / 1.5))
             cmd = self.nmpc.hover_command(self.state, now)
             thrust = float(min(max((0.6 + 0.6 * ramp) * self.vp.hover_thrust, self.vp.thrust_min), self.vp.thrust_max))
-            return self._result(Command(thrust=thrust, rates=cmd.rates, t=now), "takeoff", warnings,
+            return self._result(Command(thrust=thrust, rates=cmd.rates, t=now), Mode.TAKEOFF, warnings,
                                 "vehicle active on the ground: take-off thrust ramp until PX4 reports in_air")
-        if self.mode in ("held", "takeoff"):
+        if self.mode in (Mode.HELD, Mode.TAKEOFF):
             self.nmpc.reset()  # the vehicle became active / left the ground: no warm start from before
             self.hold = None
             warnings.append("vehicle airborne and active: NMPC running")
@@ -130,16 +143,16 @@ class Supervisor:
         if dist is not None and now - self.disturbance_rx > self.cfg.disturbance_timeout:
             warnings.append(f"disturbance estimate is {now - self.disturbance_rx:.3f} s old: dropped (baseline NMPC)")
             self.disturbance = dist = None
-        traj, mode = self.trajectory, "track"
+        traj, mode = self.trajectory, Mode.TRACK
         if traj is None:
             if self.hold is None:
                 e = self.state.euler
                 self.hold = Trajectory.hold(self.state.p, now, yaw=float(e[2]))
-            traj, mode = self.hold, "hold"
+            traj, mode = self.hold, Mode.HOLD
         try:
             cmd = self.nmpc.solve(self.state, traj, now, dist)
         except ValueError as err:
-            return self._result(self.nmpc.hover_command(self.state, now), "error", warnings, f"NMPC input rejected: {err}")
+            return self._result(self.nmpc.hover_command(self.state, now), Mode.ERROR, warnings, f"NMPC input rejected: {err}")
         st = self.nmpc.last_stats.get("status")
         if st != "ok" and self.nmpc.last_stats.get("failures") == 1:
             warnings.append(f"NMPC solver failed ({self.nmpc.last_stats.get('solver_status')}): {st}")
@@ -150,7 +163,7 @@ class Supervisor:
     def _result(self, cmd, mode, warnings, mode_warning: str | None = None) -> TickResult:
         if mode_warning is not None and mode != self.mode:
             warnings.append(mode_warning)
-        if mode in ("track", "hold") and self.mode in ("stale_odometry", "error"):
+        if mode in (Mode.TRACK, Mode.HOLD) and self.mode in (Mode.STALE_ODOMETRY, Mode.ERROR):
             warnings.append(f"inputs fresh again: {mode}")
         self.mode = mode
         return TickResult(cmd, mode, warnings)
