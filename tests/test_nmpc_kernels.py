@@ -26,8 +26,9 @@ def test_shift_warm_start_matches_the_numpy_shift(nm, seed):
         X[0] = x0
         want = o.join(X, U)
         got = np.full(o.nw, np.nan)
-        nmpc_kernels.shift_warm_start(prev, nm.N, nm.nx, o.stride, s, x0, X_YAW, got)
-        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        shift = ((10.0 + s * nm.dt) - 10.0) / nm.dt  # the shift as Nmpc computes it from the two times
+        nmpc_kernels.shift_warm_start(prev, nm.N, nm.nx, o.stride, shift, x0, X_YAW, got)
+        np.testing.assert_array_equal(got, want)  # bit-identical: closed loops must not change
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -19,11 +19,11 @@ def shift_warm_start(prev, N, nx, stride, s, x0, yaw, out):  # pragma: no cover 
     """Write into ``out`` (nw,) the previous solution ``prev`` (nw,) shifted by ``s`` intervals (``0 <= s < N``):
     node k is the linear interpolation of nodes ``k + s`` (the last node, and the last input, held), the yaw
     column ``yaw`` moved by whole turns to within pi of ``x0[yaw]``, node 0's state replaced by ``x0`` (nx,)."""
-    i_s = int(math.floor(s))
-    fr = s - i_s
     for k in range(N + 1):
-        a = min(k + i_s, N)
+        kf = k + s  # per node, as Nmpc._shifted does: the result is bit-identical to it
+        a = min(int(kf), N)
         b = min(a + 1, N)
+        fr = kf - a
         width = stride if k < N else nx
         for j in range(width):
             va = prev[a * stride + j] if (a < N or j < nx) else prev[(N - 1) * stride + j]
