@@ -17,7 +17,7 @@ take-off on; ``odom_gap_max_s``: PX4 or the bridge starved of CPU, or messages t
 100 Hz when nothing is). Last stdout line with
 ``--json``: ``{"flights": N, "succeeded": k, "tracking_err_avg_m": .., "cmd_rate_hz_p50": ..,
 "commands_at_limit_pct": .., "landed_disarmed": k, "max_tilt_deg": ..}`` (``per_flight`` follows in the
-same object). Targets (issue): 5/5, tracking <= 0.10 m, >= 90 commands/s, < 5 % at a limit, tilt < 35 deg.
+same object). Targets: 5/5, tracking <= 0.10 m, >= 90 commands/s, < 5 % at a limit, tilt < 35 deg.
 """
 from __future__ import annotations
 
