@@ -107,45 +107,66 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
     viz = str(not headless).lower()
     vfile = vehicle_file(vehicle) if vehicle else _scenario_vehicle(sc)
     vparam = ["-p", f"vehicle_config:={vfile}"] if vfile else []
-    lo, hi = sc.bounds
-    cmds: dict[str, list[str]] = {}
     if bridge:
+        cmds = _bridge_commands(scenario_path, sc, viz, bridge, bridge_params, px4_params, truth, vparam)
         timed: list[str] = []
-        url = bridge
-        if bridge == "endpoint":
-            port = free_udp_port()
-            url = f"udpin:127.0.0.1:{port}"
-            cmds["endpoint"] = [_executable("px4_endpoint"), "--scenario", scenario_path, "--url", f"udpout:127.0.0.1:{port}",
-                                "--quiet"]
-        sx, sy, sz = (float(v) for v in sc.start.position)
-        gz = float(sc.plant_params.ground_z)  # PX4 boots on the ground: its local origin is the start on the ground
-        cmds["bridge"] = [_executable("mavlink_bridge_node"), "--ros-args", "-p", f"url:={url}", "-p", "takeoff_via:=trajectory",
-                          "-p", f"takeoff_altitude:={sz - gz!r}", "-p", f"world_offset:={_ros_list([sx, sy, gz])}",
-                          "-p", "takeoff_turn:=true", "-p", f"takeoff_yaw:={float(sc.start.yaw)!r}", *vparam]
-        if px4_params:
-            cmds["bridge"] += ["-p", f"px4_params:={px4_params}"]
-        for kv in bridge_params:
-            if ":=" not in kv or not kv.split(":=", 1)[0].strip():
-                raise ValueError(f"--bridge-param wants NAME:=VALUE, got {kv!r}")
-            cmds["bridge"] += ["-p", kv]
-        from seal_sim.core.sih_truth import sih_truth_url
-
-        truth_url = (sih_truth_url(url) if truth == "auto" and bridge != "endpoint" else None) if truth in ("auto", "none") else truth
-        cmds["map_publisher"] = [_executable("map_publisher_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
-                                 "-p", f"publish_viz:={viz}", "-p", "clock_start:=takeoff", "-p", "time_origin:=0.0"]
-        if truth_url:  # (an empty "-p name:=" is refused by rcl)
-            cmds["map_publisher"] += ["-p", f"truth_url:={truth_url}"]
     else:
+        cmds = {"sim": [_executable("sim_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
+                        "-p", f"real_time_factor:={rtf}", "-p", f"publish_viz:={viz}", "-p", f"publish_truth:={viz}"]}
         timed = ["-p", "use_sim_time:=true"]
-        cmds["sim"] = [_executable("sim_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
-                       "-p", f"real_time_factor:={rtf}", "-p", f"publish_viz:={viz}", "-p", f"publish_truth:={viz}"]
-    cmds["observer"] = [_executable("observer_node"), "--ros-args", *timed, *vparam]
-    cmds["controller"] = [_executable("controller_node"), "--ros-args", *timed, *vparam]
-    cmds["planner"] = [_executable("planner_node"), "--ros-args", *timed, *vparam, "-p", f"publish_viz:={viz}",
-                       "-p", f"map_min:={_ros_list(lo)}", "-p", f"map_max:={_ros_list(hi)}"]
+    cmds.update(_flight_stack_commands(sc, viz, timed, vparam))
     for k in cmds:  # the launcher drives the lifecycle (bring_up); a respawned node starts itself (respawn_argv)
         if k in NODE_NAMES:
             cmds[k] += ["-p", f"{AUTOSTART}false"]
+    _add_node_params(cmds, node_params)
+    return cmds
+
+
+def _bridge_commands(scenario_path: str, sc, viz: str, bridge: str, bridge_params, px4_params: str | None, truth: str,
+                     vparam: list[str]) -> dict[str, list[str]]:
+    """Bridge mode's vehicle side (see :func:`node_commands`): the PX4-like endpoint (``bridge == "endpoint"``, on a
+    free loopback port), the MAVLink bridge and the scenario's map publisher (the referee)."""
+    cmds: dict[str, list[str]] = {}
+    url = bridge
+    if bridge == "endpoint":
+        port = free_udp_port()
+        url = f"udpin:127.0.0.1:{port}"
+        cmds["endpoint"] = [_executable("px4_endpoint"), "--scenario", scenario_path, "--url", f"udpout:127.0.0.1:{port}",
+                            "--quiet"]
+    sx, sy, sz = (float(v) for v in sc.start.position)
+    gz = float(sc.plant_params.ground_z)  # PX4 boots on the ground: its local origin is the start on the ground
+    cmds["bridge"] = [_executable("mavlink_bridge_node"), "--ros-args", "-p", f"url:={url}", "-p", "takeoff_via:=trajectory",
+                      "-p", f"takeoff_altitude:={sz - gz!r}", "-p", f"world_offset:={_ros_list([sx, sy, gz])}",
+                      "-p", "takeoff_turn:=true", "-p", f"takeoff_yaw:={float(sc.start.yaw)!r}", *vparam]
+    if px4_params:
+        cmds["bridge"] += ["-p", f"px4_params:={px4_params}"]
+    for kv in bridge_params:
+        if ":=" not in kv or not kv.split(":=", 1)[0].strip():
+            raise ValueError(f"--bridge-param wants NAME:=VALUE, got {kv!r}")
+        cmds["bridge"] += ["-p", kv]
+    from seal_sim.core.sih_truth import sih_truth_url
+
+    truth_url = (sih_truth_url(url) if truth == "auto" and bridge != "endpoint" else None) if truth in ("auto", "none") else truth
+    cmds["map_publisher"] = [_executable("map_publisher_node"), "--ros-args", "-p", f"scenario:={scenario_path}",
+                             "-p", f"publish_viz:={viz}", "-p", "clock_start:=takeoff", "-p", "time_origin:=0.0"]
+    if truth_url:  # (an empty "-p name:=" is refused by rcl)
+        cmds["map_publisher"] += ["-p", f"truth_url:={truth_url}"]
+    return cmds
+
+
+def _flight_stack_commands(sc, viz: str, timed: list[str], vparam: list[str]) -> dict[str, list[str]]:
+    """The observer's, controller's and planner's argv: ``timed`` (use_sim_time or nothing), the vehicle file
+    (``vparam``) and the planner's map bounds from the scenario."""
+    lo, hi = sc.bounds
+    return {"observer": [_executable("observer_node"), "--ros-args", *timed, *vparam],
+            "controller": [_executable("controller_node"), "--ros-args", *timed, *vparam],
+            "planner": [_executable("planner_node"), "--ros-args", *timed, *vparam, "-p", f"publish_viz:={viz}",
+                        "-p", f"map_min:={_ros_list(lo)}", "-p", f"map_max:={_ros_list(hi)}"]}
+
+
+def _add_node_params(cmds: dict[str, list[str]], node_params) -> None:
+    """Append each "NODE:NAME:=VALUE" of ``node_params`` to that node's argv; ValueError for a malformed string or a
+    node not in ``cmds``."""
     for spec in node_params:
         node, sep, kv = str(spec).partition(":")
         if not sep or ":=" not in kv or not kv.split(":=", 1)[0].strip():
@@ -153,7 +174,6 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
         if node not in cmds:
             raise ValueError(f"--param {spec!r}: no node {node!r} in this graph (nodes: {', '.join(sorted(cmds))})")
         cmds[node] += ["-p", kv]
-    return cmds
 
 
 #: graph name -> ROS node name of every lifecycle node the launcher starts (the endpoint is no ROS node)
