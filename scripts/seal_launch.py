@@ -35,7 +35,9 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -549,6 +551,38 @@ def check_options(real_time_factor: float, out, domain_id: int | None, startup_t
         raise ValueError(f"--out {out}: not a folder (the run folder is created inside it)")
 
 
+@dataclass
+class _RunState:
+    """What one launcher run shares between its phases: the graph, the flight's progress and how it ended."""
+
+    monitor: Any
+    procs: dict
+    sc: Any
+    quiet: bool
+    ledger: Any  # run_stats.RespawnLedger: deaths, restarts and downtime per node (time.monotonic())
+    wall0: float
+    mono0: float
+    outcome: str = "failed"
+    reason: str = ""
+    died: list = field(default_factory=list)
+    landed_disarmed: bool | None = None
+    landing: str = ""
+    t_goal_sent: float | None = None  # sim time of the first goal (start of the metric window)
+    t_goal_done: float | None = None  # sim time the last goal was reached while holding (hold_after_goal)
+    wall_goal: float | None = None
+    cpu_goal: float | None = None
+    goal_idx: int = 0
+    last_send: float = 0.0
+    reached: int = 0
+    n_traj_at_goal: int = 0
+    killed: set = field(default_factory=set)
+    killed_unix: dict = field(default_factory=dict)  # fault injection (kill_after): wall time of each kill
+    t_end: float = 0.0
+    wall_end: float = 0.0
+    mono_end: float = 0.0
+    cpu_end: float = 0.0
+
+
 def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool = False, record: bool = True,
         out: str = "runs", bridge: str | None = None, domain_id: int | None = None, respawn: bool = False,
         startup_timeout: float = 180.0, cpu_layout_mode: str = "auto", quiet: bool = False, plot: bool = True, kill_after: dict | None = None,
@@ -570,8 +604,43 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     (``land``, default) the launcher lands the vehicle through the bridge and waits for PX4's disarm
     before it stops any node (``landed_disarmed`` and ``landing`` in the summary).
     """
-    import flight_report as fr
-    from node_process import NodeProcess
+    path, sc = _checked_scenario(scenario, real_time_factor, out, domain_id, startup_timeout)
+    run_dir = _new_run_dir(out)
+    domain_id, env = _ros_environment(domain_id)
+    _progress(f"scenario {path}; run folder {run_dir}; ROS_DOMAIN_ID={domain_id}", quiet)
+    log, monitor, prev_handlers = _start_monitor(run_dir, path, domain_id, record, bridge)
+    from rclpy.executors import ExternalShutdownException
+    from run_stats import RespawnLedger
+
+    commands = node_commands(path, sc, real_time_factor, headless, bridge, bridge_params, px4_params, truth, vehicle,
+                             node_params)
+    procs, layout, own_cpus, rt = _node_processes(commands, run_dir, env, cpu_layout_mode, rt_priority_mode, quiet)
+    st = _RunState(monitor, procs, sc, quiet, RespawnLedger(), wall0=time.time(), mono0=time.monotonic())
+    try:
+        _bring_up_and_settle(st, startup_timeout, bridge)
+        _fly_goals(st, bridge, real_time_factor, respawn, kill_after, max_sim_time, hold_after_goal)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        st.reason = "interrupted (Ctrl-C or SIGTERM)"
+        monitor.interrupted = False  # the landing and stopping below spin the monitor again
+    except RuntimeError as e:
+        st.reason = str(e)
+        print(f"[seal_launch] {e}", file=sys.stderr)
+    finally:
+        _end_flight(st)
+        if bridge and land and "bridge" in procs and procs["bridge"].alive():
+            _land(st)
+        _stop_graph(st, prev_handlers, own_cpus, log)
+    summary = _run_summary(st, run_dir, domain_id, bridge, layout, rt)
+    _write_report(st, summary, run_dir, path, bridge, plot, log)
+    # the ROS side goes last: rclpy's EventsExecutor can crash while a node is destroyed (a segfault in
+    # destroy_node was seen once at the end of a run), and by now the summary, plots and MCAP are written
+    _close_ros(monitor)
+    return summary
+
+
+def _checked_scenario(scenario: str, real_time_factor: float, out, domain_id: int | None, startup_timeout: float):
+    """``(path, scenario)`` of the scenario name or file; ValueError for a scenario without goals or bad launcher
+    options (:func:`check_options`), before anything starts."""
     from seal_sim.core.scenario import load_scenario, scenario_path
 
     path = str(scenario_path(scenario))
@@ -579,26 +648,39 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
     if not sc.goals:
         raise ValueError(f"{path}: the scenario has no goals to fly to")
     check_options(real_time_factor, out, domain_id, startup_timeout)
+    return path, sc
+
+
+def _new_run_dir(out) -> Path:
+    """A new ``<out>/<timestamp>[-n]/`` with its ``logs/`` folder."""
     run_dir = Path(out) / time.strftime("%Y%m%d-%H%M%S")
     n = 1
     while run_dir.exists():
         run_dir = Path(out) / (time.strftime("%Y%m%d-%H%M%S") + f"-{n}")
         n += 1
     (run_dir / "logs").mkdir(parents=True)
+    return run_dir
+
+
+def _ros_environment(domain_id: int | None) -> tuple[int, dict]:
+    """Set this process's ROS domain (``domain_id``, else $ROS_DOMAIN_ID, else a random free one) and host-only
+    discovery; returns ``(domain_id, env)``, the children's environment."""
     if domain_id is None:
         domain_id = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else random.choice(FREE_DOMAINS)
     os.environ["ROS_DOMAIN_ID"] = str(domain_id)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
-    _progress(f"scenario {path}; run folder {run_dir}; ROS_DOMAIN_ID={domain_id}", quiet)
+    return domain_id, env
 
+
+def _start_monitor(run_dir: Path, path: str, domain_id: int, record: bool, bridge: str | None):
+    """rclpy, the MCAP log (None without ``record``) and the graph monitor; the launcher's SIGINT/SIGTERM handlers.
+    Returns ``(log, monitor, previous signal handlers)``."""
     import rclpy
     from graph_monitor import GraphMonitor
     from mcap_log import McapLog
-    from rclpy.executors import ExternalShutdownException
     from rclpy.signals import SignalHandlerOptions
-
 
     # the launcher owns SIGINT/SIGTERM (no rclpy handler: it would shut the context down under the
     # monitor and lose the run): both raise KeyboardInterrupt, and the run ends through the normal
@@ -612,229 +694,319 @@ def run(scenario: str = "default", real_time_factor: float = 1.0, headless: bool
         raise KeyboardInterrupt(f"signal {signum}")
 
     prev_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    commands = node_commands(path, sc, real_time_factor, headless, bridge, bridge_params, px4_params, truth, vehicle,
-                             node_params)
+    return log, monitor, prev_handlers
+
+
+def _node_processes(commands: dict, run_dir: Path, env: dict, cpu_layout_mode: str, rt_priority_mode, quiet: bool):
+    """The (not yet started) NodeProcess of every command, placed on CPUs (:func:`cpu_layout`; the launcher's own
+    affinity is set here and restored when the run ends) and at real-time priority (:func:`rt_priority`); warms
+    the numba cache first. Returns ``(procs, layout, the launcher's previous CPUs or None, priority)``."""
+    from node_process import NodeProcess
+
     layout = cpu_layout(list(commands), cpu_layout_mode)
     own_cpus = os.sched_getaffinity(0) if layout else None
     if layout.get("launcher"):
-        os.sched_setaffinity(0, layout["launcher"])  # restored when the run ends
+        os.sched_setaffinity(0, layout["launcher"])
     warm_numba_cache(quiet)
     rt, rt_note = rt_priority(rt_priority_mode)
     _progress(rt_note, quiet)
     procs = {name: NodeProcess(name, argv, run_dir / "logs", env, layout.get(name), rt if name in RT_NODES else 0)
              for name, argv in commands.items()}
-    outcome, reason, died = "failed", "", []
-    landed_disarmed, landing = None, ""
-    t_goal_sent = t_goal_done = None
-    wall0 = time.time()
-    wall_goal = cpu_goal = None
-    killed_unix: dict[str, float] = {}
-    from run_stats import RespawnLedger
+    return procs, layout, own_cpus, rt
 
-    ledger = RespawnLedger()  # deaths, restarts and downtime per node (time.monotonic())
-    mono0 = time.monotonic()
-    try:
-        for p in procs.values():
+
+def _bring_up_and_settle(st: _RunState, startup_timeout: float, bridge: str | None) -> None:
+    """Start every node, bring the graph up, start the scenario (take-off in bridge mode, else a new episode) and
+    wait for the observer to settle."""
+    monitor = st.monitor
+    for p in st.procs.values():
+        p.start()
+    _progress(f"started {', '.join(f'{k} (pid {p.pid})' for k, p in st.procs.items())}", st.quiet)
+    wait_graph_up(monitor, st.procs, startup_timeout, st.quiet, st.wall0)
+    if bridge:  # the scenario clock (endpoint, map publisher/referee) starts at the take-off: nothing to restart
+        take_off(monitor, st.sc)
+        _progress("took off through the bridge; the scenario clock started at the take-off", st.quiet)
+    else:
+        restart_episode(monitor)
+    wait_settled(monitor, st.quiet)
+
+
+def _fly_goals(st: _RunState, bridge: str | None, real_time_factor: float, respawn: bool, kill_after: dict | None,
+               max_sim_time: float | None, hold_after_goal: bool) -> None:
+    """Send the scenario's goals in order and watch the graph until an end condition (``st.reason``)."""
+    monitor = st.monitor
+    st.t_goal_sent = monitor.sim_time()
+    monitor.start_window(st.t_goal_sent)
+    st.wall_goal = time.time()
+    for p in st.procs.values():
+        p.sample_cpu()
+        p.cpu_at_goal = p.cpu_s
+    st.cpu_goal = _self_cpu_s()
+    st.n_traj_at_goal = monitor.trajectory_count
+    wall_limit = time.time() + st.sc.time_limit / max(real_time_factor, 1e-3) * 2.0 + 60.0
+    while True:
+        now = time.time()
+        _send_goal_when_due(st, now)
+        monitor.spin_for(0.1)
+        for p in st.procs.values():
+            p.sample_cpu()
+        _inject_faults(st, kill_after)
+        _handle_deaths(st, respawn)
+        _report_back(st)
+        if (_graph_broken(st, respawn, kill_after) or _flight_ended(st, max_sim_time, hold_after_goal)
+                or (bridge and _vehicle_lost(st)) or _limits_reached(st, now, wall_limit, max_sim_time, kill_after)):
+            break
+
+
+def _send_goal_when_due(st: _RunState, now: float) -> None:
+    """(Re)send the current goal once a second until the planner answers it with a new trajectory."""
+    m = st.monitor
+    if st.goal_idx < len(st.sc.goals) and m.trajectory_count == st.n_traj_at_goal and now - st.last_send > 1.0:
+        m.send_goal(st.sc.goals[st.goal_idx])
+        st.last_send = now
+
+
+def _inject_faults(st: _RunState, kill_after: dict | None) -> None:
+    """Fault injection: SIGKILL each node of ``kill_after`` once its simulated seconds of flight have passed."""
+    for name, t_kill in (kill_after or {}).items():
+        if name not in st.killed and st.monitor.sim_time() - st.t_goal_sent >= t_kill:
+            _progress(f"fault injection: killing {name}", st.quiet)
+            os.killpg(st.procs[name].pid, 9)
+            st.killed.add(name)
+            st.killed_unix[name] = time.time()
+
+
+def _record_death(st: _RunState, k: str) -> None:
+    """Count node ``k`` as dead and print its exit code and last log lines."""
+    p = st.procs[k]
+    st.died.append(k)
+    st.ledger.died(k, p.exit_code, time.monotonic())
+    tail = "\n    ".join(p.tail(15))
+    print(f"[seal_launch] node '{k}' died (exit {p.exit_code}); last log lines:\n    {tail}", file=sys.stderr)
+
+
+def _handle_deaths(st: _RunState, respawn: bool) -> None:
+    """Record every node that died since the last look; with ``respawn`` restart it (``autostart:=true``) unless it
+    was killed on purpose or is the vehicle's simulator (``VEHICLE_SIMS``)."""
+    for k in [k for k, p in st.procs.items() if not p.alive() and k not in st.died]:
+        _record_death(st, k)
+        if respawn and k not in st.killed and k not in VEHICLE_SIMS:
+            p = st.procs[k]
+            p.argv = respawn_argv(p.argv)
             p.start()
-        _progress(f"started {', '.join(f'{k} (pid {p.pid})' for k, p in procs.items())}", quiet)
-        wait_graph_up(monitor, procs, startup_timeout, quiet, wall0)
-        if bridge:  # the scenario clock (endpoint, map publisher/referee) starts at the take-off: nothing to restart
-            take_off(monitor, sc)
-            _progress("took off through the bridge; the scenario clock started at the take-off", quiet)
+            st.ledger.restarted(k, time.monotonic())
+            if k not in NODE_OUTPUT:
+                st.ledger.back(k, time.monotonic())
+            st.died.remove(k)
+            _progress(f"respawned {k}", st.quiet)
+
+
+def _report_back(st: _RunState) -> None:
+    """Say when a respawned node's output topic (``NODE_OUTPUT``) is back, and after how long."""
+    for k in st.procs:
+        down = st.ledger.output(k, st.monitor.last_rx.get(NODE_OUTPUT.get(k, "")))
+        if down is not None:
+            print(f"[seal_launch] node '{k}' back ({NODE_OUTPUT[k]} again) after {down:.2f} s", file=sys.stderr)
+
+
+def _graph_broken(st: _RunState, respawn: bool, kill_after: dict | None) -> bool:
+    """End conditions of the graph itself: the vehicle's simulator died (with ``respawn``), the clock went back
+    (a new episode), or a node died (without ``respawn`` or fault injection)."""
+    gone = [k for k in VEHICLE_SIMS if k in st.died]
+    if respawn and gone:
+        st.reason = (f"{VEHICLE_SIMS[gone[0]]} died (exit {st.procs[gone[0]].exit_code}) and is not respawned: a new one "
+                     "starts a new episode (the clock back to 0, the vehicle back at the start), so the flight cannot go on")
+        return True
+    cb = st.monitor.clock_back
+    if cb is not None:
+        st.reason = (f"the clock went back from {cb['from']:.3f} s to {cb['to']:.3f} s (/seal/odom stamps): the "
+                     "simulator restarted and began a new episode, so the flight cannot go on")
+        return True
+    if st.died and not respawn and not kill_after:
+        st.reason = f"node(s) {st.died} died"
+        return True
+    return False
+
+
+def _flight_ended(st: _RunState, max_sim_time: float | None, hold_after_goal: bool) -> bool:
+    """End conditions of the flight: a collision (if the scenario stops on one), the planner's proof that the goal
+    is unreachable, the last goal reached, the scenario's time limit, leaving the map."""
+    m = st.monitor
+    if m.count("collision"):
+        st.reason = "collision"
+        if st.sc.stop_on_collision:
+            return True
+    planner_st = m.planner_state
+    if planner_st.get("stop_code") == "no_path" and st.t_goal_done is None:
+        st.reason = "no_path: " + str(planner_st.get("message", "")).removeprefix("no_path: ")  # proved unreachable
+        return True
+    if _goal_reached(st, max_sim_time, hold_after_goal):
+        return True
+    if st.t_goal_done is not None and m.count("collision"):
+        st.outcome = "failed"
+    if m.count("time_limit"):
+        if st.t_goal_done is None:
+            st.reason = "time limit"
+        return True
+    if m.count("out_of_bounds"):
+        st.reason = "left the map"
+        return True
+    return False
+
+
+def _goal_reached(st: _RunState, max_sim_time: float | None, hold_after_goal: bool) -> bool:
+    """Move on to the next goal when one is reached; True once the last is (unless the run holds there until
+    ``max_sim_time``, ``hold_after_goal``)."""
+    m, goals = st.monitor, st.sc.goals
+    n_reached = m.count("goal_reached")
+    if n_reached <= st.reached:
+        return False
+    st.reached = n_reached
+    st.goal_idx = min(st.reached, len(goals))
+    st.n_traj_at_goal = m.trajectory_count
+    _progress(f"goal {st.reached}/{len(goals)} reached {m.sim_time() - st.t_goal_sent:.1f} s after the first goal", st.quiet)
+    if st.reached >= len(goals):
+        st.outcome = "success" if not m.count("collision") else "failed"
+        st.reason = st.reason or "last goal reached"
+        if not hold_after_goal or max_sim_time is None:
+            return True
+        st.t_goal_done = m.sim_time()  # keep the graph running (holding at the goal) until max_sim_time
+    return False
+
+
+def _vehicle_lost(st: _RunState) -> bool:
+    """Bridge mode's end conditions: PX4 says the vehicle is back on the ground, or its odometry stopped for
+    ``ODOM_LOSS_S`` (the bridge died, or the link is lost)."""
+    m = st.monitor
+    vs = m.vehicle_status
+    if vs is not None and vs["landed_state"] == "on_ground" and time.time() - m.vehicle_status_wall < 2.0:
+        st.reason = f"back on the ground before the goal (PX4 landed state on_ground, {vs['mode']})"
+        return True
+    if odometry_age(m) > ODOM_LOSS_S:
+        if "bridge" in st.procs and not st.procs["bridge"].alive():
+            st.reason = f"node(s) {st.died or ['bridge']} died"
         else:
-            restart_episode(monitor)
-        wait_settled(monitor, quiet)
-        # ---- fly the goals in order
-        goal_idx = 0
-        t_goal_sent = monitor.sim_time()
-        monitor.start_window(t_goal_sent)
-        wall_goal = time.time()
-        for p in procs.values():
-            p.sample_cpu()
-            p.cpu_at_goal = p.cpu_s
-        cpu_goal = _self_cpu_s()
-        last_send = 0.0
-        reached = 0
-        n_traj_at_goal = monitor.trajectory_count
-        wall_limit = time.time() + sc.time_limit / max(real_time_factor, 1e-3) * 2.0 + 60.0
-        killed = set()
-        while True:
-            now = time.time()
-            if goal_idx < len(sc.goals) and monitor.trajectory_count == n_traj_at_goal and now - last_send > 1.0:
-                monitor.send_goal(sc.goals[goal_idx])
-                last_send = now
-            monitor.spin_for(0.1)
-            for p in procs.values():
-                p.sample_cpu()
-            for name, t_kill in (kill_after or {}).items():
-                if name not in killed and monitor.sim_time() - t_goal_sent >= t_kill:
-                    _progress(f"fault injection: killing {name}", quiet)
-                    os.killpg(procs[name].pid, 9)
-                    killed.add(name)
-                    killed_unix[name] = time.time()
-            new_dead = [k for k, p in procs.items() if not p.alive() and k not in died]
-            for k in new_dead:
-                died.append(k)
-                ledger.died(k, procs[k].exit_code, time.monotonic())
-                tail = "\n    ".join(procs[k].tail(15))
-                print(f"[seal_launch] node '{k}' died (exit {procs[k].exit_code}); last log lines:\n    {tail}", file=sys.stderr)
-                if respawn and k not in killed and k not in VEHICLE_SIMS:
-                    procs[k].argv = respawn_argv(procs[k].argv)
-                    procs[k].start()
-                    ledger.restarted(k, time.monotonic())
-                    if k not in NODE_OUTPUT:
-                        ledger.back(k, time.monotonic())
-                    died.remove(k)
-                    _progress(f"respawned {k}", quiet)
-            for k in procs:
-                down = ledger.output(k, monitor.last_rx.get(NODE_OUTPUT.get(k, "")))
-                if down is not None:
-                    print(f"[seal_launch] node '{k}' back ({NODE_OUTPUT[k]} again) after {down:.2f} s", file=sys.stderr)
-            gone = [k for k in VEHICLE_SIMS if k in died]
-            if respawn and gone:
-                reason = (f"{VEHICLE_SIMS[gone[0]]} died (exit {procs[gone[0]].exit_code}) and is not respawned: a new one "
-                          "starts a new episode (the clock back to 0, the vehicle back at the start), so the flight cannot go on")
-                break
-            if monitor.clock_back is not None:
-                cb = monitor.clock_back
-                reason = (f"the clock went back from {cb['from']:.3f} s to {cb['to']:.3f} s (/seal/odom stamps): the "
-                          "simulator restarted and began a new episode, so the flight cannot go on")
-                break
-            if died and not respawn and not kill_after:
-                reason = f"node(s) {died} died"
-                break
-            if monitor.count("collision"):
-                reason = "collision"
-                if sc.stop_on_collision:
-                    break
-            planner_st = monitor.planner_state
-            if planner_st.get("stop_code") == "no_path" and t_goal_done is None:
-                reason = "no_path: " + str(planner_st.get("message", "")).removeprefix("no_path: ")  # proved unreachable
-                break
-            n_reached = monitor.count("goal_reached")
-            if n_reached > reached:
-                reached = n_reached
-                goal_idx = min(reached, len(sc.goals))
-                n_traj_at_goal = monitor.trajectory_count
-                _progress(f"goal {reached}/{len(sc.goals)} reached {monitor.sim_time() - t_goal_sent:.1f} s after the first goal",
-                          quiet)
-                if reached >= len(sc.goals):
-                    outcome = "success" if not monitor.count("collision") else "failed"
-                    reason = reason or "last goal reached"
-                    if not hold_after_goal or max_sim_time is None:
-                        break
-                    t_goal_done = monitor.sim_time()  # keep the graph running (holding at the goal) until max_sim_time
-            if t_goal_done is not None and monitor.count("collision"):
-                outcome = "failed"
-            if monitor.count("time_limit"):
-                if t_goal_done is None:
-                    reason = "time limit"
-                break
-            if monitor.count("out_of_bounds"):
-                reason = "left the map"
-                break
-            vs = monitor.vehicle_status
-            if bridge and vs is not None and vs["landed_state"] == "on_ground" and time.time() - monitor.vehicle_status_wall < 2.0:
-                reason = f"back on the ground before the goal (PX4 landed state on_ground, {vs['mode']})"
-                break
-            if bridge and odometry_age(monitor) > ODOM_LOSS_S:
-                if "bridge" in procs and not procs["bridge"].alive():
-                    reason = f"node(s) {died or ['bridge']} died"
-                else:
-                    reason = f"link lost: no odometry from the vehicle for {odometry_age(monitor):.1f} s"
-                break
-            if now > wall_limit:
-                reason = "wall-clock guard (simulation too slow)"
-                break
-            if max_sim_time is not None and monitor.sim_time() - t_goal_sent >= max_sim_time:
-                if t_goal_done is None:
-                    reason = f"max_sim_time {max_sim_time} s reached"
-                break
-            if kill_after and died and now - wall0 > 0 and monitor.sim_time() - t_goal_sent > max(kill_after.values()) + 8.0:
-                reason = f"node(s) {died} died"
-                break
-    except (KeyboardInterrupt, ExternalShutdownException):
-        reason = "interrupted (Ctrl-C or SIGTERM)"
-        monitor.interrupted = False  # the landing and stopping below spin the monitor again
-    except RuntimeError as e:
-        reason = str(e)
-        print(f"[seal_launch] {e}", file=sys.stderr)
-    finally:
-        t_end = monitor.sim_time()
-        if monitor.clock_back is not None:  # a new episode began: the flight ended where the clock went back
-            t_end = min(t_end, monitor.clock_back["from"])
-        wall_end = time.time()
-        monitor.end_window(t_end)  # what arrives while landing and stopping is not the flight's
-        for k, p in procs.items():  # a node that exited on its own before the end (e.g. crashed at the goal)
-            if p.starts and not p.alive() and k not in died:
-                died.append(k)
-                ledger.died(k, p.exit_code, time.monotonic())
-                tail = "\n    ".join(p.tail(15))
-                print(f"[seal_launch] node '{k}' died (exit {p.exit_code}); last log lines:\n    {tail}", file=sys.stderr)
-        for p in procs.values():
-            p.sample_cpu()
-            p.cpu_at_end = p.cpu_s
-        cpu_end = _self_cpu_s()
-        if bridge and land and "bridge" in procs and procs["bridge"].alive():
-            try:
-                landed_disarmed, landing = land_and_wait(monitor, quiet)
-            except Exception as e:  # noqa: BLE001 - stopping the graph must still happen
-                landed_disarmed, landing = False, f"landing failed: {e!r}"
-            _progress(f"end of run: {landing}", quiet)
-        mono_end = time.monotonic()
-        for name in reversed(list(procs)):
-            procs[name].stop(EXIT_GRACE_S)
-        monitor.spin_for(0.2)
-        if sys.exc_info()[0] is not None:  # an unexpected exception is ending the run: no summary follows
-            monitor.close()
-            rclpy.try_shutdown()
-        for sig, h in prev_handlers.items():
-            signal.signal(sig, h)
-        if own_cpus:
-            os.sched_setaffinity(0, own_cpus)
-        if log is not None:
-            log.close()
-    if died:
-        outcome = "failed"
-        if "died" not in reason:
-            reason += f"; node(s) {died} died"
-    summary = summarize(monitor, sc, procs, outcome == "success", reason, t_goal_sent, t_end, died, t_goal_done)
+            st.reason = f"link lost: no odometry from the vehicle for {odometry_age(m):.1f} s"
+        return True
+    return False
+
+
+def _limits_reached(st: _RunState, now: float, wall_limit: float, max_sim_time: float | None,
+                    kill_after: dict | None) -> bool:
+    """The run's limits: the wall-clock guard, ``max_sim_time``, and the end of a fault-injection run some
+    simulated seconds after the last kill."""
+    m = st.monitor
+    if now > wall_limit:
+        st.reason = "wall-clock guard (simulation too slow)"
+        return True
+    if max_sim_time is not None and m.sim_time() - st.t_goal_sent >= max_sim_time:
+        if st.t_goal_done is None:
+            st.reason = f"max_sim_time {max_sim_time} s reached"
+        return True
+    if kill_after and st.died and now - st.wall0 > 0 and m.sim_time() - st.t_goal_sent > max(kill_after.values()) + 8.0:
+        st.reason = f"node(s) {st.died} died"
+        return True
+    return False
+
+
+def _end_flight(st: _RunState) -> None:
+    """Close the flight: its end time (where the clock went back, if it did), the monitor's metric window, nodes
+    that exited on their own, the CPU seconds at the end."""
+    monitor = st.monitor
+    st.t_end = monitor.sim_time()
+    if monitor.clock_back is not None:  # a new episode began: the flight ended where the clock went back
+        st.t_end = min(st.t_end, monitor.clock_back["from"])
+    st.wall_end = time.time()
+    monitor.end_window(st.t_end)  # what arrives while landing and stopping is not the flight's
+    for k, p in st.procs.items():  # a node that exited on its own before the end (e.g. crashed at the goal)
+        if p.starts and not p.alive() and k not in st.died:
+            _record_death(st, k)
+    for p in st.procs.values():
+        p.sample_cpu()
+        p.cpu_at_end = p.cpu_s
+    st.cpu_end = _self_cpu_s()
+
+
+def _land(st: _RunState) -> None:
+    """Bridge mode: land through the bridge and wait for PX4's disarm (:func:`land_and_wait`), never raising."""
+    try:
+        st.landed_disarmed, st.landing = land_and_wait(st.monitor, st.quiet)
+    except Exception as e:  # noqa: BLE001 - stopping the graph must still happen
+        st.landed_disarmed, st.landing = False, f"landing failed: {e!r}"
+    _progress(f"end of run: {st.landing}", st.quiet)
+
+
+def _stop_graph(st: _RunState, prev_handlers: dict, own_cpus, log) -> None:
+    """Stop every node (last started first), shut ROS down if an exception is ending the run, and restore the
+    signal handlers, the launcher's CPUs and close the MCAP log."""
+    st.mono_end = time.monotonic()
+    for name in reversed(list(st.procs)):
+        st.procs[name].stop(EXIT_GRACE_S)
+    st.monitor.spin_for(0.2)
+    if sys.exc_info()[0] is not None:  # an unexpected exception is ending the run: no summary follows
+        _close_ros(st.monitor)
+    for sig, h in prev_handlers.items():
+        signal.signal(sig, h)
+    if own_cpus:
+        os.sched_setaffinity(0, own_cpus)
+    if log is not None:
+        log.close()
+
+
+def _close_ros(monitor) -> None:
+    import rclpy
+
+    monitor.close()
+    rclpy.try_shutdown()
+
+
+def _run_summary(st: _RunState, run_dir: Path, domain_id: int, bridge: str | None, layout: dict, rt: int) -> dict:
+    """summary.json's content: :func:`summarize`'s metrics, the respawn accounting and the run's facts."""
+    import flight_report as fr
+
+    if st.died:
+        st.outcome = "failed"
+        if "died" not in st.reason:
+            st.reason += f"; node(s) {st.died} died"
+    monitor = st.monitor
+    summary = summarize(monitor, st.sc, st.procs, st.outcome == "success", st.reason, st.t_goal_sent, st.t_end, st.died,
+                        st.t_goal_done)
     for k, node in summary["nodes"].items():  # respawn accounting (RespawnLedger; times from the launch)
-        acc = ledger.summary(k, mono_end, mono0)
+        acc = st.ledger.summary(k, st.mono_end, st.mono0)
         node.update(deaths=acc["deaths"], restarts=acc["restarts"], downtime_s=acc["downtime_s"],
                     death_exit_codes=acc["death_exit_codes"], death_log=acc["death_log"])
         node["died"] = node["died"] or acc["deaths"] > 0  # respawned or not
     summary["run_dir"] = str(run_dir)
-    if wall_goal is not None and summary["window_s"]:  # simulated / wall seconds from the first goal to the end
-        summary["real_time_factor"] = summary["window_s"] / max(wall_end - wall_goal, 1e-9)
+    if st.wall_goal is not None and summary["window_s"]:  # simulated / wall seconds from the first goal to the end
+        summary["real_time_factor"] = summary["window_s"] / max(st.wall_end - st.wall_goal, 1e-9)
     summary["domain_id"] = domain_id
-    summary["ended_unix"] = wall_end  # wall time the run's end was decided (before landing and stopping the nodes)
-    summary["killed_unix"] = killed_unix  # fault injection (kill_after): wall time of each kill
+    summary["ended_unix"] = st.wall_end  # wall time the run's end was decided (before landing and stopping the nodes)
+    summary["killed_unix"] = st.killed_unix  # fault injection (kill_after): wall time of each kill
     if bridge:
-        summary["landed_disarmed"] = landed_disarmed
-        summary["landing"] = landing
+        summary["landed_disarmed"] = st.landed_disarmed
+        summary["landing"] = st.landing
         ref = [monitor.last_status["seal_sim: referee"]] if "seal_sim: referee" in monitor.last_status else []
         summary["judged_on"] = ref[-1].get("judged_on") if ref else None
         tilt = fr.diagnostic_values(ref[-1:], "max_tilt_deg")
         summary["max_tilt_deg"] = tilt[0] if tilt else None
     summary["cpu_layout"] = {k: sorted(v) for k, v in layout.items()}
     summary["rt_priority"] = rt
-    summary["launcher_cpu_flight_s"] = round(cpu_end - cpu_goal, 3) if cpu_goal is not None else None
+    summary["launcher_cpu_flight_s"] = round(st.cpu_end - st.cpu_goal, 3) if st.cpu_goal is not None else None
+    return summary
+
+
+def _write_report(st: _RunState, summary: dict, run_dir: Path, path: str, bridge: str | None, plot: bool, log) -> None:
+    """Write summary.json, the figures (``plot``; their paths go into the summary) and print the short summary."""
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     if plot:  # flight.png (map) + timeline.png from the monitor and flight.mcap; never raises, problems are logged
         import flight_timeline
 
-        summary["figures"] = flight_timeline.run_figures(run_dir, sc, _plot_source(monitor, run_dir, log), t_goal_sent, t_end,
-                                                         bridge=bool(bridge),
-                                                         title=f"{Path(path).stem}: {'SUCCESS' if summary['success'] else 'FAILED'} ({reason})")
+        title = f"{Path(path).stem}: {'SUCCESS' if summary['success'] else 'FAILED'} ({st.reason})"
+        summary["figures"] = flight_timeline.run_figures(run_dir, st.sc, _plot_source(st.monitor, run_dir, log),
+                                                         st.t_goal_sent, st.t_end, bridge=bool(bridge), title=title)
         (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    if not quiet:
+    if not st.quiet:
         print_summary(summary)
-    # the ROS side goes last: rclpy's EventsExecutor can crash while a node is destroyed (a segfault in
-    # destroy_node was seen once at the end of a run), and by now the summary, plots and MCAP are written
-    monitor.close()
-    rclpy.try_shutdown()
-    return summary
 
 
 def _plot_source(monitor, run_dir, log):
