@@ -84,9 +84,9 @@ def node_commands(scenario_path: str, sc, rtf: float, headless: bool, bridge: st
     publisher and the endpoint, see ``seal_sim.core.px4_known_map``): both start scenario time on
     the same odometry message, the first 0.3 m above the ground, so the graph's start-up time (a
     cold numba cache: ~40 s) is never charged to the scenario (what ``restart_episode`` does in
-    simulator mode) and PX4 SITL/hardware need no start signal. A fixed origin (the old
-    ``launch + 20 s``) raced the start-up; ``px4_endpoint --time-origin`` and the map publisher's
-    ``time_origin`` still offer one for scripted use.
+    simulator mode) and PX4 SITL/hardware need no start signal. A fixed origin (e.g. launch + 20 s)
+    would race the start-up; ``px4_endpoint --time-origin`` and the map publisher's ``time_origin``
+    offer one for scripted use.
 
     Bridge extras: ``bridge_params`` ("name:=value" strings) go to the bridge after the launcher's own
     (so they win); ``px4_params`` (a shipped set name or a YAML file) makes the bridge write those PX4
