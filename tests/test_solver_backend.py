@@ -27,7 +27,6 @@ def test_another_backend_plugs_in_and_stats_are_typed():
     nm = Nmpc()
     assert nm.last_stats.get("status") is None and nm.last_stats.get("solve_ms", -1.0) == -1.0  # before any solve
     nm.backend = Counting(nm.ocp)
-    nm._args, nm._res = nm.backend.args, nm.backend.res
     s = State.from_euler([0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], t=0.0)
     cmd = nm.solve(s, Trajectory.hold(np.array([0.5, 0.0, 1.2]), 0.0), 0.0)
     assert calls == [1] and np.isfinite(cmd.thrust)

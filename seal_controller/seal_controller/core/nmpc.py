@@ -69,7 +69,6 @@ class Nmpc:
                                           self.cfg.flatness_iterations, rate_states=self.ocp.rate_states)
         o = self.ocp
         NX = self.nx = o.nx
-        self._args, self._res = self.backend.args, self.backend.res
         self._rate_max = np.asarray(self.vp.body_rate_max, float)
         self._prev_w: np.ndarray | None = None  # the previous accepted solution (a view of _prev_buf)
         self._prev_t = 0.0
@@ -93,6 +92,16 @@ class Nmpc:
         nmpc_kernels.step_ok(scratch, scratch, scratch, np.zeros(o.ng), self.N, o.ng_stage, NX, 1.0, 1e-6)
 
     # ------------------------------------------------------------------ public
+    @property
+    def _args(self) -> dict:
+        """The backend's input arrays (written in place every tick)."""
+        return self.backend.args
+
+    @property
+    def _res(self) -> dict:
+        """The backend's output arrays."""
+        return self.backend.res
+
     @property
     def last_prediction(self) -> tuple[np.ndarray, np.ndarray] | None:
         """``(states (N+1, 9), inputs (N, 4))`` the last command came from (copies), None after a hover fallback."""
