@@ -134,7 +134,10 @@ def test_bridge_killed_in_flight_px4_failsafe_lands_without_a_flip(px4, tmp_path
     if s["reason"].startswith(("take-off", "back on the ground")):  # never got to the kill: the bridge landed it
         assert s["landed_disarmed"], describe(s)
         lost_flight(s, "the take-off failed before the bridge could be killed")
-    crashed_before = any(e["type"] == "collision" for e in s["events"])
+    t_kill = (s.get("killed_unix") or {}).get("bridge")
+    # a collision after the kill (e.g. the moving column reaching a vehicle whose flight stack is gone) is the
+    # kill's consequence, judged below by PX4's failsafe and the tilt; only one before it is the flight's own
+    crashed_before = any(e["type"] == "collision" and (t_kill is None or e.get("stamp", 0.0) < t_kill) for e in s["events"])
     assert crashed_before or ("bridge" in s["reason"] and "died" in s["reason"]), describe(s)
     # no bridge, no telemetry through the graph: watch SIH's truth (and PX4's heartbeat there) until the disarm
     after = px4_sih.watch_truth(INSTANCE, 40.0, until=lambda st: st["armed"] is False)
