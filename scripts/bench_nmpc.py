@@ -1,4 +1,4 @@
-"""NMPC solve-time benchmark: RTI (sqpmethod + hpipm) in closed loop vs do-mpc + IPOPT on the same problem.
+"""NMPC solve-time benchmark: RTI (one Gauss-Newton step + hpipm) in closed loop vs do-mpc + IPOPT on the same problem.
 
 Closed loop on the seal_sim plant over the figure-eight of the ablation (``experiment_ablation.
 figure_eight``: 8 m x 4 m, 2 m altitude, 2.5 m/s top speed) in 3 m/s mean wind with
@@ -128,6 +128,11 @@ def _peer_loop(nmpc, traj, ticks, wind, seed=0):
     return np.array(times), np.array(cpu), np.array(errs)
 
 
+#: NMPC config ``solver`` -> what the ``solver`` field of the result says
+_SOLVER_TEXT = {"rti": "1 Gauss-Newton SQP iteration (RTI) as one CasADi Function",
+                "rti_sqpmethod": "casadi sqpmethod (1 Gauss-Newton SQP iteration, RTI)"}
+
+
 def run(quick: bool = False, laps: float = 2.0, peer_ticks: int = 400, wind: float = 3.0) -> dict:
     from experiment_ablation import closed_loop, figure_eight
     from seal_controller.core.nmpc import Nmpc, load_nmpc_config
@@ -146,7 +151,7 @@ def run(quick: bool = False, laps: float = 2.0, peer_ticks: int = 400, wind: flo
     tc = r["solve_cpu_ms"][5:]
     n_peer = min(len(perr), peer_ticks)
     res = {
-        "solver": f"casadi sqpmethod (1 Gauss-Newton SQP iteration, RTI) + hpipm ({nmpc.cfg.hpipm_mode}), "
+        "solver": f"{_SOLVER_TEXT.get(nmpc.cfg.solver, nmpc.cfg.solver)} + hpipm ({nmpc.cfg.hpipm_mode}), "
                   f"model {nmpc.cfg.model}, {nmpc.cfg.integrator} x{nmpc.ocp.substeps}, codegen {nmpc.cfg.codegen}",
         "horizon": nmpc.N, "dt": nmpc.dt,
         "solve_ms_p50": float(np.percentile(ts, 50)), "solve_ms_p99": float(np.percentile(ts, 99)),

@@ -50,8 +50,9 @@ class NmpcConfig:
     codegen: str = param("none", choices=("none", "jit", "cached"),
                          doc="none: CasADi's VM; jit: CasADi JIT-compiles the NLP functions per construction; "
                              "cached: generated C compiled once with gcc and cached on disk (ocp.py)")
-    solver: str = param("rti", choices=("rti", "sqp", "ipopt"),
-                        doc="rti: one Gauss-Newton SQP iteration per call (hpipm); sqp/ipopt: converged solves")
+    solver: str = param("rti", choices=("rti", "rti_sqpmethod", "sqp", "ipopt"),
+                        doc="rti: one Gauss-Newton SQP iteration per call (hpipm); rti_sqpmethod: the same step "
+                            "run by CasADi sqpmethod (slower); sqp/ipopt: converged solves")
     hpipm_mode: str = param("speed_abs", choices=("speed_abs", "speed", "balance", "robust"), doc="hpipm IPM preset")
     hpipm_tol: float = param(0.0, unit="", lo=0.0, hi=1e-2,
                              doc="hpipm residual tolerances res_g_max, res_b_max, res_d_max, res_m_max (0 = the preset's)")

@@ -312,18 +312,47 @@ class Ocp:
                           RuntimeWarning, stacklevel=2)
             return cs.nlpsol(name, "sqpmethod", self.nlp, opts)
 
+    def qp_options(self) -> dict:
+        """CasADi ``conic`` options of the hpipm QP solver (mode, iterations, tolerances from the config)."""
+        hp = {"mode": self.cfg.hpipm_mode, "iter_max": self.cfg.hpipm_iter_max}
+        if self.cfg.hpipm_tol > 0.0:
+            hp.update({k: self.cfg.hpipm_tol for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")})
+        return {"error_on_fail": False, "print_time": False, "hpipm": hp}
+
+    def rti_step(self):
+        """One Gauss-Newton step as a CasADi Function (MX) ``(x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0) ->
+        (x, f, g, lam_x, lam_g, lam_p)`` (nlpsol's names; ``lam_x0``, ``lam_g0`` unused, ``lam_p`` zero):
+        ``jac_fg`` at ``x0`` (the ``rti`` nlpsol's Jacobian function, so ``codegen: cached`` uses the compiled
+        library's), the hpipm QP (:meth:`qp_options`; Hessian ``diag(hess_diag)``, the constant Gauss-Newton
+        Hessian of the linear least-squares cost) with bounds shifted by ``x0`` and ``g(x0)``, the full step
+        ``x = x0 + dx``, and the NLP's ``f``, ``g`` at ``x`` (the nonlinear dynamics gaps)."""
+        nlp = self.make_solver("rti")
+        jac_fg, fg = nlp.get_function("nlp_jac_fg"), nlp.oracle()
+        qp = cs.conic("seal_rti_qp", "hpipm", {"h": cs.Sparsity.diag(self.nw), "a": jac_fg.sparsity_out(3)},
+                      self.qp_options())
+        M = cs.MX
+        w0, p = M.sym("x0", self.nw), M.sym("p", self.np)
+        lbx, ubx, lbg, ubg = M.sym("lbx", self.nw), M.sym("ubx", self.nw), M.sym("lbg", self.ng), M.sym("ubg", self.ng)
+        lam_x0, lam_g0 = M.sym("lam_x0", self.nw), M.sym("lam_g0", self.ng)
+        _, gf, g0, jac = jac_fg(w0, p)
+        sol = qp(h=cs.DM(cs.Sparsity.diag(self.nw), self.hess_diag), g=gf, a=jac, lba=lbg - g0, uba=ubg - g0,
+                 lbx=lbx - w0, ubx=ubx - w0)
+        w = w0 + sol["x"]
+        f, g = fg(w, p)
+        return cs.Function("seal_rti_step", [w0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0],
+                           [w, f, g, sol["lam_x"], sol["lam_a"], M.zeros(self.np)],
+                           ["x0", "p", "lbx", "ubx", "lbg", "ubg", "lam_x0", "lam_g0"],
+                           ["x", "f", "g", "lam_x", "lam_g", "lam_p"])
+
     def make_solver(self, kind: str | None = None):
-        """CasADi nlpsol for ``kind`` in ``rti`` | ``sqp`` | ``ipopt`` (default: the config's)."""
+        """CasADi nlpsol for ``kind`` in ``rti`` (= ``rti_sqpmethod``) | ``sqp`` | ``ipopt`` (default: the config's)."""
         kind = kind or self.cfg.solver
+        kind = "rti" if kind == "rti_sqpmethod" else kind
         quiet = {"print_time": False}
         if kind in ("rti", "sqp"):
-            hp = {"mode": self.cfg.hpipm_mode, "iter_max": self.cfg.hpipm_iter_max}
-            if self.cfg.hpipm_tol > 0.0:
-                hp.update({k: self.cfg.hpipm_tol for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")})
-            qp_opts = {"error_on_fail": False, "print_time": False, "hpipm": hp}
-            opts = dict(quiet, qpsol="hpipm", qpsol_options=qp_opts, hess_lag=self.hess_lag, **self._jit_options(),
-                        hessian_approximation="exact", print_header=False, print_iteration=False,
-                        print_status=False, error_on_fail=False)
+            opts = dict(quiet, qpsol="hpipm", qpsol_options=self.qp_options(), hess_lag=self.hess_lag,
+                        **self._jit_options(), hessian_approximation="exact", print_header=False,
+                        print_iteration=False, print_status=False, error_on_fail=False)
             if kind == "rti":
                 # one full Gauss-Newton step; the multipliers of the bounds and parameters are never used
                 # (about 45 us per call saved), the step check tolerates hpipm's 1e-8 bound slack

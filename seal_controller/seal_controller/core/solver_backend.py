@@ -8,9 +8,10 @@ the warm start, parameters and bounds into them in place) and ``res`` (at least 
 iterate is usable (finite, inside the bounds, small dynamics gaps) is checked by the NMPC, the same
 for every backend.
 
-Implementations (``solver`` in the NMPC config): ``rti`` (:class:`CasadiRti`: one Gauss-Newton SQP
-step of CasADi ``sqpmethod`` with hpipm, called through a ``Function.buffer()`` so no numpy -> DM
-conversion happens per call, and no ``stats()`` call: ~0.4 ms saved), ``sqp`` and ``ipopt``
+Implementations (``solver`` in the NMPC config): ``rti`` (:class:`GaussNewtonRti`: one Gauss-Newton
+step written out as one CasADi Function, hpipm for its QP), ``rti_sqpmethod`` (:class:`CasadiRti`: the
+same step run by CasADi ``sqpmethod``, slower), both called through a ``Function.buffer()`` so no
+numpy -> DM conversion happens per call, and no ``stats()`` call (~0.4 ms saved); ``sqp`` and ``ipopt``
 (:class:`CasadiNlp`: converged solves, status and iteration count from ``stats()``). Another solver
 (acados, a hand-written RTI, ...) is a class with the same three members, registered in
 :data:`BACKENDS`.
@@ -88,7 +89,8 @@ class CasadiRti:
     """One SQP iteration of CasADi ``sqpmethod`` + hpipm through a preallocated buffer (no ``stats()``)."""
 
     def __init__(self, ocp: Ocp):
-        self.solver = ocp.make_solver("rti")
+        #: the CasADi Function run per call, inputs and outputs named as nlpsol's
+        self.solver = self._build(ocp)
         self.args, self.res = _arrays(ocp, self.solver)
         self._buf, self._eval = self.solver.buffer()
         for i, name in enumerate(self.solver.name_in()):
@@ -96,9 +98,36 @@ class CasadiRti:
         for i, name in enumerate(self.solver.name_out()):
             self._buf.set_res(i, memoryview(self.res[name]))
 
+    @staticmethod
+    def _build(ocp: Ocp):
+        return ocp.make_solver("rti")
+
     def solve(self) -> tuple[str, int]:
         self._eval()
         return "rti_step", 1
+
+
+class GaussNewtonRti(CasadiRti):
+    """One Gauss-Newton SQP step written out as one CasADi Function instead of run by ``sqpmethod``: the
+    same QP, the same full step, one Jacobian evaluation per call instead of two.
+
+    CasADi's ``sqpmethod`` with ``max_iter=1`` evaluates ``nlp_jac_fg`` at the start of its loop, solves the
+    QP, takes the step, then evaluates ``nlp_jac_fg`` *again* at the new point before its iteration limit
+    stops it. :meth:`Ocp.rti_step <seal_controller.core.ocp.Ocp.rti_step>` is the step alone:
+
+    1. ``jac_fg`` at the warm start ``w0 = args["x0"]``: ``f0``, ``grad f``, ``g0``, ``J``;
+    2. hpipm on ``min 1/2 dw' H dw + grad f' dw`` s.t. ``lbx - w0 <= dw <= ubx - w0``,
+       ``lbg - g0 <= J dw <= ubg - g0`` (``H = diag(hess_diag)``, constant);
+    3. ``w = w0 + dw`` (full step); ``fg`` at ``w`` gives ``res["f"]`` and the true nonlinear dynamics gaps
+       ``res["g"]`` that the NMPC's step check reads (a QP that failed leaves large gaps), at the cost of a
+       function evaluation, not a Jacobian. ``res["lam_x"]``, ``res["lam_g"]`` are the QP's multipliers.
+
+    Called through a ``Function.buffer()`` bound to ``args`` / ``res``. Same iterate as :class:`CasadiRti` to
+    rounding (``tests/test_solver_backend.py``), less time per call (``seal_bench.py nmpc``)."""
+
+    @staticmethod
+    def _build(ocp: Ocp):
+        return ocp.rti_step()
 
 
 class CasadiNlp:
@@ -117,7 +146,7 @@ class CasadiNlp:
 
 
 #: solver name (NMPC config ``solver``) -> backend factory ``(ocp) -> SolverBackend``
-BACKENDS = {"rti": CasadiRti, "sqp": lambda ocp: CasadiNlp(ocp, "sqp"), "ipopt": lambda ocp: CasadiNlp(ocp, "ipopt")}
+BACKENDS = {"rti": GaussNewtonRti, "rti_sqpmethod": CasadiRti, "sqp": lambda ocp: CasadiNlp(ocp, "sqp"), "ipopt": lambda ocp: CasadiNlp(ocp, "ipopt")}
 
 
 def make_backend(ocp: Ocp, kind: str) -> SolverBackend:
