@@ -21,10 +21,18 @@ if str(ROOT / "scripts") not in sys.path:
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
+def free_domain() -> int:
+    """A random ROS domain id that keeps DDS off PX4 SITL's UDP ports (``seal_launch.FREE_DOMAINS``: domain 48's
+    participants bind 19410+, where PX4 SIH's ground truth arrives, so the PX4 tests' referee would go blind)."""
+    from seal_launch import FREE_DOMAINS
+
+    return random.SystemRandom().choice(FREE_DOMAINS)
+
+
 @pytest.fixture
 def ros_env(monkeypatch):
     """Environment for child processes that use ROS: a private domain id, localhost discovery."""
-    domain = str(random.SystemRandom().randint(1, 101))
+    domain = str(free_domain())
     monkeypatch.setenv("ROS_DOMAIN_ID", domain)
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env = dict(os.environ)
@@ -39,6 +47,6 @@ def ros_context():
     import rclpy
 
     c = rclpy.context.Context()
-    rclpy.init(context=c, domain_id=random.SystemRandom().randint(1, 101))
+    rclpy.init(context=c, domain_id=free_domain())
     yield c
     rclpy.try_shutdown(context=c)

@@ -63,3 +63,18 @@ def test_executor_kind_rejects_unknown_names(monkeypatch):
     with pytest.raises(ValueError, match="SEAL_EXECUTOR"):
         executor_kind()
     assert executor_kind("single") == "single"
+
+
+def test_an_error_while_the_context_goes_down_is_part_of_the_shutdown():
+    """``shutting_down``: a spin error counts as shutdown only if ``rclpy.ok()`` is (or turns) False."""
+    from seal_msgs_py.node_runner import shutting_down
+
+    calls = []
+
+    def ok_until_third():
+        calls.append(1)
+        return len(calls) < 3  # the context finishes shutting down on the third look
+
+    assert shutting_down(ok_until_third, wait_s=5.0) and len(calls) == 3
+    assert shutting_down(lambda: False, wait_s=0.0)
+    assert not shutting_down(lambda: True, wait_s=0.05)  # still up: a real error, re-raised by run_node

@@ -60,6 +60,23 @@ def freeze_heap() -> None:
     gc.freeze()
 
 
+def shutting_down(ok: Callable[[], bool], wait_s: float = 2.0) -> bool:
+    """True if ``ok()`` (``rclpy.ok``) is False now or turns False within ``wait_s`` [s].
+
+    rclpy's SIGINT handler shuts the context down from another thread; an executor spinning meanwhile can
+    raise from half-destroyed entities (seen: pybind11's "Unable to convert call argument '0' to Python
+    object" from ``spin_once``) while ``rclpy.ok()`` is still True. Such an error is part of the shutdown,
+    not a crash: the node exits 0. An error with the context still up after ``wait_s`` is re-raised."""
+    import time
+
+    end = time.monotonic() + wait_s
+    while ok():
+        if time.monotonic() >= end:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def unknown_parameters(node) -> list[str]:
     """Names given to ``node`` as parameter overrides (``-p``, parameter files) that it did not declare.
 
@@ -119,9 +136,11 @@ def run_node(factory: Callable[[], object], name: str, args=None, on_exit: Calla
             ex.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception:  # noqa: BLE001 - after SIGINT rclpy may raise from a callback on a dead context
-        if rclpy.ok():
+    except Exception as e:  # noqa: BLE001 - after SIGINT rclpy may raise from a callback on a dead context
+        if not shutting_down(rclpy.ok):
             raise
+        print(f"{name}: stopped during shutdown ({type(e).__name__}: {str(e).splitlines()[0][:120] if str(e) else ''})",
+              file=sys.stderr, flush=True)
     finally:
         if node is not None:
             if on_exit is not None:
