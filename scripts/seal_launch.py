@@ -190,6 +190,26 @@ def respawn_argv(argv: list[str]) -> list[str]:
     return [f"{AUTOSTART}true" if a == f"{AUTOSTART}false" else a for a in argv]
 
 
+def _lifecycle_call(wait, group, clients, request, what: str, resend_s: float | None = None) -> dict:
+    """``request`` to every node of ``group`` at once (``wait(what, ready)`` spins until ``ready()``); the
+    responses. ``resend_s``: an idempotent request unanswered for that long [s, wall] is sent again (DDS
+    can lose a response while a new client's endpoints are still being matched on a loaded machine)."""
+    for k in group:
+        wait(f"{k}'s lifecycle services", clients[k].service_is_ready)
+    futs = {k: clients[k].call_async(request) for k in group}
+    sent = dict.fromkeys(group, time.time())
+
+    def answered() -> bool:
+        for k, f in futs.items():
+            if resend_s is not None and not f.done() and time.time() - sent[k] > resend_s:
+                clients[k].remove_pending_request(f)
+                futs[k], sent[k] = clients[k].call_async(request), time.time()
+        return all(f.done() for f in futs.values())
+
+    wait(what, answered)
+    return {k: f.result() for k, f in futs.items()}
+
+
 def bring_up(monitor, procs: dict, deadline: float) -> None:
     """Drive every lifecycle node of ``procs`` (started with ``autostart:=false``) to ``active``.
 
@@ -215,24 +235,17 @@ def bring_up(monitor, procs: dict, deadline: float) -> None:
                 raise RuntimeError(f"graph not up: {what} not done after the start-up timeout")
             monitor.spin_for(0.1)
 
-    def call(group, clients, request, what: str) -> dict:
-        for k in group:
-            wait(f"{k}'s lifecycle services", clients[k].service_is_ready)
-        futs = {k: clients[k].call_async(request) for k in group}
-        wait(what, lambda: all(f.done() for f in futs.values()))
-        return {k: f.result() for k, f in futs.items()}
-
     try:
         first = [k for k in nodes if k not in LAST_ACTIVE]
         for group, tid, what in ((nodes, Transition.TRANSITION_CONFIGURE, "configure"),
                                  (first, Transition.TRANSITION_ACTIVATE, "activate"),
                                  ([k for k in nodes if k in LAST_ACTIVE], Transition.TRANSITION_ACTIVATE, "activate")):
-            res = call(group, change, ChangeState.Request(transition=Transition(id=tid)), what)
+            res = _lifecycle_call(wait, group, change, ChangeState.Request(transition=Transition(id=tid)), what)
             failed = sorted(k for k, r in res.items() if not r.success)
             if failed:  # the node logged why: its last lines
                 why = "; ".join(f"{k}: {' '.join(procs[k].tail(1)) or 'no log'}" for k in failed)
                 raise RuntimeError(f"node(s) {failed} refused to {what} ({why})")
-        states = {k: r.current_state.label for k, r in call(nodes, get, GetState.Request(), "get_state").items()}
+        states = {k: r.current_state.label for k, r in _lifecycle_call(wait, nodes, get, GetState.Request(), "get_state", 2.0).items()}
         if any(v != "active" for v in states.values()):
             raise RuntimeError(f"graph not up: lifecycle states {states}")
     finally:

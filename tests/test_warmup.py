@@ -140,16 +140,21 @@ def test_every_node_starts_together_on_an_empty_cache(tmp_path, ros_env):
     states: dict[str, str] = {}
     try:
         deadline = time.monotonic() + 600.0  # a cold compile of every kernel on a busy 2-core machine
-        pending = {}
+        pending = {}  # node -> (future, spins since sent)
         while time.monotonic() < deadline:
             rclpy.spin_once(probe, timeout_sec=0.5)
             for n, cli in clients.items():  # the lifecycle state: 'active' once configured (warmed) and activated
                 if states.get(n) != "active" and n not in pending and cli.service_is_ready():
-                    pending[n] = cli.call_async(GetState.Request())
-            for n, fut in list(pending.items()):
+                    pending[n] = (cli.call_async(GetState.Request()), 0)
+            for n, (fut, spins) in list(pending.items()):
                 if fut.done():
                     states[n] = fut.result().current_state.label
                     del pending[n]
+                elif spins >= 20:  # no answer after 20 spins: DDS can lose a response while the endpoints still
+                    clients[n].remove_pending_request(fut)  # match on a loaded machine; ask again
+                    del pending[n]
+                else:
+                    pending[n] = (fut, spins + 1)
             if all(states.get(n) == "active" for n in NODES.values()) or any(p.poll() is not None for p in procs.values()):
                 break
         dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
