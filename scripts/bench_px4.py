@@ -22,7 +22,6 @@ same object). Targets: 5/5, tracking <= 0.10 m, >= 90 commands/s, < 5 % at a lim
 from __future__ import annotations
 
 import json
-import random
 import sys
 import tempfile
 from pathlib import Path
@@ -96,7 +95,7 @@ def run(flights: int = 5, scenario: str = "default", instance: int = 7, quick: b
             try:
                 s = seal_launch.run(scenario=scenario, headless=True, out=d, quiet=True, plot=False,
                                     bridge=info["url"], px4_params="sitl", vehicle="px4_sih",
-                                    domain_id=random.choice(seal_launch.FREE_DOMAINS))
+                                    domain_id=seal_launch.free_domain())
                 m = flight_metrics(Path(s["run_dir"]), s.get("ended_unix"))
             finally:
                 px4_sih.stop(info)

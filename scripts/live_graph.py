@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -20,14 +19,9 @@ import threading
 import time
 from pathlib import Path
 
+from seal_launch import free_domain
+
 HERE = Path(__file__).resolve().parent
-#: ROS domains whose DDS ports PX4 SITL uses (the launcher avoids them too)
-_BUSY_DOMAINS = (28, 44, 48)
-
-
-def free_domain() -> int:
-    return random.choice([d for d in range(1, 101) if d not in _BUSY_DOMAINS])
-
 
 def rss_kb(pid: int) -> int | None:
     """Resident set size [kB] of a process (VmRSS), None if it is gone."""

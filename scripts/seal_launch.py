@@ -48,6 +48,11 @@ EXIT_GRACE_S = 5.0
 FREE_DOMAINS = [d for d in range(1, 102) if d not in (28, 44, 48)]
 
 
+def free_domain() -> int:
+    """A random ROS domain id from :data:`FREE_DOMAINS` (``random.SystemRandom``: independent of any seed)."""
+    return random.SystemRandom().choice(FREE_DOMAINS)
+
+
 def _executable(name: str) -> str:
     exe = shutil.which(name, path=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     if exe is None:
@@ -679,7 +684,7 @@ def _ros_environment(domain_id: int | None) -> tuple[int, dict]:
     """Set this process's ROS domain (``domain_id``, else $ROS_DOMAIN_ID, else a random free one) and host-only
     discovery; returns ``(domain_id, env)``, the children's environment."""
     if domain_id is None:
-        domain_id = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else random.choice(FREE_DOMAINS)
+        domain_id = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else free_domain()
     os.environ["ROS_DOMAIN_ID"] = str(domain_id)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env = dict(os.environ, PYTHONUNBUFFERED="1")

@@ -6,7 +6,6 @@ running demo do not see each other) and DDS discovery limited to this host.
 from __future__ import annotations
 
 import os
-import random
 import sys
 from pathlib import Path
 
@@ -20,13 +19,9 @@ if str(ROOT / "scripts") not in sys.path:
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
-
-def free_domain() -> int:
-    """A random ROS domain id that keeps DDS off PX4 SITL's UDP ports (``seal_launch.FREE_DOMAINS``: domain 48's
-    participants bind 19410+, where PX4 SIH's ground truth arrives, so the PX4 tests' referee would go blind)."""
-    from seal_launch import FREE_DOMAINS
-
-    return random.SystemRandom().choice(FREE_DOMAINS)
+# test domains stay off PX4 SITL's UDP ports (domain 48's DDS participants bind 19410+, where PX4 SIH's ground
+# truth arrives: the PX4 tests' referee would go blind)
+from seal_launch import free_domain  # noqa: E402 - scripts/ is on sys.path only from here
 
 
 @pytest.fixture

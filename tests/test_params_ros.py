@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import math
-import random
 from dataclasses import dataclass, field
 
 import pytest
@@ -22,7 +21,7 @@ import rclpy
 import rclpy.node
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.parameter import Parameter
-from seal_launch import FREE_DOMAINS
+from seal_launch import free_domain
 from seal_msgs_py.params import declare_node_config, param
 
 pytestmark = pytest.mark.ros
@@ -175,7 +174,7 @@ def test_sim_node_real_time_factor_is_live():
     """sim_node registers real_time_factor as live: a set re-paces the simulator; other fields stay read-only."""
     from seal_sim.sim_node import SimNode
 
-    rclpy.init(domain_id=random.SystemRandom().choice(FREE_DOMAINS),  # SimNode() uses the default context
+    rclpy.init(domain_id=free_domain(),  # SimNode() uses the default context
                args=["--ros-args", "-p", "publish_viz:=false", "-p", "publish_truth:=false"])
     try:
         node = SimNode()

@@ -29,7 +29,6 @@ the ``px4_sih`` vehicle file.
 from __future__ import annotations
 
 import os
-import random
 import re
 import signal
 import threading
@@ -60,7 +59,7 @@ def px4(tmp_path):
 def fly(px4, tmp_path, scenario="default", **kw):
     import seal_launch
 
-    domain = random.SystemRandom().choice(seal_launch.FREE_DOMAINS)  # avoids PX4's ports; random: other runs
+    domain = seal_launch.free_domain()  # avoids PX4's ports; random: other runs
     return seal_launch.run(scenario=scenario, headless=True, out=str(tmp_path), quiet=True, plot=False,
                            bridge=px4["url"], px4_params="sitl", vehicle="px4_sih", domain_id=domain, **kw)
 
